@@ -1,0 +1,48 @@
+# make demo | make test | make lint | make bench — each bootstraps .venv by itself.
+PY      ?= python3
+VENV    := .venv
+BIN     := $(VENV)/bin
+STAMP   := $(VENV)/.installed
+EXT_STAMP := $(VENV)/.ext-built
+CSRC    := $(wildcard csrc/*.c csrc/*.h)
+# pytest workers: the suite is sized for 2 cores
+JOBS    ?= 2
+
+.PHONY: all demo test test-c test-py lint bench ext clean
+
+all: test
+
+$(STAMP): pyproject.toml setup.py
+	test -x $(BIN)/python || $(PY) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q -e '.[dev]'
+	touch $(STAMP) $(EXT_STAMP)
+
+# Rebuild the cffi extension in place when the C core changes (the editable install
+# points at this tree, so the in-place .so is what `import hybridiag` loads).
+$(EXT_STAMP): $(STAMP) $(CSRC) hybridiag/_build_core.py
+	$(BIN)/python setup.py -q build_ext --inplace
+	touch $(EXT_STAMP)
+
+ext: $(EXT_STAMP)
+
+demo: $(EXT_STAMP)
+	$(BIN)/hybridiag demo
+
+test: test-c test-py
+
+test-c:
+	$(MAKE) -C csrc/test run
+
+test-py: $(EXT_STAMP)
+	$(BIN)/python -m pytest -q -n $(JOBS) -p no:cacheprovider
+
+lint: $(STAMP)
+	$(BIN)/ruff check hybridiag sim replay tests bench tools
+	$(MAKE) -C csrc lint
+
+bench: $(EXT_STAMP)
+	$(BIN)/python bench/run_all.py
+
+clean:
+	rm -rf build $(VENV) *.egg-info hybridiag/*.so csrc/test/build

@@ -1,0 +1,3 @@
+#include "hd_version.h"
+
+int main(void) { return hd_version() > 0 ? 0 : 1; }

@@ -1,0 +1,80 @@
+"""The ``hybridiag`` command: one entry point, one subcommand per job.
+
+Only the chosen subcommand's module is imported, so that a quick job (``sim``) does
+not pay for the CAN stack or the C extension. Each module provides
+``add_arguments(parser)`` and ``run(args) -> int``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+import sys
+
+from .errors import HybridiagError
+
+# name -> (module, one-line help)
+COMMANDS: dict[str, tuple[str, str]] = {
+    "sim": ("hybridiag.sim.cli", "simulate the truck on a cycle, to a table or a CAN log"),
+    "ecu": ("hybridiag.can.ecu_cli", "run the diagnosis ECU node on a CAN bus"),
+    "plant": ("hybridiag.can.plant_cli", "run the truck simulator as a CAN bus node"),
+    "hil": ("hybridiag.can.hil_cli", "plant and ECU on one bus (HIL run)"),
+    "replay": ("hybridiag.replay.cli", "replay CAN logs or MCAP files through the diagnosis"),
+    "campaign": ("hybridiag.campaign", "fault x system x cycle x seed evaluation"),
+    "demo": ("hybridiag.demo", "the main job in one go, on the embedded default bus"),
+}
+
+
+def _top_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="hybridiag",
+        description="Vehicle-level diagnosis for parallel-hybrid trucks.",
+        epilog="Run 'hybridiag COMMAND --help' for the options of a command.",
+    )
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    for name, (_, help_) in COMMANDS.items():
+        sub.add_parser(name, help=help_, add_help=False)
+    return p
+
+
+def _error(msg: str, code: int = 2) -> int:
+    print(f"hybridiag: error: {msg}", file=sys.stderr)
+    return code
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] not in COMMANDS:
+        parser = _top_parser()
+        if argv and not argv[0].startswith("-"):
+            parser.print_usage(sys.stderr)
+            return _error(f"unknown command '{argv[0]}' (choose from {', '.join(COMMANDS)})")
+        parser.parse_args(argv)  # handles -h / --help
+        parser.print_help()
+        return 2
+    name = argv[0]
+    module_name, help_ = COMMANDS[name]
+    try:
+        module = importlib.import_module(module_name)
+        parser = argparse.ArgumentParser(prog=f"hybridiag {name}", description=help_)
+        module.add_arguments(parser)
+        args = parser.parse_args(argv[1:])
+        return int(module.run(args) or 0)
+    except HybridiagError as e:
+        return _error(str(e))
+    except KeyboardInterrupt:
+        return _error("interrupted", 130)
+    except BrokenPipeError:
+        return 0
+    except OSError as e:
+        where = f" {e.filename}" if getattr(e, "filename", None) else ""
+        return _error(f"{e.strerror or e}{where}")
+    except Exception as e:  # noqa: BLE001 - the CLI promises one line, never a traceback
+        if os.environ.get("HYBRIDIAG_DEBUG"):
+            raise
+        return _error(f"internal error: {type(e).__name__}: {e} (HYBRIDIAG_DEBUG=1 shows the traceback)", 3)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,5 @@
+# The metadata lives in pyproject.toml; setup.py exists only because cffi's
+# setuptools integration (cffi_modules) is a setup() keyword.
+from setuptools import setup
+
+setup(cffi_modules=["hybridiag/_build_core.py:ffibuilder"])
