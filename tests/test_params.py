@@ -19,7 +19,7 @@ def test_every_parameter_has_unit_and_origin():
     for name, e in _entries(raw):
         n += 1
         assert isinstance(e.get("unit"), str) and e["unit"], name
-        assert isinstance(e.get("origin"), str) and len(e["origin"]) > 3, name
+        assert isinstance(e.get("origin"), str) and len(e["origin"]) >= 4, name
     assert n > 80
 
 
