@@ -46,7 +46,7 @@ def _values(node: Any, where: str) -> Any:
     raise ParameterError(f"parameter {where} has no value/unit/origin entry")
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _load_cached(path: str) -> dict[str, Any]:
     return _values(load_raw(path), "params")
 

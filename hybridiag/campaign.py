@@ -1,0 +1,246 @@
+"""Fault-injection campaigns: fault x system x cycle x seed -> one results table.
+
+Each job simulates one (cycle, fault, seed) once and diagnoses it with every requested
+system whose fault list holds the fault (fault-free runs go to every system), so a
+campaign costs one simulation per drive, not one per system.
+
+Row semantics (issue 3; times in seconds after the onset):
+- ``detected``: some test alarms at or after the onset;
+- ``isolated``: ``dtc_<sys>`` confirms exactly the injected fault and never another
+  (for a fault-free run: it never confirms anything);
+- ``diagnosis``: ``dtc_<sys>`` at the end of the drive;
+- ``false_alarms``: alarm onsets (rising edges, any test) before the onset, or all of
+  them in a fault-free run;
+- ``spurious_tests``: tests that alarmed after the onset though the fault is not in
+  their signature.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from . import params as _params
+from .errors import InputError
+from .signals import SYSTEMS
+
+CYCLES = ("ftp75", "highway")
+COLUMNS = [
+    "system", "fault", "cycle", "seed", "detected", "t_detect", "isolated", "t_isolate",
+    "diagnosis", "false_alarms", "spurious_tests",
+]
+
+
+@dataclass(frozen=True)
+class Job:
+    cycle: str
+    fault: str  # "none" for a fault-free run
+    seed: int
+    systems: tuple[str, ...]
+    duration: float | None = None
+    plot_dir: str | None = None
+
+
+def system_faults(system: str) -> tuple[str, ...]:
+    from .runtime import Diagnoser
+
+    return tuple(Diagnoser(system).faults)
+
+
+def plan(systems: Sequence[str], cycles: Sequence[str], seeds: Iterable[int],
+         faults: Sequence[str] | None = None, duration: float | None = None,
+         plot_dir: str | None = None) -> list[Job]:
+    """The jobs of a campaign, one per (cycle, fault, seed)."""
+    per_fault: dict[str, list[str]] = {"none": list(systems)}
+    for s in systems:
+        for f in system_faults(s):
+            if faults is None or f in faults:
+                per_fault.setdefault(f, []).append(s)
+    if faults is not None:
+        unknown = [f for f in faults if f != "none" and f not in per_fault]
+        if unknown:
+            raise InputError(f"fault(s) {', '.join(unknown)} not monitored by {', '.join(systems)}")
+        per_fault = {f: v for f, v in per_fault.items() if f in faults or f == "none"}
+    seeds = list(seeds)
+    return [
+        Job(c, f, seed, tuple(sy), duration, plot_dir if seed == seeds[0] else None)
+        for c in cycles for f, sy in per_fault.items() for seed in seeds
+    ]
+
+
+def _rising(a: np.ndarray) -> np.ndarray:
+    """Indices where a boolean array turns True."""
+    a = a.astype(bool)
+    prev = np.concatenate(([False], a[:-1]))
+    return np.flatnonzero(a & ~prev)
+
+
+def evaluate(verdicts: pd.DataFrame, system: str, fault: str, t0: float,
+             signature: pd.DataFrame) -> dict:
+    """One campaign row from a verdict table (the columns of ``Diagnoser.run``)."""
+    t = verdicts["t"].to_numpy()
+    tests = list(signature.index)
+    after = t >= t0 if fault != "none" else np.ones_like(t, dtype=bool)
+    before = ~after if fault != "none" else np.ones_like(t, dtype=bool)
+
+    false_alarms = 0
+    first_alarm = math.inf
+    spurious = []
+    for test in tests:
+        alarm = verdicts[f"alarm_{system}_{test}"].to_numpy(dtype=bool)
+        onsets = _rising(alarm)
+        false_alarms += int(np.count_nonzero(before[onsets])) if fault != "none" else len(onsets)
+        if fault != "none":
+            hit = np.flatnonzero(alarm & after)
+            if hit.size:
+                first_alarm = min(first_alarm, t[hit[0]])
+                if not signature.loc[test, fault]:
+                    spurious.append(test)
+
+    dtc = verdicts[f"dtc_{system}"].astype(str).to_numpy()
+    confirmed: set[str] = set()
+    for d in np.unique(dtc):
+        confirmed.update(x for x in d.split("|") if x)
+    row = {
+        "system": system, "fault": fault, "detected": False, "t_detect": math.nan,
+        "isolated": False, "t_isolate": math.nan, "diagnosis": dtc[-1] if dtc.size else "",
+        "false_alarms": false_alarms, "spurious_tests": "|".join(spurious),
+    }
+    if fault == "none":
+        row["detected"] = false_alarms > 0
+        row["isolated"] = not confirmed
+        return row
+    if math.isfinite(first_alarm):
+        row["detected"] = True
+        row["t_detect"] = float(first_alarm - t0)
+    if confirmed == {fault}:
+        row["isolated"] = True
+        named = np.flatnonzero(np.char.find(dtc.astype(str), fault) >= 0)
+        # dtc entries are '|'-joined names; make sure we matched a whole name
+        for i in named:
+            if fault in dtc[i].split("|"):
+                row["t_isolate"] = float(t[i] - t0)
+                break
+    return row
+
+
+def run_job(job: Job) -> list[dict]:
+    from .runtime import Diagnoser
+    from .sim import Fault, simulate
+
+    p = _params.load()
+    t0 = float(p["faults"]["size"]["t_onset"])
+    faults = [] if job.fault == "none" else [Fault(job.fault, float(p["faults"]["size"][job.fault]), t0)]
+    df = simulate(job.cycle, faults=faults, seed=job.seed, noise=True, duration=job.duration)
+    rows = []
+    for system in job.systems:
+        d = Diagnoser(system)
+        v = d.run(df)
+        if "t" not in v:
+            v.insert(0, "t", df["t"].to_numpy())
+        row = evaluate(v, system, job.fault, t0, d.signature)
+        row.update(cycle=job.cycle, seed=job.seed)
+        rows.append(row)
+        if job.plot_dir:
+            from .plots import plot_test_quantities
+
+            out = Path(job.plot_dir) / f"{system}_{job.cycle}_{job.fault}.png"
+            plot_test_quantities(v, system, out, fault=job.fault, t0=t0 if job.fault != "none" else None,
+                                 title=f"{system.upper()} on {job.cycle}, fault {job.fault}")
+    return rows
+
+
+def run_campaign(jobs: list[Job], n_jobs: int = 1, progress: bool = True) -> pd.DataFrame:
+    """Run the jobs (in parallel processes when n_jobs > 1) and return the table."""
+    from tqdm import tqdm
+
+    rows: list[dict] = []
+    bar = tqdm(total=len(jobs), desc="campaign", unit="run", disable=not progress)
+    if n_jobs <= 1:
+        for j in jobs:
+            rows.extend(run_job(j))
+            bar.update()
+    else:
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        with ProcessPoolExecutor(max_workers=n_jobs) as ex:
+            futs = [ex.submit(run_job, j) for j in jobs]
+            for fut in as_completed(futs):
+                rows.extend(fut.result())
+                bar.update()
+    bar.close()
+    out = pd.DataFrame(rows, columns=COLUMNS)
+    order = {s: i for i, s in enumerate(SYSTEMS)}
+    out["_s"] = out["system"].map(order)
+    out = out.sort_values(["_s", "cycle", "fault", "seed"]).drop(columns="_s").reset_index(drop=True)
+    return out
+
+
+def summary(table: pd.DataFrame) -> pd.DataFrame:
+    """Per system, cycle and fault: runs, detected, isolated, median times, false alarms."""
+    g = table.groupby(["system", "cycle", "fault"], sort=False)
+    return g.agg(
+        runs=("seed", "size"), detected=("detected", "sum"), isolated=("isolated", "sum"),
+        t_detect_median=("t_detect", "median"), t_isolate_median=("t_isolate", "median"),
+        false_alarms=("false_alarms", "sum"),
+    ).reset_index()
+
+
+def _csv_list(text: str, allowed: Sequence[str], what: str) -> list[str]:
+    items = [x.strip() for x in text.split(",") if x.strip()]
+    bad = [x for x in items if x not in allowed]
+    if bad or not items:
+        raise InputError(f"unknown {what} {', '.join(bad) or repr(text)} (choose from {', '.join(allowed)})")
+    return items
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--cycle", default="ftp75", help="ftp75, highway, or both comma-separated")
+    p.add_argument("--systems", default="ds1,ds2,ds3", help="comma-separated systems")
+    p.add_argument("--faults", default=None, help="limit to these faults (comma-separated)")
+    p.add_argument("--seeds", type=int, default=1, help="evaluation seeds 0..N-1 (default 1)")
+    p.add_argument("--seed-base", type=int, default=0, help="first seed (tuning uses other seeds)")
+    p.add_argument("--duration", type=float, default=None, help="simulate only the first S seconds")
+    p.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="parallel processes")
+    p.add_argument("--plot", metavar="DIR", default=None, help="thesis-style figures of seed 0")
+    p.add_argument("--out", required=True, help="results table, .csv or .parquet")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    from .signals import FAULTS
+
+    cycles = _csv_list(args.cycle, CYCLES, "cycle")
+    systems = _csv_list(args.systems, SYSTEMS, "system")
+    faults = _csv_list(args.faults, ("none",) + FAULTS, "fault") if args.faults else None
+    if args.seeds < 1:
+        raise InputError("--seeds must be at least 1")
+    if args.duration is not None and args.duration <= 0:
+        raise InputError("--duration must be positive")
+    if args.jobs < 1:
+        raise InputError("--jobs must be at least 1")
+    out = Path(args.out)
+    if out.suffix not in (".csv", ".parquet"):
+        raise InputError(f"--out {out}: use a .csv or .parquet file")
+    if not out.parent.exists() or not os.access(out.parent, os.W_OK):
+        raise InputError(f"--out {out}: directory is not writable")
+    if args.plot:
+        Path(args.plot).mkdir(parents=True, exist_ok=True)
+    jobs = plan(systems, cycles, range(args.seed_base, args.seed_base + args.seeds), faults,
+                args.duration, args.plot)
+    table = run_campaign(jobs, n_jobs=min(args.jobs, len(jobs)), progress=not args.quiet)
+    if out.suffix == ".csv":
+        table.to_csv(out, index=False)
+    else:
+        table.to_parquet(out, index=False)
+    with pd.option_context("display.width", 160, "display.max_rows", 200):
+        print(summary(table).to_string(index=False))
+    print(f"wrote {len(table)} rows to {out}")
+    return 0
