@@ -1,0 +1,283 @@
+"""Vectorised scanning of text logs: lines, whitespace tokens, hex and decimal fields.
+
+A text CAN log costs python-can ~4 us a line because every line becomes Python
+strings and a ``Message``. Here a block of bytes is one ``uint8`` array and each step
+(split lines, find tokens, parse a field) is a handful of numpy passes over all lines
+at once. Rows whose field does not parse come back with ``ok = False``; the format
+modules then try them on a per-line slow path or count them as skipped.
+
+Decimal fields are parsed as an integer mantissa divided by a power of ten: for a
+mantissa below 2**53 that quotient is correctly rounded, so the result is the same
+float that ``float(text)`` gives, bit for bit.
+"""
+
+from __future__ import annotations
+
+import gzip
+from collections.abc import Iterator
+from typing import BinaryIO
+
+import numpy as np
+
+_HEX = np.full(256, 255, dtype=np.uint8)
+for _i, _c in enumerate(b"0123456789"):
+    _HEX[_c] = _i
+for _i, _c in enumerate(b"abcdef"):
+    _HEX[_c] = 10 + _i
+    _HEX[_c - 32] = 10 + _i
+
+_WS = np.zeros(256, dtype=bool)
+_WS[[ord(" "), ord("\t"), ord("\r"), ord("\n"), ord("\v"), ord("\f")]] = True
+
+_POW10 = 10.0 ** np.arange(23)
+
+BLOCK_BYTES = 8 << 20
+
+
+def open_binary(path: str) -> BinaryIO:
+    """The file as bytes, gunzipped on the fly when it is gzip (by magic, not suffix)."""
+    f = open(path, "rb")  # noqa: SIM115 - returned to the caller, who closes it
+    head = f.read(2)
+    f.seek(0)
+    if head == b"\x1f\x8b":
+        return gzip.GzipFile(fileobj=f, mode="rb")  # type: ignore[return-value]
+    return f
+
+
+def blocks(f: BinaryIO, block_bytes: int = BLOCK_BYTES) -> Iterator[tuple[np.ndarray, int]]:
+    """Blocks of whole lines as uint8 arrays, with the number of lines before each block.
+
+    Memory stays at about two blocks whatever the file size. A last line without a
+    newline is still delivered.
+    """
+    carry = b""
+    lines_before = 0
+    while True:
+        raw = f.read(block_bytes)
+        if not raw:
+            if carry:
+                yield np.frombuffer(carry + b"\n", dtype=np.uint8), lines_before
+            return
+        data = carry + raw
+        cut = data.rfind(b"\n")
+        if cut < 0:
+            carry = data
+            continue
+        carry = data[cut + 1 :]
+        buf = np.frombuffer(data, dtype=np.uint8, count=cut + 1)
+        yield buf, lines_before
+        lines_before += int(np.count_nonzero(buf == 10))
+
+
+def lines(buf: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Start and end (exclusive, without the newline) of every line of ``buf``.
+
+    ``buf`` must end with a newline.
+    """
+    nl = np.flatnonzero(buf == 10)
+    starts = np.empty(nl.size, dtype=np.int64)
+    starts[0:1] = 0
+    starts[1:] = nl[:-1] + 1
+    return starts, nl.astype(np.int64)
+
+
+def tokens(
+    buf: np.ndarray, line_starts: np.ndarray, max_tokens: int, sep: int | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Whitespace-separated (or ``sep``-separated) tokens per line.
+
+    Returns ``start``, ``end`` (n_lines x max_tokens, -1 where a line has fewer tokens)
+    and ``count`` (tokens per line, which may exceed max_tokens).
+    """
+    n_lines = line_starts.size
+    if sep is None:
+        non = ~_WS[buf]
+        t0 = np.flatnonzero(non & ~np.concatenate(([False], non[:-1])))
+        t1 = np.flatnonzero(non & ~np.concatenate((non[1:], [False]))) + 1
+    else:
+        # Delimited fields may be empty: a field runs from a delimiter/line start to the
+        # next delimiter/line end.
+        is_sep = (buf == sep) | (buf == 10)
+        ends = np.flatnonzero(is_sep)
+        t1 = ends
+        t0 = np.concatenate(([0], ends[:-1] + 1))
+        # strip a '\r' before the newline
+        cr = (buf[np.maximum(t1 - 1, 0)] == 13) & (t1 > t0)
+        t1 = t1 - cr
+    line = np.searchsorted(line_starts, t0, side="right") - 1
+    count = np.bincount(line, minlength=n_lines)
+    first = np.concatenate(([0], np.cumsum(count)[:-1]))
+    k = np.arange(t0.size) - first[line]
+    keep = k < max_tokens
+    start = np.full((n_lines, max_tokens), -1, dtype=np.int64)
+    end = np.full((n_lines, max_tokens), -1, dtype=np.int64)
+    start[line[keep], k[keep]] = t0[keep]
+    end[line[keep], k[keep]] = t1[keep]
+    return start, end, count
+
+
+def _length_groups(n: np.ndarray) -> list[tuple[int, np.ndarray | slice]]:
+    """Rows grouped by field length, so each group is one 2-D gather."""
+    if n.size == 0:
+        return []
+    if (n == n[0]).all():
+        return [(int(n[0]), slice(None))]
+    values, inverse = np.unique(n, return_inverse=True)
+    return [(int(v), np.flatnonzero(inverse == i)) for i, v in enumerate(values)]
+
+
+def gather(buf: np.ndarray, start: np.ndarray, width: int) -> np.ndarray:
+    """``buf[start + j]`` for j < width as an (n, width) array (indices clipped)."""
+    idx = start[:, None] + np.arange(width)
+    np.clip(idx, 0, buf.size - 1, out=idx)
+    return buf[idx]
+
+
+def parse_hex(
+    buf: np.ndarray, start: np.ndarray, end: np.ndarray, max_len: int = 8
+) -> tuple[np.ndarray, np.ndarray]:
+    """Hex integers in buf[start:end] -> (uint64 values, ok)."""
+    n = end - start
+    value = np.zeros(n.size, dtype=np.uint64)
+    ok = (n >= 1) & (n <= max_len) & (start >= 0)
+    for length, rows in _length_groups(np.where(ok, n, 0)):
+        if length == 0:
+            continue
+        nib = _HEX[gather(buf, start[rows], length)]
+        good = (nib != 255).all(axis=1)
+        v = np.zeros(nib.shape[0], dtype=np.uint64)
+        for j in range(length):
+            v = (v << np.uint64(4)) | nib[:, j].astype(np.uint64)
+        value[rows] = np.where(good, v, 0)
+        ok[rows] &= good
+    return value, ok
+
+
+def parse_hex_bytes(
+    buf: np.ndarray, start: np.ndarray, end: np.ndarray, max_bytes: int = 8
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Contiguous hex byte strings ('0011AA') -> (uint8 (n, max_bytes), n_bytes, ok)."""
+    n = end - start
+    ok = (n >= 0) & (n % 2 == 0) & (n <= 2 * max_bytes) & (start >= 0)
+    out = np.zeros((n.size, max_bytes), dtype=np.uint8)
+    nbytes = np.where(ok, n // 2, 0)
+    for length, rows in _length_groups(np.where(ok, n, 0)):
+        if length == 0:
+            continue
+        nib = _HEX[gather(buf, start[rows], length)]
+        good = (nib != 255).all(axis=1)
+        out[rows, : length // 2] = (nib[:, 0::2] << 4) | (nib[:, 1::2] & 15)
+        ok[rows] &= good
+    return out, nbytes, ok
+
+
+def parse_decimal(
+    buf: np.ndarray, start: np.ndarray, end: np.ndarray, max_len: int = 24
+) -> tuple[np.ndarray, np.ndarray]:
+    """Unsigned decimals ('12.500', '7') in buf[start:end] -> (float64, ok), exact.
+
+    A value whose digits exceed 2**53 (or any other form: signs, exponents) is not ok;
+    the caller falls back to ``float()`` for those rows.
+    """
+    n = end - start
+    value = np.zeros(n.size, dtype=np.float64)
+    ok = (n >= 1) & (n <= max_len) & (start >= 0)
+    for length, rows in _length_groups(np.where(ok, n, 0)):
+        if length == 0:
+            continue
+        c = gather(buf, start[rows], length)
+        is_dot = c == 46
+        d = c.astype(np.int64) - 48
+        is_dig = (d >= 0) & (d <= 9)
+        good = ((is_dig | is_dot).all(axis=1)) & (is_dot.sum(axis=1) <= 1)
+        ndig = is_dig.sum(axis=1)
+        good &= (ndig >= 1) & (ndig <= 16)
+        mant = np.zeros(c.shape[0], dtype=np.int64)
+        for j in range(length):
+            mant = np.where(is_dig[:, j], mant * 10 + d[:, j], mant)
+        # digits after the dot = length - 1 - dot position (0 when there is no dot)
+        has_dot = is_dot.any(axis=1)
+        nfrac = np.where(has_dot, length - 1 - is_dot.argmax(axis=1), 0)
+        good &= mant < (1 << 53)
+        value[rows] = np.where(good, mant / _POW10[nfrac], 0.0)
+        ok[rows] &= good
+    return value, ok
+
+
+def line_text(buf: np.ndarray, start: int, end: int) -> str:
+    """One line as text, for the slow path and for error messages."""
+    return bytes(buf[start:end]).decode("utf-8", errors="replace")
+
+
+def trailing_int(names: list[str]) -> list[int]:
+    """Channel index from a channel name's trailing digits ('can1' -> 1, 'x' -> 0)."""
+    out = []
+    for name in names:
+        digits = ""
+        for ch in reversed(name):
+            if not ch.isdigit():
+                break
+            digits = ch + digits
+        out.append(min(int(digits), 255) if digits else 0)
+    return out
+
+
+def parse_float(buf: np.ndarray, start: np.ndarray, end: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Any decimal float (also '1.0187500000001', '-3', '1e-3') -> (float64, ok).
+
+    The exact mantissa path first; rows it does not take go through numpy's string to
+    float conversion (correctly rounded, like ``float()``), then one by one.
+    """
+    value, ok = parse_decimal(buf, start, end)
+    rest = np.flatnonzero(~ok & (start >= 0) & (end > start) & (end - start <= 32))
+    if rest.size:
+        g = gather(buf, start[rest], 32)
+        g[np.arange(32)[None, :] >= (end - start)[rest, None]] = 0
+        strings = np.ascontiguousarray(g).view("S32").ravel()
+        try:
+            v = strings.astype(np.float64)
+            good = np.isfinite(v)
+        except ValueError:
+            v = np.zeros(rest.size)
+            good = np.zeros(rest.size, dtype=bool)
+            for i, s in enumerate(strings):
+                try:
+                    v[i] = float(s)
+                    good[i] = np.isfinite(v[i])
+                except ValueError:
+                    pass
+        value[rest] = np.where(good, v, 0.0)
+        ok[rest] = good
+    return value, ok
+
+
+def token_equals(buf: np.ndarray, start: np.ndarray, end: np.ndarray, word: bytes) -> np.ndarray:
+    """Rows whose token is exactly ``word``."""
+    n = len(word)
+    hit = (end - start == n) & (start >= 0)
+    if n and hit.any():
+        g = gather(buf, start, n)
+        hit &= (g == np.frombuffer(word, dtype=np.uint8)).all(axis=1)
+    return hit
+
+
+def token_bytes(
+    buf: np.ndarray, s: np.ndarray, e: np.ndarray, first: int, n: np.ndarray, max_n: int = 8
+) -> tuple[np.ndarray, np.ndarray]:
+    """Data bytes written as separate 2-digit hex tokens, from token column ``first``:
+    ``n[row]`` of them per row -> (uint8 (rows, max_n), ok)."""
+    rows = s.shape[0]
+    out = np.zeros((rows, max_n), dtype=np.uint8)
+    ok = np.ones(rows, dtype=bool)
+    for j in range(max_n):
+        need = n > j
+        if not need.any():
+            break
+        col = first + j
+        if col >= s.shape[1]:
+            ok &= ~need
+            break
+        v, good = parse_hex(buf, s[:, col], e[:, col], 2)
+        ok &= ~need | good
+        out[:, j] = np.where(need & good, v, 0).astype(np.uint8)
+    return out, ok

@@ -1,0 +1,98 @@
+"""PEAK PCAN-View TRC logs (``.trc``), versions 2.0/2.1 on the fast path.
+
+The header (``;$FILEVERSION``, ``;$STARTTIME``, ``;$COLUMNS``) is read by python-can's
+TRCReader itself, so the start time is converted exactly as python-can converts it;
+data lines are then parsed with numpy: time = offset_ms / 1000 + start, the same float
+operations python-can does. Versions 1.x, and lines the fast path does not take
+(remote, FD, error, bus events), go through python-can.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import numpy as np
+
+from hybridiag.can.frames import empty
+
+from . import _textscan as ts
+from .readers import message_row, python_can_reader, rows_to_frames
+from .report import ReadReport
+
+
+def _header(path: str):
+    import can
+    from can.io.trc import TRCFileVersion
+
+    with open(path, encoding="utf-8", errors="replace") as f:
+        r = can.TRCReader(f)
+        try:
+            r._extract_header()
+        except (ValueError, NotImplementedError, IndexError):
+            return None
+        if r.file_version not in (TRCFileVersion.V2_0, TRCFileVersion.V2_1):
+            return None
+        return r
+
+
+def read(path: str, report: ReadReport) -> Iterator[np.ndarray]:
+    report.format = "trc"
+    from .readers import format_suffix
+
+    hdr = _header(path) if not path.endswith(".gz") and format_suffix(path) == ".trc" else None
+    if hdr is None or not {"O", "T", "I", "L", "D"} <= set(hdr.columns):
+        report.format = "trc (python-can)"
+        yield from python_can_reader(path, report)
+        return
+    cols = hdr.columns
+    start = float(hdr._start_time or 0.0)
+    with ts.open_binary(path) as f:
+        for buf, lines_before in ts.blocks(f):
+            yield _block(buf, cols, start, hdr, lines_before, report)
+
+
+def _block(buf, cols, start, hdr, lines_before, report) -> np.ndarray:
+    ls, le = ts.lines(buf)
+    s, e, count = ts.tokens(buf, ls, len(cols) + 8)
+    comment = buf[np.maximum(s[:, 0], 0)] == ord(";")
+    off, o_ok = ts.parse_decimal(buf, s[:, cols["O"]], e[:, cols["O"]])
+    dt = ts.token_equals(buf, s[:, cols["T"]], e[:, cols["T"]], b"DT")
+    raw_id, id_ok = ts.parse_hex(buf, s[:, cols["I"]], e[:, cols["I"]], 8)
+    id_len = e[:, cols["I"]] - s[:, cols["I"]]
+    dlc, l_ok = ts.parse_decimal(buf, s[:, cols["L"]], e[:, cols["L"]])
+    l_ok &= (dlc <= 8) & (dlc == np.floor(dlc))
+    n = np.where(l_ok, dlc, 0).astype(np.int64)
+    data, d_ok = ts.token_bytes(buf, s, e, cols["D"], n)
+    if "B" in cols:
+        bus, b_ok = ts.parse_decimal(buf, s[:, cols["B"]], e[:, cols["B"]])
+        b_ok &= (bus <= 255) & (bus == np.floor(bus))
+    else:
+        bus, b_ok = np.ones(ls.size), np.ones(ls.size, dtype=bool)
+    fast = ~comment & (count > 0) & o_ok & dt & id_ok & l_ok & d_ok & b_ok
+    fast &= count == np.where(n > 0, cols["D"] + n, cols["D"])
+    rows = np.flatnonzero(fast)
+    out = empty(rows.size)
+    out["t"] = off[rows] / 1000 + start
+    out["id"] = raw_id[rows].astype(np.uint32)
+    out["ext"] = id_len[rows] > 4
+    out["dlc"] = n[rows]
+    out["channel"] = bus[rows].astype(np.uint8)
+    out["data"] = data[rows]
+    rest = np.flatnonzero(~fast & ~comment & (count > 0))
+    if rest.size == 0:
+        return out
+    got, at = [], []
+    for r in rest:
+        text = ts.line_text(buf, int(ls[r]), int(le[r])).strip()
+        try:
+            msg = hdr._parse_line(text)
+        except (ValueError, IndexError, KeyError):
+            msg = None
+        if msg is None:
+            report.skip("unreadable lines", 1, f"line {lines_before + int(r) + 1}: {text[:60]!r}")
+            continue
+        got.append(message_row(msg))
+        at.append(int(np.searchsorted(rows, r)))
+    if got:
+        out = np.insert(out, np.asarray(at), rows_to_frames(got))
+    return out
