@@ -43,7 +43,7 @@ from hybridiag.can.frames import FRAME_DTYPE
 BATCH_TOPIC = "/can/frames"
 BATCH_SCHEMA = "hybridiag/FrameBatch"
 BATCH_ENCODING = "hybridiag.frames.v1"
-BATCH_FRAMES_PER_MESSAGE = 10_000
+BATCH_FRAMES_PER_MESSAGE = 4096
 
 BATCH_SCHEMA_DATA = json.dumps(
     {

@@ -172,6 +172,8 @@ def read_frames(
         raise InputError(f"{path}: no such file")
     if os.path.isdir(path):
         raise InputError(f"{path}: is a directory, not a log")
+    if os.path.getsize(path) == 0:
+        raise InputError(f"{path}: empty file")
     report = report if report is not None else ReadReport(path)
     reader = pick_reader(path)
     for a in _rechunk(reader(path, report), chunk):

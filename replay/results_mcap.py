@@ -33,11 +33,14 @@ def _jsonschema(title: str, columns: dict[str, str]) -> bytes:
 class McapOut:
     """An MCAP file being written; use as a context manager."""
 
+    # Small chunks: a chunk is what a truncated or corrupted file loses (~10k frames).
+    CHUNK_BYTES = 256 << 10
+
     def __init__(self, path: str | os.PathLike) -> None:
         from mcap.writer import CompressionType, Writer
 
         self._f = open(os.fspath(path), "wb")  # noqa: SIM115 - closed in close()
-        self._w = Writer(self._f, compression=CompressionType.ZSTD, chunk_size=4 << 20)
+        self._w = Writer(self._f, compression=CompressionType.ZSTD, chunk_size=self.CHUNK_BYTES)
         self._w.start(profile="", library="hybridiag")
         self._closed = False
 
