@@ -1,0 +1,281 @@
+"""The zero-order-hold 80 Hz sampler, clocked by frame timestamps alone (DESIGN.md "Time").
+
+A fixed 12.5 ms grid is anchored at the first usable input frame: with that frame at
+``a`` (the plant stamps sample k's frames at ``t_k + Ts/2 + j*stagger``), window k
+holds the frames received in ``[a + (k - 1/2) Ts, a + (k + 1/2) Ts)`` and is labelled
+with the plant's sample time ``t_k = a - Ts/2 + k Ts``. Each sample holds the latest
+value of every signal received up to its window (zero-order hold).
+
+A window closes when a frame of a later window arrives or, earlier, as soon as every
+input message has been received in it (so a live ECU need not wait for the next
+burst; a frame of the closed window that comes after that belongs to the next one).
+Both rules look at the frame sequence only, so the same frames give the same samples
+whether they come in one array, in chunks, or frame by frame.
+
+A signal is NaN in a sample when its last frame is older than ``timeout`` at the end
+of the window, or carried not-available/error: the tests that need it become invalid.
+
+Usage::
+
+    s = Sampler()
+    for chunk in chunks:            # frame arrays (hybridiag.can.frames)
+        table = s.feed(chunk)       # completed samples: t, t_close, DIAG_INPUTS, ...
+    table = s.flush()               # end of stream: the open window too
+    s.stats                         # frames used, unknown ids, lost frames, stale spans
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+from .. import signals as S
+from . import codec as cd
+
+DEFAULT_TIMEOUT_CYCLES = 5
+
+
+@dataclass
+class SamplerStats:
+    frames_in: int = 0
+    frames_used: int = 0
+    frames_other: int = 0          # known, OK, but not an input (the ECU's own outputs, DM1, ...)
+    unknown_ids: int = 0
+    bad_dlc: int = 0
+    bad_checksum: int = 0
+    error_frames: int = 0
+    late_frames: int = 0           # stamped before their window (time went back, or after early close)
+    samples: int = 0
+    lost: dict[str, int] = field(default_factory=dict)          # per message, from counter/time gaps
+    invalid_values: dict[str, int] = field(default_factory=dict)  # NA/error raw values per signal
+    stale_samples: dict[str, int] = field(default_factory=dict)
+    stale_spans: dict[str, list[list[float]]] = field(default_factory=dict)  # [t_first, t_last]
+
+    def as_dict(self) -> dict:
+        return {k: (dict(v) if isinstance(v, dict) else v) for k, v in self.__dict__.items()}
+
+
+class Sampler:
+    """Stateful ZOH sampler; see the module docstring."""
+
+    def __init__(self, codec: cd.Codec | None = None, Ts: float = cd.TS,
+                 timeout: float | None = None, close_early: bool = True):
+        self.codec = codec or cd.Codec.default()
+        self.Ts = float(Ts)
+        self.timeout = float(timeout) if timeout is not None else DEFAULT_TIMEOUT_CYCLES * self.Ts
+        self.close_early = close_early
+        self.inputs = self.codec.plant_messages()
+        self._input_pos = {m.index: j for j, m in enumerate(self.inputs)}
+        self._lut = np.full(len(self.codec.messages) + 1, -1, dtype=np.int16)
+        for m in self.inputs:
+            self._lut[m.index] = self._input_pos[m.index]
+        signals = [s.name for m in self.inputs for s in m.signals]
+        self.columns = [c for c in S.DIAG_INPUTS if c in signals] + \
+            [c for c in signals if c not in S.DIAG_INPUTS]
+        self._full = (1 << len(self.inputs)) - 1
+        self.anchor: float | None = None
+        self.k_open = 0
+        self.seen = 0                                    # bitmask of inputs seen in the open window
+        self.last_v = {c: np.nan for c in signals}
+        self.last_t = {c: -np.inf for c in signals}
+        self.last_cnt: dict[int, int] = {}
+        self.last_msg_t: dict[int, float] = {}
+        self.last_frame_t = -np.inf
+        self.stats = SamplerStats(lost={m.name: 0 for m in self.inputs})
+        self._stale_open: dict[str, bool] = {c: False for c in signals}
+
+    # ---- public -------------------------------------------------------------------------
+    def feed(self, frames: np.ndarray) -> pd.DataFrame:
+        """Take a frame array; return the samples it completed (maybe none)."""
+        return self._feed(frames, flush=False)
+
+    def flush(self) -> pd.DataFrame:
+        """End of stream: close the open window if it holds any frame."""
+        return self._feed(None, flush=True)
+
+    def t_of(self, k: np.ndarray) -> np.ndarray:
+        assert self.anchor is not None
+        return (self.anchor - self.Ts / 2) + np.asarray(k) * self.Ts
+
+    # ---- internals ----------------------------------------------------------------------
+    def _feed(self, frames: np.ndarray | None, flush: bool) -> pd.DataFrame:
+        st = self.stats
+        if frames is None or len(frames) == 0:
+            if flush and self.seen and self.anchor is not None:
+                ks = np.array([self.k_open])
+                self.k_open += 1
+                self.seen = 0
+                return self._table(ks, {}, np.array([self.last_frame_t]))
+            return self._table(np.zeros(0, dtype=np.int64), {}, np.zeros(0))
+        dec = self.codec.decode(frames)
+        st.frames_in += len(frames)
+        st.unknown_ids += dec.count(cd.UNKNOWN_ID)
+        st.error_frames += dec.count(cd.ERROR_FRAME)
+        st.bad_dlc += dec.count(cd.BAD_DLC)
+        st.bad_checksum += dec.count(cd.BAD_CRC)
+        for k, v in dec.invalid_values.items():
+            st.invalid_values[k] = st.invalid_values.get(k, 0) + v
+        # usable input frames, in arrival order
+        ok = dec.status == cd.OK
+        j_all = np.where(ok, self._lut[dec.msg], -1)
+        st.frames_other += int(np.count_nonzero(ok & (j_all < 0)))
+        use = np.flatnonzero(j_all >= 0)
+        st.frames_used += len(use)
+        if len(use) == 0:
+            return self._feed(None, flush)
+        j = j_all[use].astype(np.int64)
+        t = frames["t"][use].astype(np.float64)
+        if self.anchor is None:
+            self.anchor = float(t[0])
+        kn = np.floor((t - self.anchor) / self.Ts + 0.5).astype(np.int64)
+        k = np.maximum.accumulate(np.maximum(kn, self.k_open))
+        if self.close_early:
+            k = self._close_early(k, j)
+        st.late_frames += int(np.count_nonzero(k > kn))
+        # which windows closed: all before the last one; the last one if complete
+        k_last = int(k[-1])
+        in_last = k == k_last
+        mask_last = int(np.bitwise_or.reduce(np.left_shift(1, j[in_last])))
+        if k_last == self.k_open:
+            mask_last |= self.seen
+        complete = self.close_early and mask_last == self._full
+        k_end = k_last + 1 if (complete or flush) else k_last
+        ks = np.arange(self.k_open, k_end, dtype=np.int64)
+        # closing time of each sample: the frame that completed it, else the first frame of
+        # a later window, else (flush) the last frame
+        t_close = np.full(len(ks), t[-1])
+        if len(ks):
+            nxt = np.searchsorted(k, ks, side="right")
+            has_next = nxt < len(k)
+            t_close[has_next] = t[nxt[has_next]]
+            if self.close_early:
+                wins, comp = self._completion(k, j)
+                w = np.searchsorted(wins, ks)
+                w = np.minimum(w, len(wins) - 1)
+                hit = (wins[w] == ks) & (comp[w] < len(k))
+                t_close[hit] = t[comp[w[hit]]]
+        per_msg = self._per_message(dec, use, j, k, t)
+        out = self._table(ks, per_msg, t_close)
+        self.k_open = k_end
+        self.seen = 0 if k_end > k_last else mask_last
+        self.last_frame_t = float(t[-1])
+        return out
+
+    def _completion(self, k: np.ndarray, j: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Windows present in ``k`` and, per window, the position of the frame that completed
+        its set of inputs (``len(k)`` if it never did)."""
+        M, n = len(self.inputs), len(k)
+        k0 = k[0]
+        key = (k - k0) * M + j
+        uniq, first = np.unique(key, return_index=True)
+        win = uniq // M + k0
+        wins, start = np.unique(win, return_index=True)
+        count = np.diff(np.append(start, len(win)))
+        last_first = np.maximum.reduceat(first, start)
+        if wins[0] == self.k_open and self.seen:
+            # inputs already seen in the open window count as present
+            jj = uniq[start[0]:start[0] + count[0]] % M
+            count = count.copy()
+            count[0] += bin(self.seen & ~int(np.bitwise_or.reduce(np.left_shift(1, jj)))).count("1")
+        comp = np.full(len(wins), n, dtype=np.int64)
+        done = count == M
+        comp[done] = last_first[done]
+        return wins, comp
+
+    def _close_early(self, k: np.ndarray, j: np.ndarray) -> np.ndarray:
+        """Move frames that come after their window's set is complete into the next window."""
+        idx = np.arange(len(k))
+        while True:
+            wins, comp = self._completion(k, j)
+            shift = idx > comp[np.searchsorted(wins, k)]
+            if not shift.any():
+                return k
+            k = np.maximum.accumulate(k + shift)
+
+    def _per_message(self, dec: cd.Decoded, use: np.ndarray, j: np.ndarray, k: np.ndarray,
+                     t: np.ndarray) -> dict[int, tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]]:
+        """Per input message: (window, time, values) of its used frames; counts lost frames."""
+        out = {}
+        pos_in_use = np.full(len(dec.status), -1, dtype=np.int64)
+        pos_in_use[use] = np.arange(len(use))
+        for m in self.inputs:
+            p = dec.pos.get(m.index)
+            if p is None or len(p) == 0:
+                continue
+            q = pos_in_use[p]
+            q = q[q >= 0]
+            vals = {name: v for name, v in dec.values[m.index].items()}
+            out[m.index] = (k[q], t[q], vals)
+            # lost frames: counter gaps (proprietary) or time gaps (standard PGNs)
+            tt = t[q]
+            prev_t = self.last_msg_t.get(m.index)
+            steps = np.round(np.diff(tt if prev_t is None else np.concatenate([[prev_t], tt]))
+                             / self.Ts).astype(np.int64)
+            if m.counter is not None:
+                # counter step d (mod 16), unwrapped by the time step: a gap of 16 frames
+                # or more would otherwise look like no gap at all
+                c = dec.counter[m.index].astype(np.int64)
+                prev = self.last_cnt.get(m.index)
+                d = np.diff(c if prev is None else np.concatenate([[prev], c])) % 16
+                nstep = d + 16 * np.round((steps - d) / 16.0).astype(np.int64)
+                self.stats.lost[m.name] += int(np.sum(np.maximum(nstep - 1, 0)))
+                self.last_cnt[m.index] = int(c[-1])
+            else:
+                self.stats.lost[m.name] += int(np.sum(np.maximum(steps - 1, 0)))
+            self.last_msg_t[m.index] = float(tt[-1])
+        return out
+
+    def _table(self, ks: np.ndarray, per_msg: dict, t_close: np.ndarray) -> pd.DataFrame:
+        n = len(ks)
+        data: dict[str, np.ndarray] = {}
+        if n:
+            data["t"] = self.t_of(ks)
+            data["t_close"] = t_close
+        else:
+            data["t"] = np.zeros(0)
+            data["t_close"] = np.zeros(0)
+        b = (self.anchor + self.Ts / 2 + ks * self.Ts) if n else np.zeros(0)  # window ends
+        cols: dict[str, np.ndarray] = {}
+        for m in self.inputs:
+            got = per_msg.get(m.index)
+            for s in m.signals:
+                c = s.name
+                if got is not None:
+                    kf, tf, vals = got
+                    vf = vals[c]
+                    i = np.searchsorted(kf, ks, side="right") - 1 if n else np.zeros(0, dtype=np.int64)
+                    have = i >= 0
+                    v = np.where(have, vf[np.maximum(i, 0)], self.last_v[c]) if n else np.zeros(0)
+                    tl = np.where(have, tf[np.maximum(i, 0)], self.last_t[c]) if n else np.zeros(0)
+                    self.last_v[c] = float(vf[-1])
+                    self.last_t[c] = float(tf[-1])
+                else:
+                    v = np.full(n, self.last_v[c])
+                    tl = np.full(n, self.last_t[c])
+                if n:
+                    stale = (b - tl) > self.timeout + 1e-9
+                    v = np.where(stale, np.nan, v)
+                    self._count_stale(c, stale, data["t"])
+                cols[c] = v
+        self.stats.samples += n
+        for c in self.columns:
+            data[c] = cols[c]
+        return pd.DataFrame(data)
+
+    def _count_stale(self, c: str, stale: np.ndarray, t: np.ndarray) -> None:
+        st = self.stats
+        ns = int(np.count_nonzero(stale))
+        if ns == 0:
+            self._stale_open[c] = False
+            return
+        st.stale_samples[c] = st.stale_samples.get(c, 0) + ns
+        spans = st.stale_spans.setdefault(c, [])
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], stale.astype(np.int8), [0]])))
+        for a, e in zip(edges[::2], edges[1::2]):
+            if a == 0 and self._stale_open[c] and spans:
+                spans[-1][1] = float(t[e - 1])
+            else:
+                spans.append([float(t[a]), float(t[e - 1])])
+        self._stale_open[c] = bool(stale[-1])

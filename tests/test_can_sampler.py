@@ -1,0 +1,162 @@
+"""The ZOH sampler: clocked by timestamps, chunk-invariant, stale data -> NaN."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from hybridiag import signals as S
+from hybridiag.can import codec as cd
+from hybridiag.can import frames as fr
+from hybridiag.can.sampler import Sampler
+
+
+def _table(n=800, seed=3):
+    rng = np.random.default_rng(seed)
+    df = pd.DataFrame({"t": np.arange(n) * cd.TS})
+    for s in S.SENSORS:
+        df[s] = rng.uniform(10, 200, n)
+    for s in ("U_em_ctrl", "T_em_req", "T_e_req", "ice_ctrl", "T_b_ctrl"):
+        df[s] = rng.uniform(0, 1000, n)
+    df["gear"] = rng.integers(0, 13, n).astype(float)
+    df["clutch_ped"] = 1.0
+    df["alpha"] = 0.01
+    df["soc_ctrl"] = 0.5
+    df["m_f_r"] = np.linspace(0, 1, n)
+    return df
+
+
+def _run(frames, chunk=None):
+    s = Sampler()
+    if chunk is None:
+        parts = [s.feed(frames)]
+    else:
+        parts = [s.feed(frames[i:i + chunk]) for i in range(0, len(frames), chunk)]
+    parts.append(s.flush())
+    return pd.concat(parts, ignore_index=True), s
+
+
+@pytest.fixture(scope="module")
+def data():
+    df = _table()
+    return df, cd.Codec.default().encode(df)
+
+
+def test_samples_equal_the_plant_table_within_quantisation_and_join_on_t(data):
+    df, f = data
+    out, s = _run(f)
+    assert len(out) == len(df)
+    assert (out["t"].to_numpy() == df["t"].to_numpy()).all()
+    c = cd.Codec.default()
+    for col in S.DIAG_INPUTS:
+        q = c.signal_message[col].signal(col).scale
+        assert np.max(np.abs(out[col] - df[col])) <= q / 2 + 1e-9, col
+    assert s.stats.frames_used == len(f) and sum(s.stats.lost.values()) == 0
+    assert not s.stats.stale_samples
+
+
+@pytest.mark.parametrize("chunk", [1, 7, 9, 100, 4096])
+def test_chunking_does_not_change_a_single_sample(data, chunk):
+    _, f = data
+    ref, _ = _run(f)
+    n = 120 * 9 if chunk == 1 else len(f)
+    got, _ = _run(f[:n], chunk)
+    ref2, _ = _run(f[:n])
+    pd.testing.assert_frame_equal(got, ref2)
+    pd.testing.assert_frame_equal(ref2.iloc[:-1], ref.iloc[:len(ref2) - 1])
+
+
+def test_absolute_log_times_give_the_same_samples(data):
+    df, f = data
+    g = f.copy()
+    g["t"] += 1.7e9
+    a, _ = _run(f)
+    b, _ = _run(g)
+    np.testing.assert_allclose(b["t"] - 1.7e9, a["t"], atol=1e-5)
+    pd.testing.assert_frame_equal(a.drop(columns=["t", "t_close"]), b.drop(columns=["t", "t_close"]))
+
+
+def test_microsecond_rounding_of_a_log_moves_nothing(data):
+    df, f = data
+    g = f.copy()
+    g["t"] = np.round(g["t"], 6)
+    a, _ = _run(f)
+    b, _ = _run(g)
+    pd.testing.assert_frame_equal(a.drop(columns=["t_close"]), b.drop(columns=["t_close"]), atol=1e-6)
+
+
+def test_a_message_that_stops_goes_nan_after_the_timeout_and_comes_back(data):
+    df, f = data
+    c = cd.Codec.default()
+    em = c.by_name["HD_EM1"].frame_id
+    t = f["t"]
+    drop = (f["id"] == em) & (t > 2.0) & (t < 4.0)
+    out, s = _run(f[~drop])
+    tt = out["t"].to_numpy()
+    nan = out["I_em_sens"].isna().to_numpy()
+    # held for 5 cycles, then NaN until frames come back
+    assert not nan[tt < 2.0 + 4 * cd.TS].any()
+    assert nan[(tt > 2.0 + 6 * cd.TS) & (tt < 3.99)].all()
+    assert not nan[tt > 4.0 + cd.TS].any()
+    assert not out["U_b_sens_a"].isna().any()          # other messages unaffected
+    assert s.stats.lost["HD_EM1"] > 0
+    assert len(s.stats.stale_spans["I_em_sens"]) == 1
+    span = s.stats.stale_spans["I_em_sens"][0]
+    assert 2.0 < span[0] < 2.1 and 3.9 < span[1] < 4.0
+
+
+def test_lost_frames_counted_per_message_and_zoh_holds(data):
+    df, f = data
+    c = cd.Codec.default()
+    sp = c.by_name["HD_SPD1"].frame_id
+    idx = np.flatnonzero(f["id"] == sp)[[10, 11, 50]]
+    out, s = _run(np.delete(f, idx))
+    assert s.stats.lost["HD_SPD1"] == 3
+    # sample 10 holds sample 9's value
+    assert out["w_gb_sens"][10] == pytest.approx(df["w_gb_sens"][9], abs=0.02)
+    assert out["w_gb_sens"][11] == pytest.approx(df["w_gb_sens"][9], abs=0.02)
+
+
+def test_bad_input_is_counted_and_invalidates_only_what_it_must(data):
+    df, f = data
+    f = f.copy()
+    rng = np.random.default_rng(5)
+    junk = fr.empty(10_000)                        # a burst of 10 000 unknown frames at one instant
+    junk["t"] = f["t"][900]
+    junk["id"] = 0x18FEF1AA
+    junk["ext"] = 1
+    junk["dlc"] = 8
+    junk["data"] = rng.integers(0, 256, (10_000, 8))
+    err = fr.empty(3)
+    err["t"] = f["t"][1000]
+    err["flags"] = fr.FLAG_ERROR
+    f["dlc"][2000] = 3                              # wrong DLC
+    f["data"][3000][:] = rng.integers(0, 256, 8)   # garbage payload
+    g = np.concatenate([f[:901], junk, f[901:1001], err, f[1001:]])
+    out, s = _run(g, chunk=5000)
+    assert s.stats.unknown_ids == 10_000 and s.stats.error_frames == 3 and s.stats.bad_dlc == 1
+    assert s.stats.bad_checksum + s.stats.invalid_values.get("w_e_sens", 0) + \
+        s.stats.unknown_ids >= 10_000
+    assert len(out) == len(df)
+    ref, _ = _run(f)
+    assert np.isfinite(out[list(S.DIAG_INPUTS)].to_numpy()).mean() > 0.999
+
+
+def test_not_available_values_are_nan_in_the_samples():
+    df = _table(50)
+    df.loc[20:30, "U_em_sens"] = np.nan
+    out, _ = _run(cd.Codec.default().encode(df))
+    assert out["U_em_sens"][20:31].isna().all() and not out["U_em_sens"][31:].isna().any()
+
+
+def test_a_duplicate_after_early_close_goes_to_the_next_sample(data):
+    df, f = data
+    f = f[: 9 * 20]
+    dup = f[9 * 5 + 3: 9 * 5 + 4].copy()     # HD_EM1 of sample 5 again, just after its burst
+    dup["t"] += 1e-3
+    g = np.concatenate([f[: 9 * 6], dup, f[9 * 6:]])
+    a, sa = _run(g)
+    b, _ = _run(g, chunk=1)
+    pd.testing.assert_frame_equal(a, b)
+    assert sa.stats.late_frames == 1
