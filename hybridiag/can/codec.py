@@ -321,3 +321,13 @@ def bus_load(codec: Codec | None = None, systems: int = 1, bitrate: int = 500_00
     bits = 160.0
     fps = (plant + ecu) / TS + 1.0  # + DM1 once a second
     return {"frames_per_s": fps, "bits_per_s": fps * bits, "load": fps * bits / bitrate}
+
+
+def encode(df: pd.DataFrame, dbc: Path | str | None = None, **kw) -> np.ndarray:
+    """``Codec.encode`` with the default (or the given) DBC."""
+    return (Codec(dbc) if dbc is not None else Codec.default()).encode(df, **kw)
+
+
+def decode(frames: np.ndarray, dbc: Path | str | None = None) -> Decoded:
+    """``Codec.decode`` with the default (or the given) DBC."""
+    return (Codec(dbc) if dbc is not None else Codec.default()).decode(frames)
