@@ -1,9 +1,12 @@
 """cffi build of the C core in csrc/ (API mode, out of line).
 
-setup.py names this file in ``cffi_modules``, so ``pip install .`` compiles the
-extension ``hybridiag._hdcore``. The public headers are cffi-friendly (fixed-width
-types, plain constants); their declarations are fed to ``cdef`` with the
-preprocessor lines stripped.
+setup.py names the two builders in ``cffi_modules``: ``ffibuilder`` compiles
+``hybridiag._hdcore`` (hd_real = float, the ECU build) and ``ffibuilder_d`` compiles
+``hybridiag._hdcore_d`` (-DHD_REAL_DOUBLE). The public headers are cffi-friendly
+(fixed-width types, plain integer constants, no function-like macros); their
+declarations are fed to ``cdef`` with the preprocessor lines evaluated just enough:
+header guards are kept, ``#ifdef HD_REAL_DOUBLE`` follows the variant, any other
+``#if`` block (the C99 check) is dropped, and ``#define HD_x <integer>`` is kept.
 """
 
 from __future__ import annotations
@@ -17,35 +20,70 @@ ROOT = Path(__file__).resolve().parent.parent
 CSRC = ROOT / "csrc"
 
 # Public headers, in dependency order, whose declarations Python sees.
-PUBLIC_HEADERS = ["hd_version.h"]
+PUBLIC_HEADERS = [
+    "hd_types.h",
+    "hd_cusum.h",
+    "hd_filter.h",
+    "hd_calib.h",
+    "hd_calib_default.h",
+    "hd_isolation.h",
+    "hd_runtime.h",
+    "hd_version.h",
+]
 
 # Deterministic floating point (DESIGN.md): no contraction, no fast-math.
 CFLAGS = ["-std=c99", "-O2", "-ffp-contract=off", "-fno-math-errno", "-Wall", "-Wextra"]
 
+_DEFINE = re.compile(r"\s*#\s*define\s+(HD_[A-Z0-9_]+)\s+\(?(-?\d+)[uU]?\)?\s*(/\*.*\*/)?\s*$")
 
-def _cdef_text(header: Path) -> str:
-    out = []
+
+def _cdef_text(header: Path, double: bool) -> str:
+    out: list[str] = []
+    stack: list[bool] = []  # is each open conditional block active?
     for line in header.read_text().splitlines():
-        if line.lstrip().startswith("#"):
-            # keep plain integer constants, which cdef understands
-            m = re.match(r"\s*#define\s+(HD_[A-Z0-9_]+)\s+\(?(-?\d+)[uU]?\)?\s*$", line)
-            if m:
-                out.append(f"#define {m.group(1)} {m.group(2)}")
+        s = line.strip()
+        if s.startswith("#"):
+            d = s[1:].strip()
+            if d.startswith("ifndef") or d.startswith("ifdef"):
+                name = d.split()[1]
+                if name == "HD_REAL_DOUBLE":
+                    stack.append(double if d.startswith("ifdef") else not double)
+                else:
+                    stack.append(True)  # header guard
+            elif d.startswith("if"):
+                stack.append(False)  # e.g. the C99 check with #error
+            elif d.startswith("else"):
+                stack[-1] = not stack[-1]
+            elif d.startswith("endif"):
+                stack.pop()
+            elif all(stack):
+                m = _DEFINE.match(line)
+                if m:
+                    out.append(f"#define {m.group(1)} {m.group(2)}")
             continue
-        out.append(line)
+        if all(stack):
+            out.append(line)
     return "\n".join(out)
 
 
-ffibuilder = FFI()
-ffibuilder.cdef("\n".join(_cdef_text(CSRC / h) for h in PUBLIC_HEADERS))
-ffibuilder.set_source(
-    "hybridiag._hdcore",
-    "\n".join(f'#include "{h}"' for h in PUBLIC_HEADERS),
-    sources=[str(p.relative_to(ROOT)) for p in sorted(CSRC.glob("*.c"))],
-    include_dirs=[str(CSRC.relative_to(ROOT))],
-    extra_compile_args=CFLAGS,
-    libraries=["m"],
-)
+def _builder(module: str, double: bool) -> FFI:
+    ffi = FFI()
+    ffi.cdef("\n".join(_cdef_text(CSRC / h, double) for h in PUBLIC_HEADERS))
+    ffi.set_source(
+        module,
+        "\n".join(f'#include "{h}"' for h in PUBLIC_HEADERS),
+        sources=[str(p.relative_to(ROOT)) for p in sorted(CSRC.glob("*.c"))],
+        include_dirs=[str(CSRC.relative_to(ROOT))],
+        define_macros=[("HD_REAL_DOUBLE", "1")] if double else [],
+        extra_compile_args=CFLAGS,
+        libraries=["m"],
+    )
+    return ffi
+
+
+ffibuilder = _builder("hybridiag._hdcore", double=False)
+ffibuilder_d = _builder("hybridiag._hdcore_d", double=True)
 
 if __name__ == "__main__":
     ffibuilder.compile(verbose=True)
+    ffibuilder_d.compile(verbose=True)

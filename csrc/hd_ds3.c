@@ -1,0 +1,215 @@
+/* Diagnosis system 3, 4.6.3 and Appendix B.2-B.5: the residual generators and the test
+ * table (Table 4.8). In every test the engine speed is the joint speed,
+ * w_e = w_mj = u_gb w_gb (the clutch is engaged whenever the tests are valid). */
+#include "hd_ds3.h"
+#include "hd_gen.h"
+
+/* Test 1: r = U_b,sens,a - U_b,sens,b (4.6.3). */
+static bool t1(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r)
+{
+    (void)cal;
+    (void)ts;
+    (void)first;
+    *r = c->x[HD_IN_U_B_SENS_A] - c->x[HD_IN_U_B_SENS_B];
+    return true;
+}
+
+/* Test 2: r = U_b,sens,b - U_b, U_b = n U_oc(SoC) - n R_b I_b, I_b = I_em U~_em/U_b,sens,b,
+ * I_em = (U~_em - w_em k_i)/R_em ((2.25) sign), U~_em from U_em,ctrl,
+ * SoC' = -I_b/Q_b from soc_ctrl (4.6.3). */
+static bool t2(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r)
+{
+    const hd_real U_bs = c->x[HD_IN_U_B_SENS_B];
+    const hd_real w_em = cal->u_em * c->u_gb * c->x[HD_IN_W_GB_SENS];
+    hd_real I_em, I_b, soc;
+    if (!c->Uf_ctrl_ok) {
+        return false;
+    }
+    I_em = (c->Uf_ctrl - w_em * cal->k_i) / cal->R_em;
+    if (!hd_div(I_em * c->Uf_ctrl, U_bs, HD_EPS, &I_b)) {
+        return false;
+    }
+    soc = hd_gen_soc(c, ts, first);
+    *r = U_bs - (cal->n_cells * hd_truck_U_oc(cal, soc) - cal->n_cells * cal->R_b * I_b);
+    hd_gen_soc_advance(cal, ts, I_b);
+    return true;
+}
+
+/* The (4.6) quantities common to T3-T6 at joint speed w_mj = u_gb w_gb. */
+static void dyn_in(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real w_gb,
+                   hd_truck_dyn_in *d)
+{
+    const hd_real w_mj = c->u_gb * w_gb;
+    d->u_gb = c->u_gb;
+    d->m_v = hd_gen_m_v(cal, c, ts, first);
+    d->w_gb = w_gb;
+    d->w_in = w_mj;
+    d->T_e = hd_truck_T_e(cal, c->x[HD_IN_ICE_CTRL], w_mj); /* w_e = w_mj */
+    d->T_em = (hd_real)0;
+    d->T_b = c->x[HD_IN_T_B_CTRL];
+    d->alpha = c->x[HD_IN_ALPHA];
+}
+
+/* Test 3 (B.2): T_em = (U~_em k_a - w_em k_a k_i)/R_em, U~_em from U_em,ctrl. */
+static bool t3(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r)
+{
+    hd_truck_dyn_in d;
+    hd_real a, b;
+    const hd_real w_gb = c->x[HD_IN_W_GB_SENS];
+    const hd_real w_em = cal->u_em * c->u_gb * w_gb;
+    if (!c->Uf_ctrl_ok || !c->w_lp_ok) {
+        return false;
+    }
+    dyn_in(cal, c, ts, first, w_gb, &d);
+    d.T_em = (c->Uf_ctrl * cal->k_a - w_em * cal->k_a * cal->k_i) / cal->R_em;
+    hd_truck_ab(cal, &d, &a, &b);
+    *r = hd_gen_dyn(cal, &ts->vt[0], first, c->w_gb_lp, a, w_gb, b);
+    hd_gen_fuel_advance(cal, c, ts, d.w_in);
+    return true;
+}
+
+/* Test 4 (B.3): U_b = U_b,sens,a, I_b = (U_oc - U_b/n)/R_b, SoC from soc_ctrl; I_em from
+ * (B.2)-(B.3), i.e. both roots of (4.11)
+ *   I_em = -w_em k_i/(2 R_em) +- sqrt((w_em k_i/(2 R_em))^2 + I_b U_b/R_em),
+ * T_em = k_a I_em. Each root's residual is filtered by its own (4.7) state; the one of
+ * smaller |r| is the test's residual (4.6.3). A slightly negative discriminant (noise;
+ * it is a square, (w_em k_i + 2 R_em I_em)^2, for a consistent model) is taken as 0. */
+static bool t4(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r)
+{
+    hd_truck_dyn_in d;
+    hd_real a, b0, b1, r0, r1, soc, U_oc, I_b, P, h, disc, sq;
+    const hd_real w_gb = c->x[HD_IN_W_GB_SENS];
+    const hd_real w_em = cal->u_em * c->u_gb * w_gb;
+    const hd_real U_b = c->x[HD_IN_U_B_SENS_A];
+    if (!c->w_lp_ok) {
+        return false;
+    }
+    soc = hd_gen_soc(c, ts, first);
+    U_oc = hd_truck_U_oc(cal, soc);
+    I_b = (U_oc - U_b / cal->n_cells) / cal->R_b;
+    P = I_b * U_b;
+    h = w_em * cal->k_i / ((hd_real)2 * cal->R_em);
+    disc = hd_fmax(h * h + P / cal->R_em, (hd_real)0); /* (4.11) */
+    sq = hd_sqrt(disc);
+    dyn_in(cal, c, ts, first, w_gb, &d);
+    d.T_em = cal->k_a * (-h + sq);
+    hd_truck_ab(cal, &d, &a, &b0);
+    d.T_em = cal->k_a * (-h - sq);
+    hd_truck_ab(cal, &d, &a, &b1);
+    r0 = hd_gen_dyn(cal, &ts->vt[0], first, c->w_gb_lp, a, w_gb, b0);
+    r1 = hd_gen_dyn(cal, &ts->vt[1], first, c->w_gb_lp, a, w_gb, b1);
+    *r = hd_fabs(r0) <= hd_fabs(r1) ? r0 : r1;
+    hd_gen_fuel_advance(cal, c, ts, d.w_in);
+    hd_gen_soc_advance(cal, ts, I_b);
+    return true;
+}
+
+/* Test 5 (B.4): U_b = U_b,sens,b, I_b = (n U_oc - U_b)/(n R_b), SoC from soc_ctrl,
+ * I_em = I_b U_b / U~_em with U~_em from U_em,ctrl (invalid while |U~_em| < U_em_min),
+ * T_em = k_a I_em. */
+static bool t5(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r)
+{
+    hd_truck_dyn_in d;
+    hd_real a, b, soc, I_b, I_em;
+    const hd_real w_gb = c->x[HD_IN_W_GB_SENS];
+    const hd_real U_b = c->x[HD_IN_U_B_SENS_B];
+    if (!c->Uf_ctrl_ok || !c->w_lp_ok || !(hd_fabs(c->Uf_ctrl) >= cal->U_em_min)) {
+        return false;
+    }
+    soc = hd_gen_soc(c, ts, first);
+    I_b = (cal->n_cells * hd_truck_U_oc(cal, soc) - U_b) / (cal->n_cells * cal->R_b);
+    if (!hd_div(I_b * U_b, c->Uf_ctrl, cal->U_em_min, &I_em)) {
+        return false;
+    }
+    dyn_in(cal, c, ts, first, w_gb, &d);
+    d.T_em = cal->k_a * I_em;
+    hd_truck_ab(cal, &d, &a, &b);
+    *r = hd_gen_dyn(cal, &ts->vt[0], first, c->w_gb_lp, a, w_gb, b);
+    hd_gen_fuel_advance(cal, c, ts, d.w_in);
+    hd_gen_soc_advance(cal, ts, I_b);
+    return true;
+}
+
+/* Test 6 (B.5): the speed comes from the EM instead of the speed sensor:
+ * I_b = (n U_oc - U_b)/(n R_b) with U_b = U_b,sens,b, I_em = U_b I_b / U~_em (U~_em from
+ * U_em,ctrl, invalid while |U~_em| < U_em_min), w_em = (U~_em - I_em R_em)/k_i,
+ * w_gb = w_em/(u_em u_gb), T_em = k_a I_em. */
+static bool t6_speed(const hd_calib *cal, const hd_ctx *c, hd_real soc, hd_real *w_gb, hd_real *I_b,
+                     hd_real *I_em)
+{
+    const hd_real U_b = c->x[HD_IN_U_B_SENS_B];
+    *I_b = (cal->n_cells * hd_truck_U_oc(cal, soc) - U_b) / (cal->n_cells * cal->R_b);
+    *w_gb = (hd_real)0;
+    if (!c->Uf_ctrl_ok || c->gear < 1 || !(hd_fabs(c->Uf_ctrl) >= cal->U_em_min) ||
+        !hd_div(U_b * *I_b, c->Uf_ctrl, cal->U_em_min, I_em)) {
+        return false;
+    }
+    *w_gb = (c->Uf_ctrl - *I_em * cal->R_em) / (cal->k_i * cal->u_em * c->u_gb);
+    return hd_isfinite(*w_gb);
+}
+
+/* The re-initialisation lag (4.8) of T6 runs on its computed w_gb whenever that exists
+ * (with SoC = soc_ctrl), as the lag of w_gb,sens runs for the other tests. */
+static void t6_track(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts)
+{
+    hd_real w_gb, I_b, I_em;
+    const uint32_t need = HD_BIT(HD_IN_U_B_SENS_B) | HD_BIT(HD_IN_SOC_CTRL);
+    if ((c->avail & need) == need && t6_speed(cal, c, c->x[HD_IN_SOC_CTRL], &w_gb, &I_b, &I_em)) {
+        hd_lag_update(&ts->w_lp, cal->a_reinit, w_gb);
+    } else {
+        hd_lag_drop(&ts->w_lp);
+    }
+}
+
+static bool t6(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r)
+{
+    hd_truck_dyn_in d;
+    hd_real a, b, soc, w_gb, I_b, I_em;
+    /* ts->w_lp is the lag before this sample's value (the runtime tracks after the
+     * residual), the same order as the lag of w_gb,sens */
+    if (!ts->w_lp.ready) {
+        return false;
+    }
+    soc = hd_gen_soc(c, ts, first);
+    if (!t6_speed(cal, c, soc, &w_gb, &I_b, &I_em)) {
+        return false;
+    }
+    dyn_in(cal, c, ts, first, w_gb, &d);
+    d.T_em = cal->k_a * I_em;
+    hd_truck_ab(cal, &d, &a, &b);
+    *r = hd_gen_dyn(cal, &ts->vt[0], first, ts->w_lp.y, a, w_gb, b);
+    hd_gen_fuel_advance(cal, c, ts, d.w_in);
+    hd_gen_soc_advance(cal, ts, I_b);
+    return true;
+}
+
+#define B HD_BIT
+#define DYN_IN (B(HD_IN_ICE_CTRL) | B(HD_IN_T_B_CTRL) | B(HD_IN_ALPHA) | B(HD_IN_M_F_R) | B(HD_IN_GEAR) | \
+                B(HD_IN_CLUTCH_PED))
+#define CL (HD_TF_CLUTCH)
+#define CLD (HD_TF_CLUTCH | HD_TF_DYNAMIC)
+static const hd_test_def ds3_tests[HD_DS3_N_TESTS] = {
+    {t1, NULL, B(HD_IN_U_B_SENS_A) | B(HD_IN_U_B_SENS_B), 0u, B(HD_F_B_U_SENS_A) | B(HD_F_B_U_SENS_B)},
+    {t2, NULL, B(HD_IN_W_GB_SENS) | B(HD_IN_U_B_SENS_B) | B(HD_IN_U_EM_CTRL) | B(HD_IN_SOC_CTRL) |
+                   B(HD_IN_GEAR) | B(HD_IN_CLUTCH_PED),
+     CL, B(HD_F_EM_R) | B(HD_F_PE) | B(HD_F_B_SC) | B(HD_F_B_U_SENS_B) | B(HD_F_GB_W_SENS)},
+    {t3, NULL, DYN_IN | B(HD_IN_W_GB_SENS) | B(HD_IN_U_EM_CTRL), CLD,
+     B(HD_F_EM_KA) | B(HD_F_EM_R) | B(HD_F_PE) | B(HD_F_GB_W_SENS)},
+    {t4, NULL, DYN_IN | B(HD_IN_W_GB_SENS) | B(HD_IN_U_B_SENS_A) | B(HD_IN_SOC_CTRL), CLD,
+     B(HD_F_EM_KA) | B(HD_F_EM_R) | B(HD_F_B_SC) | B(HD_F_B_U_SENS_A) | B(HD_F_GB_W_SENS)},
+    {t5, NULL, DYN_IN | B(HD_IN_W_GB_SENS) | B(HD_IN_U_B_SENS_B) | B(HD_IN_U_EM_CTRL) | B(HD_IN_SOC_CTRL), CLD,
+     B(HD_F_EM_KA) | B(HD_F_PE) | B(HD_F_B_SC) | B(HD_F_B_U_SENS_B) | B(HD_F_GB_W_SENS)},
+    {t6, t6_track, DYN_IN | B(HD_IN_U_B_SENS_B) | B(HD_IN_U_EM_CTRL) | B(HD_IN_SOC_CTRL), CLD,
+     B(HD_F_EM_KA) | B(HD_F_EM_R) | B(HD_F_PE) | B(HD_F_B_SC) | B(HD_F_B_U_SENS_B)},
+};
+#undef CLD
+#undef CL
+#undef DYN_IN
+#undef B
+
+const hd_system hd_ds3_system = {
+    HD_DS3_N_TESTS,
+    HD_BIT(HD_F_EM_KA) | HD_BIT(HD_F_EM_R) | HD_BIT(HD_F_PE) | HD_BIT(HD_F_B_SC) | HD_BIT(HD_F_B_U_SENS_A) |
+        HD_BIT(HD_F_B_U_SENS_B) | HD_BIT(HD_F_GB_W_SENS),
+    ds3_tests,
+};

@@ -1,0 +1,63 @@
+/* hd_gen.h - private: the pieces the residual generators of hd_ds*.c share.
+ *
+ * Integrators inside a generator start from, and are re-initialised to, what the bus
+ * says when the test becomes valid (DESIGN.md): SoC from soc_ctrl, fuel used from
+ * m_f_r. They integrate by forward Euler over Ts, as the plant does (docs/model.md).
+ */
+#ifndef HD_GEN_H
+#define HD_GEN_H
+#include "hd_system.h"
+#include "hd_truck.h"
+#include "hd_math.h"
+
+/* Numerical guard for divisions by physical quantities (V, A, ratios): below it the
+ * quotient is meaningless and the test is invalid at that sample. */
+#define HD_EPS ((hd_real)1e-3)
+
+/* SoC of the generator at this sample (re-initialised to soc_ctrl when first). */
+static inline hd_real hd_gen_soc(const hd_ctx *c, hd_test_state *ts, bool first)
+{
+    if (first) {
+        ts->soc = c->x[HD_IN_SOC_CTRL];
+    }
+    return ts->soc;
+}
+
+/* SoC' = -I_b / Q_b (2.9), forward Euler; kept in 0..1. */
+static inline void hd_gen_soc_advance(const hd_calib *cal, hd_test_state *ts, hd_real I_b)
+{
+    ts->soc = hd_clamp(ts->soc - cal->Ts * I_b / cal->Q_b, (hd_real)0, (hd_real)1);
+}
+
+/* m_v = m_v0 - m_f,r with m_f,r of the generator (re-initialised to m_f_r when first).
+ * m_f,r is kept in 0..m_v0/2 (a guard: a truck carries far less fuel than half its mass). */
+static inline hd_real hd_gen_m_v(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first)
+{
+    if (first) {
+        ts->m_f = hd_clamp(c->x[HD_IN_M_F_R], (hd_real)0, (hd_real)0.5 * cal->m_v0);
+    }
+    return cal->m_v0 - ts->m_f;
+}
+
+/* m_f,r += Ts mdot_f(ice_ctrl, w_e) (2.29)-(2.30); kept in 0..m_v0/2 so m_v stays > 0. */
+static inline void hd_gen_fuel_advance(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, hd_real w_e)
+{
+    ts->m_f = hd_clamp(ts->m_f + cal->Ts * hd_truck_fuel_rate(cal, c->x[HD_IN_ICE_CTRL], w_e),
+                       (hd_real)0, (hd_real)0.5 * cal->m_v0);
+}
+
+/* Dynamic residual of r~ = a w' + b through (4.7), re-initialised by (4.8) from w_lp
+ * when first. Returns r at this sample and moves Gamma to the next one. */
+static inline hd_real hd_gen_dyn(const hd_calib *cal, hd_vt *vt, bool first, hd_real w_lp,
+                                 hd_real a, hd_real w, hd_real b)
+{
+    hd_real r;
+    if (first) {
+        hd_vt_reinit(vt, cal->alpha_f, a, w_lp); /* (4.8) */
+    }
+    r = hd_vt_residual(vt, cal->alpha_f, a, w);           /* (4.7d) */
+    hd_vt_update(vt, cal->alpha_f, a, w, b, cal->Ts);     /* (4.7c) */
+    return r;
+}
+
+#endif

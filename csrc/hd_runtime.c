@@ -1,0 +1,237 @@
+/* The runtime: common validity rules, the test loop, isolation and trouble codes. */
+#include "hd_runtime.h"
+#include "hd_system.h"
+#include "hd_isolation.h"
+#include "hd_truck.h"
+#include "hd_math.h"
+#include <string.h>
+
+#define IN_ABS_MAX ((hd_real)1e7) /* no truck signal reaches this in SI units */
+#define COUNT_CAP 1000000000      /* saturating sample counters */
+
+static const hd_system *system_table(int32_t system)
+{
+    switch (system) {
+    case HD_SYS_DS1: return &hd_ds1_system;
+    case HD_SYS_DS2: return &hd_ds2_system;
+    case HD_SYS_DS3: return &hd_ds3_system;
+    default: return NULL;
+    }
+}
+
+int32_t hd_state_size(void) { return (int32_t)sizeof(hd_state); }
+
+static void reset_tests(hd_state *st)
+{
+    memset(st->test, 0, sizeof st->test);
+    hd_lag_drop(&st->Uf_ctrl);
+    hd_lag_drop(&st->Uf_sens);
+    hd_lag_drop(&st->w_gb_lp);
+    st->last_gear = -1;
+    st->engaged_n = -1;
+    st->alone_fault = 0u;
+    st->alone_n = 0;
+}
+
+int32_t hd_init(hd_state *st, const hd_calib *cal, int32_t system)
+{
+    int32_t rc = HD_ERR_ARG;
+    const hd_system *sys = system_table(system);
+    if (st != NULL && cal != NULL && sys != NULL) {
+        rc = hd_calib_check(cal);
+        if (rc == HD_OK) {
+            memset(st, 0, sizeof *st);
+            st->cal = cal;
+            st->sys = sys;
+            st->system = system;
+            reset_tests(st);
+            st->dtc = 0u;
+        }
+    }
+    return rc;
+}
+
+void hd_reset(hd_state *st) { reset_tests(st); }
+
+void hd_clear_dtc(hd_state *st)
+{
+    st->dtc = 0u;
+    st->alone_fault = 0u;
+    st->alone_n = 0;
+}
+
+/* Inputs in index order, availability from the valid bits, finiteness and plausibility. */
+static void load_inputs(const hd_input *in, hd_ctx *c)
+{
+    const hd_real v[HD_N_INPUTS] = {
+        in->gear, in->clutch_ped, in->U_em_ctrl, in->T_em_req, in->ice_ctrl, in->T_b_ctrl,
+        in->alpha, in->soc_ctrl, in->m_f_r, in->w_gb_sens, in->w_e_sens, in->w_em_sens,
+        in->I_b_sens, in->I_em_sens, in->U_em_sens, in->T_em_sens, in->U_b_sens_a, in->U_b_sens_b,
+    };
+    int32_t i;
+    c->avail = 0u;
+    for (i = 0; i < HD_N_INPUTS; i++) {
+        bool ok = ((in->valid >> i) & 1u) != 0u && hd_isfinite(v[i]) && hd_fabs(v[i]) < IN_ABS_MAX;
+        if (i == HD_IN_SOC_CTRL) {
+            ok = ok && v[i] >= (hd_real)0 && v[i] <= (hd_real)1;
+        } else if (i == HD_IN_M_F_R) {
+            ok = ok && v[i] >= (hd_real)0;
+        } else if (i == HD_IN_GEAR) {
+            ok = ok && hd_truck_gear(v[i]) >= 0;
+        }
+        c->x[i] = ok ? v[i] : (hd_real)0;
+        c->avail |= ok ? HD_BIT(i) : 0u;
+    }
+}
+
+static bool avail(const hd_ctx *c, int32_t i) { return ((c->avail >> i) & 1u) != 0u; }
+
+static void lag_feed(hd_lag *f, hd_real a, const hd_ctx *c, int32_t i)
+{
+    if (avail(c, i)) {
+        hd_lag_update(f, a, c->x[i]);
+    } else {
+        hd_lag_drop(f);
+    }
+}
+
+/* Gear, clutch settling and the always-running lags; lag outputs are their values at
+ * this sample, before the update with this sample's input (docs/model.md order). */
+static void front_end(hd_state *st, hd_ctx *c)
+{
+    const hd_calib *cal = st->cal;
+    bool engaged;
+    c->gear = avail(c, HD_IN_GEAR) ? hd_truck_gear(c->x[HD_IN_GEAR]) : -1;
+    c->u_gb = hd_truck_u_gb(cal, c->gear);
+    /* clutch engaged = pedal >= 0.1 with a gear selected (what the ECU knows, 2.9) */
+    engaged = avail(c, HD_IN_CLUTCH_PED) && c->x[HD_IN_CLUTCH_PED] >= cal->ped_engaged && c->gear >= 1;
+    if (!engaged) {
+        st->engaged_n = -1;
+    } else if (st->engaged_n >= 0 && c->gear == st->last_gear) {
+        st->engaged_n = st->engaged_n < COUNT_CAP ? st->engaged_n + 1 : COUNT_CAP;
+    } else {
+        st->engaged_n = 0; /* the clutch closes (or the gear changed under it) now */
+    }
+    st->last_gear = c->gear;
+    c->clutch_settled = engaged && st->engaged_n >= cal->settle_n; /* 3 s after closing (4.6.2) */
+
+    c->Uf_ctrl_ok = st->Uf_ctrl.ready;
+    c->Uf_ctrl = st->Uf_ctrl.y;
+    c->Uf_sens_ok = st->Uf_sens.ready;
+    c->Uf_sens = st->Uf_sens.y;
+    c->w_lp_ok = st->w_gb_lp.ready;
+    c->w_gb_lp = st->w_gb_lp.y;
+    lag_feed(&st->Uf_ctrl, cal->a_em, c, HD_IN_U_EM_CTRL);   /* (2.22), exact ZOH */
+    lag_feed(&st->Uf_sens, cal->a_em, c, HD_IN_U_EM_SENS);
+    lag_feed(&st->w_gb_lp, cal->a_reinit, c, HD_IN_W_GB_SENS); /* Fig 4.5 */
+}
+
+/* A state that went non-finite (absurd but finite inputs) is cleared; the test is then
+ * invalid at this sample and re-initialises at the next valid one. */
+static bool sane(hd_test_state *ts)
+{
+    bool ok = hd_isfinite(ts->vt[0].gamma) && hd_isfinite(ts->vt[1].gamma) && hd_isfinite(ts->soc) &&
+              hd_isfinite(ts->m_f) && hd_isfinite(ts->w_lp.y);
+    if (!ok) {
+        ts->vt[0].gamma = (hd_real)0;
+        ts->vt[1].gamma = (hd_real)0;
+        ts->soc = (hd_real)0;
+        ts->m_f = (hd_real)0;
+        hd_lag_drop(&ts->w_lp);
+    }
+    return ok;
+}
+
+void hd_step(hd_state *st, const hd_input *in, hd_output *out)
+{
+    const hd_calib *cal = st->cal;
+    const hd_system *sys = st->sys;
+    const hd_cusum_cfg *cfgs = cal->cusum[st->system - 1];
+    uint32_t sig[HD_MAX_TESTS];
+    uint32_t single;
+    hd_ctx c;
+    int32_t i;
+
+    memset(out, 0, sizeof *out);
+    load_inputs(in, &c);
+    front_end(st, &c);
+
+    for (i = 0; i < sys->n_tests; i++) {
+        const hd_test_def *def = &sys->tests[i];
+        hd_test_state *ts = &st->test[i];
+        const bool first = !ts->was_valid;
+        bool valid = (def->needs & ~c.avail) == 0u;
+        hd_real r = (hd_real)0;
+        if ((def->flags & (HD_TF_GEAR | HD_TF_CLUTCH | HD_TF_MIN_GEAR)) != 0u) {
+            valid = valid && c.gear >= 1;
+        }
+        if ((def->flags & HD_TF_CLUTCH) != 0u) {
+            valid = valid && c.clutch_settled;
+        }
+        if ((def->flags & HD_TF_MIN_GEAR) != 0u) {
+            valid = valid && c.gear >= cal->ds1_t2_min_gear;
+        }
+        valid = valid && def->residual(cal, &c, ts, first, &r);
+        if (def->track != NULL) {
+            def->track(cal, &c, ts); /* after the residual: it used the tracked value of k-1 */
+        }
+        valid = sane(ts) && valid && hd_isfinite(r);
+        if (!valid) {
+            r = (hd_real)0;
+        } else {
+            if (first && (def->flags & HD_TF_DYNAMIC) != 0u) {
+                hd_cusum_hold(&ts->cusum, cal->holdoff_n); /* 10 s hold-off (4.6.2) */
+            }
+            hd_cusum_update(&ts->cusum, &cfgs[i], r);
+        }
+        ts->was_valid = valid;
+        sig[i] = def->signature;
+        out->r[i] = r;
+        out->T[i] = ts->cusum.T;
+        out->Tn[i] = hd_cusum_norm(&ts->cusum, &cfgs[i]); /* (4.12) */
+        out->valid |= valid ? HD_BIT(i) : 0u;
+        out->alarm |= out->Tn[i] > (hd_real)1 ? HD_BIT(i) : 0u;
+    }
+
+    out->diag = hd_isolate(sig, sys->n_tests, sys->faults, out->alarm, &out->diag_status);
+
+    /* a fault is confirmed once diagnosed alone for debounce_n samples; latched */
+    single = (out->diag_status == HD_DIAG_CANDIDATES && (out->diag & (out->diag - 1u)) == 0u) ? out->diag : 0u;
+    if (single != 0u && single == st->alone_fault) {
+        st->alone_n = st->alone_n < COUNT_CAP ? st->alone_n + 1 : COUNT_CAP;
+    } else {
+        st->alone_n = single != 0u ? 1 : 0;
+    }
+    st->alone_fault = single;
+    if (single != 0u && st->alone_n >= cal->debounce_n) {
+        st->dtc |= single;
+    }
+    out->dtc = st->dtc;
+}
+
+int32_t hd_run(hd_state *st, const hd_input *in, hd_output *out, int32_t n)
+{
+    int32_t i;
+    if (st == NULL || in == NULL || out == NULL || n < 0 || st->sys == NULL) {
+        return HD_ERR_ARG;
+    }
+    for (i = 0; i < n; i++) {
+        hd_step(st, &in[i], &out[i]);
+    }
+    return n;
+}
+
+int32_t hd_system_info(int32_t system, int32_t *n_tests, uint32_t *faults, uint32_t *signature)
+{
+    int32_t i;
+    const hd_system *sys = system_table(system);
+    if (sys == NULL || n_tests == NULL || faults == NULL || signature == NULL) {
+        return HD_ERR_ARG;
+    }
+    *n_tests = sys->n_tests;
+    *faults = sys->faults;
+    for (i = 0; i < HD_MAX_TESTS; i++) {
+        signature[i] = i < sys->n_tests ? sys->tests[i].signature : 0u;
+    }
+    return HD_OK;
+}

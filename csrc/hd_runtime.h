@@ -1,0 +1,119 @@
+/* hd_runtime.h - the diagnosis core's entry points. Start here.
+ *
+ * Integration:
+ *   hd_state st;                                    caller-owned, hd_state_size() bytes
+ *   hd_init(&st, &hd_calib_default, HD_SYS_DS2);    calibration stays caller-owned, const
+ *   every Ts = 12.5 ms: fill an hd_input, hd_step(&st, &in, &out)
+ *   or a whole log at once: hd_run(&st, in, out, n)
+ *
+ * A diagnosis system (4.6.1-4.6.3) is a table of tests; each test is a residual
+ * generator, a validity rule, a CUSUM (nu, J from the calibration) and a fault
+ * signature (Tables 4.4, 4.6, 4.8). The step computes every test's residual r, CUSUM
+ * test quantity T and its normalisation Tn = T/J (4.12), the single-fault diagnosis of
+ * the alarmed tests (hd_isolation.h) and the confirmed trouble codes.
+ *
+ * Not thread-safe per state; distinct states (which may share one calibration) are
+ * independent. No function allocates; every call does bounded work, the same whatever
+ * the inputs. hd_step cannot fail: a NaN, +-Inf or implausible input is unavailable,
+ * and every test that needs it is invalid at that sample.
+ */
+#ifndef HD_RUNTIME_H
+#define HD_RUNTIME_H
+#include "hd_types.h"
+#include "hd_cusum.h"
+#include "hd_filter.h"
+#include "hd_calib.h"
+
+/* One 80 Hz sample. Fields in the order of hybridiag.signals.DIAG_INPUTS, SI units.
+ * Bit i of valid (HD_IN_x) = field i available; a non-finite value, or |value| >= 1e7
+ * (no truck signal comes near that in SI units), is unavailable too. */
+typedef struct {
+    hd_real gear;       /* selected gear, 0 (neutral) .. 12; a non-integer is unavailable */
+    hd_real clutch_ped; /* clutch pedal, 0 pressed (open) .. 1 released (engaged) */
+    hd_real U_em_ctrl;  /* requested machine voltage, V */
+    hd_real T_em_req;   /* EM torque request, Nm (not used by DS1-DS3) */
+    hd_real ice_ctrl;   /* engine control signal p_mf V_d, J */
+    hd_real T_b_ctrl;   /* mechanical brake torque at the wheels, Nm, >= 0 */
+    hd_real alpha;      /* road grade angle, rad */
+    hd_real soc_ctrl;   /* battery controller's SoC estimate, 0 .. 1 (outside: unavailable) */
+    hd_real m_f_r;      /* fuel used since start, kg, >= 0 */
+    hd_real w_gb_sens;  /* gearbox output speed, rad/s */
+    hd_real w_e_sens;   /* engine speed, rad/s */
+    hd_real w_em_sens;  /* EM speed, rad/s (not used by DS1-DS3) */
+    hd_real I_b_sens;   /* battery current, A, positive = discharge */
+    hd_real I_em_sens;  /* EM current, A */
+    hd_real U_em_sens;  /* EM voltage, V */
+    hd_real T_em_sens;  /* EM torque, Nm */
+    hd_real U_b_sens_a; /* battery voltage, sensor a, V */
+    hd_real U_b_sens_b; /* battery voltage, sensor b, V */
+    uint32_t valid;     /* availability bits, HD_IN_x; HD_IN_ALL_VALID = all */
+} hd_input;
+
+/* One sample of verdicts. Test i of the system is index i (0 = Test 1). */
+typedef struct {
+    hd_real r[HD_MAX_TESTS];  /* residual, unit of the test; 0 while invalid */
+    hd_real T[HD_MAX_TESTS];  /* CUSUM test quantity (4.2), >= 0; held while invalid */
+    hd_real Tn[HD_MAX_TESTS]; /* T / J (4.12), >= 0 */
+    uint32_t valid;           /* bit i: test i's residual was computed at this sample */
+    uint32_t alarm;           /* bit i: Tn[i] > 1 (not latched) */
+    uint32_t diag;            /* single-fault candidates, fault bits HD_F_x */
+    int32_t diag_status;      /* HD_DIAG_NONE, HD_DIAG_CANDIDATES, HD_DIAG_UNEXPLAINED */
+    uint32_t dtc;             /* confirmed faults, latched until hd_clear_dtc / hd_init */
+} hd_output;
+
+/* Per-test state of a residual generator; read-only for the caller. */
+typedef struct {
+    hd_vt vt[2];      /* variable-transformation states (4.7); [1] for the second root of (4.11) */
+    hd_lag w_lp;      /* re-initialisation lag (4.8) of a test whose w_gb is computed (DS3 T6) */
+    hd_real soc;      /* SoC integrated inside the generator, 0 .. 1 */
+    hd_real m_f;      /* fuel used integrated inside the generator, kg */
+    hd_cusum cusum;   /* CUSUM state (4.1)-(4.2) */
+    bool was_valid;   /* the test was valid at the previous sample */
+} hd_test_state;
+
+struct hd_system; /* a system's test table (hd_system.h), opaque here */
+
+/* The whole state of one diagnosis system. Caller-owned; read-only for the caller. */
+typedef struct {
+    const hd_calib *cal;           /* calibration in use (not owned) */
+    const struct hd_system *sys;   /* test table of the system */
+    int32_t system;                /* HD_SYS_x */
+    hd_lag Uf_ctrl;                /* U~_em from U_em_ctrl through tau_em (2.22) */
+    hd_lag Uf_sens;                /* U~_em from U_em_sens through tau_em (2.22) */
+    hd_lag w_gb_lp;                /* w_gb_sens through tau_reinit, for (4.8) */
+    int32_t last_gear;             /* gear at the previous sample, -1 unknown */
+    int32_t engaged_n;             /* samples the clutch has been engaged in this gear, saturating */
+    hd_test_state test[HD_MAX_TESTS];
+    uint32_t dtc;                  /* confirmed faults */
+    uint32_t alone_fault;          /* fault diagnosed alone at the previous sample, 0 none */
+    int32_t alone_n;               /* samples it has been alone, saturating */
+} hd_state;
+
+/* sizeof(hd_state), bytes. Cannot fail. */
+int32_t hd_state_size(void);
+
+/* Initialise st for system HD_SYS_DS1..HD_SYS_DS3 with calibration cal (kept by
+ * pointer: it must outlive st). Returns HD_OK, HD_ERR_ARG (NULL, unknown system) or
+ * HD_ERR_CALIB (cal out of its ranges, hd_calib.h); on error st is not usable. */
+int32_t hd_init(hd_state *st, const hd_calib *cal, int32_t system);
+
+/* Restart every residual generator and CUSUM, keep calibration, system and DTCs. */
+void hd_reset(hd_state *st);
+
+/* Clear the confirmed trouble codes (J1939 DM11). */
+void hd_clear_dtc(hd_state *st);
+
+/* One sample. st must have been initialised by hd_init. Cannot fail. */
+void hd_step(hd_state *st, const hd_input *in, hd_output *out);
+
+/* n samples: out[i] = verdict of in[i], state carried along. Returns n (>= 0), or
+ * HD_ERR_ARG for NULL pointers or n < 0. Work is n times one step. */
+int32_t hd_run(hd_state *st, const hd_input *in, hd_output *out, int32_t n);
+
+/* Static description of system `system`: number of tests, fault mask of the system's
+ * faults, and signature[i] = fault bits that test i reacts to (the decision structure).
+ * signature must hold HD_MAX_TESTS entries; unused ones are set to 0.
+ * Returns HD_OK or HD_ERR_ARG. */
+int32_t hd_system_info(int32_t system, int32_t *n_tests, uint32_t *faults, uint32_t *signature);
+
+#endif

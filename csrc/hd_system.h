@@ -1,0 +1,67 @@
+/* hd_system.h - private: what a diagnosis system is, for hd_ds1.c .. hd_ds3.c and
+ * hd_runtime.c.
+ *
+ * A test is data: a residual generator, the inputs it needs, validity flags, and the
+ * fault signature (its row of the decision structure). Its CUSUM nu and J live in the
+ * calibration (cal->cusum[system - 1][test]). A system is a table of tests. The
+ * runtime evaluates the common validity rules (inputs, gear, clutch) and calls the
+ * generator only when they hold; the generator adds its own guards.
+ */
+#ifndef HD_SYSTEM_H
+#define HD_SYSTEM_H
+#include "hd_runtime.h"
+
+/* What the runtime knows at a sample, shared by every test of the system. */
+typedef struct {
+    hd_real x[HD_N_INPUTS]; /* input values, index HD_IN_x; 0 where unavailable */
+    uint32_t avail;         /* bit HD_IN_x: x[i] is available and plausible */
+    int32_t gear;           /* 0..12, -1 unknown */
+    hd_real u_gb;           /* ratio of the selected gear, 0 unless 1..12 */
+    bool clutch_settled;    /* clutch engaged in this gear for settle_n samples (4.6.2) */
+    bool Uf_ctrl_ok;        /* Uf_ctrl holds a value */
+    hd_real Uf_ctrl;        /* U~_em of U_em_ctrl at this sample, V (2.22) */
+    bool Uf_sens_ok;
+    hd_real Uf_sens;        /* U~_em of U_em_sens at this sample, V (2.22) */
+    bool w_lp_ok;
+    hd_real w_gb_lp;        /* w_gb_sens through tau_reinit, rad/s (4.8) */
+} hd_ctx;
+
+/* Residual generator: r at this sample and the state moved to the next one.
+ * first: the test was invalid at the previous sample (re-initialise integrators and
+ * (4.7) states). Returns false if r does not exist at this sample (guards). */
+typedef bool (*hd_residual_fn)(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts,
+                               bool first, hd_real *r);
+
+/* Validity flags of a test. */
+#define HD_TF_GEAR 1u     /* needs a gear 1..12 (w_em = u_em u_gb w_gb_sens) */
+#define HD_TF_CLUTCH 2u   /* needs the clutch engaged and settled (implies a gear) */
+#define HD_TF_DYNAMIC 4u  /* uses (4.7): CUSUM hold-off after becoming valid */
+#define HD_TF_MIN_GEAR 8u /* needs gear >= cal->ds1_t2_min_gear (DS1 Test 2) */
+
+/* Optional tracker, called at every sample whether or not the test is valid, after the
+ * residual (e.g. the re-initialisation lag of a test whose w_gb is computed). NULL if
+ * not needed. */
+typedef void (*hd_track_fn)(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts);
+
+typedef struct {
+    hd_residual_fn residual;
+    hd_track_fn track;
+    uint32_t needs;     /* input bits (1 << HD_IN_x) that must be available */
+    uint32_t flags;     /* HD_TF_x */
+    uint32_t signature; /* fault bits (1 << HD_F_x) the test reacts to */
+} hd_test_def;
+
+struct hd_system {
+    int32_t n_tests;           /* 1 .. HD_MAX_TESTS */
+    uint32_t faults;           /* fault bits of the system's faults */
+    const hd_test_def *tests;  /* n_tests entries */
+};
+typedef struct hd_system hd_system;
+
+extern const hd_system hd_ds1_system;
+extern const hd_system hd_ds2_system;
+extern const hd_system hd_ds3_system;
+
+#define HD_BIT(i) (1u << (i))
+
+#endif

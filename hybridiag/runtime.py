@@ -1,0 +1,224 @@
+"""The diagnosis runtime: :class:`Diagnoser`, a thin wrapper around the C core.
+
+A Diagnoser owns one C ``hd_state`` (its bytes live in a cffi buffer) initialised with
+the default calibration generated from ``params.toml``. :meth:`Diagnoser.run` crosses
+the FFI once per call: the input table becomes an array of ``hd_input`` structs built
+with numpy, ``hd_run`` steps through it, and the ``hd_output`` array is unpacked with
+numpy. The state is carried from call to call, so a log replayed in chunks gives the
+same verdicts as in one go.
+
+Inputs follow :data:`hybridiag.signals.DIAG_INPUTS`. A NaN (or a value the core finds
+implausible) is "not available at this sample": the tests that need it are invalid
+there. A column the system's sensor configuration needs (4.5: its sensors, and
+``gear``) must be present; other missing columns are unavailable throughout.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+from collections.abc import Mapping
+from importlib import resources
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from .errors import HybridiagError, InputError
+from .signals import DIAG_INPUTS, FAULTS, SYSTEMS
+
+_SYSTEM_IDS = {"ds1": 1, "ds2": 2, "ds3": 3}
+_MODULES = {"float": "hybridiag._hdcore", "double": "hybridiag._hdcore_d"}
+
+
+def _thesis_sensors(system: str) -> tuple[str, ...]:
+    text = (resources.files("hybridiag") / "data" / "thesis_tables.json").read_text()
+    return tuple(json.loads(text)["systems"][system]["sensors"])
+
+
+class Diagnoser:
+    """One diagnosis system (``'ds1'``, ``'ds2'`` or ``'ds3'``) running in the C core.
+
+    ``precision='double'`` uses the core built with ``hd_real = double``.
+    """
+
+    def __init__(self, system: str, precision: str = "float") -> None:
+        if system not in _SYSTEM_IDS:
+            raise InputError(f"unknown diagnosis system {system!r} (choose from {', '.join(SYSTEMS)})")
+        if precision not in _MODULES:
+            raise InputError(f"unknown precision {precision!r} (choose from float, double)")
+        try:
+            mod = importlib.import_module(_MODULES[precision])
+        except ImportError as e:  # pragma: no cover - a broken install
+            raise HybridiagError(f"the C core {_MODULES[precision]} is not built: {e}") from None
+        self.system = system
+        self.precision = precision
+        self._ffi, self._lib = mod.ffi, mod.lib
+        ffi, lib = self._ffi, self._lib
+        self._st = ffi.new("hd_state *")
+        self._cal = lib.hd_calib_default_ptr()
+        rc = lib.hd_init(self._st, self._cal, _SYSTEM_IDS[system])
+        if rc != lib.HD_OK:
+            raise HybridiagError(f"hd_init failed for {system} (code {rc}): calibration out of range")
+
+        n = ffi.new("int32_t *")
+        fmask = ffi.new("uint32_t *")
+        sig = ffi.new("uint32_t[]", lib.HD_MAX_TESTS)
+        if lib.hd_system_info(_SYSTEM_IDS[system], n, fmask, sig) != lib.HD_OK:
+            raise HybridiagError(f"hd_system_info failed for {system}")
+        self._n = int(n[0])
+        self._fault_bits = [j for j in range(len(FAULTS)) if (fmask[0] >> j) & 1]
+        self.tests: list[str] = [f"t{i + 1}" for i in range(self._n)]
+        self.faults: list[str] = [FAULTS[j] for j in self._fault_bits]
+        self.signature = pd.DataFrame(
+            [[(sig[i] >> j) & 1 for j in self._fault_bits] for i in range(self._n)],
+            index=self.tests, columns=self.faults, dtype=int,
+        )
+        self.required: tuple[str, ...] = ("gear",) + _thesis_sensors(system)
+
+        real = np.float64 if ffi.sizeof("hd_real") == 8 else np.float32
+        self._real = real
+        self._in_dtype = np.dtype({
+            "names": list(DIAG_INPUTS) + ["valid"],
+            "formats": [real] * len(DIAG_INPUTS) + [np.uint32],
+            "offsets": [ffi.offsetof("hd_input", f) for f in (*DIAG_INPUTS, "valid")],
+            "itemsize": ffi.sizeof("hd_input"),
+        })
+        m = int(lib.HD_MAX_TESTS)
+        out_fields = [
+            ("r", (real, m)), ("T", (real, m)), ("Tn", (real, m)), ("valid", np.uint32),
+            ("alarm", np.uint32), ("diag", np.uint32), ("diag_status", np.int32), ("dtc", np.uint32),
+        ]
+        self._out_dtype = np.dtype({
+            "names": [f for f, _ in out_fields],
+            "formats": [t for _, t in out_fields],
+            "offsets": [ffi.offsetof("hd_output", f) for f, _ in out_fields],
+            "itemsize": ffi.sizeof("hd_output"),
+        })
+        self._names_cache: dict[int, str] = {}
+
+    # -- state --------------------------------------------------------------------
+    @property
+    def state_size(self) -> int:
+        """Bytes of the C state of one system (sizeof(hd_state))."""
+        return int(self._lib.hd_state_size())
+
+    def reset(self) -> None:
+        """Restart every residual generator and CUSUM; confirmed DTCs stay."""
+        self._lib.hd_reset(self._st)
+
+    def clear_dtc(self) -> None:
+        """Clear the confirmed trouble codes (J1939 DM11)."""
+        self._lib.hd_clear_dtc(self._st)
+
+    # -- stepping -----------------------------------------------------------------
+    def columns(self) -> list[str]:
+        """Output columns of :meth:`run` (without ``t``)."""
+        s = self.system
+        cols = []
+        for q in ("r", "T", "Tn", "valid", "alarm"):
+            cols += [f"{q}_{s}_{t}" for t in self.tests]
+        return cols + [f"diag_{s}", f"dtc_{s}"]
+
+    def run(self, df: pd.DataFrame) -> pd.DataFrame:
+        """Diagnose every row of df (one 80 Hz sample per row), carrying the state on."""
+        if not isinstance(df, pd.DataFrame):
+            raise InputError(f"Diagnoser.run expects a pandas DataFrame, not {type(df).__name__}")
+        missing = [c for c in self.required if c not in df.columns]
+        if missing:
+            raise InputError(f"{self.system} needs input column(s) {', '.join(missing)}")
+        cols = {}
+        for name in DIAG_INPUTS:
+            if name in df.columns:
+                try:
+                    cols[name] = pd.to_numeric(df[name], errors="raise").to_numpy(dtype=np.float64)
+                except (ValueError, TypeError):
+                    raise InputError(f"input column {name} is not numeric") from None
+        out = self._run_arrays(cols, len(df))
+        res = self._unpack(out)
+        res.index = df.index
+        if "t" in df.columns:
+            res.insert(0, "t", df["t"].to_numpy())
+        return res
+
+    def step(self, sample: Mapping[str, Any]) -> dict[str, Any]:
+        """Diagnose one sample (a mapping of input names to numbers; missing/NaN = unavailable)."""
+        if not isinstance(sample, Mapping):
+            raise InputError(f"Diagnoser.step expects a mapping of signal names, not {type(sample).__name__}")
+        missing = [c for c in self.required if c not in sample]
+        if missing:
+            raise InputError(f"{self.system} needs input(s) {', '.join(missing)}")
+        cols = {}
+        for name in DIAG_INPUTS:
+            if name in sample:
+                v = sample[name]
+                try:
+                    cols[name] = np.array([np.nan if v is None else float(v)], dtype=np.float64)
+                except (TypeError, ValueError):
+                    raise InputError(f"input {name} is not a number: {v!r}") from None
+        row = self._unpack(self._run_arrays(cols, 1)).iloc[0].to_dict()
+        if "t" in sample:
+            row = {"t": sample["t"], **row}
+        return {k: (v.item() if isinstance(v, np.generic) else v) for k, v in row.items()}
+
+    # -- internals ----------------------------------------------------------------
+    def _run_arrays(self, cols: dict[str, np.ndarray], n: int) -> np.ndarray:
+        inp = np.zeros(n, dtype=self._in_dtype)
+        valid = np.zeros(n, dtype=np.uint32)
+        with np.errstate(over="ignore", invalid="ignore"):
+            for i, name in enumerate(DIAG_INPUTS):
+                v = cols.get(name)
+                if v is None:
+                    continue
+                ok = np.isfinite(v)
+                inp[name] = np.where(ok, v, 0.0).astype(self._real)  # overflow to inf: the core rejects it
+                valid |= ok.astype(np.uint32) << np.uint32(i)
+        inp["valid"] = valid
+        out = np.zeros(n, dtype=self._out_dtype)
+        if n > 2**31 - 1:
+            raise InputError("too many samples in one call (split the log)")
+        if n:
+            ffi = self._ffi
+            rc = self._lib.hd_run(self._st, ffi.from_buffer("hd_input[]", inp),
+                                  ffi.from_buffer("hd_output[]", out), n)
+            if rc != n:
+                raise HybridiagError(f"hd_run failed (code {rc})")
+        return out
+
+    def _fault_names(self, mask: int, status: int) -> str:
+        if status == 0:
+            return ""
+        if status == 2:
+            return "?"
+        key = int(mask)
+        s = self._names_cache.get(key)
+        if s is None:
+            s = "|".join(FAULTS[j] for j in range(len(FAULTS)) if (key >> j) & 1)
+            self._names_cache[key] = s
+        return s
+
+    def _masks_to_names(self, masks: np.ndarray, status: np.ndarray | None) -> np.ndarray:
+        """Fault masks as names joined by '|'; status (HD_DIAG_x) None: '' for mask 0."""
+        st = np.where(masks != 0, 1, 0) if status is None else status
+        key = masks.astype(np.int64) * 4 + st.astype(np.int64)
+        uniq, inv = np.unique(key, return_inverse=True)
+        names = np.array([self._fault_names(int(k) // 4, int(k) % 4) for k in uniq], dtype=object)
+        return names[inv.reshape(-1)]
+
+    def _unpack(self, out: np.ndarray) -> pd.DataFrame:
+        s = self.system
+        data: dict[str, Any] = {}
+        for q in ("r", "T", "Tn"):
+            block = out[q].astype(np.float64)
+            for i, t in enumerate(self.tests):
+                data[f"{q}_{s}_{t}"] = block[:, i]
+        for q in ("valid", "alarm"):
+            bits = out[q]
+            for i, t in enumerate(self.tests):
+                data[f"{q}_{s}_{t}"] = ((bits >> np.uint32(i)) & np.uint32(1)).astype(bool)
+        data[f"diag_{s}"] = self._masks_to_names(out["diag"], out["diag_status"])
+        data[f"dtc_{s}"] = self._masks_to_names(out["dtc"], None)
+        return pd.DataFrame(data)
+
+    def __repr__(self) -> str:
+        return f"Diagnoser({self.system!r}, precision={self.precision!r})"

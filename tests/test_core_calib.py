@@ -1,0 +1,48 @@
+"""The checked-in default calibration is what tools/gen_calib.py makes of params.toml."""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+from pathlib import Path
+
+import hybridiag
+from hybridiag import params
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _gen():
+    spec = importlib.util.spec_from_file_location("gen_calib", ROOT / "tools" / "gen_calib.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_generated_calibration_is_up_to_date(tmp_path):
+    files = _gen().generate(tmp_path)
+    assert {f.name for f in files} == {"hd_calib_default.c", "hd_calib_default.h"}
+    for f in files:
+        checked_in = (ROOT / "csrc" / f.name).read_text()
+        assert f.read_text() == checked_in, f"csrc/{f.name} is stale: run tools/gen_calib.py"
+
+
+def test_calibration_values_reach_the_core():
+    p = params.load()
+    for precision, tol in (("float", 1e-6), ("double", 1e-15)):
+        d = hybridiag.Diagnoser("ds2", precision=precision)
+        cal = d._lib.hd_calib_default_ptr()
+        Ts = p["timing"]["Ts"]
+        assert math.isclose(cal.Ts, Ts, rel_tol=tol)
+        assert math.isclose(cal.a_em, math.exp(-Ts / p["em"]["tau_em"]), rel_tol=tol)
+        assert math.isclose(cal.a_reinit, math.exp(-Ts / p["diagnosis"]["tau_reinit"]), rel_tol=tol)
+        assert cal.settle_n == round(p["diagnosis"]["clutch_settle"] / Ts) == 240
+        assert cal.holdoff_n == round(p["diagnosis"]["cusum_holdoff"] / Ts) == 800
+        assert cal.debounce_n == 80
+        for si, s in enumerate(("ds1", "ds2", "ds3")):
+            for ti, (name, e) in enumerate(p["diagnosis"][s].items()):
+                assert name == f"t{ti + 1}"
+                assert cal.cusum[si][ti].nu == e["nu"] and cal.cusum[si][ti].J == e["J"]
+        assert [cal.ratios[i] for i in range(12)] == [
+            float(d._ffi.cast("hd_real", x)) for x in p["gearbox"]["ratios"]
+        ]
