@@ -87,16 +87,25 @@ class McapOut:
             n += a.size
         return n
 
-    def table(self, topic: str, df, *, title: str, t0: float = 0.0) -> int:
-        """One JSON message per row of ``df`` (which has a ``t`` column, s)."""
+    def channel(self, topic: str, df, *, title: str) -> int:
+        """Register a JSON channel for rows shaped like ``df``; returns its id."""
+        kinds = {c: df[c].dtype.kind for c in df.columns}
+        sid = self._w.register_schema(title, "jsonschema", _jsonschema(title, kinds))
+        return self._w.register_channel(topic, "json", sid)
+
+    def rows(self, cid: int, df, *, t0: float = 0.0) -> int:
+        """One JSON message per row of ``df`` (``t`` column, s; log time = t + t0)."""
         if df is None or len(df) == 0:
             return 0
-        kinds = {c: df[c].dtype.kind for c in df.columns}
-        w = self._w
-        sid = w.register_schema(title, "jsonschema", _jsonschema(title, kinds))
-        cid = w.register_channel(topic, "json", sid)
         ns = np.maximum(np.round((df["t"].to_numpy(float) + t0) * 1e9), 0).astype(np.int64)
         text = df.to_json(orient="records", lines=True, double_precision=15)
+        add = self._w.add_message
         for line, t_ns in zip(text.splitlines(), ns.tolist()):
-            w.add_message(cid, log_time=t_ns, data=line.encode(), publish_time=t_ns)
+            add(cid, log_time=t_ns, data=line.encode(), publish_time=t_ns)
         return len(df)
+
+    def table(self, topic: str, df, *, title: str, t0: float = 0.0) -> int:
+        """A whole table as one JSON channel."""
+        if df is None or len(df) == 0:
+            return 0
+        return self.rows(self.channel(topic, df, title=title), df, t0=t0)

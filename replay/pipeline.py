@@ -1,0 +1,261 @@
+"""Batch replay: reader chunks -> DBC decode + ZOH sampler -> C diagnosis -> verdicts.
+
+The same decode, sampler (:class:`hybridiag.can.sampler.Sampler`) and C step as the ECU
+node, fed chunk by chunk: the sampler and the C state carry across chunks, so a chunked
+replay gives the verdicts of an unchunked one, and memory is bounded by the chunk size
+(plus whatever the caller keeps: :func:`replay` keeps the table, the CLI streams it).
+
+Times. The output ``t`` is the sample time relative to the log's first sample
+(``k * Ts``), so absolute and relative log times give the same table; the log time of
+sample 0 is ``attrs['t0_log']``. ``start``/``end`` are seconds from the first frame.
+
+Time jumps. A gap (or a step back) of more than ``max_gap`` seconds between frames
+starts a new segment: the sampler and the diagnosis restart there, as they would after
+a key-off (the signals were not on the bus in between, so no test may use them).
+Shorter gaps stay inside the sampler, whose timeout makes the dependent tests invalid.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+from hybridiag.errors import InputError
+from hybridiag.signals import DIAG_INPUTS, SYSTEMS
+
+from .readers import DEFAULT_CHUNK, read_frames
+from .report import ReadReport
+
+MAX_GAP_S = 60.0
+
+
+def systems_of(system: str | Sequence[str]) -> tuple[str, ...]:
+    if isinstance(system, str):
+        if system == "all":
+            return SYSTEMS
+        system = (system,)
+    bad = [s for s in system if s not in SYSTEMS]
+    if bad or not system:
+        raise InputError(
+            f"unknown diagnosis system {', '.join(bad) or '(none)'} "
+            f"(choose from {', '.join(SYSTEMS)}, all)"
+        )
+    return tuple(system)
+
+
+@dataclass
+class Segment:
+    t_start: float      # output time of its first sample, s
+    t_end: float
+    samples: int = 0
+
+
+@dataclass
+class ReplayInfo:
+    """Everything learned besides the verdicts: what was read, skipped, lost, invalid."""
+
+    path: str
+    systems: tuple[str, ...]
+    read: ReadReport
+    t0_log: float | None = None
+    sampler: dict = field(default_factory=dict)
+    segments: list[Segment] = field(default_factory=list)
+    time_jumps: list[tuple[float, float]] = field(default_factory=list)  # (t at, jump s)
+    frames_outside: int = 0  # before --start / after --end
+
+    def add_sampler_stats(self, stats) -> None:
+        d = stats.as_dict()
+        acc = self.sampler
+        for k, v in d.items():
+            if isinstance(v, dict):
+                tgt = acc.setdefault(k, {})
+                for kk, vv in v.items():
+                    if isinstance(vv, list):
+                        tgt.setdefault(kk, []).extend(vv)
+                    else:
+                        tgt[kk] = tgt.get(kk, 0) + vv
+            else:
+                acc[k] = acc.get(k, 0) + v
+
+
+class _Segment:
+    """One sampler + one Diagnoser per system, from a restart to the next."""
+
+    def __init__(self, codec, systems, offset: float | None, info: ReplayInfo) -> None:
+        from hybridiag import Diagnoser
+        from hybridiag.can.sampler import Sampler
+
+        self.sampler = Sampler(codec)
+        self.diags = [Diagnoser(s) for s in systems]
+        self.offset = offset    # output time of this segment's sample 0 (None: the first)
+        self.info = info
+        self.seg: Segment | None = None
+
+    def run(self, frames: np.ndarray | None) -> tuple[pd.DataFrame, pd.DataFrame] | None:
+        s = self.sampler
+        table = s.flush() if frames is None else s.feed(frames)
+        if len(table) == 0:
+            return None
+        info = self.info
+        t_log0 = float(s.t_of(0))
+        if info.t0_log is None:
+            info.t0_log = t_log0
+        if self.offset is None:
+            self.offset = t_log0 - info.t0_log
+        k = np.rint((table["t"].to_numpy() - t_log0) / s.Ts)
+        t = self.offset + k * s.Ts
+        inputs = pd.DataFrame({"t": t})
+        for c in DIAG_INPUTS:
+            inputs[c] = table[c].to_numpy() if c in table.columns else np.nan
+        outs = [d.run(inputs) for d in self.diags]
+        verdicts = outs[0] if len(outs) == 1 else pd.concat(
+            [outs[0]] + [o.drop(columns="t") for o in outs[1:]], axis=1
+        )
+        if self.seg is None:
+            self.seg = Segment(float(t[0]), float(t[-1]))
+            info.segments.append(self.seg)
+        self.seg.t_end = float(t[-1])
+        self.seg.samples += len(t)
+        return inputs, verdicts
+
+    def close(self) -> tuple[pd.DataFrame, pd.DataFrame] | None:
+        out = self.run(None)
+        self.info.add_sampler_stats(self.sampler.stats)
+        return out
+
+
+def stream(
+    path: str | os.PathLike,
+    system: str | Sequence[str] = "ds1",
+    *,
+    start: float | None = None,
+    end: float | None = None,
+    dbc: str | None = None,
+    chunk: int = DEFAULT_CHUNK,
+    max_gap: float = MAX_GAP_S,
+    info: ReplayInfo | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> Iterator[tuple[pd.DataFrame, pd.DataFrame]]:
+    """Yield (inputs, verdicts) tables chunk by chunk; fills ``info`` as it goes.
+
+    Raises InputError when nothing usable was found (no frames, none of the DBC's ids).
+    """
+    from hybridiag.can.codec import Codec
+
+    path = os.fspath(path)
+    systems = systems_of(system)
+    if start is not None and end is not None and end <= start:
+        raise InputError(f"--end ({end}) must be after --start ({start})")
+    codec = Codec(dbc) if dbc else Codec.default()
+    if not codec.plant_messages():
+        raise InputError(f"DBC {dbc}: it defines none of the plant's input messages")
+    report = ReadReport(path)
+    info = info if info is not None else ReplayInfo(path, systems, report)
+    info.read = report
+    seg = _Segment(codec, systems, None, info)
+    t_first: float | None = None
+    t_prev: float | None = None
+    for frames in read_frames(path, chunk=chunk, report=report):
+        if progress is not None:
+            progress(frames.size)
+        t = frames["t"]
+        if not np.isfinite(t).all():
+            bad = ~np.isfinite(t)
+            report.skip("frames with a non-finite time", int(bad.sum()))
+            frames, t = frames[~bad], t[~bad]
+            if frames.size == 0:
+                continue
+        if t_first is None:
+            t_first = float(t[0])
+        if start is not None or end is not None:
+            rel = t - t_first
+            keep = np.ones(t.size, dtype=bool)
+            if start is not None:
+                keep &= rel >= start
+            if end is not None:
+                keep &= rel < end
+            info.frames_outside += int((~keep).sum())
+            frames, t = frames[keep], t[keep]
+            if frames.size == 0:
+                continue
+        # segment boundaries: |step| > max_gap between consecutive frames
+        prev = np.concatenate(([t_prev if t_prev is not None else t[0]], t[:-1]))
+        jumps = np.flatnonzero(np.abs(t - prev) > max_gap)
+        t_prev = float(t[-1])
+        lo = 0
+        for j in list(jumps) + [t.size]:
+            if j > lo:
+                got = seg.run(frames[lo:j])
+                if got is not None:
+                    yield got
+            if j < t.size:
+                got = seg.close()
+                if got is not None:
+                    yield got
+                before = float(t[j - 1] if j > 0 else prev[0])
+                at = before - (info.t0_log if info.t0_log is not None else before)
+                info.time_jumps.append((at, float(t[j]) - before))
+                seg = _Segment(codec, systems, None, info)
+            lo = j
+    got = seg.close()
+    if got is not None:
+        yield got
+    _check_usable(info, codec)
+
+
+def _check_usable(info: ReplayInfo, codec) -> None:
+    r, s = info.read, info.sampler
+    where = f"{r.path}: "
+    if r.frames == 0:
+        extra = f" ({r.summary()})" if (r.skipped or r.error) else ""
+        raise InputError(f"{where}no CAN frames found{extra}")
+    if not info.segments:
+        if info.frames_outside and info.frames_outside >= r.frames:
+            raise InputError(f"{where}no frames between --start and --end")
+        known = s.get("frames_in", 0) - s.get("unknown_ids", 0) - s.get("error_frames", 0)
+        if s.get("frames_used", 0) == 0 and known <= 0:
+            raise InputError(
+                f"{where}none of the DBC's input messages in the log "
+                f"({r.frames} frames, {s.get('unknown_ids', 0)} with unknown ids)"
+            )
+        raise InputError(
+            f"{where}the DBC does not match the log: of {known} frames with known ids, "
+            f"{s.get('bad_dlc', 0)} have a wrong length and {s.get('bad_checksum', 0)} a "
+            f"wrong checksum"
+        )
+
+
+def replay(
+    path: str | os.PathLike,
+    system: str | Sequence[str] = "ds1",
+    start: float | None = None,
+    end: float | None = None,
+    dbc: str | None = None,
+    *,
+    chunk: int = DEFAULT_CHUNK,
+    max_gap: float = MAX_GAP_S,
+    with_inputs: bool = False,
+) -> pd.DataFrame:
+    """Replay a CAN log or MCAP through the diagnosis; the per-sample verdict table.
+
+    Columns are those of :meth:`hybridiag.Diagnoser.run` (``t``, ``r_/T_/Tn_/valid_/
+    alarm_<sys>_<test>``, ``diag_<sys>``, ``dtc_<sys>``), one set per system for
+    ``'all'``, joined on ``t``; ``with_inputs=True`` adds the sampled input signals.
+    ``attrs['replay']`` holds the :class:`ReplayInfo` (frames, skips, lost frames, ...).
+    """
+    info = ReplayInfo(os.fspath(path), systems_of(system), ReadReport(os.fspath(path)))
+    parts = []
+    for inputs, verdicts in stream(
+        path, system, start=start, end=end, dbc=dbc, chunk=chunk, max_gap=max_gap, info=info
+    ):
+        parts.append(
+            pd.concat([verdicts, inputs.drop(columns="t")], axis=1) if with_inputs else verdicts
+        )
+    out = pd.concat(parts, ignore_index=True)
+    out.attrs["t0_log"] = info.t0_log
+    out.attrs["replay"] = info
+    return out

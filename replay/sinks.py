@@ -1,0 +1,81 @@
+"""Where verdicts go, chunk by chunk: .parquet, .csv or a results .mcap.
+
+The results MCAP has one JSON channel per system, ``/diag/<sys>`` (``t``, then
+``r_/T_/Tn_/valid_/alarm_<sys>_<test>``, ``diag_<sys>``, ``dtc_<sys>``), and the
+sampled inputs on ``/signals`` (``t`` and hybridiag.signals.DIAG_INPUTS), each message
+stamped with the sample's log time, so that Foxglove plots them as they are.
+"""
+
+from __future__ import annotations
+
+import os
+
+import pandas as pd
+
+from hybridiag.errors import InputError
+
+OUT_SUFFIXES = (".parquet", ".csv", ".mcap")
+
+
+def check_out(path: str) -> str:
+    suffix = os.path.splitext(path)[1].lower()
+    if suffix not in OUT_SUFFIXES:
+        raise InputError(
+            f"--out {path}: unknown results format '{suffix}' (choose from {', '.join(OUT_SUFFIXES)})"
+        )
+    parent = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(parent):
+        raise InputError(f"--out {path}: no such directory {parent}")
+    return suffix
+
+
+class Sink:
+    def __init__(self, path: str, systems) -> None:
+        self.path = path
+        self.systems = tuple(systems)
+        self.suffix = check_out(path)
+        self._pq = None
+        self._csv = None
+        self._mcap = None
+        self._ch: dict[str, int] = {}
+        self._schema = None
+
+    def write(self, inputs: pd.DataFrame, verdicts: pd.DataFrame, t0_log: float) -> None:
+        if self.suffix == ".parquet":
+            import pyarrow as pa
+            import pyarrow.parquet as pq
+
+            table = pa.Table.from_pandas(verdicts, preserve_index=False)
+            if self._pq is None:
+                self._schema = table.schema
+                self._pq = pq.ParquetWriter(self.path, self._schema, compression="zstd")
+            self._pq.write_table(table.cast(self._schema))
+        elif self.suffix == ".csv":
+            if self._csv is None:
+                self._csv = open(self.path, "w", newline="")  # noqa: SIM115 - closed in close()
+                verdicts.to_csv(self._csv, index=False)
+            else:
+                verdicts.to_csv(self._csv, index=False, header=False)
+        else:
+            from .results_mcap import McapOut
+
+            if self._mcap is None:
+                self._mcap = McapOut(self.path)
+            for s in self.systems:
+                cols = ["t"] + [c for c in verdicts.columns if c.endswith(f"_{s}") or f"_{s}_" in c]
+                part = verdicts[cols]
+                if s not in self._ch:
+                    self._ch[s] = self._mcap.channel(f"/diag/{s}", part, title=f"hybridiag/Verdicts_{s}")
+                self._mcap.rows(self._ch[s], part, t0=t0_log)
+            if "/signals" not in self._ch:
+                self._ch["/signals"] = self._mcap.channel("/signals", inputs, title="hybridiag/Signals")
+            self._mcap.rows(self._ch["/signals"], inputs, t0=t0_log)
+
+    def close(self) -> None:
+        if self._pq is not None:
+            self._pq.close()
+        if self._csv is not None:
+            self._csv.close()
+        if self._mcap is not None:
+            self._mcap.close()
+        self._pq = self._csv = self._mcap = None
