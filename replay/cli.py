@@ -192,14 +192,14 @@ def run(args: argparse.Namespace) -> int:
             raise InputError(err)
         print(txt)
         return 0
-    for (txt, _, err) in results:
+    for (txt, _, _err) in results:
         if txt:
             print(txt)
     rows = [r for (_, r, _) in results if r]
     if rows:
         print()
         print(pd.DataFrame(rows).to_string(index=False))
-    for log, err in failed:
+    for _log, err in failed:
         print(f"hybridiag: error: {err}", file=sys.stderr)
     return 0 if not failed else (2 if len(failed) == len(args.logs) else 1)
 
