@@ -161,12 +161,14 @@ def messages() -> list[Msg]:
         ), "electric machine sensors"),
         _prop("HD_BATT1", 0xFF11, SA_PLANT, "HD_PLANT", (
             _elec("I_b_sens", 0, -1600.0, "A", "battery current, positive = discharge"),
-            _elec("U_b_sens_a", 16, 0.0, "V", "battery voltage, sensor a"),
-            _elec("U_b_sens_b", 32, 0.0, "V", "battery voltage, sensor b (DS3 pair)"),
+            # 0.02 V: DS3 T5/T6 weigh the battery voltages heavily (noise-free check, docs/can.md)
+            Sig("U_b_sens_a", 16, 16, 0.02, 0.0, "V", comment="battery voltage, sensor a"),
+            Sig("U_b_sens_b", 32, 16, 0.02, 0.0, "V", comment="battery voltage, sensor b (DS3 pair)"),
         ), "battery sensors"),
         _prop("HD_SPD1", 0xFF12, SA_PLANT, "HD_PLANT", (
-            _speed("w_gb_sens", 0, "gearbox output shaft speed (not SPN 191: unsigned, "
-                   "noise at standstill would clip)"),
+            # finer than the other speeds: DS3 T4 differentiates it (noise-free check, docs/can.md)
+            Sig("w_gb_sens", 0, 16, 0.005, -100.0, "rad/s",
+                comment="gearbox output shaft speed (not SPN 191: unsigned, noise at standstill would clip)"),
             _speed("w_em_sens", 16, "electric machine speed"),
             _speed("w_w_sens", 32, "wheel speed"),
             Sig("clutch_ped", 48, 8, 0.004, 0.0, "-",
