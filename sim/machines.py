@@ -36,14 +36,20 @@ class DCMachine:
         self.tau = float(em["tau_em"])
         self.P_max = float(em["P_em_max"])
         self.w_min = float(em["w_em_min"])
+        self.w_fade = float(em["w_regen_fade"])
         self.u_em = float(em["u_em"])
         self.J_em = float(em["J_em"])
 
     def controller(self):
         R, ka, ki, P_max, w_min = self.R, self.ka, self.ki, self.P_max, self.w_min
+        w_fade = self.w_fade
         c_lim = ka * ki / R
 
         def ctrl(T_em_req: float, w: float) -> float:
+            if T_em_req < 0.0 and w < w_fade:
+                # regeneration fades out towards standstill (thesis silent): a machine
+                # that kept braking at zero speed would drive the truck backwards
+                T_em_req = T_em_req * w / w_fade if w > 0.0 else 0.0
             wg = w if w > 0.0 else -w
             if wg < w_min:
                 wg = w_min  # guard of (A.2)-(A.3) at standstill (THESIS_MAP)

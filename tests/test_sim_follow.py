@@ -1,0 +1,86 @@
+"""The truck follows its cycles, shifts by Table 3.1, and keeps SoC where the EMS wants it."""
+
+import numpy as np
+import pytest
+
+from hybridiag.params import load
+from hybridiag.sim import simulate
+
+P = load()
+
+
+@pytest.fixture(scope="module")
+def ftp():
+    return simulate("ftp75", seed=1)
+
+
+@pytest.fixture(scope="module")
+def highway():
+    return simulate("highway", seed=1)
+
+
+def _rms(d):
+    return float(np.sqrt(((d.v - d.v_ref) ** 2).mean()))
+
+
+def test_ftp75_followed(ftp):
+    assert _rms(ftp) <= 0.5
+    assert abs(ftp.s.iloc[-1] - 17_560) < 200  # the cycle's 17.77 km, minus the limiter's cut
+
+
+def test_highway_followed_with_limiter(highway):
+    assert _rms(highway) <= 0.3
+    assert highway.v_ref.max() <= P["driver"]["v_limit"] + 1e-12
+    assert highway.v.max() < P["driver"]["v_limit"] + 1.0
+
+
+def _check_gears(d):
+    up, down = P["driver"]["gear_up_speed"], P["driver"]["gear_down_speed"]
+    eps, tol = P["driver"]["eps_takeoff"], 0.05
+    g, v, vr = d.gear.to_numpy(), d.v.to_numpy(), d.v_ref.to_numpy()
+    assert g.min() >= 0 and g.max() <= 12
+    assert np.abs(np.diff(g)).max() <= 1
+    for k in range(1, len(g)):
+        a, b = g[k - 1], g[k]
+        if b == a + 1:
+            assert (vr[k] > eps) if a == 0 else (v[k] > up[a] - tol), (k, a, b)
+        elif b == a - 1:
+            assert (vr[k] <= eps and v[k] < down[1] + tol) if a == 1 else (v[k] < down[a - 1] + tol), (k, a, b)
+        elif a >= 1:  # no change where the table asks for one
+            assert a == 12 or v[k] <= up[a] + tol, (k, a)
+            assert v[k] >= (down[a - 1] - tol if a > 1 else -tol), (k, a)
+
+
+def test_gears_follow_table_3_1(ftp, highway):
+    _check_gears(ftp)
+    _check_gears(highway)
+    assert set(np.unique(ftp.gear)) == set(range(13))
+
+
+def test_clutch_pressed_for_delta_after_each_shift(ftp):
+    nD = round(P["driver"]["clutch_press_time"] / P["timing"]["Ts"])
+    g, ped = ftp.gear.to_numpy(), ftp.clutch_ped.to_numpy()
+    changes = np.flatnonzero(np.diff(g)) + 1
+    want = np.ones(len(g))
+    for k in changes:
+        want[k:k + nD] = 0.0
+    assert np.array_equal(ped, want)
+
+
+def test_soc_within_ems_limits(ftp, highway):
+    e = P["ems"]
+    for d in (ftp, highway):
+        assert d.soc.max() <= e["SoC_UpperLimit"] + 0.005
+        assert d.soc.min() >= e["SoC_ref"] - 0.07
+        assert d.soc_ctrl.min() >= e["SoC_ref"] - 0.07
+
+
+def test_ems_splits_as_the_m_code(ftp):
+    d = ftp
+    # the machine never asked beyond its limits; the brakes never pull; the engine never
+    # asked for torque while braking
+    assert d.T_em_req.max() <= P["ems"]["maxEMTorque"] + 1e-9
+    assert d.T_em_req.min() >= -P["ems"]["maxEMBrakeTorque"] - 1e-9
+    assert d.T_b_ctrl.min() >= 0
+    assert (d.T_e_req >= -1e-9).all()
+    assert d.T_b_ctrl.max() > 1000 and d.T_em.min() < -100 and d.T_em.max() > 100
