@@ -48,6 +48,7 @@ class SamplerStats:
     error_frames: int = 0
     late_frames: int = 0           # stamped before their window (time went back, or after early close)
     samples: int = 0
+    received: dict[str, int] = field(default_factory=dict)      # used frames per input message
     lost: dict[str, int] = field(default_factory=dict)          # per message, from counter/time gaps
     invalid_values: dict[str, int] = field(default_factory=dict)  # NA/error raw values per signal
     stale_samples: dict[str, int] = field(default_factory=dict)
@@ -83,7 +84,8 @@ class Sampler:
         self.last_cnt: dict[int, int] = {}
         self.last_msg_t: dict[int, float] = {}
         self.last_frame_t = -np.inf
-        self.stats = SamplerStats(lost={m.name: 0 for m in self.inputs})
+        self.stats = SamplerStats(lost={m.name: 0 for m in self.inputs},
+                                  received={m.name: 0 for m in self.inputs})
         self._stale_open: dict[str, bool] = {c: False for c in signals}
 
     # ---- public -------------------------------------------------------------------------
@@ -208,6 +210,7 @@ class Sampler:
             q = q[q >= 0]
             vals = {name: v for name, v in dec.values[m.index].items()}
             out[m.index] = (k[q], t[q], vals)
+            self.stats.received[m.name] += len(q)
             # lost frames: counter gaps (proprietary) or time gaps (standard PGNs)
             tt = t[q]
             prev_t = self.last_msg_t.get(m.index)

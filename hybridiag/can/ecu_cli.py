@@ -1,0 +1,60 @@
+"""``hybridiag ecu``: the diagnosis ECU node on a CAN bus, until SIGINT/SIGTERM."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+
+from ..errors import InputError
+from .cli_common import add_bus_arguments
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--system", required=True, choices=["ds1", "ds2", "ds3"], help="diagnosis system")
+    add_bus_arguments(p)
+    p.add_argument("--out", default=None, metavar="FILE", help="verdicts: .parquet, .csv or .mcap")
+    p.add_argument("--log", default=None, metavar="FILE",
+                   help="record of the bus as sampled: .log (candump), .asc, .blf, .trc, .mcap")
+    p.add_argument("--timeout", type=float, default=None, metavar="S",
+                   help="a signal older than this is unavailable (default 5 x 12.5 ms)")
+    p.add_argument("--idle-stop", type=float, default=None, metavar="S",
+                   help="stop after S seconds without a frame (default: run until stopped)")
+    p.add_argument("-q", "--quiet", action="store_true", help="no summary line at the end")
+
+
+def run(args: argparse.Namespace) -> int:
+    from .bus import open_bus
+    from .ecu import EcuNode, EcuRunner
+
+    for path, what in ((args.out, "--out"), (args.log, "--log")):
+        if path is not None and not str(path).strip():
+            raise InputError(f"{what} needs a file name")
+    if args.timeout is not None and not args.timeout > 0:
+        raise InputError("--timeout must be > 0")
+    node = EcuNode(args.system, timeout=args.timeout)
+    bus = open_bus(args.interface, args.channel)
+    stop = threading.Event()
+
+    def _stop(signum, frame):  # noqa: ARG001
+        stop.set()
+
+    old = {s: signal.signal(s, _stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    runner = EcuRunner(node, bus, log_path=args.log, out_path=args.out, stop=stop,
+                       idle_stop=args.idle_stop)
+    try:
+        runner.run()
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        bus.shutdown()
+    if runner.error is not None:
+        raise runner.error
+    if not args.quiet:
+        st = node.sampler.stats
+        print(f"hybridiag ecu: {node.stats.samples} samples, {st.frames_used} frames used, "
+              f"{st.unknown_ids} unknown ids, {st.bad_dlc} bad DLC, {st.bad_checksum} bad checksum, "
+              f"{st.error_frames} error frames, {sum(st.lost.values())} lost, "
+              f"{node.stats.dm1_sent} DM1, {node.stats.dm11_received} DM11", file=sys.stderr)
+    return 0

@@ -1,0 +1,114 @@
+"""HIL run: the plant node and the ECU node on one bus.
+
+On the virtual bus both run in this process (two threads, two bus objects on one
+channel); on a real interface the plant is a second process (``hybridiag plant``) and
+the ECU runs here. The ECU's record of the bus goes to ``log``, its verdicts to ``out``.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import threading
+import time
+import uuid
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from ..errors import HybridiagError
+from .bus import open_bus
+from .codec import Codec
+from .ecu import EcuNode, EcuRunner
+from .plant import PlantNode, PlantStats, simulate_frames
+
+
+@dataclass
+class HilResult:
+    plant: pd.DataFrame
+    verdicts: pd.DataFrame
+    record: np.ndarray
+    plant_stats: PlantStats | None
+    received_per_message: dict[str, int]
+    sent_per_message: dict[str, int]
+    lost: dict[str, int]
+    sampler_stats: dict
+    wall_s: float
+    latencies: list[float]
+    send_times: list[float]
+
+    @property
+    def nothing_lost(self) -> bool:
+        return self.sent_per_message == self.received_per_message and not any(self.lost.values())
+
+
+def run_hil(cycle: str = "ftp75", system: str = "ds1", faults=(), seed: int = 0,
+            duration: float | None = None, interface: str | None = "virtual",
+            channel: str | None = None, realtime: float = 0.0, log: str | None = None,
+            out: str | None = None, on_verdicts=None, noise: bool = True,
+            window: int | None = None) -> HilResult:
+    codec = Codec.default()
+    wall0 = time.monotonic()
+    df, frames = simulate_frames(cycle, faults, seed, duration, noise=noise, codec=codec)
+    interface = interface or os.environ.get("CAN_INTERFACE") or "virtual"
+    if interface == "virtual":
+        channel = channel or f"hybridiag-hil-{uuid.uuid4().hex[:8]}"
+    node = EcuNode(system, codec=codec)
+    node.on_verdicts = on_verdicts
+    ecu_bus = open_bus(interface, channel)
+    stop = threading.Event()
+    runner = EcuRunner(node, ecu_bus, log_path=log, out_path=out, stop=stop)
+    ecu_thread = threading.Thread(target=runner.run, name="hybridiag-ecu", daemon=True)
+    ecu_thread.start()
+    plant_stats = None
+    plant_sent = None
+    send_times: list[float] = []
+    try:
+        if interface == "virtual":
+            plant_bus = open_bus(interface, channel)
+            try:
+                plant = PlantNode(frames, plant_bus, realtime=realtime, window=window, codec=codec)
+                plant_stats = plant.run()
+                send_times = plant.send_times
+                plant_sent = plant_stats.sent_per_message
+            finally:
+                plant_bus.shutdown()
+        else:
+            plant_sent = _plant_process(cycle, faults, seed, duration, interface, channel, realtime, noise,
+                                        frames, codec)
+        # let the ECU take the last frames, then stop it
+        deadline = time.monotonic() + 10.0
+        n = len(frames) * frames.shape[1]
+        while runner.received < n and time.monotonic() < deadline and ecu_thread.is_alive():
+            time.sleep(0.02)
+        time.sleep(0.05)
+    finally:
+        stop.set()
+        ecu_thread.join(timeout=30)
+        ecu_bus.shutdown()
+    if runner.error is not None:
+        raise runner.error
+    st = node.sampler.stats
+    return HilResult(df, node.verdict_table(), runner.record(), plant_stats, dict(st.received),
+                     dict(plant_sent or {}), dict(st.lost), st.as_dict(), time.monotonic() - wall0,
+                     runner.latencies, send_times)
+
+
+def _plant_process(cycle, faults, seed, duration, interface, channel, realtime, noise, frames, codec):
+    cmd = [sys.executable, "-m", "hybridiag", "plant", "--cycle", str(cycle), "--seed", str(seed),
+           "--interface", interface, "--realtime", str(realtime)]
+    if channel:
+        cmd += ["--channel", channel]
+    for f in faults:
+        cmd += ["--fault", str(f)]
+    if duration is not None:
+        cmd += ["--duration", str(duration)]
+    if not noise:
+        cmd += ["--no-noise"]
+    p = subprocess.run(cmd, capture_output=True, text=True)
+    if p.returncode != 0:
+        raise HybridiagError(f"plant process failed: {p.stderr.strip().splitlines()[-1:] or p.returncode}")
+    names = [codec.messages[i].name for i in codec.lookup(frames[0]["id"])]
+    return {n: len(frames) for n in names}

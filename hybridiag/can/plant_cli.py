@@ -1,0 +1,34 @@
+"""``hybridiag plant``: the truck simulator as a CAN bus node."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from .cli_common import add_bus_arguments, add_plant_arguments, check_realtime
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    add_plant_arguments(p)
+    add_bus_arguments(p)
+    p.add_argument("--window", type=int, default=None, metavar="N",
+                   help="samples in flight ahead of the ECU's verdicts (default 64 at --realtime 0, "
+                        "else 0 = no flow control)")
+    p.add_argument("-q", "--quiet", action="store_true")
+
+
+def run(args: argparse.Namespace) -> int:
+    from .bus import open_bus
+    from .plant import PlantNode, simulate_frames
+
+    check_realtime(args.realtime)
+    df, frames = simulate_frames(args.cycle, args.fault, args.seed, args.duration, noise=not args.no_noise)
+    bus = open_bus(args.interface, args.channel)
+    try:
+        st = PlantNode(frames, bus, realtime=args.realtime, window=args.window).run()
+    finally:
+        bus.shutdown()
+    if not args.quiet:
+        print(f"hybridiag plant: {st.samples} samples, {st.frames_sent} frames in {st.wall_s:.1f} s, "
+              f"{st.deadline_misses} deadline misses", file=sys.stderr)
+    return 0
