@@ -45,7 +45,8 @@ def run(args) -> int:
     out = Path(args.out)
     suffix = out.suffix.lower()
     if suffix not in TABLE_SUFFIXES + LOG_SUFFIXES:
-        raise InputError(f"--out {out}: unknown suffix '{suffix}' (use {', '.join(TABLE_SUFFIXES + LOG_SUFFIXES)})")
+        known = ", ".join(TABLE_SUFFIXES + LOG_SUFFIXES)
+        raise InputError(f"--out {out}: unknown suffix '{suffix}' (use {known})")
     _check_writable(out, "--out")
     write_log = None
     if suffix in LOG_SUFFIXES:
@@ -56,7 +57,8 @@ def run(args) -> int:
     if args.plot is not None:
         plot = Path(args.plot)
         if plot.suffix.lower() not in PLOT_SUFFIXES:
-            raise InputError(f"--plot {plot}: unknown suffix '{plot.suffix}' (use {', '.join(PLOT_SUFFIXES)})")
+            known = ", ".join(PLOT_SUFFIXES)
+            raise InputError(f"--plot {plot}: unknown suffix '{plot.suffix}' (use {known})")
         _check_writable(plot, "--plot")
     if args.duration is not None and not args.duration > 0:
         raise InputError(f"--duration must be > 0 s, got {args.duration}")
@@ -77,5 +79,6 @@ def run(args) -> int:
 
         name = Path(str(args.cycle)).name
         faults = ", ".join(args.fault) if args.fault else "no fault"
-        plot_drive(df, args.plot, f"{name}: {faults}, seed {args.seed}{'' if not args.no_noise else ', no noise'}")
+        noise = ", no noise" if args.no_noise else ""
+        plot_drive(df, args.plot, f"{name}: {faults}, seed {args.seed}{noise}")
     return 0

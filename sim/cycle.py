@@ -48,7 +48,8 @@ def _from_frame(df, where: str):
             cols[key] = c
     for need in ("time_s", "speed_mps"):
         if need not in cols:
-            raise InputError(f"cycle {where}: missing column {need} (have {', '.join(map(str, df.columns)) or 'none'})")
+            have = ", ".join(map(str, df.columns)) or "none"
+            raise InputError(f"cycle {where}: missing column {need} (have {have})")
     out = {}
     for key in ("time_s", "speed_mps", "grade"):
         if key not in cols:
@@ -75,7 +76,8 @@ def load_cycle(spec):
     if isinstance(spec, pd.DataFrame):
         return _from_frame(spec, "(DataFrame)")
     if not isinstance(spec, (str, Path)):
-        raise InputError(f"cycle must be 'ftp75', 'highway', a CSV path or a DataFrame, not {type(spec).__name__}")
+        raise InputError("cycle must be 'ftp75', 'highway', a CSV path or a DataFrame, "
+                         f"not {type(spec).__name__}")
     name = str(spec)
     if name in BUILTIN:
         path = CYCLES_DIR / BUILTIN[name]

@@ -92,7 +92,8 @@ def as_faults(faults, params: dict) -> list[Fault]:
         elif isinstance(f, Fault):
             f = validate(f, params)
         else:
-            raise InputError(f"a fault must be a Fault or a string like 'f_em_R=-0.5@400', not {type(f).__name__}")
+            raise InputError("a fault must be a Fault or a string like 'f_em_R=-0.5@400', "
+                             f"not {type(f).__name__}")
         if any(g.name == f.name for g in out):
             raise InputError(f"fault {f.name} given twice")
         out.append(f)

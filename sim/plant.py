@@ -66,7 +66,6 @@ def run(vref, sin_a, fault_events, nz_we, nz_wem, nz_ib, p, substeps):
     down = [float(x) for x in drv["gear_down_speed"]]
     n_gears = len(up)
     nD = max(1, int(round(float(drv["clutch_press_time"]) / Ts)))
-    v_limit = float(drv["v_limit"])  # applied to vref by the caller
     T_r_max = float(drv["T_r_max"])
     Tmax_w, Tmax_T, Tmax_s = _interp_table(eng["T_max_w"], eng["T_max"])
     Tmax_n = len(Tmax_w)

@@ -2,9 +2,9 @@
 
 import pandas as pd
 import pytest
+from hybridiag.sim import load_cycle
 
 from hybridiag.errors import InputError
-from hybridiag.sim import load_cycle
 
 
 def test_builtin_cycles():

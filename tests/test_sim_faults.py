@@ -2,11 +2,11 @@
 
 import numpy as np
 import pytest
+from hybridiag.sim import Fault, parse_fault, simulate
 
 from hybridiag.errors import InputError
 from hybridiag.params import load
 from hybridiag.signals import FAULTS, SENSORS
-from hybridiag.sim import Fault, parse_fault, simulate
 
 P = load()
 T0, DUR = 40.0, 80.0  # onset in the first FTP75 hills, short runs

@@ -2,9 +2,9 @@
 
 import numpy as np
 import pytest
+from hybridiag.sim import simulate
 
 from hybridiag.params import load
-from hybridiag.sim import simulate
 
 P = load()
 
@@ -45,7 +45,10 @@ def _check_gears(d):
         if b == a + 1:
             assert (vr[k] > eps) if a == 0 else (v[k] > up[a] - tol), (k, a, b)
         elif b == a - 1:
-            assert (vr[k] <= eps and v[k] < down[1] + tol) if a == 1 else (v[k] < down[a - 1] + tol), (k, a, b)
+            if a == 1:
+                assert vr[k] <= eps and v[k] < down[1] + tol, (k, a, b)
+            else:
+                assert v[k] < down[a - 1] + tol, (k, a, b)
         elif a >= 1:  # no change where the table asks for one
             assert a == 12 or v[k] <= up[a] + tol, (k, a)
             assert v[k] >= (down[a - 1] - tol if a > 1 else -tol), (k, a)

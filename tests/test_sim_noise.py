@@ -2,11 +2,11 @@
 
 import numpy as np
 import pytest
+from hybridiag.sim import simulate
+from hybridiag.sim.sensors import MEASURES
 
 from hybridiag.params import load
 from hybridiag.signals import SENSORS
-from hybridiag.sim import simulate
-from hybridiag.sim.sensors import MEASURES
 
 P = load()
 
