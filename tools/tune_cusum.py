@@ -1,0 +1,229 @@
+"""Tune the CUSUM offsets nu and thresholds J by the thesis's procedure (4.1.2).
+
+    "The first step to decide the design parameters is to study the residual in the
+     fault free case. The offset parameter nu is set to be large enough to ensure that
+     E{s(t)} < 0 ... After nu is decided, T is studied. The threshold J is set to
+     achieve a system that does not alarm when the system is fault free. Tests are
+     carried out where faults are induced ... If the diagnosis system lacks in
+     performance, the parameters are modified. The fault free case is then analyzed
+     again till a satisfactory performance is achieved."
+
+As code, per test:
+1. Fault-free drives on the TUNING seeds (never the evaluation seeds 0..9 of the
+   campaign): the distribution of |r| over the samples where the CUSUM updates gives
+   candidate offsets nu_q = quantile_q(|r|) for q in QUANTILES (every one has
+   E{s} < 0 by construction, since q > 0.5 and |r| >= 0).
+2. For each candidate, J(nu) = MARGIN x the largest T of the fault-free tuning drives
+   (never below J_FLOOR_S seconds' worth of nu), so no fault-free tuning drive alarms.
+3. Faulty drives (every fault of the system at 400 s, tuning seeds): rank candidates
+   by (signature faults this test misses, non-signature faults it alarms on, worst
+   detection time of its signature faults) and keep the best.
+The residuals do not depend on nu and J, so the drives are simulated and diagnosed
+once; each candidate is one more pass of the C core with that calibration.
+
+    python tools/tune_cusum.py [--systems ds1,ds2,ds3] [--seeds 1000-1004] [--write]
+
+--write puts the chosen values into hybridiag/data/params.toml (with their origin) and
+regenerates the C calibration; docs/tuning.md records a run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import re
+import subprocess
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+ROOT = Path(__file__).resolve().parent.parent
+PARAMS = ROOT / "hybridiag" / "data" / "params.toml"
+QUANTILES = (0.6, 0.8, 0.9, 0.95, 0.98, 0.99, 0.995, 0.999)
+MARGIN = 2.0
+J_FLOOR_S = 1.0
+CYCLES = ("ftp75", "highway")
+
+
+def parse_seeds(text: str) -> list[int]:
+    if "-" in text:
+        a, b = text.split("-")
+        return list(range(int(a), int(b) + 1))
+    return [int(x) for x in text.split(",")]
+
+
+def _simulate(args):
+    from hybridiag.sim import Fault, simulate
+
+    from hybridiag import params
+
+    cycle, fault, seed = args
+    p = params.load()
+    t0 = float(p["faults"]["size"]["t_onset"])
+    faults = [] if fault == "none" else [Fault(fault, float(p["faults"]["size"][fault]), t0)]
+    return (cycle, fault, seed), simulate(cycle, faults=faults, seed=seed, noise=True)
+
+
+# Tests built on (4.7): their CUSUM waits cusum_holdoff seconds after becoming valid.
+DYNAMIC = {("ds2", "t3"), ("ds2", "t4"), ("ds3", "t3"), ("ds3", "t4"), ("ds3", "t5"), ("ds3", "t6")}
+
+
+def cusum_active(v: pd.DataFrame, system: str, test: str, holdoff_n: int) -> np.ndarray:
+    """Samples where the CUSUM updates: the residual is valid and not in the hold-off."""
+    valid = v[f"valid_{system}_{test}"].to_numpy(dtype=bool)
+    if (system, test) not in DYNAMIC:
+        return valid
+    # samples since the test last became valid; the first holdoff_n of each run are held
+    idx = np.arange(valid.size)
+    start = np.where(valid & ~np.concatenate(([False], valid[:-1])), idx, 0)
+    start = np.maximum.accumulate(start)
+    return valid & (idx - start >= holdoff_n)
+
+
+class TunedDiagnoser:
+    """A Diagnoser whose CUSUM offsets and thresholds are overridden: {test: (nu, J)}."""
+
+    def __new__(cls, system: str, cusum: dict[str, tuple[float, float]]):
+        from hybridiag.runtime import _SYSTEM_IDS, Diagnoser
+
+        d = Diagnoser(system)
+        ffi, lib = d._ffi, d._lib
+        cal = ffi.new("hd_calib *")
+        ffi.memmove(cal, d._cal, ffi.sizeof("hd_calib"))
+        k = _SYSTEM_IDS[system] - 1
+        for test, (nu, J) in cusum.items():
+            i = d.tests.index(test)
+            cal.cusum[k][i].nu = nu
+            cal.cusum[k][i].J = J
+        if lib.hd_init(d._st, cal, _SYSTEM_IDS[system]) != lib.HD_OK:
+            raise SystemExit(f"hd_init refused the calibration {cusum}")
+        d._cal = cal  # keep it alive as long as the state points at it
+        return d
+
+
+def first_alarm_after(v: pd.DataFrame, system: str, test: str, t0: float) -> float:
+    t = v["t"].to_numpy()
+    a = v[f"alarm_{system}_{test}"].to_numpy(dtype=bool) & (t >= t0)
+    i = np.flatnonzero(a)
+    return float(t[i[0]] - t0) if i.size else math.inf
+
+
+def tune_system(system: str, drives: dict, Ts: float, holdoff_n: int) -> dict[str, dict]:
+    from hybridiag.runtime import Diagnoser
+
+    d0 = Diagnoser(system)
+    tests = list(d0.tests)
+    sig = d0.signature
+    free = {k: df for k, df in drives.items() if k[1] == "none"}
+    faulty = {k: df for k, df in drives.items() if k[1] in d0.faults}
+
+    # 1. candidate offsets from the fault-free residuals
+    base = {k: Diagnoser(system).run(df) for k, df in free.items()}
+    cands: dict[str, list[float]] = {}
+    for test in tests:
+        rs = [np.abs(v[f"r_{system}_{test}"].to_numpy())[cusum_active(v, system, test, holdoff_n)]
+              for v in base.values()]
+        r = np.concatenate(rs) if rs else np.zeros(0)
+        r = r[np.isfinite(r)]
+        cands[test] = [float(np.quantile(r, q)) if r.size else 0.0 for q in QUANTILES]
+
+    # 2.-3. per candidate index: J from the fault-free drives, then the faulty drives
+    scores: dict[str, list[tuple]] = {t: [] for t in tests}
+    for qi, q in enumerate(QUANTILES):
+        nus = {t: max(cands[t][qi], 1e-6) for t in tests}
+        probe = {t: (nus[t], 1e30) for t in tests}
+        Tmax = {t: 0.0 for t in tests}
+        for df in free.values():
+            v = TunedDiagnoser(system, probe).run(df)
+            for t in tests:
+                Tmax[t] = max(Tmax[t], float(np.nanmax(v[f"T_{system}_{t}"].to_numpy())))
+        Js = {t: max(MARGIN * Tmax[t], J_FLOOR_S / Ts * nus[t]) for t in tests}
+        cal = {t: (nus[t], Js[t]) for t in tests}
+        miss = {t: 0 for t in tests}
+        leak = {t: 0 for t in tests}
+        worst = {t: 0.0 for t in tests}
+        for (_cycle, fault, _seed), df in faulty.items():
+            v = TunedDiagnoser(system, cal).run(df)
+            for t in tests:
+                ta = first_alarm_after(v, system, t, 400.0)
+                if sig.loc[t, fault]:
+                    if math.isinf(ta):
+                        miss[t] += 1
+                    else:
+                        worst[t] = max(worst[t], ta)
+                elif math.isfinite(ta):
+                    leak[t] += 1
+        for t in tests:
+            scores[t].append((miss[t], leak[t], worst[t], q, nus[t], Js[t], Tmax[t]))
+
+    chosen = {}
+    for t in tests:
+        best = min(scores[t], key=lambda s: (s[0], s[1], s[2]))
+        miss, leak, worst, q, nu, J, Tmax = best
+        chosen[t] = {"nu": nu, "J": J, "q": q, "miss": miss, "leak": leak, "worst": worst, "Tmax_free": Tmax}
+    return chosen
+
+
+def _fmt(x: float) -> str:
+    return f"{x:.4g}"
+
+
+def write_params(results: dict[str, dict[str, dict]], seeds: list[int]) -> None:
+    text = PARAMS.read_text()
+    for system, tests in results.items():
+        for test, c in tests.items():
+            origin = (f"retuned 4.1.2 (tools/tune_cusum.py, seeds {seeds[0]}-{seeds[-1]}, both cycles): "
+                      f"nu = q{c['q']} of fault-free |r|, J = {MARGIN:g} x max fault-free T; docs/tuning.md")
+            pat = re.compile(rf"(\[diagnosis\.{system}\][^\[]*?^){test} = \{{[^\n]*\}}", re.M | re.S)
+            unit = re.search(rf"\[diagnosis\.{system}\][^\[]*?^{test} = \{{[^\n]*unit = \"([^\"]*)\"",
+                             text, re.M | re.S)
+            u = unit.group(1) if unit else "-"
+            nu, J = _fmt(c["nu"]), _fmt(c["J"])
+            line = f'{test} = {{ nu = {nu}, J = {J}, unit = "{u}", origin = "{origin}" }}'
+            text, n = pat.subn(lambda m, line=line: m.group(1) + line, text, count=1)
+            if n != 1:
+                raise SystemExit(f"cannot find {system}.{test} in {PARAMS}")
+    PARAMS.write_text(text)
+    subprocess.run([sys.executable, str(ROOT / "tools" / "gen_calib.py")], check=True)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--systems", default="ds1,ds2,ds3")
+    ap.add_argument("--seeds", default="1000-1004", help="tuning seeds (never 0-9)")
+    ap.add_argument("--faulty-seeds", default="1000")
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--write", action="store_true")
+    a = ap.parse_args(argv)
+    from hybridiag import params
+    from hybridiag.runtime import Diagnoser
+
+    systems = a.systems.split(",")
+    seeds, fseeds = parse_seeds(a.seeds), parse_seeds(a.faulty_seeds)
+    if set(seeds + fseeds) & set(range(10)):
+        raise SystemExit("tuning seeds must not overlap the evaluation seeds 0-9")
+    faults = sorted({f for s in systems for f in Diagnoser(s).faults})
+    work = [(c, "none", s) for c in CYCLES for s in seeds]
+    work += [(c, f, s) for c in CYCLES for f in faults for s in fseeds]
+    print(f"simulating {len(work)} tuning drives ...", flush=True)
+    with ProcessPoolExecutor(a.jobs) as ex:
+        drives = dict(ex.map(_simulate, work))
+    p = params.load()
+    Ts = float(p["timing"]["Ts"])
+    holdoff_n = int(round(float(p["diagnosis"]["cusum_holdoff"]) / Ts))
+    results = {}
+    for system in systems:
+        results[system] = tune_system(system, drives, Ts, holdoff_n)
+        rows = [{"test": t, **c} for t, c in results[system].items()]
+        print(f"\n{system}:\n" + pd.DataFrame(rows).to_string(index=False), flush=True)
+    if a.write:
+        write_params(results, seeds)
+        print(f"\nwrote {PARAMS.relative_to(ROOT)} and regenerated the calibration")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
