@@ -1,0 +1,122 @@
+"""HIL over the virtual bus: a full FTP75 as fast as possible, f_em_R at 400 s on DS1.
+
+One run serves the checks: nothing is lost, the fault is isolated and confirmed, the
+verdicts equal sample for sample those of the replay of the log the run recorded, and
+the recorded logs open in python-can and `cantools decode`.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import can
+import numpy as np
+import pandas as pd
+import pytest
+
+from hybridiag.can import dm1
+from hybridiag.can.codec import dbc_path
+from hybridiag.can.hil import run_hil
+from hybridiag.can.sampler import Sampler
+
+
+@pytest.fixture(scope="module")
+def hil(tmp_path_factory):
+    d = tmp_path_factory.mktemp("hil")
+    log, out = d / "bus.log", d / "verdicts.parquet"
+    r = run_hil("ftp75", "ds1", faults=["f_em_R=-0.5@400"], realtime=0.0, log=str(log), out=str(out))
+    return r, log, out
+
+
+def test_full_ftp75_as_fast_as_possible_loses_nothing(hil):
+    r, _, _ = hil
+    assert r.sent_per_message == r.received_per_message
+    assert set(r.sent_per_message) >= {"EEC1", "HD_EM1", "HD_CTRL1"}
+    assert all(v == len(r.plant) for v in r.sent_per_message.values())
+    assert not any(r.lost.values())
+    assert len(r.verdicts) == len(r.plant)
+    assert r.sampler_stats["stale_samples"] == {}
+
+
+def test_fault_isolated_and_confirmed_after_onset_only(hil):
+    r, _, _ = hil
+    v = r.verdicts
+    before = v[v["t"] < 400.0]
+    assert (before["diag_ds1"] == "").all() and (before["dtc_ds1"] == "").all()
+    assert v["dtc_ds1"].iloc[-1] == "f_em_R"
+    tl = dm1.dm1_timeline(r.record)
+    assert tl[-1].faults == ("f_em_R",) and tl[-1].amber
+    assert any(d.faults == () for d in tl)
+    assert min(d.t for d in tl if d.faults) > 400.0
+
+
+def test_verdicts_equal_the_replay_of_the_recorded_log_sample_for_sample(hil):
+    from hybridiag.replay.readers import read_all
+
+    from hybridiag import Diagnoser
+
+    r, log, out = hil
+    frames = read_all(log)
+    s = Sampler()
+    smp = pd.concat([s.feed(frames), s.flush()], ignore_index=True)
+    replayed = Diagnoser("ds1").run(smp)
+    live = pd.read_parquet(out)
+    assert len(live) == len(replayed) == len(r.plant)
+    j = live.merge(r.plant[["t"]], on="t", how="inner")
+    assert len(j) == len(r.plant)              # joins on the plant's t
+    pd.testing.assert_frame_equal(live.reset_index(drop=True), replayed.reset_index(drop=True))
+
+
+def test_replay_cli_gives_the_same_verdicts(hil, tmp_path):
+    from hybridiag.cli import main
+
+    r, log, out = hil
+    rep = tmp_path / "rep.parquet"
+    assert main(["replay", str(log), "--system", "ds1", "--out", str(rep), "-q"]) == 0
+    a = pd.read_parquet(out)
+    b = pd.read_parquet(rep)
+    cols = [c for c in a.columns if c in b.columns and c != "t"]
+    b = b[b.columns.intersection(a.columns)]
+    m = a.merge(b, on="t", suffixes=("", "_rep"))
+    assert len(m) == len(a)
+    for c in cols:
+        assert (m[c].to_numpy() == m[f"{c}_rep"].to_numpy()).all() or \
+            np.allclose(m[c], m[f"{c}_rep"], equal_nan=True), c
+
+
+def test_recorded_log_opens_in_python_can_and_cantools(hil, tmp_path):
+    r, log, _ = hil
+    first = []
+    with can.LogReader(str(log)) as rd:
+        for i, m in enumerate(rd):
+            first.append(m)
+            if i > 2000:
+                break
+    assert first[0].is_extended_id and first[0].timestamp == pytest.approx(0.00625)
+    head = "".join(open(log).readlines()[:400])
+    p = subprocess.run([sys.executable, "-m", "cantools", "decode", "--single-line", str(dbc_path())],
+                       input=head, capture_output=True, text=True, timeout=60)
+    assert p.returncode == 0
+    assert "EEC1(w_e_sens" in p.stdout and "HD_DS1_A(Tn_ds1_t1" in p.stdout and "DM1(" in p.stdout
+    assert "Unknown" not in p.stdout
+
+
+@pytest.mark.parametrize("suffix", [".blf", ".asc", ".mcap"])
+def test_other_log_formats_open(hil, tmp_path, suffix):
+    from hybridiag.replay.readers import read_all
+
+    from hybridiag.can.ecu import write_log
+
+    r, _, _ = hil
+    part = r.record[:5000]
+    path = tmp_path / f"bus{suffix}"
+    write_log(part, str(path))
+    if suffix != ".mcap":
+        with can.LogReader(str(path)) as rd:
+            assert sum(1 for _ in rd) == len(part)
+    back = read_all(path)
+    assert len(back) == len(part)
+    # BLF keeps its start time in milliseconds: compare times from the first frame
+    np.testing.assert_allclose(back["t"] - back["t"][0], part["t"] - part["t"][0], atol=2e-6)
+    assert (back["data"] == part["data"]).all()
