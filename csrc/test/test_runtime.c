@@ -1,0 +1,116 @@
+/* Runtime: init errors, hd_run arguments, clutch settling and CUSUM hold-off timing,
+ * DTC debounce, latching and clearing, reset. */
+#include "hd_runtime.h"
+#include "hd_calib_default.h"
+#include "hd_check.h"
+#include "scenario.h"
+#include <string.h>
+
+static hd_input quiet(void)
+{
+    hd_input in;
+    memset(&in, 0, sizeof in);
+    in.soc_ctrl = (hd_real)0.5;
+    in.U_b_sens_a = (hd_real)256;
+    in.U_b_sens_b = (hd_real)256;
+    in.valid = HD_IN_ALL_VALID;
+    return in;
+}
+
+int main(void)
+{
+    hd_state st;
+    hd_calib bad;
+    hd_input in, ins[50];
+    hd_output out, outs[50];
+    int32_t k, first_alone = -1, first_dtc = -1;
+    unsigned int seed = 3u;
+
+    /* init */
+    CHECK(hd_init(NULL, &hd_calib_default, HD_SYS_DS1) == HD_ERR_ARG);
+    CHECK(hd_init(&st, NULL, HD_SYS_DS1) == HD_ERR_ARG);
+    CHECK(hd_init(&st, &hd_calib_default, 0) == HD_ERR_ARG);
+    CHECK(hd_init(&st, &hd_calib_default, 4) == HD_ERR_ARG);
+    bad = hd_calib_default;
+    bad.R_em = 0;
+    CHECK(hd_init(&st, &bad, HD_SYS_DS1) == HD_ERR_CALIB);
+    bad = hd_calib_default;
+    bad.U_oc_soc[3] = bad.U_oc_soc[2];
+    CHECK(hd_init(&st, &bad, HD_SYS_DS1) == HD_ERR_CALIB);
+    bad = hd_calib_default;
+    bad.cusum[2][5].J = (hd_real)NAN;
+    CHECK(hd_init(&st, &bad, HD_SYS_DS3) == HD_ERR_CALIB);
+    CHECK(hd_state_size() == (int32_t)sizeof(hd_state));
+
+    /* hd_run */
+    CHECK(hd_init(&st, &hd_calib_default, HD_SYS_DS2) == HD_OK);
+    for (k = 0; k < 50; k++) {
+        scenario(k, &seed, &ins[k]);
+    }
+    CHECK(hd_run(NULL, ins, outs, 50) == HD_ERR_ARG);
+    CHECK(hd_run(&st, NULL, outs, 50) == HD_ERR_ARG);
+    CHECK(hd_run(&st, ins, outs, -1) == HD_ERR_ARG);
+    CHECK(hd_run(&st, ins, outs, 0) == 0);
+    CHECK(hd_run(&st, ins, outs, 50) == 50);
+
+    /* clutch settling and hold-off: DS2 T3 needs the clutch engaged for settle_n samples
+     * (3 s), then holds its CUSUM for holdoff_n samples (10 s) */
+    CHECK(hd_init(&st, &hd_calib_default, HD_SYS_DS2) == HD_OK);
+    seed = 5u;
+    {
+        int32_t closed = -1, valid_at = -1, moved_at = -1;
+        for (k = 0; k < 80 * 25; k++) {
+            scenario(k, &seed, &in); /* gear 1, clutch closes at 0.5 s */
+            hd_step(&st, &in, &out);
+            if (closed < 0 && in.clutch_ped >= (hd_real)0.1) {
+                closed = k;
+            }
+            if (valid_at < 0 && (out.valid & 4u)) {
+                valid_at = k;
+            }
+            if (moved_at < 0 && out.T[2] > 0) {
+                moved_at = k;
+            }
+        }
+        CHECK(closed == 40);
+        CHECK(valid_at == closed + hd_calib_default.settle_n);
+        CHECK(moved_at >= valid_at + hd_calib_default.holdoff_n);
+    }
+
+    /* DTC: DS1 T1 and T4 alarm together -> f_em_U_sens alone -> confirmed after
+     * debounce_n samples, latched, cleared by hd_clear_dtc */
+    CHECK(hd_init(&st, &hd_calib_default, HD_SYS_DS1) == HD_OK);
+    for (k = 0; k < 400; k++) {
+        in = quiet();
+        if (k < 200) {
+            in.U_em_sens = (hd_real)300;
+            in.T_em_sens = (hd_real)100;
+        }
+        hd_step(&st, &in, &out);
+        if (first_alone < 0 && out.diag == (1u << HD_F_EM_U_SENS) && out.diag_status == HD_DIAG_CANDIDATES) {
+            first_alone = k;
+        }
+        if (first_dtc < 0 && out.dtc != 0u) {
+            first_dtc = k;
+        }
+    }
+    CHECK(first_alone > 0);
+    CHECK(first_dtc == first_alone + hd_calib_default.debounce_n - 1);
+    CHECK(out.dtc == (1u << HD_F_EM_U_SENS));
+    hd_reset(&st); /* keeps DTCs */
+    hd_step(&st, &in, &out);
+    CHECK(out.dtc == (1u << HD_F_EM_U_SENS) && out.diag_status == HD_DIAG_NONE);
+    hd_clear_dtc(&st);
+    hd_step(&st, &in, &out);
+    CHECK(out.dtc == 0u);
+    /* two candidates never become a DTC: T1 alone alarms -> {f_pe, f_em_U_sens} */
+    CHECK(hd_init(&st, &hd_calib_default, HD_SYS_DS1) == HD_OK);
+    for (k = 0; k < 400; k++) {
+        in = quiet();
+        in.U_em_sens = (hd_real)300;
+        in.valid &= ~(1u << HD_IN_T_EM_SENS); /* T2, T4 invalid */
+        hd_step(&st, &in, &out);
+    }
+    CHECK(out.diag == ((1u << HD_F_PE) | (1u << HD_F_EM_U_SENS)) && out.dtc == 0u);
+    DONE("test_runtime");
+}
