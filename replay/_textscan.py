@@ -129,8 +129,7 @@ def _length_groups(n: np.ndarray) -> list[tuple[int, np.ndarray | slice]]:
 def gather(buf: np.ndarray, start: np.ndarray, width: int) -> np.ndarray:
     """``buf[start + j]`` for j < width as an (n, width) array (indices clipped)."""
     idx = start[:, None] + np.arange(width)
-    np.clip(idx, 0, buf.size - 1, out=idx)
-    return buf[idx]
+    return buf.take(idx, mode="clip")
 
 
 def parse_hex(

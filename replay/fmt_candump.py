@@ -82,8 +82,72 @@ def read(path: str, report: ReadReport) -> Iterator[np.ndarray]:
             yield _parse_block(buf, lines_before, report)
 
 
+def _regular(buf: np.ndarray, ls: np.ndarray, le: np.ndarray):
+    """Field positions when every line of the block is ``(T) CH ID#DATA[ D]`` with exactly
+    one ')' and one '#' and the same number of spaces: found with a few byte searches,
+    no tokenizer. None when the block is not that regular (then the tokenizer runs)."""
+    n = ls.size
+    paren = np.flatnonzero(buf == ord(")"))
+    hashes = np.flatnonzero(buf == ord("#"))
+    if paren.size != n or hashes.size != n:
+        return None
+    spaces = np.flatnonzero(buf == ord(" "))
+    if spaces.size not in (2 * n, 3 * n) or n == 0:
+        return None
+    sp = spaces.reshape(n, -1)
+    ok = (buf[ls] == ord("(")) & (paren > ls) & (sp[:, 0] == paren + 1)
+    ok &= (sp[:, 1] > sp[:, 0] + 1) & (hashes > sp[:, 1] + 1)
+    if sp.shape[1] == 3:
+        ok &= (hashes < sp[:, 2]) & (le - sp[:, 2] == 2)
+        d = buf[sp[:, 2] + 1] | 0x20
+        ok &= (d == ord("r")) | (d == ord("t"))
+        data_end = sp[:, 2]
+    else:
+        ok &= hashes < le
+        data_end = le
+    if not ok.all():
+        return None
+    return paren, sp[:, 0] + 1, sp[:, 1], hashes, data_end
+
+
 def _parse_block(buf: np.ndarray, lines_before: int, report: ReadReport) -> np.ndarray:
     ls, le = ts.lines(buf)
+    le = le - (buf[np.maximum(le - 1, 0)] == 13)  # CRLF
+    reg = _regular(buf, ls, le)
+    if reg is not None:
+        paren, ch_s, ch_e, hash_pos, f_e = reg
+        t, t_ok = ts.parse_decimal(buf, ls + 1, paren)
+        f_s = ch_e + 1
+        raw_id, id_ok = ts.parse_hex(buf, f_s, hash_pos, 8)
+        data, dlc, d_ok = ts.parse_hex_bytes(buf, hash_pos + 1, f_e, 8)
+        id_len = hash_pos - f_s
+        nonblank = np.ones(ls.size, dtype=bool)
+        fast = t_ok & id_ok & d_ok
+        chan_s, chan_e = ch_s, ch_e
+    else:
+        fast, nonblank, t, raw_id, data, dlc, id_len, chan_s, chan_e = _tokenized(buf, ls)
+    rows = np.flatnonzero(fast)
+    out = empty(rows.size)
+    out["t"] = t[rows]
+    rid = raw_id[rows]
+    out["id"] = (rid & np.uint64(CAN_EFF_MASK)).astype(np.uint32)
+    out["ext"] = id_len[rows] > 3
+    is_err = ((rid & np.uint64(CAN_ERR_FLAG)) != 0) & ((rid & np.uint64(CAN_ERR_BUSERROR)) != 0)
+    out["flags"] = np.where(is_err, FLAG_ERROR, 0)
+    out["dlc"] = dlc[rows]
+    out["data"] = data[rows]
+    if rows.size:
+        out["channel"] = _channel_index(buf, chan_s[rows], chan_e[rows])
+    if is_err.any():
+        # as python-can reads them: the error class bits are not a frame's id or data
+        err = out[is_err]
+        err["id"], err["ext"], err["dlc"], err["data"], err["channel"] = 0, 1, 0, 0, 0
+        out[is_err] = err
+    return _slow_path(buf, ls, le, rows, nonblank & ~fast, out, lines_before, report)
+
+
+def _tokenized(buf: np.ndarray, ls: np.ndarray):
+    """The general path: whitespace tokens, then the same fields."""
     s, e, count = ts.tokens(buf, ls, 4)
     # blank lines are not frames and not garbage either
     nonblank = count > 0
@@ -108,25 +172,11 @@ def _parse_block(buf: np.ndarray, lines_before: int, report: ReadReport) -> np.n
         nonblank & paren & t_ok & id_ok & d_ok & direction_ok & (n_hash == 1)
         & (hash_pos > f_s) & (hash_pos < f_e)
     )
-    rows = np.flatnonzero(fast)
-    out = empty(rows.size)
-    out["t"] = t[rows]
-    rid = raw_id[rows]
-    out["id"] = (rid & np.uint64(CAN_EFF_MASK)).astype(np.uint32)
-    out["ext"] = id_len[rows] > 3
-    is_err = ((rid & np.uint64(CAN_ERR_FLAG)) != 0) & ((rid & np.uint64(CAN_ERR_BUSERROR)) != 0)
-    out["flags"] = np.where(is_err, FLAG_ERROR, 0)
-    out["dlc"] = dlc[rows]
-    out["data"] = data[rows]
-    if rows.size:
-        out["channel"] = _channel_index(buf, s[rows, 1], e[rows, 1])
-    if is_err.any():
-        # as python-can reads them: the error class bits are not a frame's id or data
-        err = out[is_err]
-        err["id"], err["ext"], err["dlc"], err["data"], err["channel"] = 0, 1, 0, 0, 0
-        out[is_err] = err
+    return fast, nonblank, t, raw_id, data, dlc, id_len, s[:, 1], e[:, 1]
 
-    slow_rows = np.flatnonzero(nonblank & ~fast)
+
+def _slow_path(buf, ls, le, rows, slow_mask, out, lines_before, report) -> np.ndarray:
+    slow_rows = np.flatnonzero(slow_mask)
     if slow_rows.size == 0:
         return out
     extra = []

@@ -67,6 +67,13 @@ class ReplayInfo:
     time_jumps: list[tuple[float, float]] = field(default_factory=list)  # (t at, jump s)
     frames_outside: int = 0  # before --start / after --end
 
+    def as_dict(self) -> dict:
+        import dataclasses
+
+        d = dataclasses.asdict(self)
+        d["read"]["n_skipped"] = self.read.n_skipped
+        return d
+
     def add_sampler_stats(self, stats) -> None:
         d = stats.as_dict()
         acc = self.sampler
@@ -179,6 +186,8 @@ def stream(
             if end is not None:
                 keep &= rel < end
             info.frames_outside += int((~keep).sum())
+            if end is not None and (rel >= end).all():
+                break  # past --end: the rest of the file is not read
             frames, t = frames[keep], t[keep]
             if frames.size == 0:
                 continue
@@ -245,7 +254,8 @@ def replay(
     Columns are those of :meth:`hybridiag.Diagnoser.run` (``t``, ``r_/T_/Tn_/valid_/
     alarm_<sys>_<test>``, ``diag_<sys>``, ``dtc_<sys>``), one set per system for
     ``'all'``, joined on ``t``; ``with_inputs=True`` adds the sampled input signals.
-    ``attrs['replay']`` holds the :class:`ReplayInfo` (frames, skips, lost frames, ...).
+    ``attrs['replay']`` holds the :class:`ReplayInfo` as a dict (frames read, skips,
+    sampler statistics with lost frames and invalid spans, segments, time jumps).
     """
     info = ReplayInfo(os.fspath(path), systems_of(system), ReadReport(os.fspath(path)))
     parts = []
@@ -257,5 +267,5 @@ def replay(
         )
     out = pd.concat(parts, ignore_index=True)
     out.attrs["t0_log"] = info.t0_log
-    out.attrs["replay"] = info
+    out.attrs["replay"] = info.as_dict()
     return out

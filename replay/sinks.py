@@ -48,7 +48,13 @@ class Sink:
             table = pa.Table.from_pandas(verdicts, preserve_index=False)
             if self._pq is None:
                 self._schema = table.schema
-                self._pq = pq.ParquetWriter(self.path, self._schema, compression="zstd")
+                # dictionary-encode only the fault-name strings: trying it on every float
+                # column costs more than all the rest of the write
+                strings = [f.name for f in self._schema if not (
+                    pa.types.is_floating(f.type) or pa.types.is_boolean(f.type))]
+                self._pq = pq.ParquetWriter(
+                    self.path, self._schema, compression="snappy", use_dictionary=strings
+                )
             self._pq.write_table(table.cast(self._schema))
         elif self.suffix == ".csv":
             if self._csv is None:

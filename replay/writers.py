@@ -127,19 +127,25 @@ def _write_python_can(chunks: Iterable[np.ndarray], path: str) -> int:
     return n
 
 
-def write_log(df, path: str | os.PathLike, *, dbc: str | None = None, ros2: bool = False) -> int:
+def write_log(
+    df, path: str | os.PathLike, *, dbc: str | None = None, ros2: bool = False,
+    signals: bool = False,
+) -> int:
     """Encode a simulated drive (a DataFrame with ``t`` and signal columns) as CAN frames
-    with the project's codec and write them to ``path`` (format by suffix). An MCAP also
-    gets the signals themselves as a JSON channel (``/signals``).
+    with the project's codec (frames stamped half a period off the sample grid, DESIGN.md
+    "Time") and write them to ``path``, the format following the suffix.
 
-    Returns the number of frames written.
+    For an MCAP, ``ros2=True`` uses ROS 2 can_msgs/msg/Frame instead of the batch
+    channel, and ``signals=True`` adds the drive's own columns as JSON on ``/signals``
+    (for Foxglove; it makes the file much larger). Returns the number of frames.
     """
-    from hybridiag.can import codec
+    from hybridiag.can.codec import Codec
 
     path = os.fspath(path)
-    frames = codec.encode(df, dbc=dbc) if dbc else codec.encode(df)
-    signals = df if os.path.splitext(path)[1].lower() == ".mcap" else None
-    return write_frames(frames, path, ros2=ros2, signals=signals)
+    codec = Codec(dbc) if dbc else Codec.default()
+    frames = codec.encode(df)
+    is_mcap = os.path.splitext(path)[1].lower() == ".mcap"
+    return write_frames(frames, path, ros2=ros2, signals=df if (signals and is_mcap) else None)
 
 
 def frames_equal(a: np.ndarray, b: np.ndarray) -> bool:
