@@ -6,12 +6,14 @@ A machine provides
 - ``controller()`` -> ``ctrl(T_em_req, w_em_sens) -> u_ctrl``: the local controller,
   nominal parameters, run once per 80 Hz sample; ``u_ctrl`` is published as ``U_em_ctrl``;
 - ``initial_state(T_em_req, w_em)``: the steady state that delivers T_em_req;
-- ``plant(f_em_ka, f_em_R, f_pe, dt)`` -> ``step(x, u_ctrl, w_em) -> (x_next, U_em,
+- ``plant(f_em_ka, f_em_R, f_pe, dt)`` -> ``step(x, u_ctrl, w_em, U_b) -> (x_next, U_em,
   I_em, T_em, P_el, P_cu, P_k)``: outputs at the current instant from the state x
   (sample convention of docs/model.md) and the state one step dt later; ``P_el`` is the
   electrical power taken from the DC link, ``P_cu`` and ``P_k`` the losses, with
-  ``P_el = T_em w_em + P_cu + P_k``. A new closure is built whenever a fault starts,
-  so the hot loop never looks up an attribute.
+  ``P_el = T_em w_em + P_cu + P_k``. ``U_b`` is the battery voltage of the previous
+  step (the map-based machine's torque limits and losses depend on it, (3.1)-(3.2); the
+  DC machine ignores it). A new closure is built whenever a fault starts, so the hot
+  loop never looks up an attribute.
 """
 
 from __future__ import annotations
@@ -74,7 +76,7 @@ class DCMachine:
         a = math.exp(-dt / self.tau)  # exact ZOH lag of (2.22)
         b = 1.0 - a
 
-        def step(x: float, u_ctrl: float, w_em: float):
+        def step(x: float, u_ctrl: float, w_em: float, U_b: float):
             U = pe * u_ctrl
             I = (x - ki * w_em) / R  # (2.25)
             T = ka * I  # (2.23)

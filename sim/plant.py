@@ -174,6 +174,8 @@ def run(vref, sin_a, fault_events, nz_we, nz_wem, nz_ib, p, substeps):
         return 0.5 * (m_v * r2 * w_w * w_w + J_in * w_mj * w_mj + J_e * w_e * w_e)
 
     E_kin0 = e_kin(m_v0, w_w, w_mj, w_e)
+    i = min(max(bisect_right(soc_x, soc) - 1, 0), soc_n - 2)
+    U_b = n_c * (soc_y[i] + soc_s[i] * (soc - soc_x[i]))  # open-circuit voltage before the first step
     sqrt = math.sqrt
 
     for k in range(n):
@@ -297,7 +299,7 @@ def run(vref, sin_a, fault_events, nz_we, nz_wem, nz_ib, p, substeps):
         for j in range(N):
             # electric machine (2.22)-(2.26), battery root (docs/model.md)
             w_em = u_em * w_mj
-            x_n, U_em, I_em, T_em, P_el, P_cu, P_k = em_step(x_em, Uc, w_em)
+            x_n, U_em, I_em, T_em, P_el, P_cu, P_k = em_step(x_em, Uc, w_em, U_b)
             i = bisect_right(soc_x, soc) - 1
             if i < 0:
                 Uoc = soc_y[0]
