@@ -66,6 +66,7 @@ class ReplayInfo:
     segments: list[Segment] = field(default_factory=list)
     time_jumps: list[tuple[float, float]] = field(default_factory=list)  # (t at, jump s)
     frames_outside: int = 0  # before --start / after --end
+    reordered: int = 0       # frames out of time order, sorted back into place
 
     def as_dict(self) -> dict:
         import dataclasses
@@ -164,6 +165,7 @@ def stream(
     info = info if info is not None else ReplayInfo(path, systems, report)
     info.read = report
     seg = _Segment(codec, systems, None, info)
+    order = _Reorder(info)
     t_first: float | None = None
     t_prev: float | None = None
     for frames in read_frames(path, chunk=chunk, report=report):
@@ -191,29 +193,75 @@ def stream(
             frames, t = frames[keep], t[keep]
             if frames.size == 0:
                 continue
-        # segment boundaries: |step| > max_gap between consecutive frames
+        # segment boundaries: |step| > max_gap between consecutive frames (file order)
         prev = np.concatenate(([t_prev if t_prev is not None else t[0]], t[:-1]))
         jumps = np.flatnonzero(np.abs(t - prev) > max_gap)
         t_prev = float(t[-1])
-        lo = 0
-        for j in list(jumps) + [t.size]:
-            if j > lo:
-                got = seg.run(frames[lo:j])
-                if got is not None:
-                    yield got
-            if j < t.size:
+        bounds = [0, *jumps.tolist(), t.size]
+        for n_piece, (lo, hi) in enumerate(zip(bounds[:-1], bounds[1:])):
+            if n_piece > 0:  # a jump before this piece: finish the segment, start another
+                yield from _fed(seg, order.flush())
                 got = seg.close()
                 if got is not None:
                     yield got
-                before = float(t[j - 1] if j > 0 else prev[0])
+                before = float(t[lo - 1] if lo > 0 else prev[0])
                 at = before - (info.t0_log if info.t0_log is not None else before)
-                info.time_jumps.append((at, float(t[j]) - before))
+                info.time_jumps.append((at, float(t[lo]) - before))
                 seg = _Segment(codec, systems, None, info)
-            lo = j
+                order = _Reorder(info)
+            if hi > lo:
+                yield from _fed(seg, order.push(frames[lo:hi]))
+    yield from _fed(seg, order.flush())
     got = seg.close()
     if got is not None:
         yield got
     _check_usable(info, codec)
+
+
+def _fed(seg: _Segment, frames: np.ndarray):
+    if frames.size:
+        got = seg.run(frames)
+        if got is not None:
+            yield got
+
+
+class _Reorder:
+    """Puts frames back in time order before the sampler, across chunk edges.
+
+    Loggers that merge channels (or buses that deliver late) write frames slightly out
+    of time order; the sampler, clocked by timestamps, needs them in order. The newest
+    ``HOLD_S`` seconds of frames are held back until the next chunk, so a frame that
+    is at most that late is sorted into place whatever the chunking; later ones reach
+    the sampler late and are counted there. In-order logs pass untouched.
+    """
+
+    HOLD_S = 1.0
+
+    def __init__(self, info: ReplayInfo) -> None:
+        self.info = info
+        self.pending: np.ndarray | None = None
+        self.run_max = -np.inf
+
+    def push(self, frames: np.ndarray) -> np.ndarray:
+        t = frames["t"]
+        rm = np.maximum.accumulate(np.concatenate(([self.run_max], t)))
+        late = int(np.count_nonzero(t < rm[:-1]))
+        self.run_max = float(rm[-1])
+        self.info.reordered += late
+        p = frames if self.pending is None else np.concatenate((self.pending, frames))
+        if late or (self.pending is not None and self.pending.size and t[0] < self.pending["t"][-1]):
+            p = p[np.argsort(p["t"], kind="stable")]
+        cut = int(np.searchsorted(p["t"], p["t"][-1] - self.HOLD_S, side="right"))
+        self.pending = p[cut:]
+        return p[:cut]
+
+    def flush(self) -> np.ndarray:
+        p = self.pending
+        self.pending = None
+        self.run_max = -np.inf
+        from hybridiag.can.frames import empty
+
+        return p if p is not None else empty(0)
 
 
 def _check_usable(info: ReplayInfo, codec) -> None:

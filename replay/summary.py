@@ -96,6 +96,8 @@ def text(info, summary: Summary, max_changes: int = 12) -> str:
         "bad checksum": s.get("bad_checksum", 0), "late (out of order)": s.get("late_frames", 0),
         "outside --start/--end": info.frames_outside,
     }
+    if info.reordered:
+        lines.append(f"  {info.reordered} frames out of time order (sorted back into place)")
     extra = [f"{n} {k}" for k, n in other.items() if n]
     if extra:
         lines.append("  frames not used: " + ", ".join(extra))
