@@ -3,8 +3,9 @@
  *   s(t) = |r(t)| - nu                      (4.1a)
  *   g(t+1) = g(t) + s(t)                    (4.1b)
  *   T(t) = g(t) - min_{i<t} g(i)            (4.2)
- * is computed recursively as T = max(0, T + |r| - nu), which equals (4.2) but
- * keeps the state bounded (no ever-falling g). T is additionally capped at
+ * is computed recursively as T = max(0, T + |r| - nu) with g(0) = 0, which equals
+ * (4.2) with the minimum taken over 0..t (so T >= 0) and keeps the state bounded (no
+ * ever-falling g). T is additionally capped at
  * 1e30 so that an absurd but finite |r| can never overflow it to Inf.
  * The test alarms when T / J > 1 (normalisation (4.12)); alarms are not latched.
  *
@@ -16,8 +17,6 @@
 #ifndef HD_CUSUM_H
 #define HD_CUSUM_H
 #include "hd_types.h"
-
-
 
 typedef struct {
     hd_real nu; /* offset nu, unit of the residual, >= 0 */

@@ -52,9 +52,11 @@ typedef struct {
 /* One sample of verdicts. Test i of the system is index i (0 = Test 1). */
 typedef struct {
     hd_real r[HD_MAX_TESTS];  /* residual, unit of the test; 0 while invalid */
-    hd_real T[HD_MAX_TESTS];  /* CUSUM test quantity (4.2), >= 0; held while invalid */
+    hd_real T[HD_MAX_TESTS];  /* CUSUM test quantity (4.2), >= 0; held while invalid and
+                                 during the hold-off after a dynamic test becomes valid */
     hd_real Tn[HD_MAX_TESTS]; /* T / J (4.12), >= 0 */
-    uint32_t valid;           /* bit i: test i's residual was computed at this sample */
+    uint32_t valid;           /* bit i: test i's residual was computed at this sample
+                                 (also during the CUSUM hold-off) */
     uint32_t alarm;           /* bit i: Tn[i] > 1 (not latched) */
     uint32_t diag;            /* single-fault candidates, fault bits HD_F_x */
     int32_t diag_status;      /* HD_DIAG_NONE, HD_DIAG_CANDIDATES, HD_DIAG_UNEXPLAINED */
