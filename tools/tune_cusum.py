@@ -16,7 +16,7 @@ As code, per test:
 2. For each candidate, J(nu) = MARGIN x the largest T of the fault-free tuning drives
    (never below J_FLOOR_S seconds' worth of nu), so no fault-free tuning drive alarms.
 3. Faulty drives (every fault of the system at 400 s, tuning seeds): rank candidates
-   by (signature faults this test misses, non-signature faults it alarms on, worst
+   by (signature faults this test misses, non-signature faults it alarms on, mean
    detection time of its signature faults) and keep the best.
 The residuals do not depend on nu and J, so the drives are simulated and diagnosed
 once; each candidate is one more pass of the C core with that calibration.
@@ -43,6 +43,8 @@ import pandas as pd
 ROOT = Path(__file__).resolve().parent.parent
 PARAMS = ROOT / "hybridiag" / "data" / "params.toml"
 QUANTILES = (0.6, 0.8, 0.9, 0.95, 0.98, 0.99, 0.995, 0.999)
+# beyond the largest quantile: offsets for residuals whose fault-free tail is model error
+STRETCH = (1.5, 2.5)
 MARGIN = 2.0
 J_FLOOR_S = 1.0
 CYCLES = ("ftp75", "highway")
@@ -128,11 +130,13 @@ def tune_system(system: str, drives: dict, Ts: float, holdoff_n: int) -> dict[st
               for v in base.values()]
         r = np.concatenate(rs) if rs else np.zeros(0)
         r = r[np.isfinite(r)]
-        cands[test] = [float(np.quantile(r, q)) if r.size else 0.0 for q in QUANTILES]
+        qs = [float(np.quantile(r, q)) if r.size else 0.0 for q in QUANTILES]
+        cands[test] = qs + [qs[-1] * k for k in STRETCH]
 
     # 2.-3. per candidate index: J from the fault-free drives, then the faulty drives
     scores: dict[str, list[tuple]] = {t: [] for t in tests}
-    for qi, q in enumerate(QUANTILES):
+    labels = [f"q{q:g}" for q in QUANTILES] + [f"{k:g}x q{QUANTILES[-1]:g}" for k in STRETCH]
+    for qi, q in enumerate(labels):
         nus = {t: max(cands[t][qi], 1e-6) for t in tests}
         probe = {t: (nus[t], 1e30) for t in tests}
         Tmax = {t: 0.0 for t in tests}
@@ -144,7 +148,7 @@ def tune_system(system: str, drives: dict, Ts: float, holdoff_n: int) -> dict[st
         cal = {t: (nus[t], Js[t]) for t in tests}
         miss = {t: 0 for t in tests}
         leak = {t: 0 for t in tests}
-        worst = {t: 0.0 for t in tests}
+        delays: dict[str, list[float]] = {t: [] for t in tests}
         for (_cycle, fault, _seed), df in faulty.items():
             v = TunedDiagnoser(system, cal).run(df)
             for t in tests:
@@ -153,17 +157,19 @@ def tune_system(system: str, drives: dict, Ts: float, holdoff_n: int) -> dict[st
                     if math.isinf(ta):
                         miss[t] += 1
                     else:
-                        worst[t] = max(worst[t], ta)
+                        delays[t].append(ta)
                 elif math.isfinite(ta):
                     leak[t] += 1
         for t in tests:
-            scores[t].append((miss[t], leak[t], worst[t], q, nus[t], Js[t], Tmax[t]))
+            mean = float(np.mean(delays[t])) if delays[t] else math.inf
+            scores[t].append((miss[t], leak[t], mean, q, nus[t], Js[t], Tmax[t]))
 
     chosen = {}
     for t in tests:
         best = min(scores[t], key=lambda s: (s[0], s[1], s[2]))
-        miss, leak, worst, q, nu, J, Tmax = best
-        chosen[t] = {"nu": nu, "J": J, "q": q, "miss": miss, "leak": leak, "worst": worst, "Tmax_free": Tmax}
+        miss, leak, mean, q, nu, J, Tmax = best
+        chosen[t] = {"nu": nu, "J": J, "nu_from": q, "miss": miss, "leak": leak, "mean_delay": mean,
+                     "Tmax_free": Tmax}
     return chosen
 
 
@@ -176,7 +182,7 @@ def write_params(results: dict[str, dict[str, dict]], seeds: list[int]) -> None:
     for system, tests in results.items():
         for test, c in tests.items():
             origin = (f"retuned 4.1.2 (tools/tune_cusum.py, seeds {seeds[0]}-{seeds[-1]}, both cycles): "
-                      f"nu = q{c['q']} of fault-free |r|, J = {MARGIN:g} x max fault-free T; docs/tuning.md")
+                      f"nu = {c['nu_from']} of fault-free |r|, J = {MARGIN:g} x max fault-free T")
             pat = re.compile(rf"(\[diagnosis\.{system}\][^\[]*?^){test} = \{{[^\n]*\}}", re.M | re.S)
             unit = re.search(rf"\[diagnosis\.{system}\][^\[]*?^{test} = \{{[^\n]*unit = \"([^\"]*)\"",
                              text, re.M | re.S)
