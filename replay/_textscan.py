@@ -90,6 +90,10 @@ def tokens(
     and ``count`` (tokens per line, which may exceed max_tokens).
     """
     n_lines = line_starts.size
+    if sep is None and n_lines:
+        fixed = _fixed_tokens(buf, line_starts, max_tokens)
+        if fixed is not None:
+            return fixed
     if sep is None:
         non = ~_WS[buf]
         t0 = np.flatnonzero(non & ~np.concatenate(([False], non[:-1])))
@@ -116,6 +120,52 @@ def tokens(
     return start, end, count
 
 
+def _fixed_tokens(buf: np.ndarray, line_starts: np.ndarray, max_tokens: int):
+    """Tokens of machine-written logs, where all lines of one length share one layout
+    (fixed-width columns): one 2-D gather per line length instead of per-token work.
+    None when some length group has lines of different layouts."""
+    ends = np.empty_like(line_starts)
+    ends[:-1] = line_starts[1:] - 1
+    ends[-1] = buf.size - 1
+    n_lines = line_starts.size
+    start = np.full((n_lines, max_tokens), -1, dtype=np.int64)
+    end = np.full((n_lines, max_tokens), -1, dtype=np.int64)
+    count = np.zeros(n_lines, dtype=np.int64)
+    groups = _length_groups(ends - line_starts)
+    if len(groups) > 64:
+        return None
+    for length, rows in groups:
+        if length == 0:
+            continue
+        rows = np.arange(n_lines)[rows]
+        ls = line_starts[rows]
+        ws = _WS[gather(buf, ls, length)]
+        if (ws == ws[0]).all():
+            layouts = [(ws[0], slice(None))]
+        else:
+            # a few layouts share this length (header and comment lines, say)
+            keys = np.ascontiguousarray(np.packbits(ws, axis=1))
+            keys = keys.view(f"V{keys.shape[1]}").ravel()
+            uniq, first, inv = np.unique(keys, return_index=True, return_inverse=True)
+            if uniq.size > 64:
+                return None
+            layouts = [(ws[first[i]], np.flatnonzero(inv == i)) for i in range(uniq.size)]
+        for pattern, sub in layouts:
+            non = ~pattern
+            t0 = np.flatnonzero(non & ~np.concatenate(([False], non[:-1])))
+            t1 = np.flatnonzero(non & ~np.concatenate((non[1:], [False]))) + 1
+            k = min(t0.size, max_tokens)
+            r, base = rows[sub], ls[sub]
+            off0 = np.full(max_tokens, -1, dtype=np.int64)
+            off1 = off0.copy()
+            off0[:k], off1[:k] = t0[:k], t1[:k]
+            # whole rows at once (row-wise fancy assignment is a memcpy per row)
+            start[r] = np.where(off0 >= 0, base[:, None] + off0, -1)
+            end[r] = np.where(off1 >= 0, base[:, None] + off1, -1)
+            count[r] = t0.size
+    return start, end, count
+
+
 def _length_groups(n: np.ndarray) -> list[tuple[int, np.ndarray | slice]]:
     """Rows grouped by field length, so each group is one 2-D gather."""
     if n.size == 0:
@@ -128,6 +178,11 @@ def _length_groups(n: np.ndarray) -> list[tuple[int, np.ndarray | slice]]:
 
 def gather(buf: np.ndarray, start: np.ndarray, width: int) -> np.ndarray:
     """``buf[start + j]`` for j < width as an (n, width) array (indices clipped)."""
+    lim = buf.size - width
+    if width <= buf.size and start.size and start.max() <= lim:
+        # rows of a sliding-window view: one fancy index, no (n, width) index matrix
+        win = np.lib.stride_tricks.sliding_window_view(buf, width)
+        return win[np.maximum(start, 0)]
     idx = start[:, None] + np.arange(width)
     return buf.take(idx, mode="clip")
 
@@ -260,11 +315,40 @@ def token_equals(buf: np.ndarray, start: np.ndarray, end: np.ndarray, word: byte
     return hit
 
 
+def spaced_hex_bytes(
+    buf: np.ndarray, s: np.ndarray, e: np.ndarray, first: int, n: np.ndarray, max_n: int = 8
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """Data bytes as 'XX XX XX' with single spaces from token column ``first`` (how loggers
+    write them), in one gather; None if some row is laid out otherwise."""
+    rows = s.shape[0]
+    if rows == 0 or first + max_n > s.shape[1] + 8:
+        return None
+    s0 = s[:, first]
+    last = first + np.maximum(n, 1) - 1
+    if last.max() >= s.shape[1]:
+        return None
+    e_last = e[np.arange(rows), last]
+    has = n > 0
+    if not (~has | ((s0 >= 0) & (e_last == s0 + 3 * n - 1))).all():
+        return None
+    g = gather(buf, np.where(has, s0, 0), 3 * max_n - 1)
+    hi = _HEX[g[:, 0::3]]
+    lo = _HEX[g[:, 1::3]]
+    need = np.arange(max_n)[None, :] < n[:, None]
+    sep_ok = ((g[:, 2::3] == 32) | ~need[:, 1:]).all(axis=1)
+    ok = (((hi != 255) & (lo != 255)) | ~need).all(axis=1) & sep_ok
+    out = np.where(need, (hi << 4) | (lo & 15), 0).astype(np.uint8)
+    return out, ok
+
+
 def token_bytes(
     buf: np.ndarray, s: np.ndarray, e: np.ndarray, first: int, n: np.ndarray, max_n: int = 8
 ) -> tuple[np.ndarray, np.ndarray]:
     """Data bytes written as separate 2-digit hex tokens, from token column ``first``:
     ``n[row]`` of them per row -> (uint8 (rows, max_n), ok)."""
+    fast = spaced_hex_bytes(buf, s, e, first, n, max_n)
+    if fast is not None:
+        return fast
     rows = s.shape[0]
     out = np.zeros((rows, max_n), dtype=np.uint8)
     ok = np.ones(rows, dtype=bool)

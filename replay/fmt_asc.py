@@ -71,8 +71,7 @@ def read(path: str, report: ReadReport) -> Iterator[np.ndarray]:
         for buf, lines_before in ts.blocks(f):
             out, slow = _fast_block(buf)
             if slow.size:
-                one = one or _OneLine()
-                out = _slow_rows(buf, slow, out, one, lines_before, report)
+                out, one = _slow_rows(buf, slow, out, one, lines_before, report)
             yield out
 
 
@@ -105,13 +104,14 @@ def _fast_block(buf: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return out, np.stack((rest, ls[rest], le[rest], np.searchsorted(rows, rest)), axis=1)
 
 
-def _slow_rows(buf, slow, out, one: _OneLine, lines_before: int, report: ReadReport):
+def _slow_rows(buf, slow, out, one: _OneLine | None, lines_before: int, report: ReadReport):
     rows, at = [], []
     for r, a, b, pos in slow:
         text = ts.line_text(buf, int(a), int(b))
         raw = text.encode()
-        if _HEADER.match(raw):
+        if _HEADER.match(raw) or "Start of measurement" in text:
             continue
+        one = one or _OneLine()  # python-can only for lines that need it
         msg = one.parse(text)
         if msg is None:
             if "Start of measurement" in text:
@@ -126,5 +126,5 @@ def _slow_rows(buf, slow, out, one: _OneLine, lines_before: int, report: ReadRep
         rows.append(message_row(msg))
         at.append(int(pos))
     if not rows:
-        return out
-    return np.insert(out, np.asarray(at), rows_to_frames(rows))
+        return out, one
+    return np.insert(out, np.asarray(at), rows_to_frames(rows)), one
