@@ -156,10 +156,12 @@ class Diagnoser:
                     cols[name] = np.array([np.nan if v is None else float(v)], dtype=np.float64)
                 except (TypeError, ValueError):
                     raise InputError(f"input {name} is not a number: {v!r}") from None
-        row = self._unpack(self._run_arrays(cols, 1)).iloc[0].to_dict()
-        if "t" in sample:
-            row = {"t": sample["t"], **row}
-        return {k: (v.item() if isinstance(v, np.generic) else v) for k, v in row.items()}
+        data = self._unpack_arrays(self._run_arrays(cols, 1))
+        row = {"t": sample["t"]} if "t" in sample else {}
+        for k, v in data.items():
+            x = v[0]
+            row[k] = x.item() if isinstance(x, np.generic) else x
+        return row
 
     # -- internals ----------------------------------------------------------------
     def _run_arrays(self, cols: dict[str, np.ndarray], n: int) -> np.ndarray:
@@ -206,6 +208,9 @@ class Diagnoser:
         return names[inv.reshape(-1)]
 
     def _unpack(self, out: np.ndarray) -> pd.DataFrame:
+        return pd.DataFrame(self._unpack_arrays(out))
+
+    def _unpack_arrays(self, out: np.ndarray) -> dict[str, np.ndarray]:
         s = self.system
         data: dict[str, Any] = {}
         for q in ("r", "T", "Tn"):
@@ -218,7 +223,7 @@ class Diagnoser:
                 data[f"{q}_{s}_{t}"] = ((bits >> np.uint32(i)) & np.uint32(1)).astype(bool)
         data[f"diag_{s}"] = self._masks_to_names(out["diag"], out["diag_status"])
         data[f"dtc_{s}"] = self._masks_to_names(out["dtc"], None)
-        return pd.DataFrame(data)
+        return data
 
     def __repr__(self) -> str:
         return f"Diagnoser({self.system!r}, precision={self.precision!r})"

@@ -180,3 +180,19 @@ def test_float_and_double_agree_on_synthetic_input():
             np.testing.assert_array_equal(f[f"valid_{s}_{t}"], d[f"valid_{s}_{t}"])
             scale = max(1.0, float(np.abs(d[f"r_{s}_{t}"]).max()))
             assert float(np.abs(f[f"r_{s}_{t}"] - d[f"r_{s}_{t}"]).max()) <= 1e-3 * scale, (s, t)
+
+
+@pytest.mark.parametrize("system", ["ds1", "ds2", "ds3"])
+def test_bad_values_never_give_nan_or_exceptions(system):
+    df = _synthetic(2000, seed=4)
+    rng = np.random.default_rng(5)
+    bad = np.array([np.nan, np.inf, -np.inf, 0.0, 1e300, -1e300, 3e38, 1e7, -1e9, 1e-300])
+    for c in DIAG_INPUTS:
+        hit = rng.random(len(df)) < 0.05
+        df.loc[hit, c] = rng.choice(bad, hit.sum())
+    out = hybridiag.Diagnoser(system).run(df)
+    num = out.filter(regex="^(r|T|Tn)_").to_numpy()
+    assert np.isfinite(num).all()
+    assert (out.filter(regex="^T_").to_numpy() >= 0).all()
+    ok = {"", "?"} | set(FAULTS)
+    assert all(set(x.split("|")) <= ok for x in out[f"diag_{system}"])

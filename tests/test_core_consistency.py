@@ -115,3 +115,20 @@ def test_empirical_fault_signature_equals_decision_structure(single_faults, syst
     bad = [(t, f, round(m.loc[t, f], 4)) for t in m.index for f in m.columns
            if moved.loc[t, f] != expected.loc[t, f]]
     assert not bad, f"{system}: (test, fault, max|dev|/nu) off the decision structure: {bad}"
+
+
+def test_float_and_double_give_the_same_verdicts_on_a_noisy_faulty_drive():
+    df = sim.simulate("ftp75", faults=[f"f_b_sc@{ONSET}"], seed=1, duration=900.0)
+    for s in SYSTEMS:
+        f = hybridiag.Diagnoser(s).run(df)
+        d = hybridiag.Diagnoser(s, precision="double").run(df)
+        for t in hybridiag.Diagnoser(s).tests:
+            np.testing.assert_array_equal(f[f"valid_{s}_{t}"], d[f"valid_{s}_{t}"])
+            nu = P["diagnosis"][s][t]["nu"]
+            err = np.abs(f[f"r_{s}_{t}"] - d[f"r_{s}_{t}"]) / (nu + np.abs(d[f"r_{s}_{t}"]))
+            assert float(err.max()) < 1e-3, (s, t, float(err.max()))
+            near = np.abs(d[f"Tn_{s}_{t}"] - 1.0) < 1e-3
+            same = f[f"alarm_{s}_{t}"] == d[f"alarm_{s}_{t}"]
+            assert (same | near).all(), (s, t)
+        assert (f[f"dtc_{s}"] == d[f"dtc_{s}"]).mean() > 0.999, s
+        assert f[f"dtc_{s}"].iloc[-1] == d[f"dtc_{s}"].iloc[-1] == "f_b_sc", s
