@@ -31,6 +31,17 @@ _SYSTEM_IDS = {"ds1": 1, "ds2": 2, "ds3": 3}
 _MODULES = {"float": "hybridiag._hdcore", "double": "hybridiag._hdcore_d"}
 
 
+def _load_core(precision: str):
+    """(ffi, lib) of the float or the double build of the C core."""
+    if precision not in _MODULES:
+        raise InputError(f"unknown precision {precision!r} (choose from float, double)")
+    try:
+        mod = importlib.import_module(_MODULES[precision])
+    except ImportError as e:  # pragma: no cover - a broken install
+        raise HybridiagError(f"the C core {_MODULES[precision]} is not built: {e}") from None
+    return mod.ffi, mod.lib
+
+
 def _thesis_sensors(system: str) -> tuple[str, ...]:
     text = (resources.files("hybridiag") / "data" / "thesis_tables.json").read_text()
     return tuple(json.loads(text)["systems"][system]["sensors"])
@@ -39,27 +50,28 @@ def _thesis_sensors(system: str) -> tuple[str, ...]:
 class Diagnoser:
     """One diagnosis system (``'ds1'``, ``'ds2'`` or ``'ds3'``) running in the C core.
 
-    ``precision='double'`` uses the core built with ``hd_real = double``.
+    ``precision='double'`` uses the core built with ``hd_real = double``. ``calib``
+    overrides fields of the default calibration (see :mod:`hybridiag.calib`), e.g.
+    ``{"cusum": {"t6": {"nu": 400, "J": 20000}}}`` for tuning.
     """
 
-    def __init__(self, system: str, precision: str = "float") -> None:
+    def __init__(self, system: str, precision: str = "float",
+                 calib: Mapping[str, Any] | None = None) -> None:
         if system not in _SYSTEM_IDS:
             raise InputError(f"unknown diagnosis system {system!r} (choose from {', '.join(SYSTEMS)})")
-        if precision not in _MODULES:
-            raise InputError(f"unknown precision {precision!r} (choose from float, double)")
-        try:
-            mod = importlib.import_module(_MODULES[precision])
-        except ImportError as e:  # pragma: no cover - a broken install
-            raise HybridiagError(f"the C core {_MODULES[precision]} is not built: {e}") from None
+        from .calib import build
+
         self.system = system
         self.precision = precision
-        self._ffi, self._lib = mod.ffi, mod.lib
+        self._ffi, self._lib = _load_core(precision)
         ffi, lib = self._ffi, self._lib
         self._st = ffi.new("hd_state *")
-        self._cal = lib.hd_calib_default_ptr()
+        self._cal = build(ffi, lib, _SYSTEM_IDS[system] - 1, calib)  # kept alive with self
         rc = lib.hd_init(self._st, self._cal, _SYSTEM_IDS[system])
+        if rc == lib.HD_ERR_CALIB:
+            raise InputError(f"calibration out of its ranges (csrc/hd_calib.h) for {system}")
         if rc != lib.HD_OK:
-            raise HybridiagError(f"hd_init failed for {system} (code {rc}): calibration out of range")
+            raise HybridiagError(f"hd_init failed for {system} (code {rc})")
 
         n = ffi.new("int32_t *")
         fmask = ffi.new("uint32_t *")

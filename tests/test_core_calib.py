@@ -46,3 +46,30 @@ def test_calibration_values_reach_the_core():
         assert [cal.ratios[i] for i in range(12)] == [
             float(d._ffi.cast("hd_real", x)) for x in p["gearbox"]["ratios"]
         ]
+
+
+def test_calibration_overrides_for_tuning():
+    import pytest
+
+    from hybridiag import InputError, calib
+
+    c = calib.default()
+    assert c["cusum"][2][5] == {"nu": 300.0, "J": 7500.0} and c["settle_n"] == 240
+    d = hybridiag.Diagnoser("ds3", calib={"cusum": {"t6": {"nu": 400, "J": 20000}}, "alpha_f": 0.2})
+    assert (d._cal.cusum[2][5].nu, d._cal.cusum[2][5].J) == (400.0, 20000.0)
+    assert math.isclose(d._cal.alpha_f, 0.2, rel_tol=1e-7)
+    assert d._cal.cusum[2][4].nu == 65.0  # the rest is the default
+    # Tn follows J: the same residuals, T/J with the new J
+    import numpy as np
+    import pandas as pd
+
+    from hybridiag.signals import DIAG_INPUTS
+    df = pd.DataFrame({k: np.zeros(50) for k in DIAG_INPUTS})
+    df["U_b_sens_a"] = 300.0  # DS3 T1: |r| = 300 V
+    a = hybridiag.Diagnoser("ds3").run(df)
+    b = hybridiag.Diagnoser("ds3", calib={"cusum": {"t1": {"J": 60.0}}}).run(df)
+    np.testing.assert_allclose(b["Tn_ds3_t1"], a["Tn_ds3_t1"] / 2, rtol=1e-6)
+    for bad in ({"R_em": 0}, {"zzz": 1}, {"cusum": {"t9": {"nu": 1}}}, {"ratios": [1, 2]},
+                {"settle_n": 1.5}, {"cusum": {"t1": {"J": -1}}}, {"k_a": "x"}):
+        with pytest.raises(InputError):
+            hybridiag.Diagnoser("ds3", calib=bad)
