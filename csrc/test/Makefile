@@ -1,7 +1,7 @@
 # Pure-C unit tests of the core (no Python): `make run` builds and runs them all, in the
 # float build, plus the float-against-double comparison (test_precision built twice).
 CC      ?= cc
-CFLAGS  := -std=c99 -O1 -g -ffp-contract=off -Wall -Wextra -Wconversion -Werror -pedantic -I..
+CFLAGS  := -std=c99 -O1 -g -ffp-contract=off -Wall -Wextra -Wconversion -Werror -pedantic -Wvla -I..
 BUILD   := build
 CORE    := $(wildcard ../*.c)
 HDRS    := $(wildcard ../*.h) $(wildcard *.h)
