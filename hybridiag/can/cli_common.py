@@ -30,3 +30,24 @@ def check_realtime(x: float) -> float:
     if not x >= 0 or x != x or x == float("inf"):
         raise InputError(f"--realtime must be >= 0 and finite, not {x}")
     return x
+
+
+TABLE_SUFFIXES = (".parquet", ".csv", ".mcap")
+LOG_SUFFIXES = (".log", ".asc", ".blf", ".trc", ".mcap")
+
+
+def check_paths(out: str | None, log: str | None) -> None:
+    """Fail before the run, not after it, on an output format we cannot write."""
+    import os
+
+    from ..errors import InputError
+
+    for path, allowed, what in ((out, TABLE_SUFFIXES, "table"), (log, LOG_SUFFIXES, "log")):
+        if path is None:
+            continue
+        suffix = os.path.splitext(str(path))[1].lower()
+        if suffix not in allowed:
+            raise InputError(f"{path}: unknown {what} format '{suffix}' (choose from {', '.join(allowed)})")
+        d = os.path.dirname(os.path.abspath(str(path)))
+        if not os.path.isdir(d):
+            raise InputError(f"{path}: directory {d} does not exist")

@@ -8,7 +8,7 @@ import sys
 import threading
 
 from ..errors import InputError
-from .cli_common import add_bus_arguments
+from .cli_common import add_bus_arguments, check_paths
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -20,7 +20,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--timeout", type=float, default=None, metavar="S",
                    help="a signal older than this is unavailable (default 5 x 12.5 ms)")
     p.add_argument("--idle-stop", type=float, default=None, metavar="S",
-                   help="stop after S seconds without a frame (default: run until stopped)")
+                   help="stop S seconds after the last frame (default: run until stopped)")
     p.add_argument("-q", "--quiet", action="store_true", help="no summary line at the end")
 
 
@@ -31,6 +31,7 @@ def run(args: argparse.Namespace) -> int:
     for path, what in ((args.out, "--out"), (args.log, "--log")):
         if path is not None and not str(path).strip():
             raise InputError(f"{what} needs a file name")
+    check_paths(args.out, args.log)
     if args.timeout is not None and not args.timeout > 0:
         raise InputError("--timeout must be > 0")
     node = EcuNode(args.system, timeout=args.timeout)
@@ -40,7 +41,8 @@ def run(args: argparse.Namespace) -> int:
     def _stop(signum, frame):  # noqa: ARG001
         stop.set()
 
-    old = {s: signal.signal(s, _stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    main_thread = threading.current_thread() is threading.main_thread()
+    old = {s: signal.signal(s, _stop) for s in (signal.SIGINT, signal.SIGTERM)} if main_thread else {}
     runner = EcuRunner(node, bus, log_path=args.log, out_path=args.out, stop=stop,
                        idle_stop=args.idle_stop)
     try:

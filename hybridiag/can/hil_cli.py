@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from .cli_common import add_bus_arguments, add_plant_arguments, check_realtime
+from .cli_common import add_bus_arguments, add_plant_arguments, check_paths, check_realtime
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -23,6 +23,7 @@ def run(args: argparse.Namespace) -> int:
     from .hil import run_hil
 
     check_realtime(args.realtime)
+    check_paths(args.out, args.log)
     r = run_hil(args.cycle, args.system, args.fault, args.seed, args.duration, args.interface or "virtual",
                 args.channel, args.realtime, args.log, args.out, noise=not args.no_noise)
     if not args.quiet:
