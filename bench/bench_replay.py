@@ -14,7 +14,7 @@ the baseline on any format, a 1 h log from MCAP in <= 2 s, and a 10 h log (the d
 repeated with shifted times) streamed with peak RSS under 1 GiB and verdicts identical
 to an unchunked in-memory run.
 
-    .venv/bin/python bench/bench_replay.py [--work DIR] [--system all|ds1] [--quick]
+    .venv/bin/python bench/bench_replay.py [--work DIR] [--systems all,ds1] [--quick]
 
 ``--quick`` uses 10 minutes of the drive instead of 1.5 h (a smoke run of the script).
 """
@@ -51,21 +51,36 @@ print(n, decoded)
 """
 
 
+# The CLI, reporting its own peak RSS: VmHWM belongs to the process image after exec,
+# whereas ru_maxrss of a child also counts the parent's pages it had before exec.
+RUN_CLI = (
+    "import sys\n"
+    "from hybridiag.cli import main\n"
+    "rc = main(sys.argv[1:])\n"
+    "hwm = [x for x in open('/proc/self/status') if x.startswith('VmHWM')][0].split()[1]\n"
+    "print(f'VMHWM_KB {hwm}', file=sys.stderr)\n"
+    "sys.exit(rc)\n"
+)
+
+
 def timed(cmd: list[str]) -> tuple[float, float, str]:
-    """Run ``cmd``: (CPU s, peak RSS bytes, stdout) of that one child (os.wait4)."""
+    """Run ``cmd``: (CPU s from os.wait4, peak RSS bytes, stdout) of that one child."""
     with tempfile.TemporaryFile("w+") as out, tempfile.TemporaryFile("w+") as err:
         p = subprocess.Popen(cmd, stdout=out, stderr=err, text=True)
         _, status, ru = os.wait4(p.pid, 0)
         p.returncode = os.waitstatus_to_exitcode(status)
         out.seek(0)
         err.seek(0)
+        errs = err.read()
         if p.returncode != 0:
-            raise SystemExit(f"failed ({p.returncode}): {' '.join(cmd)}\n{err.read().strip()}")
-        return ru.ru_utime + ru.ru_stime, ru.ru_maxrss * 1024.0, out.read()
+            raise SystemExit(f"failed ({p.returncode}): {' '.join(cmd)}\n{errs.strip()}")
+        hwm = [ln for ln in errs.splitlines() if ln.startswith("VMHWM_KB ")]
+        rss = float(hwm[-1].split()[1]) * 1024.0 if hwm else float("nan")
+        return ru.ru_utime + ru.ru_stime, rss, out.read()
 
 
 def ours(log: Path, system: str, out: Path, extra: tuple[str, ...] = ()) -> list[str]:
-    return [PY, "-m", "hybridiag", "replay", str(log), "--system", system, "-q",
+    return [PY, "-c", RUN_CLI, "replay", str(log), "--system", system, "-q",
             "--out", str(out), *extra]
 
 
@@ -117,9 +132,11 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     default_work = os.path.join(tempfile.gettempdir(), "hybridiag-bench-replay")
     ap.add_argument("--work", default=os.environ.get("HYBRIDIAG_BENCH_DIR", default_work))
-    ap.add_argument("--system", default="all", choices=["all", "ds1", "ds2", "ds3"])
+    ap.add_argument("--systems", default="all,ds1",
+                    help="comma-separated --system values to measure (default all,ds1)")
     ap.add_argument("--quick", action="store_true")
     args = ap.parse_args()
+    systems = [x for x in args.systems.split(",") if x]
     work = Path(args.work)
     work.mkdir(parents=True, exist_ok=True)
     frames, paths = prepare(work, args.quick)
@@ -128,69 +145,90 @@ def main() -> int:
     base_py = work / "baseline.py"
     base_py.write_text(BASELINE)
     out = work / "results.parquet"
+    formats = ("log", "mcap", "blf", "asc", "trc")
 
-    rows = []
-    for fmt in ("log", "mcap", "blf", "asc", "trc"):
-        if fmt == "mcap":
-            base = None  # python-can's LogReader does not read MCAP
-        else:
-            base, _, txt = timed([PY, str(base_py), str(paths[fmt])])
-            assert int(txt.split()[0]) == n, f"baseline read {txt} of {n} frames"
-        cpu, rss, _ = timed(ours(paths[fmt], args.system, out))
-        rows.append((fmt, base, cpu, rss))
-        b = "-" if base is None else f"{base:.2f}"
-        print(f"  {fmt}: baseline {b} s, ours {cpu:.2f} s", flush=True)
-
-    base_log = rows[0][1]
-    print()
-    print(f"{hours:.2f} h highway, {n} frames, --system {args.system}, CPU s per process "
-          f"(imports included)")
-    print(f"{'format':8} {'baseline s':>11} {'ours s':>8} {'ours frames/s':>14} "
-          f"{'vs baseline same fmt':>21} {'vs baseline candump':>20}")
-    for fmt, base, cpu, _ in rows:
-        same = f"{base / cpu:.1f}x" if base else "-"
-        b = "-" if base is None else f"{base:.2f}"
-        print(f"{fmt:8} {b:>11} {cpu:8.2f} "
-              f"{n / cpu:14.3g} {same:>21} {base_log / cpu:19.1f}x")
-
-    # 1 h from MCAP
-    one_h = work / "highway_1h.mcap"
+    # inputs of the 1 h and 10 h runs, written before anything is timed
+    one_h = work / f"highway_1h{'_quick' if args.quick else ''}.mcap"
     if not one_h.exists():
         from hybridiag.replay.writers import write_frames
 
-        t0 = frames["t"][0]
-        write_frames(frames[frames["t"] - t0 < min(3600.0, hours * 3600.0)], one_h)
-    cpu_1h, _, _ = timed(ours(one_h, args.system, out))
-
-    # 10 h, streamed, against an unchunked in-memory run
-    ten_h = work / "highway_10h.mcap"
+        write_frames(frames[frames["t"] - frames["t"][0] < 3600.0], one_h)
+    ten_h = work / f"highway_10h{'_quick' if args.quick else ''}.mcap"
     if not ten_h.exists():
         from hybridiag.replay.results_mcap import McapOut
 
         with McapOut(ten_h) as m:
-            m.frames(repeated(frames, 10.0 if not args.quick else 1.0))
-    big_out = work / "results_10h.parquet"
-    cpu_10h, rss_10h, _ = timed(ours(ten_h, args.system, big_out))
+            m.frames(repeated(frames, 1.0 if args.quick else 10.0))
+    hours_1h = min(1.0, hours)
+
+    base: dict[str, float] = {}
+    for fmt in formats:
+        if fmt == "mcap":
+            continue  # python-can's LogReader does not read MCAP
+        cpu, _, txt = timed([PY, str(base_py), str(paths[fmt])])
+        assert int(txt.split()[0]) == n, f"baseline read {txt} of {n} frames"
+        base[fmt] = cpu
+        print(f"  baseline {fmt}: {cpu:.2f} s", flush=True)
+    ours_cpu: dict[tuple[str, str], float] = {}
+    for system in systems:
+        for fmt in formats:
+            cpu, _, _ = timed(ours(paths[fmt], system, out))
+            ours_cpu[system, fmt] = cpu
+            print(f"  ours {system} {fmt}: {cpu:.2f} s", flush=True)
+
+    print()
+    print(f"{hours:.2f} h highway, {n} frames; CPU s of the whole process (imports included);")
+    print("baseline = python-can LogReader + one cantools decode per frame; ours = "
+          "'hybridiag replay LOG --system S --out results.parquet'")
+    head = f"{'format':7} {'baseline s':>10} {'frames/s':>9}"
+    for system in systems:
+        head += f" | {system + ' s':>7} {'frames/s':>9} {'x same':>7} {'x candump':>9}"
+    print(head)
+    for fmt in formats:
+        b = base.get(fmt)
+        line = f"{fmt:7} {'-' if b is None else f'{b:.2f}':>10} " \
+               f"{'-' if b is None else f'{n / b:.3g}':>9}"
+        for system in systems:
+            c = ours_cpu[system, fmt]
+            same = "-" if b is None else f"{b / c:.1f}x"
+            line += f" | {c:7.2f} {n / c:9.3g} {same:>7} {base['log'] / c:8.1f}x"
+        print(line)
+
+    checks = []
+    for system in systems:
+        cpu_1h, _, _ = timed(ours(one_h, system, out))
+        mcap, log = ours_cpu[system, "mcap"], ours_cpu[system, "log"]
+        tag = f"--system {system}:"
+        checks += [
+            (f"{tag} MCAP >= 10x faster than the baseline on candump: {base['log'] / mcap:.1f}x",
+             base["log"] / mcap >= 10),
+            (f"{tag} candump >= 3x faster than the baseline on candump: {base['log'] / log:.1f}x",
+             base["log"] / log >= 3),
+            (f"{tag} never slower than the baseline on the same format: " + ", ".join(
+                f"{f} {base[f] / ours_cpu[system, f]:.1f}x" for f in base),
+             all(ours_cpu[system, f] < base[f] for f in base)),
+            (f"{tag} {hours_1h:.1f} h from MCAP in <= 2 s: {cpu_1h:.2f} s", cpu_1h <= 2.0),
+        ]
+
+    # 10 h, streamed by the CLI, against an unchunked in-memory run
     import pandas as pd
     from hybridiag.replay import replay
 
+    system = systems[0]
+    big_out = work / "results_10h.parquet"
+    del frames
+    cpu_10h, rss_10h, _ = timed(ours(ten_h, system, big_out))
     streamed = pd.read_parquet(big_out)
-    whole = replay(ten_h, args.system, chunk=1 << 40)
-    same_10h = streamed.equals(whole.reset_index(drop=True)) or _frames_equal(streamed, whole)
+    whole = replay(ten_h, system, chunk=1 << 40)
+    same_10h = _frames_equal(streamed, whole)
     n_10h = whole.attrs["replay"]["read"]["frames"]
-
-    mcap_cpu = rows[1][2]
-    checks = [
-        (f"MCAP >= 10x faster than the baseline on candump: {base_log / mcap_cpu:.1f}x",
-         base_log / mcap_cpu >= 10),
-        (f"candump >= 3x faster than the baseline on candump: {base_log / rows[0][2]:.1f}x",
-         base_log / rows[0][2] >= 3),
-        ("never slower than the baseline on the same format: " + ", ".join(
-            f"{f} {b / c:.1f}x" for f, b, c, _ in rows if b), all(c < b for _, b, c, _ in rows if b)),
-        (f"1 h from MCAP in <= 2 s: {cpu_1h:.2f} s", cpu_1h <= 2.0),
-        (f"10 h ({n_10h} frames) streamed: peak RSS {rss_10h / GIB:.2f} GiB < 1 GiB, "
-         f"{cpu_10h:.1f} s CPU", rss_10h < GIB),
-        ("10 h verdicts identical to the unchunked in-memory run", same_10h),
+    h_10h = (whole["t"].iloc[-1] - whole["t"].iloc[0]) / 3600.0
+    checks += [
+        (f"--system {system}: {h_10h:.1f} h ({n_10h} frames) streamed to parquet: peak RSS "
+         f"{rss_10h / GIB:.2f} GiB < 1 GiB ({cpu_10h:.1f} s CPU, {n_10h / cpu_10h:.3g} frames/s)",
+         rss_10h < GIB),
+        (f"--system {system}: {h_10h:.1f} h verdicts identical to the unchunked in-memory run",
+         same_10h),
     ]
     print()
     for text, ok in checks:

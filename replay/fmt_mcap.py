@@ -3,7 +3,8 @@
 Read with mcap's streaming reader (CRCs checked), so a truncated or corrupted file
 delivers every message before the damage and reports where it stopped. Channels of
 other schemas (results, decoded signals) are ignored; the schemas are documented in
-:mod:`hybridiag.replay.mcap_schema`.
+:mod:`hybridiag.replay.mcap_schema`. A file with both conventions is read from the
+batch channel (ROS 2 frames seen after it are counted as skipped, not replayed twice).
 """
 
 from __future__ import annotations
@@ -44,6 +45,10 @@ def read(path: str, report: ReadReport) -> Iterator[np.ndarray]:
                             continue
                         yield np.frombuffer(rec.data, dtype=FRAME_DTYPE)
                     elif k == "ros2":
+                        if "batch" in kind.values():
+                            # the same frames twice would be replayed twice: batch wins
+                            report.skip("ROS 2 frames beside the batch channel", 1)
+                            continue
                         ros.append(rec.data)
                         if len(ros) >= ROS2_BATCH:
                             yield _ros(ros, report)

@@ -122,3 +122,18 @@ def test_candump_fast_and_slow_lines_keep_file_order(tmp_path):
 def python_can_frames_norm(path):
     ref = python_can_frames(path)
     return ref
+
+
+def test_mcap_with_both_conventions_is_read_once(tmp_path):
+    from hybridiag.replay.results_mcap import McapOut
+
+    frames = synthetic(2000, special=False)
+    frames["channel"] = 0
+    path = tmp_path / "both.mcap"
+    with McapOut(path) as out:
+        out.frames([frames])
+        out.frames([frames], ros2=True)
+    report = ReadReport(str(path))
+    got = read_all(path, report)
+    assert frames_equal(got, frames)
+    assert report.skipped == {"ROS 2 frames beside the batch channel": frames.size}
