@@ -120,50 +120,89 @@ def tokens(
     return start, end, count
 
 
+class TokenTable:
+    """Token positions of fixed-layout lines, computed per column on demand.
+
+    Behaves like the (n_lines, max_tokens) array of :func:`tokens` for ``t[:, k]``,
+    ``t[rows, k]`` and ``t.shape``: position = line start + the offset of token k in
+    the line's layout (-1 where the layout has fewer tokens). Nothing of size
+    n_lines x max_tokens is ever built.
+    """
+
+    def __init__(self, base: np.ndarray, layout: np.ndarray | None, offsets: np.ndarray):
+        self.base, self.layout, self.offsets = base, layout, offsets
+        self.shape = (base.size, offsets.shape[1])
+
+    def __getitem__(self, key):
+        rows, k = key
+        if self.layout is None:  # one layout
+            off = self.offsets[0, k]
+            base = self.base[rows]
+            if np.ndim(off) == 0:
+                return base + off if off >= 0 else np.full(base.shape, -1, dtype=np.int64)
+            return np.where(off >= 0, base + off, -1)
+        off = self.offsets[self.layout[rows], k]
+        return np.where(off >= 0, self.base[rows] + off, -1)
+
+
 def _fixed_tokens(buf: np.ndarray, line_starts: np.ndarray, max_tokens: int):
-    """Tokens of machine-written logs, where all lines of one length share one layout
+    """Tokens of machine-written logs, where the lines of one length share a few layouts
     (fixed-width columns): one 2-D gather per line length instead of per-token work.
-    None when some length group has lines of different layouts."""
+    None when a length has too many layouts (then the general tokenizer runs)."""
     ends = np.empty_like(line_starts)
     ends[:-1] = line_starts[1:] - 1
     ends[-1] = buf.size - 1
     n_lines = line_starts.size
-    start = np.full((n_lines, max_tokens), -1, dtype=np.int64)
-    end = np.full((n_lines, max_tokens), -1, dtype=np.int64)
-    count = np.zeros(n_lines, dtype=np.int64)
     groups = _length_groups(ends - line_starts)
     if len(groups) > 64:
         return None
+    patterns: list[np.ndarray] = []
+    layout = np.zeros(n_lines, dtype=np.int16)
     for length, rows in groups:
-        if length == 0:
-            continue
-        rows = np.arange(n_lines)[rows]
-        ls = line_starts[rows]
-        ws = _WS[gather(buf, ls, length)]
+        ws = _WS[gather(buf, line_starts[rows], length)] if length else np.zeros((1, 0), bool)
         if (ws == ws[0]).all():
-            layouts = [(ws[0], slice(None))]
+            found = [(ws[0], slice(None))]
         else:
-            # a few layouts share this length (header and comment lines, say)
-            keys = np.ascontiguousarray(np.packbits(ws, axis=1))
-            keys = keys.view(f"V{keys.shape[1]}").ravel()
-            uniq, first, inv = np.unique(keys, return_index=True, return_inverse=True)
+            # a few layouts share this length (7- and 8-digit ids padded to one width,
+            # header lines): group by a hash of the whitespace bits, then verify
+            packed = np.packbits(ws, axis=1)
+            pad = (-packed.shape[1]) % 8
+            if pad:
+                packed = np.concatenate(
+                    (packed, np.zeros((packed.shape[0], pad), dtype=np.uint8)), axis=1)
+            words = np.ascontiguousarray(packed).view("<u8")
+            h = words[:, 0].copy()
+            for j in range(1, words.shape[1]):
+                h = (h * np.uint64(1000003)) ^ words[:, j]
+            uniq, first, inv = np.unique(h, return_index=True, return_inverse=True)
             if uniq.size > 64:
                 return None
-            layouts = [(ws[first[i]], np.flatnonzero(inv == i)) for i in range(uniq.size)]
-        for pattern, sub in layouts:
-            non = ~pattern
-            t0 = np.flatnonzero(non & ~np.concatenate(([False], non[:-1])))
-            t1 = np.flatnonzero(non & ~np.concatenate((non[1:], [False]))) + 1
-            k = min(t0.size, max_tokens)
-            r, base = rows[sub], ls[sub]
-            off0 = np.full(max_tokens, -1, dtype=np.int64)
-            off1 = off0.copy()
-            off0[:k], off1[:k] = t0[:k], t1[:k]
-            # whole rows at once (row-wise fancy assignment is a memcpy per row)
-            start[r] = np.where(off0 >= 0, base[:, None] + off0, -1)
-            end[r] = np.where(off1 >= 0, base[:, None] + off1, -1)
-            count[r] = t0.size
-    return start, end, count
+            order = np.argsort(inv, kind="stable")
+            bounds = np.cumsum(np.bincount(inv, minlength=uniq.size))[:-1]
+            found = []
+            for i, sub in enumerate(np.split(order, bounds)):
+                if not (ws[sub] == ws[first[i]]).all():
+                    return None  # a hash collision: let the general tokenizer do it
+                found.append((ws[first[i]], sub))
+        idx = np.arange(n_lines)[rows]
+        for pattern, sub in found:
+            layout[idx[sub]] = len(patterns)
+            patterns.append(pattern)
+        if len(patterns) > 256:
+            return None
+    off0 = np.full((len(patterns), max_tokens), -1, dtype=np.int64)
+    off1 = off0.copy()
+    count = np.zeros(len(patterns), dtype=np.int64)
+    for i, pattern in enumerate(patterns):
+        non = ~pattern
+        t0 = np.flatnonzero(non & ~np.concatenate(([False], non[:-1])))
+        t1 = np.flatnonzero(non & ~np.concatenate((non[1:], [False]))) + 1
+        k = min(t0.size, max_tokens)
+        off0[i, :k], off1[i, :k] = t0[:k], t1[:k]
+        count[i] = t0.size
+    lay = None if len(patterns) == 1 else layout
+    return (TokenTable(line_starts, lay, off0), TokenTable(line_starts, lay, off1),
+            count[layout])
 
 
 def _length_groups(n: np.ndarray) -> list[tuple[int, np.ndarray | slice]]:

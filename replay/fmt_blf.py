@@ -172,7 +172,9 @@ def read(path: str, report: ReadReport) -> Iterator[np.ndarray]:
     from can.io.blf import systemtime_to_timestamp
 
     report.format = "blf"
-    with open(path, "rb") as f:
+    from . import _textscan
+
+    with _textscan.open_binary(path) as f:  # .blf.gz too
         head = f.read(FILE_HEADER.size)
         if len(head) < FILE_HEADER.size or head[:4] != b"LOGG":
             raise InputError(f"{path}: not a BLF file (no LOGG header)")

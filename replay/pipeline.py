@@ -77,6 +77,10 @@ class ReplayInfo:
 
     def add_sampler_stats(self, stats) -> None:
         d = stats.as_dict()
+        # the sampler's spans are in log time; the output's in time from sample 0
+        t0 = self.t0_log or 0.0
+        d["stale_spans"] = {k: [[a - t0, b - t0] for a, b in v]
+                            for k, v in d.get("stale_spans", {}).items()}
         acc = self.sampler
         for k, v in d.items():
             if isinstance(v, dict):
@@ -116,9 +120,10 @@ class _Segment:
             self.offset = t_log0 - info.t0_log
         k = np.rint((table["t"].to_numpy() - t_log0) / s.Ts)
         t = self.offset + k * s.Ts
-        inputs = pd.DataFrame({"t": t})
+        cols = {"t": t}
         for c in DIAG_INPUTS:
-            inputs[c] = table[c].to_numpy() if c in table.columns else np.nan
+            cols[c] = table[c].to_numpy() if c in table.columns else np.full(len(t), np.nan)
+        inputs = pd.DataFrame(cols)
         outs = [d.run(inputs) for d in self.diags]
         verdicts = outs[0] if len(outs) == 1 else pd.concat(
             [outs[0]] + [o.drop(columns="t") for o in outs[1:]], axis=1
@@ -244,9 +249,13 @@ class _Reorder:
 
     def push(self, frames: np.ndarray) -> np.ndarray:
         t = frames["t"]
-        rm = np.maximum.accumulate(np.concatenate(([self.run_max], t)))
-        late = int(np.count_nonzero(t < rm[:-1]))
-        self.run_max = float(rm[-1])
+        if t[0] >= self.run_max and (t[1:] >= t[:-1]).all():
+            late = 0  # the usual case, checked without a running maximum
+            self.run_max = float(t[-1])
+        else:
+            rm = np.maximum.accumulate(np.concatenate(([self.run_max], t)))
+            late = int(np.count_nonzero(t < rm[:-1]))
+            self.run_max = float(rm[-1])
         self.info.reordered += late
         p = frames if self.pending is None else np.concatenate((self.pending, frames))
         if late or (self.pending is not None and self.pending.size and t[0] < self.pending["t"][-1]):

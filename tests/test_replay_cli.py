@@ -193,3 +193,22 @@ def test_csv_table_is_told_apart_from_a_can_log(tmp_path, capsys):
     assert rc == 2 and "not a python-can CSV log" in err
     with pytest.raises(InputError):
         replay(table)
+
+
+def test_missing_signal_spans_are_reported_in_output_time(tmp_path, frames, capsys):
+    from hybridiag.can.codec import Codec
+
+    codec = Codec.default()
+    bms = codec.by_name["HD_BATT1"]
+    gone = frames.copy()
+    gone["t"] += 1.7e9  # an absolute log time base
+    t_rel = gone["t"] - gone["t"][0]
+    drop = (codec.lookup(gone["id"], gone["ext"]) == bms.index) & (t_rel > 10) & (t_rel < 15)
+    log = tmp_path / "x.log"
+    write_frames(gone[~drop], log)
+    got = replay(log, "ds1")
+    spans = got.attrs["replay"]["sampler"]["stale_spans"]
+    some = next(iter(spans.values()))
+    assert len(some) == 1 and 10.0 < some[0][0] < 10.2 and 14.8 < some[0][1] < 15.1
+    rc, out, _ = _run(capsys, log, "--system", "ds1")
+    assert rc == 0 and "invalid spans" in out

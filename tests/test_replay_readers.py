@@ -82,7 +82,7 @@ def test_mcap_ros2_round_trip(tmp_path):
     assert np.max(np.abs(got["t"] - frames["t"])) < 1e-6  # 1 ns, at 1.7e9 s float spacing
 
 
-@pytest.mark.parametrize("fmt", ["log", "asc", "csv"])
+@pytest.mark.parametrize("fmt", ["log", "asc", "csv", "blf", "trc"])
 def test_gzip_is_looked_through(tmp_path, fmt):
     frames = synthetic(500)
     path = tmp_path / f"x.{fmt}"
