@@ -57,11 +57,15 @@ class Sink:
                 )
             self._pq.write_table(table.cast(self._schema))
         elif self.suffix == ".csv":
+            # pyarrow's C++ CSV writer: pandas' to_csv takes ~10x longer on long logs
+            import pyarrow as pa
+            import pyarrow.csv as pacsv
+
+            table = pa.Table.from_pandas(verdicts, preserve_index=False)
             if self._csv is None:
-                self._csv = open(self.path, "w", newline="")  # noqa: SIM115 - closed in close()
-                verdicts.to_csv(self._csv, index=False)
-            else:
-                verdicts.to_csv(self._csv, index=False, header=False)
+                self._schema = table.schema
+                self._csv = pacsv.CSVWriter(self.path, self._schema)
+            self._csv.write_table(table.cast(self._schema))
         else:
             from .results_mcap import McapOut
 

@@ -212,3 +212,20 @@ def test_missing_signal_spans_are_reported_in_output_time(tmp_path, frames, caps
     assert len(some) == 1 and 10.0 < some[0][0] < 10.2 and 14.8 < some[0][1] < 15.1
     rc, out, _ = _run(capsys, log, "--system", "ds1")
     assert rc == 0 and "invalid spans" in out
+
+
+def test_cli_csv_out_reads_back_to_the_same_numbers(tmp_path, frames, capsys):
+    log = tmp_path / "d.log"
+    write_frames(frames, log)
+    rc, _, err = _run(capsys, log, "--system", "ds1", "--out", tmp_path / "r.csv", "-q")
+    assert rc == 0, err
+    got = pd.read_csv(tmp_path / "r.csv", keep_default_na=False, na_values=["nan", ""])
+    ref = replay(log, "ds1")
+    assert list(got.columns) == list(ref.columns) and len(got) == len(ref)
+    for c in ref.columns:
+        if ref[c].dtype.kind == "f":
+            np.testing.assert_array_equal(got[c].to_numpy(float), ref[c].to_numpy(float), err_msg=c)
+        elif ref[c].dtype.kind == "b":
+            assert (got[c].astype(str).str.lower() == ref[c].astype(str).str.lower()).all(), c
+        else:
+            assert (got[c].astype(object).fillna("").astype(str) == ref[c].astype(str)).all(), c
