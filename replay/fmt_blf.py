@@ -38,8 +38,8 @@ SIG = np.frombuffer(b"LOBJ", dtype="<u4")[0]
 def _u(data: np.ndarray, off: np.ndarray, dtype: str) -> np.ndarray:
     """Little-endian integers of ``dtype`` at byte offsets ``off``."""
     size = np.dtype(dtype).itemsize
-    idx = off[:, None] + np.arange(size)
-    return np.ascontiguousarray(data[idx]).view(dtype).ravel()
+    win = np.lib.stride_tricks.sliding_window_view(data, size)
+    return np.ascontiguousarray(win[off]).view(dtype).ravel()
 
 
 class _Parser:
@@ -69,9 +69,12 @@ class _Parser:
         if not ((_u(arr, offs, "<u4") == SIG).all() and (_u(arr, offs + 8, "<u4") == size).all()):
             return None, 0
         tail = n * size
-        # what follows must be an incomplete object, or the walker takes over
+        # what follows must be the start of an incomplete object of the same size (it
+        # continues in the next container), or the walker takes over
         if arr.size - tail >= 16:
-            return None, 0
+            head = _u(arr, np.array([tail, tail + 8]), "<u4")
+            if head[0] != SIG or head[1] != size:
+                return None, 0
         return offs, tail
 
     def _walk(self, data: bytes):
@@ -125,7 +128,7 @@ class _Parser:
             sub["ext"] = (can_id & CAN_MSG_EXT) != 0
             sub["dlc"] = dlc
             sub["channel"] = (_u(arr, q + ch_at, "<u2").astype(np.int64) - 1).clip(0, 255)
-            payload = arr[(q + data_at)[:, None] + np.arange(8)]
+            payload = np.lib.stride_tricks.sliding_window_view(arr, 8)[q + data_at]
             payload[np.arange(8)[None, :] >= dlc[:, None]] = 0
             sub["data"] = payload
             if mask is classic:
@@ -168,9 +171,19 @@ class _Corrupt(Exception):
     pass
 
 
-def read(path: str, report: ReadReport) -> Iterator[np.ndarray]:
-    from can.io.blf import systemtime_to_timestamp
+def systemtime_to_timestamp(st) -> float:
+    """The header's SYSTEMTIME as python-can's BLFReader converts it (same float)."""
+    import datetime
 
+    try:
+        return datetime.datetime(
+            st[0], st[1], st[3], st[4], st[5], st[6], st[7] * 1000, tzinfo=datetime.timezone.utc
+        ).timestamp()
+    except ValueError:
+        return 0
+
+
+def read(path: str, report: ReadReport) -> Iterator[np.ndarray]:
     report.format = "blf"
     from . import _textscan
 

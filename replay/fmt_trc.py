@@ -20,19 +20,54 @@ from .readers import message_row, python_can_reader, rows_to_frames
 from .report import ReadReport
 
 
-def _header(path: str):
-    import can
-    from can.io.trc import TRCFileVersion
+class _Header:
+    """The ``;$`` header lines of a TRC 2.x file, read as python-can's TRCReader reads them
+    (its start time conversion included), without importing python-can."""
 
-    with open(path, encoding="utf-8", errors="replace") as f:
-        r = can.TRCReader(f)
-        try:
+    def __init__(self, version: str, start: float | None, columns: dict[str, int]) -> None:
+        self.version, self._start_time, self.columns = version, start, columns
+        self._pc = None
+
+    def _parse_line(self, line: str):
+        """python-can's parser for one line the fast path did not take."""
+        if self._pc is None:
+            import io
+
+            import can
+
+            names = ",".join(sorted(self.columns, key=self.columns.get))
+            head = f";$FILEVERSION={self.version}\n;$STARTTIME=0\n;$COLUMNS={names}\n"
+            r = can.TRCReader(io.StringIO(head))
             r._extract_header()
-        except (ValueError, NotImplementedError, IndexError):
-            return None
-        if r.file_version not in (TRCFileVersion.V2_0, TRCFileVersion.V2_1):
-            return None
-        return r
+            r._start_time = self._start_time
+            self._pc = r
+        return self._pc._parse_line(line)
+
+
+def _header(path: str) -> _Header | None:
+    from datetime import datetime, timedelta, timezone
+
+    version, start, columns = None, None, None
+    with open(path, encoding="utf-8", errors="replace") as f:
+        for raw in f:
+            line = raw.strip()
+            if line.startswith(";$FILEVERSION"):
+                version = line.split("=", 1)[1] if "=" in line else None
+            elif line.startswith(";$STARTTIME"):
+                try:
+                    days = float(line.split("=", 1)[1])
+                    start = (datetime(1899, 12, 30, tzinfo=timezone.utc)
+                             + timedelta(days=days)).timestamp()
+                except (IndexError, ValueError, OverflowError):
+                    return None
+            elif line.startswith(";$COLUMNS"):
+                names = line.split("=", 1)[1].split(",") if "=" in line else []
+                columns = {c: names.index(c) for c in names}
+            elif not line.startswith(";"):
+                break
+    if version not in ("2.0", "2.1") or start is None or not columns:
+        return None
+    return _Header(version, start, columns)
 
 
 def read(path: str, report: ReadReport) -> Iterator[np.ndarray]:

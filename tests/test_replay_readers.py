@@ -137,3 +137,19 @@ def test_mcap_with_both_conventions_is_read_once(tmp_path):
     got = read_all(path, report)
     assert frames_equal(got, frames)
     assert report.skipped == {"ROS 2 frames beside the batch channel": frames.size}
+
+
+def test_trc_lines_off_the_fast_path_match_python_can(tmp_path):
+    frames = synthetic(300, special=False)
+    path = tmp_path / "x.trc"
+    write_frames(frames, path)
+    text = path.read_text()
+    extra = "      300       9999.000 RR  1     0123 Rx -  2\r\n      301      10000.000 ER  1 garbage\r\n"
+    path.write_text(text + extra)
+    report = ReadReport(str(path))
+    ours = read_all(path, report)
+    ref = python_can_frames(path)
+    assert ours.size == ref.size == 301
+    for name in FRAME_DTYPE.names:
+        assert np.array_equal(ours[name], ref[name]), name
+    assert ours["flags"][-1] == FLAG_REMOTE and report.skipped == {"unreadable lines": 1}
