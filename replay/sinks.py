@@ -52,8 +52,11 @@ class Sink:
                 # column costs more than all the rest of the write
                 strings = [f.name for f in self._schema if not (
                     pa.types.is_floating(f.type) or pa.types.is_boolean(f.type))]
+                # min/max statistics only for t (what a reader filters on): computing
+                # them for every column costs a third of the write
                 self._pq = pq.ParquetWriter(
-                    self.path, self._schema, compression="snappy", use_dictionary=strings
+                    self.path, self._schema, compression="snappy", use_dictionary=strings,
+                    write_statistics=["t"],
                 )
             self._pq.write_table(table.cast(self._schema))
         elif self.suffix == ".csv":
