@@ -167,7 +167,7 @@ def run(vref, sin_a, fault_events, nz_we, nz_wem, nz_ib, p, substeps):
     o_Ib, o_Ub, o_ped, o_Uc, o_Temr, o_Ter, o_ice, o_Tbc = z[:], z[:], z[:], z[:], z[:], z[:], z[:], z[:]
     o_socc, o_mfr, o_Treq, o_s = z[:], z[:], z[:], z[:]
 
-    E_fuel = E_chem = E_chem_abs = E_ind = E_fric = E_cu = E_k = E_R = E_pel = 0.0
+    E_fuel = E_chem = E_chem_abs = E_fric = E_cu = E_k = E_R = E_pel = 0.0
     E_gbi = E_gbe = E_slip = E_lock = E_sync = E_drag = E_roll = E_grade = E_brake = 0.0
 
     def e_kin(m_v, w_w, w_mj, w_e):
@@ -316,7 +316,7 @@ def run(vref, sin_a, fault_events, nz_we, nz_wem, nz_ib, p, substeps):
             else:  # more than the pack can give: limited (never reached at 33 kW)
                 I_b = nU / (2.0 * nR)
                 U_b = nU - nR * I_b
-                E_pel += (P_el - I_b * U_b) * dt
+                E_pel += (P_el - I_b * U_b)
             # engine (A.3.2)
             T_e = ice * ce1 - (pf0 + pg + pf2 * w_e * w_e) * ce2
             P_f = ice * w_e * c_fuel_pow
@@ -338,8 +338,8 @@ def run(vref, sin_a, fault_events, nz_we, nz_wem, nz_ib, p, substeps):
                 eta = eta_pos if T_mj > T_gbl else eta_neg
                 T_gb = (T_mj - T_gbl) * eta * u_gb
                 F_drv = T_gb * u_f
-                E_gbi += T_gbl * w_mj * dt
-                E_gbe += (T_mj - T_gbl) * (1.0 - eta) * w_mj * dt
+                E_gbi += T_gbl * w_mj
+                E_gbe += (T_mj - T_gbl) * (1.0 - eta) * w_mj
             else:
                 T_c = T_e if locked else T_c_max * ped * ((slip > 0.0) - (slip < 0.0))
                 Tc_pow = 0.0 if locked else T_c * slip
@@ -388,21 +388,20 @@ def run(vref, sin_a, fault_events, nz_we, nz_wem, nz_ib, p, substeps):
                 o_s[k] = s_dist
                 I_b0 = I_b
 
-            # ledger (forward Euler: powers at the step's start times dt)
+            # ledger: sums of the powers at each step's start (forward Euler), times dt at the end
             P_ch = nU * I_b
-            E_fuel += P_f * dt
-            E_chem += P_ch * dt
-            E_chem_abs += (P_ch if P_ch > 0.0 else -P_ch) * dt
-            E_ind += (1.0 - eta_ei) * P_f * dt
-            E_fric += (pf0 + pg + pf2 * w_e * w_e) * ce2 * w_e * dt
-            E_cu += P_cu * dt
-            E_k += P_k * dt
-            E_R += nR * I_b * I_b * dt
-            E_slip += Tc_pow * dt
-            E_drag += T_d * w_w * dt
-            E_roll += T_r * w_w * dt
-            E_grade += T_g * w_w * dt
-            E_brake += T_b_e * w_w * dt
+            E_fuel += P_f
+            E_chem += P_ch
+            E_chem_abs += (P_ch if P_ch > 0.0 else -P_ch)
+            E_fric += (pf0 + pg + pf2 * w_e * w_e) * ce2 * w_e
+            E_cu += P_cu
+            E_k += P_k
+            E_R += nR * I_b * I_b
+            E_slip += Tc_pow
+            E_drag += T_d * w_w
+            E_roll += T_r * w_w
+            E_grade += T_g * w_w
+            E_brake += T_b_e * w_w
 
             # integrate to the next step
             if gear:
@@ -458,7 +457,8 @@ def run(vref, sin_a, fault_events, nz_we, nz_wem, nz_ib, p, substeps):
         "T_req": o_Treq, "s": o_s,
     }
     ledger = dict(zip(LEDGER, (
-        E_fuel, E_chem, E_ind, E_fric, E_cu, E_k, E_R, E_pel, E_gbi, E_gbe, E_slip, E_lock,
-        E_sync, E_drag, E_roll, E_grade, E_brake, E_kin1 - E_kin0, E_chem_abs,
+        E_fuel * dt, E_chem * dt, (1.0 - eta_ei) * E_fuel * dt, E_fric * dt, E_cu * dt, E_k * dt,
+        E_R * dt, E_pel * dt, E_gbi * dt, E_gbe * dt, E_slip * dt, E_lock, E_sync, E_drag * dt,
+        E_roll * dt, E_grade * dt, E_brake * dt, E_kin1 - E_kin0, E_chem_abs * dt,
     )))
     return cols, ledger
