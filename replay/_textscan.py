@@ -360,7 +360,7 @@ def spaced_hex_bytes(
     """Data bytes as 'XX XX XX' with single spaces from token column ``first`` (how loggers
     write them), in one gather; None if some row is laid out otherwise."""
     rows = s.shape[0]
-    if rows == 0 or first + max_n > s.shape[1] + 8:
+    if rows == 0 or first >= s.shape[1]:
         return None
     s0 = s[:, first]
     last = first + np.maximum(n, 1) - 1

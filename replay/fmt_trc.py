@@ -1,10 +1,10 @@
 """PEAK PCAN-View TRC logs (``.trc``), versions 2.0/2.1 on the fast path.
 
-The header (``;$FILEVERSION``, ``;$STARTTIME``, ``;$COLUMNS``) is read by python-can's
-TRCReader itself, so the start time is converted exactly as python-can converts it;
-data lines are then parsed with numpy: time = offset_ms / 1000 + start, the same float
-operations python-can does. Versions 1.x, and lines the fast path does not take
-(remote, FD, error, bus events), go through python-can.
+The header (``;$FILEVERSION``, ``;$STARTTIME``, ``;$COLUMNS``) is read the way
+python-can's TRCReader reads it (the start time converted through the same datetime
+arithmetic); data lines are then parsed with numpy: time = offset_ms / 1000 + start,
+the same float operations python-can does. Versions 1.x go to python-can, and so do
+lines the fast path does not take (remote, FD, error, bus events), one by one.
 """
 
 from __future__ import annotations
