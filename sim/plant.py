@@ -234,7 +234,12 @@ def run(vref, sin_a, fault_events, nz_we, nz_wem, nz_ib, p, substeps):
         v = r_w * w_w
         e = vr - v
         u = Kp * e + Ki * I_pi
-        if u >= 1.0:
+        if vr <= eps:
+            # the cycle says stand: hold the brake (thesis silent; else a truck that
+            # stops on a grade rolls back, the PI seeing no error at v = 0)
+            u = -1.0
+            I_pi = 0.0
+        elif u >= 1.0:
             u = 1.0
             if not (anti_windup and e > 0):
                 I_pi += Ts * e

@@ -87,3 +87,13 @@ def test_ems_splits_as_the_m_code(ftp):
     assert d.T_b_ctrl.min() >= 0
     assert (d.T_e_req >= -1e-9).all()
     assert d.T_b_ctrl.max() > 1000 and d.T_em.min() < -100 and d.T_em.max() > 100
+
+
+def test_stops_and_starts_on_a_grade_without_rolling_back():
+    import pandas as pd
+
+    c = pd.DataFrame({"time_s": [0, 5, 60, 120, 180, 230], "speed_mps": [0, 0, 15, 15, 0, 0],
+                      "grade": [0.05] * 6})
+    d = simulate(c, seed=2)
+    assert d.v.min() > -0.05 and d.v.iloc[-800:].abs().max() < 1e-9
+    assert _rms(d) < 0.3
