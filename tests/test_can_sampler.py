@@ -160,3 +160,28 @@ def test_a_duplicate_after_early_close_goes_to_the_next_sample(data):
     b, _ = _run(g, chunk=1)
     pd.testing.assert_frame_equal(a, b)
     assert sa.stats.late_frames == 1
+
+
+@pytest.mark.parametrize("mode", ["compressed", "jittery", "mixed"])
+def test_chunk_invariance_when_frames_do_not_follow_the_grid(data, mode):
+    # SocketCAN stamps wall time: as fast as possible compresses it, real time jitters
+    _, f0 = data
+    rng = np.random.default_rng({"compressed": 1, "jittery": 2, "mixed": 3}[mode])
+    for _ in range(3):
+        f = f0.copy()
+        n = len(f)
+        if mode == "compressed":
+            dt = rng.exponential(2e-5, n)
+        elif mode == "jittery":
+            dt = np.maximum(np.diff(np.concatenate([[0], f["t"]])) + rng.normal(0, 1e-3, n), 1e-6)
+        else:
+            dt = np.where(rng.random(n) < 0.5, 1e-5, rng.uniform(0, 0.02, n))
+            dt[rng.random(n) < 0.002] = rng.uniform(0.01, 0.3)      # pauses
+        f["t"] = 1.797e9 + np.cumsum(dt)
+        one, _ = _run(f)
+        s = Sampler()
+        cuts = np.sort(rng.choice(np.arange(1, n), size=200, replace=False))
+        parts = [s.feed(p) for p in np.split(f, cuts)] + [s.flush()]
+        pd.testing.assert_frame_equal(one, pd.concat(parts, ignore_index=True))
+        if mode == "compressed":  # compressed time is not stale time
+            assert not one[list(S.DIAG_INPUTS)].isna().any().any()

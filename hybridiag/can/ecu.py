@@ -180,6 +180,7 @@ class EcuRunner:
         self._tx: list[np.ndarray] = []
         self.received = 0
         self.latencies: list[float] = []   # wall s from a batch's arrival to its verdicts sent
+        self.verdict_wall: list[float] = []  # per sample: monotonic wall time its verdict went out
         self.error: BaseException | None = None
         self._virtual = bus_kind(bus) == "virtual"
 
@@ -210,12 +211,16 @@ class EcuRunner:
                     break
                 batch.append(m)
             frames = messages_to_frames(batch)
+            frames["t"] = quantise_us(frames["t"])
             self.received += len(frames)
             self._rx.append(frames)
+            n0 = node.stats.samples
             out = node.handle(frames)
             self._send(out)
+            now = time.monotonic()
+            self.verdict_wall.extend([now] * (node.stats.samples - n0))
             if len(out):
-                self.latencies.append(time.monotonic() - t_wall)
+                self.latencies.append(now - t_wall)
 
     def _send(self, out: np.ndarray) -> None:
         if not len(out):
@@ -248,6 +253,15 @@ class EcuRunner:
             write_log(self.record(), self.log_path)
         if self.out_path:
             write_table(self.node.verdict_table(), self.out_path)
+
+
+def quantise_us(t: np.ndarray) -> np.ndarray:
+    """Timestamps as a candump/ASC log writes and reads them back (6 decimals).
+
+    The ECU samples by these, so that replaying its log gives its verdicts bit for bit
+    (SocketCAN stamps in nanoseconds; a log keeps microseconds).
+    """
+    return np.array([float(f"{x:f}") for x in t.tolist()], dtype=np.float64)
 
 
 def write_log(frames: np.ndarray, path: str) -> None:

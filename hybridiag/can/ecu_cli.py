@@ -45,6 +45,8 @@ def run(args: argparse.Namespace) -> int:
     old = {s: signal.signal(s, _stop) for s in (signal.SIGINT, signal.SIGTERM)} if main_thread else {}
     runner = EcuRunner(node, bus, log_path=args.log, out_path=args.out, stop=stop,
                        idle_stop=args.idle_stop)
+    if not args.quiet:
+        print(f"hybridiag ecu: {args.system} listening on {bus.channel_info}", file=sys.stderr, flush=True)
     try:
         runner.run()
     finally:

@@ -37,7 +37,9 @@ class HilResult:
     sampler_stats: dict
     wall_s: float
     latencies: list[float]
-    send_times: list[float]
+    send_times: list[float]       # per plant sample: monotonic wall time it was sent
+    verdict_times: list[float]    # per ECU sample: monotonic wall time its verdict was sent
+    deadline_misses: int = 0      # plant samples sent more than a period late
 
     @property
     def nothing_lost(self) -> bool:
@@ -93,7 +95,8 @@ def run_hil(cycle: str = "ftp75", system: str = "ds1", faults=(), seed: int = 0,
     st = node.sampler.stats
     return HilResult(df, node.verdict_table(), runner.record(), plant_stats, dict(st.received),
                      dict(plant_sent or {}), dict(st.lost), st.as_dict(), time.monotonic() - wall0,
-                     runner.latencies, send_times)
+                     runner.latencies, send_times, runner.verdict_wall,
+                     plant_stats.deadline_misses if plant_stats else 0)
 
 
 def _plant_process(cycle, faults, seed, duration, interface, channel, realtime, noise, frames, codec):

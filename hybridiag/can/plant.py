@@ -22,7 +22,7 @@ from ..errors import HybridiagError
 from .bus import bus_kind, frames_to_messages, send_all
 from .codec import Codec
 
-DEFAULT_WINDOW = 64          # samples in flight at realtime = 0 (~600 frames: far below 8 MiB of rcvbuf)
+DEFAULT_WINDOW = 256         # samples in flight at realtime = 0 (~2300 frames: far below 8 MiB of rcvbuf)
 VERDICT_TIMEOUT = 10.0       # s without a verdict frame before the plant gives up
 
 

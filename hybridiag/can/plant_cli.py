@@ -12,7 +12,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_plant_arguments(p)
     add_bus_arguments(p)
     p.add_argument("--window", type=int, default=None, metavar="N",
-                   help="samples in flight ahead of the ECU's verdicts (default 64 at --realtime 0, "
+                   help="samples in flight ahead of the ECU's verdicts (default 256 at --realtime 0, "
                         "else 0 = no flow control)")
     p.add_argument("-q", "--quiet", action="store_true")
 

@@ -12,8 +12,9 @@ burst; a frame of the closed window that comes after that belongs to the next on
 Both rules look at the frame sequence only, so the same frames give the same samples
 whether they come in one array, in chunks, or frame by frame.
 
-A signal is NaN in a sample when its last frame is older than ``timeout`` at the end
-of the window, or carried not-available/error: the tests that need it become invalid.
+A signal is NaN in a sample when its last frame is older than ``timeout`` when the sample is
+taken (the end of its window, or the frame that closed it if that came earlier), or
+when it carried not-available/error: the tests that need it become invalid.
 
 Usage::
 
@@ -82,7 +83,7 @@ class Sampler:
         self.last_v = {c: np.nan for c in signals}
         self.last_t = {c: -np.inf for c in signals}
         self.last_cnt: dict[int, int] = {}
-        self.last_msg_t: dict[int, float] = {}
+        self.last_msg_k: dict[int, int] = {}
         self.last_frame_t = -np.inf
         self.stats = SamplerStats(lost={m.name: 0 for m in self.inputs},
                                   received={m.name: 0 for m in self.inputs})
@@ -177,10 +178,15 @@ class Sampler:
         count = np.diff(np.append(start, len(win)))
         last_first = np.maximum.reduceat(first, start)
         if wins[0] == self.k_open and self.seen:
-            # inputs already seen in the open window count as present
+            # inputs already seen in the open window count as present, and their frames in
+            # this chunk complete nothing
             jj = uniq[start[0]:start[0] + count[0]] % M
+            fresh = ((self.seen >> jj) & 1) == 0
             count = count.copy()
-            count[0] += bin(self.seen & ~int(np.bitwise_or.reduce(np.left_shift(1, jj)))).count("1")
+            count[0] = int(np.count_nonzero(fresh)) + bin(self.seen).count("1")
+            last_first = last_first.copy()
+            ff = first[start[0]:start[0] + len(jj)]
+            last_first[0] = ff[fresh].max() if fresh.any() else -1
         comp = np.full(len(wins), n, dtype=np.int64)
         done = count == M
         comp[done] = last_first[done]
@@ -211,13 +217,14 @@ class Sampler:
             vals = {name: v for name, v in dec.values[m.index].items()}
             out[m.index] = (k[q], t[q], vals)
             self.stats.received[m.name] += len(q)
-            # lost frames: counter gaps (proprietary) or time gaps (standard PGNs)
-            tt = t[q]
-            prev_t = self.last_msg_t.get(m.index)
-            steps = np.round(np.diff(tt if prev_t is None else np.concatenate([[prev_t], tt]))
-                             / self.Ts).astype(np.int64)
+            # lost frames, measured in sampler windows rather than seconds: windows advance
+            # one per sample whether frames come on the grid or faster (SocketCAN stamps
+            # wall time, an as-fast-as-possible run compresses it)
+            kk = k[q]
+            prev_k = self.last_msg_k.get(m.index)
+            steps = np.diff(kk if prev_k is None else np.concatenate([[prev_k], kk]))
             if m.counter is not None:
-                # counter step d (mod 16), unwrapped by the time step: a gap of 16 frames
+                # counter step d (mod 16), unwrapped by the window step: a gap of 16 frames
                 # or more would otherwise look like no gap at all
                 c = dec.counter[m.index].astype(np.int64)
                 prev = self.last_cnt.get(m.index)
@@ -227,7 +234,7 @@ class Sampler:
                 self.last_cnt[m.index] = int(c[-1])
             else:
                 self.stats.lost[m.name] += int(np.sum(np.maximum(steps - 1, 0)))
-            self.last_msg_t[m.index] = float(tt[-1])
+            self.last_msg_k[m.index] = int(kk[-1])
         return out
 
     def _table(self, ks: np.ndarray, per_msg: dict, t_close: np.ndarray) -> pd.DataFrame:
@@ -239,7 +246,10 @@ class Sampler:
         else:
             data["t"] = np.zeros(0)
             data["t_close"] = np.zeros(0)
-        b = (self.anchor + self.Ts / 2 + ks * self.Ts) if n else np.zeros(0)  # window ends
+        # the instant a sample is taken: the end of its window, or earlier the frame that
+        # closed it (when frames come faster than the grid, e.g. an as-fast-as-possible run
+        # on SocketCAN, whose kernel stamps are wall time)
+        b = np.minimum(self.anchor + self.Ts / 2 + ks * self.Ts, t_close) if n else np.zeros(0)
         cols: dict[str, np.ndarray] = {}
         for m in self.inputs:
             got = per_msg.get(m.index)
