@@ -85,25 +85,11 @@ def cusum_active(v: pd.DataFrame, system: str, test: str, holdoff_n: int) -> np.
     return valid & (idx - start >= holdoff_n)
 
 
-class TunedDiagnoser:
+def tuned(system: str, cusum: dict[str, tuple[float, float]]):
     """A Diagnoser whose CUSUM offsets and thresholds are overridden: {test: (nu, J)}."""
+    from hybridiag.runtime import Diagnoser
 
-    def __new__(cls, system: str, cusum: dict[str, tuple[float, float]]):
-        from hybridiag.runtime import _SYSTEM_IDS, Diagnoser
-
-        d = Diagnoser(system)
-        ffi, lib = d._ffi, d._lib
-        cal = ffi.new("hd_calib *")
-        ffi.memmove(cal, d._cal, ffi.sizeof("hd_calib"))
-        k = _SYSTEM_IDS[system] - 1
-        for test, (nu, J) in cusum.items():
-            i = d.tests.index(test)
-            cal.cusum[k][i].nu = nu
-            cal.cusum[k][i].J = J
-        if lib.hd_init(d._st, cal, _SYSTEM_IDS[system]) != lib.HD_OK:
-            raise SystemExit(f"hd_init refused the calibration {cusum}")
-        d._cal = cal  # keep it alive as long as the state points at it
-        return d
+    return Diagnoser(system, calib={"cusum": {t: {"nu": nu, "J": J} for t, (nu, J) in cusum.items()}})
 
 
 def first_alarm_after(v: pd.DataFrame, system: str, test: str, t0: float) -> float:
@@ -141,7 +127,7 @@ def tune_system(system: str, drives: dict, Ts: float, holdoff_n: int) -> dict[st
         probe = {t: (nus[t], 1e30) for t in tests}
         Tmax = {t: 0.0 for t in tests}
         for df in free.values():
-            v = TunedDiagnoser(system, probe).run(df)
+            v = tuned(system, probe).run(df)
             for t in tests:
                 Tmax[t] = max(Tmax[t], float(np.nanmax(v[f"T_{system}_{t}"].to_numpy())))
         Js = {t: max(MARGIN * Tmax[t], J_FLOOR_S / Ts * nus[t]) for t in tests}
@@ -150,7 +136,7 @@ def tune_system(system: str, drives: dict, Ts: float, holdoff_n: int) -> dict[st
         leak = {t: 0 for t in tests}
         delays: dict[str, list[float]] = {t: [] for t in tests}
         for (_cycle, fault, _seed), df in faulty.items():
-            v = TunedDiagnoser(system, cal).run(df)
+            v = tuned(system, cal).run(df)
             for t in tests:
                 ta = first_alarm_after(v, system, t, 400.0)
                 if sig.loc[t, fault]:
