@@ -205,13 +205,15 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run_all(logs, opt: Options, jobs: int, many: bool, quiet: bool):
-    from tqdm import tqdm
-
     if jobs == 1 or len(logs) == 1:
-        bar = tqdm(logs, unit=" log", disable=True if (quiet or not many) else None,
-                   file=sys.stderr)
-        return [run_one(log, opt, many) for log in bar]
+        if quiet or not many:
+            return [run_one(log, opt, many) for log in logs]
+        from tqdm import tqdm
+
+        return [run_one(log, opt, many) for log in tqdm(logs, unit=" log", file=sys.stderr)]
     from concurrent.futures import ProcessPoolExecutor
+
+    from tqdm import tqdm
 
     results: list = [None] * len(logs)
     with ProcessPoolExecutor(max_workers=min(jobs, len(logs))) as ex:

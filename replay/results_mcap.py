@@ -36,11 +36,13 @@ class McapOut:
     # Small chunks: a chunk is what a truncated or corrupted file loses (~10k frames).
     CHUNK_BYTES = 256 << 10
 
-    def __init__(self, path: str | os.PathLike) -> None:
+    def __init__(self, path: str | os.PathLike, compression: str = "zstd") -> None:
         from mcap.writer import CompressionType, Writer
 
+        kind = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
+                "none": CompressionType.NONE}[compression]
         self._f = open(os.fspath(path), "wb")  # noqa: SIM115 - closed in close()
-        self._w = Writer(self._f, compression=CompressionType.ZSTD, chunk_size=self.CHUNK_BYTES)
+        self._w = Writer(self._f, compression=kind, chunk_size=self.CHUNK_BYTES)
         self._w.start(profile="", library="hybridiag")
         self._closed = False
 

@@ -51,7 +51,8 @@ def write_frames(
     if suffix == ".mcap":
         from .results_mcap import McapOut
 
-        with McapOut(path) as out:
+        # LZ4: a third faster to read back than zstd, for files ~1.6x larger
+        with McapOut(path, compression="lz4") as out:
             n = out.frames(_chunks(frames), ros2=ros2)
             if signals is not None:
                 out.table("/signals", signals, title="hybridiag/Signals")
