@@ -279,6 +279,17 @@ def parse_decimal(
         if length == 0:
             continue
         c = gather(buf, start[rows], length)
+        dot = int(np.argmax(c[0] == 46)) if (c[0] == 46).any() else -1
+        if dot >= 0 and (c[:, dot] == 46).all() and length <= 17:
+            # the common case: one dot, in the same column on every row
+            d = np.delete(c, dot, axis=1) - np.uint8(48)  # non-digits wrap to >= 10
+            good = d.max(axis=1) < 10
+            w = 10 ** np.arange(length - 2, -1, -1, dtype=np.int64)
+            mant = d.astype(np.int64) @ w
+            good &= mant < (1 << 53)
+            value[rows] = np.where(good, mant / _POW10[length - 1 - dot], 0.0)
+            ok[rows] &= good
+            continue
         is_dot = c == 46
         d = c.astype(np.int64) - 48
         is_dig = (d >= 0) & (d <= 9)

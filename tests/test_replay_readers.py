@@ -153,3 +153,25 @@ def test_trc_lines_off_the_fast_path_match_python_can(tmp_path):
     for name in FRAME_DTYPE.names:
         assert np.array_equal(ours[name], ref[name]), name
     assert ours["flags"][-1] == FLAG_REMOTE and report.skipped == {"unreadable lines": 1}
+
+
+def test_decimal_parser_is_float_bit_for_bit():
+    from hybridiag.replay import _textscan as ts
+
+    rng = np.random.default_rng(7)
+    values = np.concatenate([
+        rng.uniform(0, 1e4, 3000), rng.uniform(1.6e9, 1.8e9, 3000), rng.uniform(0, 1, 1000),
+    ])
+    texts = [f"{v:.{int(d)}f}" for v, d in zip(values, rng.integers(0, 10, values.size))]
+    texts += ["0", "7", "12.", ".5", "1.2.3", "-1.5", "1e3", "", "99999999999999999.5"]
+    buf = np.frombuffer(("\n".join(texts) + "\n").encode(), dtype=np.uint8)
+    ls, le = ts.lines(buf)
+    got, ok = ts.parse_decimal(buf, ls, le)
+    for text, g, k in zip(texts, got, ok):
+        digits = sum(ch.isdigit() for ch in text)
+        plain = text.count(".") <= 1 and text.replace(".", "").isdigit() and digits <= 15
+        if plain:
+            assert k and g == float(text), text
+        elif k:  # accepted only when it is exactly float()
+            assert g == float(text), text
+    assert not ok[texts.index("1.2.3")] and not ok[texts.index("-1.5")]
