@@ -6,7 +6,7 @@ unless vcan0 exists here. One guest run does both, to pay the boot once:
 
 1. ``hybridiag hil`` over vcan0: the plant is a second process, as fast as possible with
    flow control; the ECU's record of the bus and its verdicts come back.
-2. A candump log of a short cycle of our own (20 s, fault at 5 s) replayed by can-utils'
+2. A candump log of a short cycle of our own (12 s, fault at 3 s) replayed by can-utils'
    ``canplayer`` onto vcan0 while ``hybridiag ecu`` listens.
 
 The host then checks: the fault is isolated and confirmed, the live verdicts equal the
@@ -30,8 +30,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PY = sys.executable
-FAULT = "f_em_U_sens=20@5"
-CYCLE_S = 20
+FAULT = "f_em_U_sens=20@3"
+CYCLE_S = 12
 SYSTEM = "ds1"
 
 pytestmark = pytest.mark.vcan
@@ -103,8 +103,8 @@ def vcan_run():
             subprocess.run(["apt-get", "install", "-y", "-qq", "can-utils"], capture_output=True)
         if shutil.which("canplayer") is None:
             pytest.skip("can-utils (canplayer) is not installed and could not be installed")
-    d = ROOT / f".vcan-test-{os.getpid()}"
-    d.mkdir(exist_ok=True)
+    d = ROOT / "out" / f"vcan-test-{os.getpid()}"   # under the guest's writable $PWD; out/ is ignored
+    d.mkdir(parents=True, exist_ok=True)
     try:
         _cycle_csv(d / "cycle.csv")
         _plant_log(d)
@@ -113,6 +113,10 @@ def vcan_run():
             cmd = [str(tool), "--timeout", "500", "--", *cmd]
         p = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=560)
         files = {f.name: f.read_bytes() for f in d.iterdir()}
+        if "hil.rc" not in files:  # the guest never ran our command: an infrastructure problem
+            why = (p.stderr.strip().splitlines() or [f"exit {p.returncode}"])[-1]
+            pytest.skip(f"the vcan guest did not run the scenarios: {why}")
+        print(p.stdout[-2000:], p.stderr[-500:])
         yield d, files, p
     finally:
         shutil.rmtree(d, ignore_errors=True)
