@@ -31,6 +31,9 @@ from .readers import DEFAULT_CHUNK, read_frames
 from .report import ReadReport
 
 MAX_GAP_S = 60.0
+# |t| beyond this (~3000 years) is no clock's: at that magnitude a float64 cannot even
+# tell 12.5 ms apart, so such frames are skipped and counted instead of sampled.
+MAX_ABS_TIME_S = 1e11
 
 
 def systems_of(system: str | Sequence[str]) -> tuple[str, ...]:
@@ -177,9 +180,9 @@ def stream(
         if progress is not None:
             progress(frames.size)
         t = frames["t"]
-        if not np.isfinite(t).all():
-            bad = ~np.isfinite(t)
-            report.skip("frames with a non-finite time", int(bad.sum()))
+        bad = ~(np.abs(t) <= MAX_ABS_TIME_S)  # NaN, inf, or beyond any clock
+        if bad.any():
+            report.skip("frames with an impossible time", int(bad.sum()))
             frames, t = frames[~bad], t[~bad]
             if frames.size == 0:
                 continue

@@ -93,14 +93,15 @@ def text(info, summary: Summary, max_changes: int = 12) -> str:
     ]
     other = {
         "error frames": s.get("error_frames", 0), "wrong length": s.get("bad_dlc", 0),
-        "bad checksum": s.get("bad_checksum", 0), "late (out of order)": s.get("late_frames", 0),
-        "outside --start/--end": info.frames_outside,
+        "bad checksum": s.get("bad_checksum", 0), "outside --start/--end": info.frames_outside,
     }
     if info.reordered:
         lines.append(f"  {info.reordered} frames out of time order (sorted back into place)")
     extra = [f"{n} {k}" for k, n in other.items() if n]
     if extra:
         lines.append("  frames not used: " + ", ".join(extra))
+    if s.get("late_frames", 0):
+        lines.append(f"  {s['late_frames']} frames late (stamped before the sample they went to)")
     for sys_ in summary.systems.values():
         lines.append(f"  {sys_.system}: final dtc {sys_.final_dtc or '(none)'}; "
                      f"diagnosis at the end {sys_.final_diag or '(no alarm)'}")
@@ -124,6 +125,11 @@ def text(info, summary: Summary, max_changes: int = 12) -> str:
     if r.skipped:
         lines.append("  skipped: " + ", ".join(f"{n} {k}" for k, n in sorted(r.skipped.items())))
         lines += [f"    {e}" for e in r.examples]
+    late = s.get("late_frames", 0)
+    if late and late > 0.1 * max(s.get("frames_used", 0), 1):
+        lines.append(
+            f"  warning: {late} of {s.get('frames_used', 0)} frames are stamped before "
+            "their sample (time not advancing?): the sample times are not trustworthy")
     if r.error:
         lines.append(f"  warning: reading stopped early: {r.error}; the verdicts cover what came before")
     return "\n".join(lines)

@@ -229,3 +229,22 @@ def test_cli_csv_out_reads_back_to_the_same_numbers(tmp_path, frames, capsys):
             assert (got[c].astype(str).str.lower() == ref[c].astype(str).str.lower()).all(), c
         else:
             assert (got[c].astype(object).fillna("").astype(str) == ref[c].astype(str)).all(), c
+
+
+def test_time_that_does_not_advance_is_flagged(tmp_path, frames, capsys):
+    stuck = frames[:20_000].copy()
+    stuck["t"] = 0.0
+    log = tmp_path / "x.log"
+    write_frames(stuck, log)
+    rc, out, _ = _run(capsys, log, "--system", "ds1")
+    assert rc == 0 and "time not advancing" in out and "frames late" in out
+
+
+def test_impossible_times_are_skipped_and_counted(tmp_path, frames, capsys):
+    bad = frames[:20_000].copy()
+    bad["t"][10_000:] = 1e300
+    log = tmp_path / "x.csv"  # CSV keeps every float as it was
+    write_frames(bad, log)
+    got = replay(log, "ds1")
+    assert got.attrs["replay"]["read"]["skipped"] == {"frames with an impossible time": 10_000}
+    assert got["t"].iloc[-1] < 20.0 and len(got.attrs["replay"]["segments"]) == 1
