@@ -24,6 +24,8 @@ def main(argv=None) -> int:
     ap.add_argument("--realtime", type=float, default=1.0)
     ap.add_argument("--system", default="ds1")
     ap.add_argument("--cycle", default="ftp75")
+    ap.add_argument("--fast-duration", type=float, default=600.0,
+                    help="also run this many seconds as fast as possible (0 = skip)")
     a = ap.parse_args(argv)
     from hybridiag.can.codec import TS
     from hybridiag.can.hil import run_hil
@@ -39,6 +41,13 @@ def main(argv=None) -> int:
     print(f"  latency frames -> verdict [ms]: p50 {p50:.2f}  p99 {p99:.2f}  max {lat.max():.2f}")
     print(f"  deadline misses: verdict later than {period_ms:.1f} ms: {late} "
           f"({100 * late / max(n, 1):.2f} %), plant late by > 1 period: {r.deadline_misses}")
+    if a.fast_duration:
+        f = run_hil(a.cycle, a.system, faults=["f_em_R=-0.5@30"], duration=a.fast_duration, realtime=0.0)
+        k = len(f.verdicts)
+        sent = sum(f.sent_per_message.values())
+        print(f"  as fast as possible, {a.fast_duration:.0f} s of driving: {k} samples, {sent} plant frames "
+              f"in {f.wall_s:.1f} s wall (incl. simulation): {k / f.wall_s:.0f} samples/s, "
+              f"{a.fast_duration / f.wall_s:.0f}x real time, nothing lost: {f.nothing_lost}")
     return 0
 
 

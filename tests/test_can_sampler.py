@@ -185,3 +185,18 @@ def test_chunk_invariance_when_frames_do_not_follow_the_grid(data, mode):
         pd.testing.assert_frame_equal(one, pd.concat(parts, ignore_index=True))
         if mode == "compressed":  # compressed time is not stale time
             assert not one[list(S.DIAG_INPUTS)].isna().any().any()
+
+
+def test_empty_windows_from_jitter_are_not_lost_frames(data):
+    # a burst arriving late leaves a window without any frame: a timing gap, not a loss
+    _, f = data
+    g = f.copy()
+    late = (g["t"] > 3.0) & (g["t"] < 3.0 + cd.TS)
+    g["t"][late] += 0.9 * cd.TS
+    out, s = _run(g)
+    assert sum(s.stats.lost.values()) == 0
+    assert s.stats.received == {m: 800 for m in s.stats.received}
+    c = cd.Codec.default()
+    drop = np.flatnonzero(f["id"] == c.by_name["EEC1"].frame_id)[[100, 200, 201]]
+    _, s2 = _run(np.delete(f, drop))
+    assert s2.stats.lost["EEC1"] == 3 and sum(s2.stats.lost.values()) == 3

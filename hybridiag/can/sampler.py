@@ -160,11 +160,32 @@ class Sampler:
                 hit = (wins[w] == ks) & (comp[w] < len(k))
                 t_close[hit] = t[comp[w[hit]]]
         per_msg = self._per_message(dec, use, j, k, t)
+        self._count_missing(ks, k, j)
         out = self._table(ks, per_msg, t_close)
         self.k_open = k_end
         self.seen = 0 if k_end > k_last else mask_last
         self.last_frame_t = float(t[-1])
         return out
+
+    def _count_missing(self, ks: np.ndarray, k: np.ndarray, j: np.ndarray) -> None:
+        """Lost frames of the messages without counter (EEC1, ETC2): closed samples whose
+        window had input frames but none of that message. A window without any input frame
+        is a timing gap (jitter), not a lost frame."""
+        plain = [(jj, m) for jj, m in enumerate(self.inputs) if m.counter is None]
+        if not len(ks) or not plain:
+            return
+        masks = np.zeros(len(ks), dtype=np.int64)
+        lo = np.searchsorted(k, ks, side="left")
+        hi = np.searchsorted(k, ks, side="right")
+        bits = np.left_shift(np.int64(1), j.astype(np.int64))
+        has = hi > lo
+        if has.any():
+            # the emitted windows with frames are contiguous in frame order
+            masks[has] = np.bitwise_or.reduceat(bits[: hi[has][-1]], lo[has])
+        if ks[0] == self.k_open:
+            masks[0] |= self.seen
+        for jj, m in plain:
+            self.stats.lost[m.name] += int(np.count_nonzero((masks != 0) & (((masks >> jj) & 1) == 0)))
 
     def _completion(self, k: np.ndarray, j: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Windows present in ``k`` and, per window, the position of the frame that completed
@@ -217,9 +238,10 @@ class Sampler:
             vals = {name: v for name, v in dec.values[m.index].items()}
             out[m.index] = (k[q], t[q], vals)
             self.stats.received[m.name] += len(q)
-            # lost frames, measured in sampler windows rather than seconds: windows advance
-            # one per sample whether frames come on the grid or faster (SocketCAN stamps
-            # wall time, an as-fast-as-possible run compresses it)
+            # lost frames of counted messages, from the counter, unwrapped by the sampler
+            # windows between two frames (windows advance one per sample whether frames
+            # come on the grid or faster: SocketCAN stamps wall time, an as-fast-as-possible
+            # run compresses it)
             kk = k[q]
             prev_k = self.last_msg_k.get(m.index)
             steps = np.diff(kk if prev_k is None else np.concatenate([[prev_k], kk]))
@@ -232,8 +254,6 @@ class Sampler:
                 nstep = d + 16 * np.round((steps - d) / 16.0).astype(np.int64)
                 self.stats.lost[m.name] += int(np.sum(np.maximum(nstep - 1, 0)))
                 self.last_cnt[m.index] = int(c[-1])
-            else:
-                self.stats.lost[m.name] += int(np.sum(np.maximum(steps - 1, 0)))
             self.last_msg_k[m.index] = int(kk[-1])
         return out
 
