@@ -201,3 +201,33 @@ def test_ecu_cli_runs_and_flushes_on_idle(tmp_path):
     v = pd.read_csv(out)
     assert len(v) == len(df) and "Tn_ds3_t6" in v.columns
     assert sum(1 for _ in open(log)) > len(frames)
+
+
+def test_bus_options_follow_python_can_environment(monkeypatch):
+    monkeypatch.setenv("CAN_INTERFACE", "virtual")
+    monkeypatch.setenv("CAN_CHANNEL", "hd-env-test")
+    bus = open_bus()
+    try:
+        assert "hd-env-test" in str(bus.channel_info)
+    finally:
+        bus.shutdown()
+
+
+@pytest.mark.parametrize("sig", ["SIGTERM", "SIGINT"])
+def test_ecu_cli_stops_cleanly_on_signals_and_writes_its_files(tmp_path, sig):
+    import signal
+    import subprocess
+    import sys
+
+    out, log = tmp_path / "v.parquet", tmp_path / "b.log"
+    p = subprocess.Popen([sys.executable, "-m", "hybridiag", "ecu", "--system", "ds2",
+                          "--interface", "virtual",
+                          "--out", str(out), "--log", str(log)], stderr=subprocess.PIPE, text=True)
+    line = p.stderr.readline()
+    assert "listening" in line
+    p.send_signal(getattr(signal, sig))
+    err = p.communicate(timeout=30)[1]
+    assert p.returncode == 0, err
+    assert "Traceback" not in err and "0 samples" in err
+    assert list(pd.read_parquet(out).columns)[:2] == ["t", "r_ds2_t1"]
+    assert log.exists()
