@@ -17,7 +17,7 @@ int32_t hd_calib_check(const hd_calib *cal)
               nonneg(cal->J_gb) && pos(cal->eta_pos) && pos(cal->eta_neg) && hd_isfinite(cal->T_gbl0) &&
               hd_isfinite(cal->T_gbl1) && pos(cal->m_v0) && pos(cal->r_w) && nonneg(cal->C_r) &&
               nonneg(cal->C_d) && nonneg(cal->A_f) && pos(cal->u_f) && nonneg(cal->k_roll_low) &&
-              pos(cal->alpha_f) && unit_open(cal->a_reinit) && pos(cal->U_em_min) &&
+              pos(cal->alpha_f) && unit_open(cal->a_reinit) && unit_open(cal->a_r) && pos(cal->U_em_min) &&
               cal->ds1_t2_min_gear >= 1 && cal->ds1_t2_min_gear <= HD_N_GEARS && cal->settle_n >= 0 &&
               cal->holdoff_n >= 0 && cal->debounce_n >= 1;
     for (i = 0; i < HD_UOC_N; i++) {

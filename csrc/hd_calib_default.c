@@ -85,6 +85,8 @@ const hd_calib hd_calib_default = {
     (hd_real)0.1,
     /* .a_reinit: exp(-Ts / diagnosis.tau_reinit) */
     (hd_real)0.8824969025845955,
+    /* .a_r: exp(-Ts / diagnosis.tau_r), 0 when tau_r = 0 */
+    (hd_real)0.9753099120283326,
     /* .U_em_min: diagnosis.U_em_min */
     (hd_real)1.0,
     /* .ds1_t2_min_gear: diagnosis.ds1_t2_min_gear */

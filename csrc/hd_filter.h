@@ -35,6 +35,7 @@ void hd_lag_update(hd_lag *f, hd_real a, hd_real u);
 
 typedef struct {
     hd_real gamma; /* Gamma of (4.7b), unit of the residual */
+    hd_real rf;    /* r after the output lag a_r (departure, hd_gen_dyn), unit of the residual */
 } hd_vt;
 
 /* (4.8): Gamma = -alpha a w_lp. */

@@ -47,7 +47,14 @@ static inline void hd_gen_fuel_advance(const hd_calib *cal, const hd_ctx *c, hd_
 }
 
 /* Dynamic residual of r~ = a w' + b through (4.7), re-initialised by (4.8) from w_lp
- * when first. Returns r at this sample and moves Gamma to the next one. */
+ * when first. Returns r at this sample and moves Gamma to the next one.
+ *
+ * Departure from the thesis: r then passes a first-order lag a_r = exp(-Ts/tau_r),
+ * rf[k] = a_r rf[k-1] + (1 - a_r) r[k], restarted at rf = r when first. (4.7d) adds
+ * alpha a w_gb,sens to Gamma, so the speed sensor's white noise reaches r with gain
+ * alpha a (~70 Nm rms on this truck); the fault's part of r is already slowed to
+ * 1/alpha = 10 s by (4.7a), so a lag of tau_r << 1/alpha keeps it and removes most
+ * of the noise: the CUSUM offsets can drop ~7x (docs/tuning.md). a_r = 0 is (4.7d). */
 static inline hd_real hd_gen_dyn(const hd_calib *cal, hd_vt *vt, bool first, hd_real w_lp,
                                  hd_real a, hd_real w, hd_real b)
 {
@@ -57,7 +64,8 @@ static inline hd_real hd_gen_dyn(const hd_calib *cal, hd_vt *vt, bool first, hd_
     }
     r = hd_vt_residual(vt, cal->alpha_f, a, w);           /* (4.7d) */
     hd_vt_update(vt, cal->alpha_f, a, w, b, cal->Ts);     /* (4.7c) */
-    return r;
+    vt->rf = first ? r : cal->a_r * vt->rf + ((hd_real)1 - cal->a_r) * r;
+    return vt->rf;
 }
 
 #endif

@@ -4,8 +4,9 @@
    residual stays within BOUND = 0.01 nu of its test (Tables 4.3/4.5/4.7). For the
    dynamic tests (4.7) the known re-initialisation transient is removed first: after
    (4.8) the filter carries r0 = alpha a (w_gb - w_gb,lp) at the first valid sample k0,
-   which decays exactly as r0 (1 - alpha Ts)^(k - k0); what is left is the filtered
-   model mismatch, which must be ~0.
+   which decays exactly as r0 (1 - alpha Ts)^(k - k0), and then passes the output lag
+   a_r of hd_gen_dyn (restarted at r0); what is left is the filtered model mismatch,
+   which must be ~0.
 2. Noise-free with one fault at 400 s, the tests whose residuals move by more than
    MOVED = 0.1 nu (ten times the fault-free bound) are exactly the fault's column of
    Tables 4.4/4.6/4.8.
@@ -31,6 +32,7 @@ sim = pytest.importorskip("hybridiag.sim.simulate")
 P = params.load()
 TS = P["timing"]["Ts"]
 Q = 1.0 - P["diagnosis"]["alpha_f"] * TS
+A_R = float(np.exp(-TS / P["diagnosis"]["tau_r"])) if P["diagnosis"]["tau_r"] > 0 else 0.0
 BOUND = 0.01  # x nu, fault-free
 MOVED = 0.1  # x nu, a fault moves a residual
 ONSET = 400.0
@@ -50,7 +52,9 @@ def deviation(df: pd.DataFrame, out: pd.DataFrame, s: str, t: str) -> tuple[np.n
     k = np.arange(len(r))
     k0 = np.zeros(seg.max() + 1, dtype=int)
     k0[seg[start]] = k[start]
-    decay = r[k0[seg]] * Q ** (k - k0[seg])
+    n = k - k0[seg]
+    # r0 Q^n through the lag rf[n] = A_R rf[n-1] + (1 - A_R) r0 Q^n, rf[0] = r0
+    decay = r[k0[seg]] * (A_R**n + (1.0 - A_R) * Q * (Q**n - A_R**n) / (Q - A_R))
     if (s, t) != ("ds3", "t4"):
         return np.abs(r - decay), v
     # DS3 T4: judge only while the true root stayed on its branch since (4.8)
