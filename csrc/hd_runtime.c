@@ -130,11 +130,13 @@ static void front_end(hd_state *st, hd_ctx *c)
  * invalid at this sample and re-initialises at the next valid one. */
 static bool sane(hd_test_state *ts)
 {
-    bool ok = hd_isfinite(ts->vt[0].gamma) && hd_isfinite(ts->vt[1].gamma) && hd_isfinite(ts->soc) &&
-              hd_isfinite(ts->m_f) && hd_isfinite(ts->w_lp.y);
+    bool ok = hd_isfinite(ts->vt[0].gamma) && hd_isfinite(ts->vt[1].gamma) && hd_isfinite(ts->vt[0].rf) &&
+              hd_isfinite(ts->vt[1].rf) && hd_isfinite(ts->soc) && hd_isfinite(ts->m_f) && hd_isfinite(ts->w_lp.y);
     if (!ok) {
         ts->vt[0].gamma = (hd_real)0;
         ts->vt[1].gamma = (hd_real)0;
+        ts->vt[0].rf = (hd_real)0;
+        ts->vt[1].rf = (hd_real)0;
         ts->soc = (hd_real)0;
         ts->m_f = (hd_real)0;
         hd_lag_drop(&ts->w_lp);

@@ -35,7 +35,8 @@ static int sane_state(const hd_state *st)
     }
     for (i = 0; i < HD_MAX_TESTS; i++) {
         const hd_test_state *t = &st->test[i];
-        if (!isfinite(t->vt[0].gamma) || !isfinite(t->vt[1].gamma) || !isfinite(t->soc) || !isfinite(t->m_f) ||
+        if (!isfinite(t->vt[0].gamma) || !isfinite(t->vt[1].gamma) || !isfinite(t->vt[0].rf) ||
+            !isfinite(t->vt[1].rf) || !isfinite(t->soc) || !isfinite(t->m_f) ||
             !isfinite(t->w_lp.y) || !isfinite(t->cusum.T) || t->cusum.T < 0 || t->cusum.holdoff < 0 ||
             t->soc < 0 || t->soc > 1) {
             return 0;
