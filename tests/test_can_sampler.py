@@ -200,3 +200,17 @@ def test_empty_windows_from_jitter_are_not_lost_frames(data):
     drop = np.flatnonzero(f["id"] == c.by_name["EEC1"].frame_id)[[100, 200, 201]]
     _, s2 = _run(np.delete(f, drop))
     assert s2.stats.lost["EEC1"] == 3 and sum(s2.stats.lost.values()) == 3
+
+
+def test_a_long_silence_anchors_the_grid_anew_and_bad_times_are_counted(data):
+    df, f = data
+    g = f.copy()
+    half = len(g) // 2 // 9 * 9
+    g["t"][half:] += 3600.0                       # an hour of silence mid-log
+    g["t"][9 * 3 + 5] = np.nan                    # HD_CTRL1 of sample 3
+    out, s = _run(g, chunk=1000)
+    assert s.stats.restarts == 1 and s.stats.bad_time == 1
+    assert len(out) == len(df)                     # no hour of stale samples
+    np.testing.assert_allclose(out["t"][half // 9:], df["t"][half // 9:] + 3600.0, atol=1e-6)
+    assert not out[list(S.DIAG_INPUTS)].isna().any().any()
+    assert sum(s.stats.lost.values()) == 1        # the frame with the NaN time

@@ -36,6 +36,7 @@ from .. import signals as S
 from . import codec as cd
 
 DEFAULT_TIMEOUT_CYCLES = 5
+DEFAULT_MAX_GAP = 60.0  # s: a longer silence (or a jump back) anchors the grid anew
 
 
 @dataclass
@@ -46,6 +47,8 @@ class SamplerStats:
     unknown_ids: int = 0
     bad_dlc: int = 0
     bad_checksum: int = 0
+    bad_time: int = 0              # frames with a NaN/inf timestamp (not used)
+    restarts: int = 0              # time jumps over max_gap: the grid was anchored anew
     error_frames: int = 0
     late_frames: int = 0           # stamped before their window (time went back, or after early close)
     samples: int = 0
@@ -63,8 +66,10 @@ class Sampler:
     """Stateful ZOH sampler; see the module docstring."""
 
     def __init__(self, codec: cd.Codec | None = None, Ts: float = cd.TS,
-                 timeout: float | None = None, close_early: bool = True):
+                 timeout: float | None = None, close_early: bool = True,
+                 max_gap: float = DEFAULT_MAX_GAP):
         self.codec = codec or cd.Codec.default()
+        self.max_gap = float(max_gap)
         self.Ts = float(Ts)
         self.timeout = float(timeout) if timeout is not None else DEFAULT_TIMEOUT_CYCLES * self.Ts
         self.close_early = close_early
@@ -91,8 +96,41 @@ class Sampler:
 
     # ---- public -------------------------------------------------------------------------
     def feed(self, frames: np.ndarray) -> pd.DataFrame:
-        """Take a frame array; return the samples it completed (maybe none)."""
-        return self._feed(frames, flush=False)
+        """Take a frame array; return the samples it completed (maybe none).
+
+        A silence longer than ``max_gap`` (or a jump back in time by as much) closes the
+        open sample and anchors the grid anew at the next frame, instead of filling hours
+        with stale samples; the labels ``t`` follow the new frames.
+        """
+        t = frames["t"]
+        finite = np.isfinite(t)
+        if not finite.all():
+            self.stats.bad_time += int(np.count_nonzero(~finite))
+            frames, t = frames[finite], t[finite]
+        if len(frames) == 0:
+            return self._feed(frames, flush=False)
+        prev = np.concatenate([[self.last_frame_t if np.isfinite(self.last_frame_t) else t[0]], t[:-1]])
+        jumps = np.flatnonzero(np.abs(t - prev) > self.max_gap)
+        if len(jumps) == 0:
+            return self._feed(frames, flush=False)
+        parts, start = [], 0
+        for c in jumps:
+            parts.append(self._feed(frames[start:c], flush=False))
+            parts.append(self._restart())
+            start = c
+        parts.append(self._feed(frames[start:], flush=False))
+        return pd.concat([p for p in parts if len(p)] or [parts[0]], ignore_index=True)
+
+    def _restart(self) -> pd.DataFrame:
+        out = self._feed(None, flush=True)
+        self.stats.restarts += 1
+        self.anchor = None
+        self.k_open = 0
+        self.seen = 0
+        self.last_t = {c: -np.inf for c in self.last_t}
+        self.last_cnt.clear()
+        self.last_msg_k.clear()
+        return out
 
     def flush(self) -> pd.DataFrame:
         """End of stream: close the open window if it holds any frame."""
