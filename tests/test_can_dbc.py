@@ -27,21 +27,17 @@ def test_every_diagnosis_input_and_output_is_in_the_dbc():
     c = Codec.default()
     names = set(c.signal_message)
     assert set(S.DIAG_INPUTS) <= names
-    assert set(S.SENSORS) | set(S.CONTROL) - {"T_e_req"} <= names | {"T_e_req"}
+    assert set(S.SENSORS) | set(S.CONTROL) <= names
     assert set(S.KNOWN) <= names
     for system in S.SYSTEMS:
         tests = list(load()["diagnosis"][system])
         for t in tests:
             for p in ("Tn", "alarm", "valid"):
                 assert f"{p}_{system}_{t}" in names
-    try:
-        from hybridiag import Diagnoser  # noqa: PLC0415 - lands with the runtime
-    except ImportError:
-        return
-    for system in S.SYSTEMS:
-        for t in Diagnoser(system).tests:
-            tag = t if t.startswith(system) else f"{system}_{t}"
-            assert f"Tn_{tag}" in names and f"alarm_{tag}" in names
+    from hybridiag import Diagnoser
+    for system in S.SYSTEMS:          # what the runtime publishes, column for column
+        published = [c for c in Diagnoser(system).columns() if c.startswith(("Tn_", "alarm_", "valid_"))]
+        assert published and set(published) <= names
 
 
 def test_inputs_are_cyclic_at_Ts_and_proprietary_ones_have_counter_and_checksum():
