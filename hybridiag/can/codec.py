@@ -55,12 +55,11 @@ def pgn_of(frame_id: np.ndarray) -> np.ndarray:
 
 def checksum(payload: np.ndarray, pgn: int) -> np.ndarray:
     """4-bit checksum: sum of nibbles 0..14 of the payload and the PGN's bytes, mod 16."""
-    u = np.asarray(payload, dtype=U64)
-    s = np.zeros(u.shape, dtype=U64)
-    for i in range(15):
-        s += (u >> U64(4 * i)) & U64(0xF)
-    s += U64((pgn & 0xFF) + ((pgn >> 8) & 0xFF) + ((pgn >> 16) & 0xFF))
-    return s & U64(0xF)
+    u = np.ascontiguousarray(payload, dtype="<u8")
+    b = u.view(np.uint8).reshape(-1, 8).astype(np.uint16)
+    s = (b & 0xF).sum(axis=1) + (b[:, :7] >> 4).sum(axis=1)   # nibble 15 is the checksum
+    s += (pgn & 0xFF) + ((pgn >> 8) & 0xFF) + ((pgn >> 16) & 0xFF)
+    return (s & 0xF).astype(U64).reshape(np.shape(payload))
 
 
 @dataclass(frozen=True)
