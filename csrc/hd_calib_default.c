@@ -99,9 +99,9 @@ const hd_calib hd_calib_default = {
     80,
     /* .cusum: diagnosis.ds1..ds3 nu, J (unused slots: 0, 1) */
     {
-        {{(hd_real)2.0, (hd_real)100.0}, {(hd_real)20.0, (hd_real)1000.0}, {(hd_real)10.0, (hd_real)100.0}, {(hd_real)400.0, (hd_real)5000.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}},
-        {{(hd_real)2.0, (hd_real)500.0}, {(hd_real)12.0, (hd_real)4000.0}, {(hd_real)60.0, (hd_real)30000.0}, {(hd_real)60.0, (hd_real)30000.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}},
-        {{(hd_real)2.0, (hd_real)30.0}, {(hd_real)4.0, (hd_real)500.0}, {(hd_real)70.0, (hd_real)3000.0}, {(hd_real)60.0, (hd_real)18000.0}, {(hd_real)65.0, (hd_real)4000.0}, {(hd_real)300.0, (hd_real)7500.0}}},
+        {{(hd_real)0.7529, (hd_real)92.9}, {(hd_real)15.94, (hd_real)1275.0}, {(hd_real)4.241, (hd_real)339.3}, {(hd_real)164.1, (hd_real)13130.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}},
+        {{(hd_real)0.7529, (hd_real)92.9}, {(hd_real)4.261, (hd_real)340.9}, {(hd_real)18.6, (hd_real)2785.0}, {(hd_real)18.6, (hd_real)2602.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}},
+        {{(hd_real)1.064, (hd_real)115.5}, {(hd_real)1.528, (hd_real)122.2}, {(hd_real)22.61, (hd_real)1945.0}, {(hd_real)6.746, (hd_real)78200.0}, {(hd_real)22.69, (hd_real)1815.0}, {(hd_real)162.9, (hd_real)13740.0}}},
 };
 
 const hd_calib *hd_calib_default_ptr(void) { return &hd_calib_default; }

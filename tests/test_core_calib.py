@@ -42,25 +42,28 @@ def test_calibration_values_reach_the_core():
         for si, s in enumerate(("ds1", "ds2", "ds3")):
             for ti, (name, e) in enumerate(p["diagnosis"][s].items()):
                 assert name == f"t{ti + 1}"
-                assert cal.cusum[si][ti].nu == e["nu"] and cal.cusum[si][ti].J == e["J"]
+                as_real = [float(d._ffi.cast("hd_real", e[k])) for k in ("nu", "J")]
+                assert [cal.cusum[si][ti].nu, cal.cusum[si][ti].J] == as_real
         assert [cal.ratios[i] for i in range(12)] == [
             float(d._ffi.cast("hd_real", x)) for x in p["gearbox"]["ratios"]
         ]
 
 
 def test_calibration_overrides_for_tuning():
+    import numpy as np
     import pytest
 
     from hybridiag import InputError, calib
 
     c = calib.default()
-    assert c["cusum"][2][5] == {"nu": 300.0, "J": 7500.0} and c["settle_n"] == 240
+    t5, t6 = params.load()["diagnosis"]["ds3"]["t5"], params.load()["diagnosis"]["ds3"]["t6"]
+    f32 = [float(np.float32(t6[k])) for k in ("nu", "J")]
+    assert [c["cusum"][2][5]["nu"], c["cusum"][2][5]["J"]] == f32 and c["settle_n"] == 240
     d = hybridiag.Diagnoser("ds3", calib={"cusum": {"t6": {"nu": 400, "J": 20000}}, "alpha_f": 0.2})
     assert (d._cal.cusum[2][5].nu, d._cal.cusum[2][5].J) == (400.0, 20000.0)
     assert math.isclose(d._cal.alpha_f, 0.2, rel_tol=1e-7)
-    assert d._cal.cusum[2][4].nu == 65.0  # the rest is the default
+    assert d._cal.cusum[2][4].nu == float(np.float32(t5["nu"]))  # the rest is the default
     # Tn follows J: the same residuals, T/J with the new J
-    import numpy as np
     import pandas as pd
 
     from hybridiag.signals import DIAG_INPUTS
@@ -68,7 +71,8 @@ def test_calibration_overrides_for_tuning():
     df["U_b_sens_a"] = 300.0  # DS3 T1: |r| = 300 V
     a = hybridiag.Diagnoser("ds3").run(df)
     b = hybridiag.Diagnoser("ds3", calib={"cusum": {"t1": {"J": 60.0}}}).run(df)
-    np.testing.assert_allclose(b["Tn_ds3_t1"], a["Tn_ds3_t1"] / 2, rtol=1e-6)
+    J0 = c["cusum"][2][0]["J"]
+    np.testing.assert_allclose(b["Tn_ds3_t1"], a["Tn_ds3_t1"] * J0 / 60.0, rtol=1e-5)
     for bad in ({"R_em": 0}, {"zzz": 1}, {"cusum": {"t9": {"nu": 1}}}, {"ratios": [1, 2]},
                 {"settle_n": 1.5}, {"cusum": {"t1": {"J": -1}}}, {"k_a": "x"}):
         with pytest.raises(InputError):

@@ -1,7 +1,7 @@
 """The consistency oracle: the model in the ECU is the model in the plant.
 
 1. Noise-free and fault-free, over all of FTP75 and the highway drive, every valid
-   residual stays within BOUND = 0.01 nu of its test (Tables 4.3/4.5/4.7). For the
+   residual stays within BOUND = 0.01 nu of its test, nu of Tables 4.3/4.5/4.7. For the
    dynamic tests (4.7) the known re-initialisation transient is removed first: after
    (4.8) the filter carries r0 = alpha a (w_gb - w_gb,lp) at the first valid sample k0,
    which decays exactly as r0 (1 - alpha Ts)^(k - k0), and then passes the output lag
@@ -20,6 +20,9 @@ and there one-sidedly (|r| <= |decay| + bound, as it keeps the smaller of the tw
 
 from __future__ import annotations
 
+import json
+from importlib import resources
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -30,6 +33,11 @@ from hybridiag import params
 sim = pytest.importorskip("hybridiag.sim.simulate")
 
 P = params.load()
+SYSTEMS = ("ds1", "ds2", "ds3")
+# The oracle judges the model, not the calibration: its bounds scale with the thesis's
+# offsets (Tables 4.3/4.5/4.7), which stay put when params.toml's nu are retuned.
+_TABLES = json.loads((resources.files("hybridiag") / "data" / "thesis_tables.json").read_text())
+NU = {s: {t: float(v["nu"]) for t, v in _TABLES["systems"][s]["tests"].items()} for s in SYSTEMS}
 TS = P["timing"]["Ts"]
 Q = 1.0 - P["diagnosis"]["alpha_f"] * TS
 A_R = float(np.exp(-TS / P["diagnosis"]["tau_r"])) if P["diagnosis"]["tau_r"] > 0 else 0.0
@@ -38,7 +46,6 @@ MOVED = 0.1  # x nu, a fault moves a residual
 ONSET = 400.0
 FAULT_DURATION = 700.0  # s of FTP75: 300 s of the fault, the EM is used in both directions
 DYNAMIC = {("ds2", "t3"), ("ds2", "t4"), ("ds3", "t3"), ("ds3", "t4"), ("ds3", "t5"), ("ds3", "t6")}
-SYSTEMS = ("ds1", "ds2", "ds3")
 
 
 def deviation(df: pd.DataFrame, out: pd.DataFrame, s: str, t: str) -> tuple[np.ndarray, np.ndarray]:
@@ -77,7 +84,7 @@ def test_fault_free_residuals_stay_near_zero(fault_free, cycle, system):
     d = hybridiag.Diagnoser(system)
     out = d.run(df)
     for t in d.tests:
-        nu = P["diagnosis"][system][t]["nu"]
+        nu = NU[system][t]
         dev, judged = deviation(df, out, system, t)
         assert judged.mean() > 0.3, (system, t, "the test is hardly ever judged")
         worst = float(dev[judged].max())
@@ -107,7 +114,7 @@ def empirical_signature(single_faults, system: str) -> pd.DataFrame:
         for t in d.tests:
             dev, judged = deviation(df, out, system, t)
             sel = judged & after
-            m.loc[t, f] = float(dev[sel].max()) / P["diagnosis"][system][t]["nu"] if sel.any() else 0.0
+            m.loc[t, f] = float(dev[sel].max()) / NU[system][t] if sel.any() else 0.0
     return m
 
 
@@ -128,7 +135,7 @@ def test_float_and_double_give_the_same_verdicts_on_a_noisy_faulty_drive():
         d = hybridiag.Diagnoser(s, precision="double").run(df)
         for t in hybridiag.Diagnoser(s).tests:
             np.testing.assert_array_equal(f[f"valid_{s}_{t}"], d[f"valid_{s}_{t}"])
-            nu = P["diagnosis"][s][t]["nu"]
+            nu = NU[s][t]
             err = np.abs(f[f"r_{s}_{t}"] - d[f"r_{s}_{t}"]) / (nu + np.abs(d[f"r_{s}_{t}"]))
             assert float(err.max()) < 1e-3, (s, t, float(err.max()))
             near = np.abs(d[f"Tn_{s}_{t}"] - 1.0) < 1e-3
