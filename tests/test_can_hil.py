@@ -21,15 +21,21 @@ from hybridiag.can.hil import run_hil
 from hybridiag.can.sampler import Sampler
 
 
-@pytest.fixture(scope="module")
-def hil(tmp_path_factory):
-    d = tmp_path_factory.mktemp("hil")
-    log, out = d / "bus.log", d / "verdicts.parquet"
+def test_full_ftp75_hil_over_the_virtual_bus(tmp_path):
+    # one test, so that pytest-xdist runs the 30 s HIL once, not once per worker
+    log, out = tmp_path / "bus.log", tmp_path / "verdicts.parquet"
     r = run_hil("ftp75", "ds1", faults=["f_em_R=-0.5@400"], realtime=0.0, log=str(log), out=str(out))
-    return r, log, out
+    hil = (r, log, out)
+    check_full_ftp75_as_fast_as_possible_loses_nothing(hil)
+    check_fault_isolated_and_confirmed_after_onset_only(hil)
+    check_verdicts_equal_the_replay_of_the_recorded_log_sample_for_sample(hil)
+    check_replay_cli_gives_the_same_verdicts(hil, tmp_path)
+    check_recorded_log_opens_in_python_can_and_cantools(hil)
+    for suffix in (".blf", ".asc", ".mcap"):
+        check_other_log_formats_open(hil, tmp_path, suffix)
 
 
-def test_full_ftp75_as_fast_as_possible_loses_nothing(hil):
+def check_full_ftp75_as_fast_as_possible_loses_nothing(hil):
     r, _, _ = hil
     assert r.sent_per_message == r.received_per_message
     assert set(r.sent_per_message) >= {"EEC1", "HD_EM1", "HD_CTRL1"}
@@ -39,7 +45,7 @@ def test_full_ftp75_as_fast_as_possible_loses_nothing(hil):
     assert r.sampler_stats["stale_samples"] == {}
 
 
-def test_fault_isolated_and_confirmed_after_onset_only(hil):
+def check_fault_isolated_and_confirmed_after_onset_only(hil):
     r, _, _ = hil
     v = r.verdicts
     before = v[v["t"] < 400.0]
@@ -51,7 +57,7 @@ def test_fault_isolated_and_confirmed_after_onset_only(hil):
     assert min(d.t for d in tl if d.faults) > 400.0
 
 
-def test_verdicts_equal_the_replay_of_the_recorded_log_sample_for_sample(hil):
+def check_verdicts_equal_the_replay_of_the_recorded_log_sample_for_sample(hil):
     from hybridiag.replay.readers import read_all
 
     from hybridiag import Diagnoser
@@ -68,7 +74,7 @@ def test_verdicts_equal_the_replay_of_the_recorded_log_sample_for_sample(hil):
     pd.testing.assert_frame_equal(live.reset_index(drop=True), replayed.reset_index(drop=True))
 
 
-def test_replay_cli_gives_the_same_verdicts(hil, tmp_path):
+def check_replay_cli_gives_the_same_verdicts(hil, tmp_path):
     from hybridiag.cli import main
 
     r, log, out = hil
@@ -85,7 +91,7 @@ def test_replay_cli_gives_the_same_verdicts(hil, tmp_path):
             np.allclose(m[c], m[f"{c}_rep"], equal_nan=True), c
 
 
-def test_recorded_log_opens_in_python_can_and_cantools(hil, tmp_path):
+def check_recorded_log_opens_in_python_can_and_cantools(hil):
     r, log, _ = hil
     first = []
     with can.LogReader(str(log)) as rd:
@@ -102,8 +108,7 @@ def test_recorded_log_opens_in_python_can_and_cantools(hil, tmp_path):
     assert "Unknown" not in p.stdout
 
 
-@pytest.mark.parametrize("suffix", [".blf", ".asc", ".mcap"])
-def test_other_log_formats_open(hil, tmp_path, suffix):
+def check_other_log_formats_open(hil, tmp_path, suffix):
     from hybridiag.replay.readers import read_all
 
     from hybridiag.can.ecu import write_log

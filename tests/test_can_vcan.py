@@ -92,8 +92,7 @@ def guest(d: Path) -> int:
 
 
 # ---- host side ----------------------------------------------------------------------------
-@pytest.fixture(scope="module")
-def vcan_run():
+def _vcan_run():
     have_vcan = Path("/sys/class/net/vcan0").exists()
     tool = _vm_tool()
     if not have_vcan and tool is None:
@@ -117,9 +116,16 @@ def vcan_run():
             why = (p.stderr.strip().splitlines() or [f"exit {p.returncode}"])[-1]
             pytest.skip(f"the vcan guest did not run the scenarios: {why}")
         print(p.stdout[-2000:], p.stderr[-500:])
-        yield d, files, p
+        return d, files, p
     finally:
         shutil.rmtree(d, ignore_errors=True)
+
+
+def test_socketcan_scenarios_on_vcan0(tmp_path):
+    # one test, so that pytest-xdist boots the guest once, not once per worker
+    run = _vcan_run()
+    check_hil_over_vcan0_in_two_processes_isolates_and_equals_its_replay(run, tmp_path)
+    check_canplayer_log_into_the_ecu_gives_the_same_dm1(run, tmp_path)
 
 
 def _verdicts_of_log(data: bytes, tmp: Path):
@@ -143,7 +149,7 @@ def _parquet(data: bytes, tmp: Path):
     return pd.read_parquet(tmp / "x.parquet")
 
 
-def test_hil_over_vcan0_in_two_processes_isolates_and_equals_its_replay(vcan_run, tmp_path):
+def check_hil_over_vcan0_in_two_processes_isolates_and_equals_its_replay(vcan_run, tmp_path):
     import pandas as pd
 
     from hybridiag.can import dm1
@@ -159,8 +165,7 @@ def test_hil_over_vcan0_in_two_processes_isolates_and_equals_its_replay(vcan_run
     assert tl and tl[-1].faults == ("f_em_U_sens",)
 
 
-def test_canplayer_log_into_the_ecu_gives_the_same_dm1(vcan_run, tmp_path):
-    from hybridiag.replay.readers import read_all
+def check_canplayer_log_into_the_ecu_gives_the_same_dm1(vcan_run, tmp_path):
 
     from hybridiag.can import dm1
     from hybridiag.can.ecu import EcuNode
@@ -173,8 +178,7 @@ def test_canplayer_log_into_the_ecu_gives_the_same_dm1(vcan_run, tmp_path):
     assert (live[f"dtc_{SYSTEM}"].to_numpy() == replayed[f"dtc_{SYSTEM}"].to_numpy()).all()
     got = [x.faults for x in dm1.dm1_timeline(frames)]
     node = EcuNode(SYSTEM)
-    sent = np.concatenate([node.handle(read_all(d / "plant.log") if (d / "plant.log").exists()
-                                       else _plant_frames(files, tmp_path)), node.flush()])
+    sent = np.concatenate([node.handle(_plant_frames(files, tmp_path)), node.flush()])
     want = [x.faults for x in dm1.dm1_timeline(sent)]
 
     def changes(seq):
