@@ -142,8 +142,11 @@ class Diagnoser:
         cols = {}
         for name in DIAG_INPUTS:
             if name in df.columns:
+                col = df[name]
                 try:
-                    cols[name] = pd.to_numeric(df[name], errors="raise").to_numpy(dtype=np.float64)
+                    if col.dtype.kind not in "fiub":  # only text etc. needs the slow path
+                        col = pd.to_numeric(col, errors="raise")
+                    cols[name] = col.to_numpy(dtype=np.float64, na_value=np.nan)
                 except (ValueError, TypeError):
                     raise InputError(f"input column {name} is not numeric") from None
         out = self._run_arrays(cols, len(df))
@@ -185,7 +188,7 @@ class Diagnoser:
                 if v is None:
                     continue
                 ok = np.isfinite(v)
-                inp[name] = np.where(ok, v, 0.0).astype(self._real)  # overflow to inf: the core rejects it
+                inp[name] = np.where(ok, v, 0.0)  # cast on assignment; overflow to inf: the core rejects it
                 valid |= ok.astype(np.uint32) << np.uint32(i)
         inp["valid"] = valid
         out = np.zeros(n, dtype=self._out_dtype)
@@ -215,12 +218,33 @@ class Diagnoser:
         """Fault masks as names joined by '|'; status (HD_DIAG_x) None: '' for mask 0."""
         st = np.where(masks != 0, 1, 0) if status is None else status
         key = masks.astype(np.int64) * 4 + st.astype(np.int64)
-        uniq, inv = np.unique(key, return_inverse=True)
-        names = np.array([self._fault_names(int(k) // 4, int(k) % 4) for k in uniq], dtype=object)
-        return names[inv.reshape(-1)]
+        if key.size == 0:
+            return np.empty(0, dtype=object)
+        # the diagnosis changes rarely: name each run of equal keys once (no sort)
+        starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
+        names = np.array([self._fault_names(int(k) // 4, int(k) % 4) for k in key[starts]], dtype=object)
+        return np.repeat(names, np.diff(np.r_[starts, key.size]))
 
     def _unpack(self, out: np.ndarray) -> pd.DataFrame:
-        return pd.DataFrame(self._unpack_arrays(out))
+        # One 2-D block per dtype, laid out as pandas stores it (columns x rows), so the
+        # frame is built without the copy that consolidating 50 separate columns costs.
+        s, m, n = self.system, self._n, len(out)
+        reals = np.empty((3 * m, n), dtype=np.float64)
+        flags = np.empty((2 * m, n), dtype=bool)
+        for k, q in enumerate(("r", "T", "Tn")):
+            reals[k * m:(k + 1) * m] = out[q][:, :m].T
+        for k, q in enumerate(("valid", "alarm")):
+            bits = out[q]
+            for i in range(m):
+                flags[k * m + i] = (bits >> np.uint32(i)) & np.uint32(1)
+        names = [f"{q}_{s}_{t}" for q in ("r", "T", "Tn", "valid", "alarm") for t in self.tests]
+        parts = [
+            pd.DataFrame(reals.T, columns=names[:3 * m], copy=False),
+            pd.DataFrame(flags.T, columns=names[3 * m:], copy=False),
+            pd.DataFrame({f"diag_{s}": self._masks_to_names(out["diag"], out["diag_status"]),
+                          f"dtc_{s}": self._masks_to_names(out["dtc"], None)}),
+        ]
+        return pd.concat(parts, axis=1)
 
     def _unpack_arrays(self, out: np.ndarray) -> dict[str, np.ndarray]:
         s = self.system
