@@ -24,7 +24,7 @@ def _table(n=400, seed=1):
     for s in ("U_em_ctrl", "T_em_req", "T_e_req", "ice_ctrl", "T_b_ctrl"):
         df[s] = rng.uniform(-500, 3000, n)
     df["T_b_ctrl"] = np.abs(df["T_b_ctrl"])
-    for s in ("w_e_sens", "U_b_sens_a", "U_b_sens_b"):  # unsigned ranges
+    for s in ("w_e_sens", "U_b_sens_a", "U_b_sens_b", "w_gb_sens"):  # ranges from 0 or -10
         df[s] = np.abs(df[s])
     df["gear"] = rng.integers(0, 13, n).astype(float)
     df["clutch_ped"] = rng.choice([0.0, 1.0], n)

@@ -16,7 +16,7 @@ def _table(n=800, seed=3):
     rng = np.random.default_rng(seed)
     df = pd.DataFrame({"t": np.arange(n) * cd.TS})
     for s in S.SENSORS:
-        df[s] = rng.uniform(10, 200, n)
+        df[s] = rng.uniform(10, 180, n)  # inside every range (w_gb_sens ends at 182.8)
     for s in ("U_em_ctrl", "T_em_req", "T_e_req", "ice_ctrl", "T_b_ctrl"):
         df[s] = rng.uniform(0, 1000, n)
     df["gear"] = rng.integers(0, 13, n).astype(float)

@@ -167,7 +167,8 @@ def messages() -> list[Msg]:
         ), "battery sensors"),
         _prop("HD_SPD1", 0xFF12, SA_PLANT, "HD_PLANT", (
             # finer than the other speeds: DS3 T4 differentiates it (noise-free check, docs/can.md)
-            Sig("w_gb_sens", 0, 16, 0.005, -100.0, "rad/s",
+            # range: top speed 24.7 m/s is 147.6 rad/s, + 20 rad/s sensor fault, + noise
+            Sig("w_gb_sens", 0, 16, 0.003, -10.0, "rad/s",
                 comment="gearbox output shaft speed (not SPN 191: unsigned, noise at standstill would clip)"),
             _speed("w_em_sens", 16, "electric machine speed"),
             _speed("w_w_sens", 32, "wheel speed"),
