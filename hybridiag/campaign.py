@@ -193,6 +193,36 @@ def summary(table: pd.DataFrame) -> pd.DataFrame:
     ).reset_index()
 
 
+THESIS_OUTCOMES = {
+    "ds1": "all 5 isolated within seconds (FTP75); highway only while the EM is used",
+    "ds2": "all 5 isolated; T4 also reacts to f_pe after 870 s",
+    "ds3": "5 of 7 isolated within 100 s; f_em_ka (T6 silent) and f_em_R (T4 silent) not",
+}
+
+
+def markdown(table: pd.DataFrame) -> str:
+    """The campaign per system and cycle as a Markdown table, for the README."""
+    lines = [
+        "| system | cycle | faults isolated in every seed | per fault: runs isolated, median t_isolate [s] "
+        "| fault-free runs with a false alarm | runs with a spurious test |",
+        "|---|---|---|---|---|---|",
+    ]
+    for (s, c), g in table.groupby(["system", "cycle"], sort=False):
+        f = g[g.fault != "none"]
+        per, n_all = [], 0
+        for fault, h in f.groupby("fault", sort=True):
+            k = int(h.isolated.sum())
+            n_all += k == len(h)
+            med = h.t_isolate.median()
+            per.append(f"{fault} {k}/{len(h)}" + (f", {med:.0f}" if pd.notna(med) else ""))
+        free = g[g.fault == "none"]
+        fa = int((free.false_alarms > 0).sum())
+        spur = int(f.spurious_tests.fillna("").astype(str).str.len().gt(0).sum())
+        lines.append(f"| {s} | {c} | {n_all} of {f.fault.nunique()} | {'; '.join(per)} "
+                     f"| {fa} of {len(free)} | {spur} of {len(f)} |")
+    return "\n".join(lines)
+
+
 def _csv_list(text: str, allowed: Sequence[str], what: str) -> list[str]:
     items = [x.strip() for x in text.split(",") if x.strip()]
     bad = [x for x in items if x not in allowed]
