@@ -311,23 +311,27 @@ class Sampler:
         cols: dict[str, np.ndarray] = {}
         for m in self.inputs:
             got = per_msg.get(m.index)
+            first = m.signals[0].name  # a message's signals arrive, and go stale, together
+            if got is not None:
+                kf, tf, vals = got
+                i = np.searchsorted(kf, ks, side="right") - 1 if n else np.zeros(0, dtype=np.int64)
+                have = i >= 0
+                i0 = np.maximum(i, 0)
+                tl = np.where(have, tf[i0], self.last_t[first]) if n else np.zeros(0)
+            else:
+                tl = np.full(n, self.last_t[first])
+            stale = (b - tl) > self.timeout + 1e-9 if n else np.zeros(0, dtype=bool)
             for s in m.signals:
                 c = s.name
                 if got is not None:
-                    kf, tf, vals = got
                     vf = vals[c]
-                    i = np.searchsorted(kf, ks, side="right") - 1 if n else np.zeros(0, dtype=np.int64)
-                    have = i >= 0
-                    v = np.where(have, vf[np.maximum(i, 0)], self.last_v[c]) if n else np.zeros(0)
-                    tl = np.where(have, tf[np.maximum(i, 0)], self.last_t[c]) if n else np.zeros(0)
+                    v = np.where(have, vf[i0], self.last_v[c]) if n else np.zeros(0)
                     self.last_v[c] = float(vf[-1])
                     self.last_t[c] = float(tf[-1])
                 else:
                     v = np.full(n, self.last_v[c])
-                    tl = np.full(n, self.last_t[c])
                 if n:
-                    stale = (b - tl) > self.timeout + 1e-9
-                    v = np.where(stale, np.nan, v)
+                    v[stale] = np.nan
                     self._count_stale(c, stale, data["t"])
                 cols[c] = v
         self.stats.samples += n
