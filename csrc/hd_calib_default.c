@@ -99,9 +99,9 @@ const hd_calib hd_calib_default = {
     80,
     /* .cusum: diagnosis.ds1..ds3 nu, J (unused slots: 0, 1) */
     {
-        {{(hd_real)0.7529, (hd_real)92.9}, {(hd_real)15.94, (hd_real)1275.0}, {(hd_real)4.241, (hd_real)339.3}, {(hd_real)164.1, (hd_real)13130.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}},
-        {{(hd_real)0.7529, (hd_real)92.9}, {(hd_real)4.261, (hd_real)340.9}, {(hd_real)18.6, (hd_real)2785.0}, {(hd_real)18.6, (hd_real)2602.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}},
-        {{(hd_real)1.064, (hd_real)115.5}, {(hd_real)1.528, (hd_real)122.2}, {(hd_real)22.61, (hd_real)1945.0}, {(hd_real)6.746, (hd_real)78200.0}, {(hd_real)22.69, (hd_real)1815.0}, {(hd_real)162.9, (hd_real)13740.0}}},
+        {{(hd_real)0.7529, (hd_real)92.82}, {(hd_real)15.95, (hd_real)1276.0}, {(hd_real)4.226, (hd_real)338.1}, {(hd_real)164.0, (hd_real)13120.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}},
+        {{(hd_real)0.7529, (hd_real)92.82}, {(hd_real)7.214, (hd_real)577.1}, {(hd_real)10.15, (hd_real)13700.0}, {(hd_real)10.14, (hd_real)13120.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}},
+        {{(hd_real)1.064, (hd_real)115.1}, {(hd_real)1.528, (hd_real)122.2}, {(hd_real)10.15, (hd_real)13920.0}, {(hd_real)6.738, (hd_real)80720.0}, {(hd_real)26.87, (hd_real)2592.0}, {(hd_real)201.5, (hd_real)16120.0}}},
 };
 
 const hd_calib *hd_calib_default_ptr(void) { return &hd_calib_default; }
