@@ -21,7 +21,7 @@ As code, per test:
 The residuals do not depend on nu and J, so the drives are simulated and diagnosed
 once; each candidate is one more pass of the C core with that calibration.
 
-    python tools/tune_cusum.py [--systems ds1,ds2,ds3] [--seeds 1000-1004] [--write]
+    python tools/tune_cusum.py [--systems ds1,ds2,ds3] [--seeds 1000-1009] [--write]
 
 --write puts the chosen values into hybridiag/data/params.toml (with their origin) and
 regenerates the C calibration; docs/tuning.md records a run.
@@ -185,7 +185,7 @@ def write_params(results: dict[str, dict[str, dict]], seeds: list[int]) -> None:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--systems", default="ds1,ds2,ds3")
-    ap.add_argument("--seeds", default="1000-1004", help="tuning seeds (never 0-9)")
+    ap.add_argument("--seeds", default="1000-1009", help="fault-free tuning seeds (never 0-9)")
     ap.add_argument("--faulty-seeds", default="1000")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--write", action="store_true")
