@@ -20,3 +20,11 @@ def test_help_lists_commands():
     assert r.returncode == 0
     for name in ("sim", "ecu", "plant", "hil", "replay", "campaign", "demo"):
         assert name in r.stdout
+
+
+def test_option_errors_are_one_line():
+    for args in (["sim", "--seed", "abc", "--out", "x.parquet"], ["campaign"], ["replay", "--jobs", "x"]):
+        r = run(*args)
+        assert r.returncode == 2, args
+        lines = r.stderr.strip().splitlines()
+        assert len(lines) == 1 and "error:" in lines[0], (args, r.stderr)
