@@ -46,14 +46,8 @@ static bool t3(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool fir
     if (!c->Uf_ctrl_ok || !c->w_lp_ok) {
         return false;
     }
-    d.u_gb = c->u_gb;
-    d.m_v = hd_gen_m_v(cal, c, ts, first);
-    d.w_gb = w_gb;
-    d.w_in = w_e;
-    d.T_e = hd_truck_T_e(cal, c->x[HD_IN_ICE_CTRL], w_e);
+    hd_gen_dyn_in(cal, c, ts, first, w_gb, w_e, &d);
     d.T_em = (c->Uf_ctrl * cal->k_a - w_em * cal->k_a * cal->k_i) / cal->R_em;
-    d.T_b = c->x[HD_IN_T_B_CTRL];
-    d.alpha = c->x[HD_IN_ALPHA];
     hd_truck_ab(cal, &d, &a, &b);
     *r = hd_gen_dyn(cal, &ts->vt[0], first, c->w_gb_lp, a, w_gb, b);
     hd_gen_fuel_advance(cal, c, ts, w_e);
@@ -79,14 +73,8 @@ static bool t4(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool fir
     if (!hd_div(I_b * U_b, c->Uf_sens, cal->U_em_min, &I_em)) { /* (4.9) */
         return false;
     }
-    d.u_gb = c->u_gb;
-    d.m_v = hd_gen_m_v(cal, c, ts, first);
-    d.w_gb = w_gb;
-    d.w_in = w_e;
-    d.T_e = hd_truck_T_e(cal, c->x[HD_IN_ICE_CTRL], w_e);
+    hd_gen_dyn_in(cal, c, ts, first, w_gb, w_e, &d);
     d.T_em = I_em * cal->k_a;
-    d.T_b = c->x[HD_IN_T_B_CTRL];
-    d.alpha = c->x[HD_IN_ALPHA];
     hd_truck_ab(cal, &d, &a, &b);
     *r = hd_gen_dyn(cal, &ts->vt[0], first, c->w_gb_lp, a, w_gb, b);
     hd_gen_fuel_advance(cal, c, ts, w_e);

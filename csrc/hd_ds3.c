@@ -35,21 +35,6 @@ static bool t2(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool fir
     return true;
 }
 
-/* The (4.6) quantities common to T3-T6 at joint speed w_mj = u_gb w_gb. */
-static void dyn_in(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real w_gb,
-                   hd_truck_dyn_in *d)
-{
-    const hd_real w_mj = c->u_gb * w_gb;
-    d->u_gb = c->u_gb;
-    d->m_v = hd_gen_m_v(cal, c, ts, first);
-    d->w_gb = w_gb;
-    d->w_in = w_mj;
-    d->T_e = hd_truck_T_e(cal, c->x[HD_IN_ICE_CTRL], w_mj); /* w_e = w_mj */
-    d->T_em = (hd_real)0;
-    d->T_b = c->x[HD_IN_T_B_CTRL];
-    d->alpha = c->x[HD_IN_ALPHA];
-}
-
 /* Test 3 (B.2): T_em = (U~_em k_a - w_em k_a k_i)/R_em, U~_em from U_em,ctrl. */
 static bool t3(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r)
 {
@@ -60,7 +45,7 @@ static bool t3(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool fir
     if (!c->Uf_ctrl_ok || !c->w_lp_ok) {
         return false;
     }
-    dyn_in(cal, c, ts, first, w_gb, &d);
+    hd_gen_dyn_in(cal, c, ts, first, w_gb, c->u_gb * w_gb, &d); /* w_e = w_mj */
     d.T_em = (c->Uf_ctrl * cal->k_a - w_em * cal->k_a * cal->k_i) / cal->R_em;
     hd_truck_ab(cal, &d, &a, &b);
     *r = hd_gen_dyn(cal, &ts->vt[0], first, c->w_gb_lp, a, w_gb, b);
@@ -91,7 +76,7 @@ static bool t4(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool fir
     h = w_em * cal->k_i / ((hd_real)2 * cal->R_em);
     disc = hd_fmax(h * h + P / cal->R_em, (hd_real)0); /* (4.11) */
     sq = hd_sqrt(disc);
-    dyn_in(cal, c, ts, first, w_gb, &d);
+    hd_gen_dyn_in(cal, c, ts, first, w_gb, c->u_gb * w_gb, &d); /* w_e = w_mj */
     d.T_em = cal->k_a * (-h + sq);
     hd_truck_ab(cal, &d, &a, &b0);
     d.T_em = cal->k_a * (-h - sq);
@@ -121,7 +106,7 @@ static bool t5(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool fir
     if (!hd_div(I_b * U_b, c->Uf_ctrl, cal->U_em_min, &I_em)) {
         return false;
     }
-    dyn_in(cal, c, ts, first, w_gb, &d);
+    hd_gen_dyn_in(cal, c, ts, first, w_gb, c->u_gb * w_gb, &d); /* w_e = w_mj */
     d.T_em = cal->k_a * I_em;
     hd_truck_ab(cal, &d, &a, &b);
     *r = hd_gen_dyn(cal, &ts->vt[0], first, c->w_gb_lp, a, w_gb, b);
@@ -174,7 +159,7 @@ static bool t6(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool fir
     if (!t6_speed(cal, c, soc, &w_gb, &I_b, &I_em)) {
         return false;
     }
-    dyn_in(cal, c, ts, first, w_gb, &d);
+    hd_gen_dyn_in(cal, c, ts, first, w_gb, c->u_gb * w_gb, &d); /* w_e = w_mj */
     d.T_em = cal->k_a * I_em;
     hd_truck_ab(cal, &d, &a, &b);
     *r = hd_gen_dyn(cal, &ts->vt[0], first, ts->w_lp.y, a, w_gb, b);

@@ -46,6 +46,23 @@ static inline void hd_gen_fuel_advance(const hd_calib *cal, const hd_ctx *c, hd_
                        (hd_real)0, (hd_real)0.5 * cal->m_v0);
 }
 
+/* The known part of (4.6)'s inputs, shared by every dynamic test: gear ratio, vehicle
+ * mass from the fuel integrator, w_gb, the engine torque from ice_ctrl at engine speed
+ * w_e (DS2: w_e,sens; DS3: w_mj = u_gb w_gb, B.2-B.5), T_b = T_b,ctrl and alpha. The
+ * caller sets T_em, the part that differs between the tests. */
+static inline void hd_gen_dyn_in(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first,
+                                 hd_real w_gb, hd_real w_e, hd_truck_dyn_in *d)
+{
+    d->u_gb = c->u_gb;
+    d->m_v = hd_gen_m_v(cal, c, ts, first);
+    d->w_gb = w_gb;
+    d->w_in = w_e;
+    d->T_e = hd_truck_T_e(cal, c->x[HD_IN_ICE_CTRL], w_e);
+    d->T_em = (hd_real)0;
+    d->T_b = c->x[HD_IN_T_B_CTRL];
+    d->alpha = c->x[HD_IN_ALPHA];
+}
+
 /* Dynamic residual of r~ = a w' + b through (4.7), re-initialised by (4.8) from w_lp
  * when first. Returns r at this sample and moves Gamma to the next one.
  *
