@@ -29,6 +29,9 @@ PUBLIC_HEADERS = [
     "hd_isolation.h",
     "hd_runtime.h",
     "hd_version.h",
+    "hd_can.h",
+    "hd_can_default.h",
+    "hd_sampler.h",
 ]
 
 # Deterministic floating point (DESIGN.md): no contraction, no fast-math.

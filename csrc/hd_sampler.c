@@ -1,0 +1,264 @@
+/* hd_sampler.c - frame-timestamp ZOH sampler (hd_sampler.h). */
+#include "hd_sampler.h"
+#include <math.h>
+#include <string.h>
+
+/* |window index| beyond this cannot be an int64: such a time is not used */
+#define K_LIMIT 4.0e18
+
+int32_t hd_smp_init(hd_smp_state *st, const hd_smp_config *cfg, const hd_can_matrix *mx)
+{
+    int32_t i, n_in_seen = 0;
+    uint32_t slots = 0;
+    if (st == NULL || cfg == NULL || hd_can_check(mx) != HD_OK) {
+        return HD_ERR_ARG;
+    }
+    if (!(cfg->Ts > 1e-6 && cfg->Ts < 1e3) || !(cfg->timeout >= 0.0 && cfg->timeout < 1e6) ||
+        !(cfg->max_gap > 0.0 && cfg->max_gap <= 1e6) || cfg->n_in < 1 ||
+        cfg->n_in > HD_SMP_MAX_IN || cfg->n_slot < 0 || cfg->n_slot > HD_SMP_MAX_SLOT) {
+        return HD_ERR_ARG;
+    }
+    memset(st, 0, sizeof *st);
+    for (i = 0; i < mx->n_msg; ++i) {
+        const hd_can_message *m = &mx->msg[i];
+        uint32_t k;
+        if (m->input < 0) {
+            continue;
+        }
+        if (m->input >= cfg->n_in || (n_in_seen >> m->input) & 1) {
+            return HD_ERR_ARG; /* out of range, or two messages share an input index */
+        }
+        n_in_seen |= 1 << m->input;
+        if (m->cnt_start != HD_CAN_NO_FIELD) {
+            st->counted |= 1u << m->input;
+        }
+        for (k = 0; k < m->nsig; ++k) {
+            int32_t slot = mx->sig[m->sig0 + k].slot;
+            if (slot < 0) {
+                continue;
+            }
+            if (slot >= cfg->n_slot || (slots >> slot) & 1u) {
+                return HD_ERR_ARG;
+            }
+            slots |= 1u << slot;
+            st->slots_of[m->input] |= 1u << slot;
+        }
+    }
+    if (n_in_seen != (1 << cfg->n_in) - 1) {
+        return HD_ERR_ARG; /* an input index without its message */
+    }
+    for (i = 0; i < mx->n_sig; ++i) {
+        int32_t slot = mx->sig[i].slot;
+        if (slot >= 0 && !((slots >> slot) & 1u)) {
+            return HD_ERR_ARG; /* a slot on a signal of a message that is not an input */
+        }
+    }
+    return HD_OK;
+}
+
+/* Emit window ks as a sample. window: the input messages received in it; with count,
+ * the messages without counter missing from a window that had frames are lost. */
+static void emit(hd_smp_state *st, const hd_smp_config *cfg, hd_smp_out *out, int64_t ks,
+                 double t_close, uint32_t window, bool count)
+{
+    int32_t i = out->n++, j;
+    double b = (st->anchor + cfg->Ts / 2.0) + (double)ks * cfg->Ts; /* end of the window */
+    uint32_t stale = 0, valid = st->value_ok;
+    if (t_close < b) {
+        b = t_close;
+    }
+    for (j = 0; j < cfg->n_in; ++j) {
+        uint32_t bit = 1u << j;
+        if (!st->have_msg[j] || (b - st->t_last[j]) > cfg->timeout + 1e-9) {
+            stale |= bit;
+            valid &= ~st->slots_of[j];
+        }
+        if (count && window != 0u && !(window & bit) && !(st->counted & bit)) {
+            st->stats.lost[j] += 1; /* a window with input frames, none of this one's */
+        }
+    }
+    out->k[i] = ks;
+    out->t[i] = (st->anchor - cfg->Ts / 2.0) + (double)ks * cfg->Ts;
+    out->t_close[i] = t_close;
+    if (cfg->n_slot > 0) {
+        memcpy(&out->value[(size_t)i * (size_t)cfg->n_slot], st->value,
+               (size_t)cfg->n_slot * sizeof(double));
+    }
+    out->valid[i] = valid;
+    out->stale[i] = stale;
+    out->window[i] = window;
+    st->stats.samples += 1;
+}
+
+int32_t hd_smp_flush(hd_smp_state *st, const hd_smp_config *cfg, hd_smp_out *out)
+{
+    if (st == NULL || cfg == NULL || out == NULL) {
+        return HD_ERR_ARG;
+    }
+    if (!st->anchored || st->seen == 0u) {
+        return 0;
+    }
+    if (out->n >= out->cap) {
+        return HD_SMP_ERR_FULL;
+    }
+    /* the last window of a stream (or before a restart) may be cut short: not a loss */
+    emit(st, cfg, out, st->k_open, st->last_used_t, st->seen, false);
+    st->k_open += 1;
+    st->seen = 0;
+    return 1;
+}
+
+static void restart(hd_smp_state *st)
+{
+    st->stats.restarts += 1;
+    st->anchored = false;
+    st->k_open = 0;
+    st->seen = 0;
+    memset(st->have_msg, 0, sizeof st->have_msg);
+}
+
+/* x / 16 rounded half to even, for integers (numpy's round of the unwrapping step) */
+static int64_t div16_round_even(int64_t x)
+{
+    int64_t q = x >= 0 ? x / 16 : -((-x + 15) / 16); /* floor */
+    int64_t r = x - 16 * q;                          /* 0 .. 15 */
+    if (r > 8 || (r == 8 && (q & 1) != 0)) {
+        q += 1;
+    }
+    return q;
+}
+
+int32_t hd_smp_feed(hd_smp_state *st, const hd_smp_config *cfg, const hd_can_matrix *mx,
+                    const hd_can_frame *f, int32_t n, hd_smp_out *out)
+{
+    int32_t c;
+    uint32_t full;
+    if (st == NULL || cfg == NULL || mx == NULL || out == NULL || (f == NULL && n > 0) ||
+        n < 0 || out->n < 0 || out->n > out->cap) {
+        return HD_ERR_ARG;
+    }
+    full = (uint32_t)((1u << cfg->n_in) - 1u);
+    for (c = 0; c < n; ++c) {
+        const hd_can_frame *fr = &f[c];
+        const hd_can_message *m;
+        double t = fr->t, x;
+        int32_t msg, cnt, status, j;
+        uint32_t k_sig;
+        uint64_t u;
+        bool again;
+        int64_t kn, k, need;
+        if (!(t == t) || !(t - t == 0.0)) { /* NaN or +-inf */
+            st->stats.bad_time += 1;
+            continue;
+        }
+        status = hd_can_classify(mx, fr, &msg, &u, &cnt);
+        if (status != HD_CAN_OK) {
+            st->stats.frames_in += 1;
+            if (status == HD_CAN_UNKNOWN_ID) {
+                st->stats.unknown_ids += 1;
+            } else if (status == HD_CAN_ERROR_FRAME) {
+                st->stats.error_frames += 1;
+            } else if (status == HD_CAN_BAD_DLC) {
+                st->stats.bad_dlc += 1;
+            } else {
+                st->stats.bad_checksum += 1;
+            }
+            continue;
+        }
+        m = &mx->msg[msg];
+        j = m->input;
+        if (j < 0) {
+            double v;
+            st->stats.frames_in += 1;
+            st->stats.frames_other += 1;
+            for (k_sig = 0; k_sig < m->nsig; ++k_sig) {
+                if (!hd_can_signal_value(&mx->sig[m->sig0 + k_sig], u, &v)) {
+                    st->stats.invalid_values[m->sig0 + k_sig] += 1;
+                }
+            }
+            continue;
+        }
+        /* where the frame goes, before anything changes: the output may be too full */
+        again = st->have_used && fabs(t - st->last_used_t) > cfg->max_gap;
+        if (again || !st->anchored) {
+            kn = 0;
+            k = 0;
+            need = (again && st->anchored && st->seen != 0u) ? 2 : 1;
+        } else {
+            x = (t - st->anchor) / cfg->Ts + 0.5;
+            if (!(fabs(x) < K_LIMIT)) {
+                st->stats.bad_time += 1; /* a time no window index can hold */
+                continue;
+            }
+            kn = (int64_t)floor(x);
+            k = kn > st->k_open ? kn : st->k_open;
+            need = (k - st->k_open) + 1;
+        }
+        if (need > (int64_t)(out->cap - out->n)) {
+            return out->n == 0 ? HD_SMP_ERR_FULL : c;
+        }
+        if (again) {
+            (void)hd_smp_flush(st, cfg, out);
+            restart(st);
+        }
+        if (!st->anchored) {
+            st->anchored = true;
+            st->anchor = t;
+            st->k_open = 0;
+            st->seen = 0;
+        }
+        st->stats.frames_in += 1;
+        st->stats.frames_used += 1;
+        st->stats.received[j] += 1;
+        if (k > kn) {
+            st->stats.late_frames += 1;
+        }
+        if (k > st->k_open) { /* a frame of a later window closes the open one */
+            int64_t ks;
+            for (ks = st->k_open; ks < k; ++ks) {
+                emit(st, cfg, out, ks, t, ks == st->k_open ? st->seen : 0u, true);
+            }
+            st->k_open = k;
+            st->seen = 0;
+        }
+        if ((st->counted >> j) & 1u) {
+            if (st->have_msg[j]) {
+                int64_t d = (int64_t)(((cnt - st->last_cnt[j]) % 16 + 16) % 16);
+                int64_t nstep = d + 16 * div16_round_even((k - st->last_k[j]) - d);
+                if (nstep > 1) {
+                    st->stats.lost[j] += nstep - 1;
+                }
+            }
+            st->last_cnt[j] = cnt;
+        }
+        st->have_msg[j] = true;
+        st->last_k[j] = k;
+        st->t_last[j] = t;
+        for (k_sig = 0; k_sig < m->nsig; ++k_sig) {
+            const hd_can_signal *s = &mx->sig[m->sig0 + k_sig];
+            double v = 0.0;
+            bool ok = hd_can_signal_value(s, u, &v);
+            if (!ok) {
+                st->stats.invalid_values[m->sig0 + k_sig] += 1;
+            }
+            if (s->slot >= 0) {
+                uint32_t bit = 1u << s->slot;
+                if (ok) {
+                    st->value[s->slot] = v;
+                    st->value_ok |= bit;
+                } else {
+                    st->value_ok &= ~bit;
+                }
+            }
+        }
+        st->seen |= 1u << j;
+        st->have_used = true;
+        st->last_used_t = t;
+        if (cfg->close_early && st->seen == full) { /* every input is in: close now */
+            emit(st, cfg, out, st->k_open, t, st->seen, true);
+            st->k_open += 1;
+            st->seen = 0;
+        }
+    }
+    return n;
+}

@@ -1,0 +1,109 @@
+/* hd_sampler.h - the 80 Hz zero-order-hold sampler, clocked by frame timestamps alone.
+ *
+ * Frames in, samples out: what runs between the bus (or a log) and hd_step. The rules
+ * are those of DESIGN.md "Time" and hybridiag/can/sampler.py, which drives this code:
+ *
+ * - A fixed grid of period Ts is anchored at the first usable input frame, at a: window
+ *   k holds the frames received in [a + (k - 1/2) Ts, a + (k + 1/2) Ts) and is labelled
+ *   with the plant's sample time t_k = a - Ts/2 + k Ts. A frame never goes to a window
+ *   before the open one (it is then "late").
+ * - A window closes when a frame of a later window arrives, or earlier, as soon as every
+ *   input message has been received in it (close_early); a frame of that window that
+ *   comes after it belongs to the next one. Closing emits one sample per window, empty
+ *   windows included: each holds the latest value of every input signal (ZOH).
+ * - A signal is unavailable in a sample when its message's last frame is older than
+ *   `timeout` when the sample is taken (the end of its window, or the frame that closed
+ *   it if that came earlier), or when it carried not-available/error.
+ * - A silence of the input messages longer than max_gap, or a jump back in time by as
+ *   much, closes the open window and anchors the grid anew at the next input frame.
+ * - Lost frames: for messages with a counter, from the counter step unwrapped by the
+ *   window step between two frames; for the others, the closed windows that had input
+ *   frames but none of that message.
+ *
+ * Both closing rules look at the frame sequence only, so the same frames give the same
+ * samples whether they come in one call, in chunks, or frame by frame. Work per frame
+ * is bounded: one lookup, one decode, and at most max_gap / Ts + 2 samples emitted.
+ */
+#ifndef HD_SAMPLER_H
+#define HD_SAMPLER_H
+#include "hd_types.h"
+#include "hd_can.h"
+
+#define HD_SMP_MAX_IN 16    /* input messages */
+#define HD_SMP_MAX_SLOT 32  /* input signals held */
+
+#define HD_SMP_ERR_FULL (-3) /* the output cannot take the samples of one frame */
+
+typedef struct {
+    double Ts;          /* s, sample period */
+    double timeout;     /* s, age at which a held value goes stale */
+    double max_gap;     /* s, silence (or jump back) that anchors the grid anew */
+    int32_t close_early; /* 1: close a window as soon as every input message is in it */
+    int32_t n_in;       /* input messages: those with mx.msg[].input = 0 .. n_in - 1 */
+    int32_t n_slot;     /* input signals: mx.sig[].slot = 0 .. n_slot - 1 */
+} hd_smp_config;
+
+/* Counts since hd_smp_init; read-only for the caller. */
+typedef struct {
+    int64_t frames_in;      /* frames with a finite time */
+    int64_t frames_used;    /* decoded input frames */
+    int64_t frames_other;   /* decoded, known, not inputs */
+    int64_t unknown_ids;
+    int64_t bad_dlc;
+    int64_t bad_checksum;
+    int64_t bad_time;       /* NaN/inf time: not used */
+    int64_t error_frames;   /* error and remote frames */
+    int64_t late_frames;    /* put in a later window than their time says */
+    int64_t restarts;       /* grid anchored anew after a gap */
+    int64_t samples;
+    int64_t received[HD_SMP_MAX_IN];
+    int64_t lost[HD_SMP_MAX_IN];
+    int64_t invalid_values[HD_CAN_MAX_SIG]; /* decoded not-available/error raw values */
+} hd_smp_stats;
+
+typedef struct {
+    bool anchored;
+    double anchor;          /* s, time of the frame that anchored the grid */
+    int64_t k_open;         /* the open window */
+    uint32_t seen;          /* input messages received in the open window */
+    bool have_used;
+    double last_used_t;     /* time of the last input frame */
+    double value[HD_SMP_MAX_SLOT]; /* held values */
+    uint32_t value_ok;      /* bit per slot: the held value is available */
+    double t_last[HD_SMP_MAX_IN];  /* time of each input message's last frame */
+    bool have_msg[HD_SMP_MAX_IN];  /* since the last restart */
+    int64_t last_k[HD_SMP_MAX_IN]; /* window of its last frame */
+    int32_t last_cnt[HD_SMP_MAX_IN];
+    uint32_t slots_of[HD_SMP_MAX_IN]; /* from the matrix at init: slots of each input message */
+    uint32_t counted;       /* from the matrix at init: input messages with a counter */
+    hd_smp_stats stats;
+} hd_smp_state;
+
+/* Where samples go: caller-owned arrays of cap entries (value: cap * n_slot). */
+typedef struct {
+    int32_t cap;
+    int32_t n;            /* filled */
+    int64_t *k;           /* window index since the anchor */
+    double *t;            /* sample time t_k, log time */
+    double *t_close;      /* when it was closed: the frame that closed it */
+    double *value;        /* [i * n_slot + slot]: held value (meaningless where not valid) */
+    uint32_t *valid;      /* bit per slot: available */
+    uint32_t *stale;      /* bit per input message: its last frame too old */
+    uint32_t *window;     /* bit per input message: received in this window */
+} hd_smp_out;
+
+/* HD_OK, or HD_ERR_ARG for NULL, an invalid matrix (hd_can_check) or configuration. */
+int32_t hd_smp_init(hd_smp_state *st, const hd_smp_config *cfg, const hd_can_matrix *mx);
+
+/* Take frames f[0 .. n-1] in order; emit completed samples into out (appending at
+ * out->n). Returns the number of frames consumed: all n, or fewer when out filled up
+ * (call again with the rest and an emptied out); HD_SMP_ERR_FULL if an empty out cannot
+ * take one frame's samples (cap < max_gap / Ts + 3), HD_ERR_ARG for bad arguments. */
+int32_t hd_smp_feed(hd_smp_state *st, const hd_smp_config *cfg, const hd_can_matrix *mx,
+                    const hd_can_frame *f, int32_t n, hd_smp_out *out);
+
+/* End of stream (or restart): close the open window if it holds a frame. Returns the
+ * samples emitted (0 or 1), or HD_SMP_ERR_FULL when out is full. */
+int32_t hd_smp_flush(hd_smp_state *st, const hd_smp_config *cfg, hd_smp_out *out);
+
+#endif

@@ -1,0 +1,153 @@
+/* Pure-C tests of hd_can and hd_sampler on the generated default matrix: what an ECU
+ * team gets when it lifts csrc/ without Python. */
+#include <string.h>
+#include "hd_check.h"
+#include "hd_can_default.h"
+#include "hd_sampler.h"
+
+#define CAP 5000
+static int64_t k_[CAP];
+static double t_[CAP], tc_[CAP], val_[CAP * HD_CAN_DEFAULT_N_SLOT];
+static uint32_t valid_[CAP], stale_[CAP], win_[CAP];
+
+static hd_smp_out out_with(int32_t cap)
+{
+    hd_smp_out o;
+    o.cap = cap;
+    o.n = 0;
+    o.k = k_;
+    o.t = t_;
+    o.t_close = tc_;
+    o.value = val_;
+    o.valid = valid_;
+    o.stale = stale_;
+    o.window = win_;
+    return o;
+}
+
+static uint32_t nibble_sum(uint64_t u, uint32_t pgn)
+{
+    uint32_t s = 0;
+    int i;
+    for (i = 0; i < 15; ++i) s += (uint32_t)((u >> (4 * i)) & 0xFu);
+    return (s + (pgn & 0xFFu) + ((pgn >> 8) & 0xFFu) + ((pgn >> 16) & 0xFFu)) & 0xFu;
+}
+
+/* one frame of message i (index in hd_can_default.msg) at t with every raw value r */
+static hd_can_frame frame_of(int32_t i, double t, uint64_t r, uint32_t cnt)
+{
+    const hd_can_message *m = &hd_can_default.msg[i];
+    hd_can_frame f;
+    uint64_t u = ~(uint64_t)0;
+    uint32_t k;
+    int b;
+    memset(&f, 0, sizeof f);
+    for (k = 0; k < m->nsig; ++k) {
+        const hd_can_signal *s = &hd_can_default.sig[m->sig0 + k];
+        uint64_t mask = s->length >= 64u ? ~(uint64_t)0 : (((uint64_t)1 << s->length) - 1u);
+        u &= ~(mask << s->start);
+        u |= (r & mask) << s->start;
+    }
+    if (m->cnt_start != HD_CAN_NO_FIELD) {
+        u &= ~((uint64_t)0xF << m->cnt_start);
+        u |= (uint64_t)(cnt & 0xFu) << m->cnt_start;
+        u &= ~((uint64_t)0xF << m->crc_start);
+        u |= (uint64_t)nibble_sum(u, m->pgn) << m->crc_start;
+    }
+    f.t = t;
+    f.id = (0x18u << 24) | (m->pgn << 8) | 0x90u; /* inputs are PDU2: PS is part of the PGN */
+    f.ext = 1;
+    f.dlc = m->dlc;
+    for (b = 0; b < 8; ++b) f.data[b] = (uint8_t)(u >> (8 * b));
+    return f;
+}
+
+static int32_t inputs[HD_CAN_DEFAULT_N_IN]; /* message index of each input */
+
+static int32_t burst(hd_can_frame *f, double t0, uint32_t cnt, uint64_t raw)
+{
+    int32_t j;
+    for (j = 0; j < HD_CAN_DEFAULT_N_IN; ++j) f[j] = frame_of(inputs[j], t0 + 3e-4 * j, raw, cnt);
+    return HD_CAN_DEFAULT_N_IN;
+}
+
+int main(void)
+{
+    hd_smp_config cfg = {0.0125, 5 * 0.0125, 60.0, 1, HD_CAN_DEFAULT_N_IN, HD_CAN_DEFAULT_N_SLOT};
+    hd_smp_state st;
+    hd_smp_out o;
+    hd_can_frame f[64];
+    int32_t i, n, msg, cnt;
+    uint64_t u;
+    double v;
+
+    for (i = 0; i < hd_can_default.n_msg; ++i) {
+        if (hd_can_default.msg[i].input >= 0) inputs[hd_can_default.msg[i].input] = i;
+    }
+    CHECK(hd_can_check(&hd_can_default) == HD_OK);
+    CHECK(hd_smp_init(&st, &cfg, &hd_can_default) == HD_OK);
+    CHECK(hd_smp_init(NULL, &cfg, &hd_can_default) == HD_ERR_ARG);
+    {
+        hd_smp_config bad = cfg;
+        bad.Ts = 0.0;
+        CHECK(hd_smp_init(&st, &bad, &hd_can_default) == HD_ERR_ARG);
+        CHECK(hd_smp_init(&st, &cfg, &hd_can_default) == HD_OK);
+    }
+
+    /* decoding: PGN lookup ignores priority and source address; checksum and DLC checked */
+    f[0] = frame_of(inputs[2], 0.0, 1000, 3);
+    CHECK(hd_can_classify(&hd_can_default, &f[0], &msg, &u, &cnt) == HD_CAN_OK && cnt == 3);
+    CHECK(hd_can_signal_value(&hd_can_default.sig[hd_can_default.msg[msg].sig0], u, &v));
+    CHECK_NEAR(v, 1000 * 0.05 - 1600.0, 1e-9);
+    f[1] = f[0];
+    f[1].id = (f[1].id & ~0xFFu) | 0x33u;
+    f[1].id = (f[1].id & 0x03FFFFFFu) | (0x06u << 26);
+    CHECK(hd_can_classify(&hd_can_default, &f[1], &msg, &u, &cnt) == HD_CAN_OK);
+    f[1] = f[0];
+    f[1].data[0] ^= 0x01u;
+    CHECK(hd_can_classify(&hd_can_default, &f[1], &msg, &u, &cnt) == HD_CAN_BAD_CRC);
+    f[1] = f[0];
+    f[1].dlc = 7;
+    CHECK(hd_can_classify(&hd_can_default, &f[1], &msg, &u, &cnt) == HD_CAN_BAD_DLC);
+    f[1] = f[0];
+    f[1].ext = 0;
+    CHECK(hd_can_classify(&hd_can_default, &f[1], &msg, &u, &cnt) == HD_CAN_UNKNOWN_ID);
+    f[1] = f[0];
+    f[1].flags = HD_CAN_FLAG_ERROR;
+    CHECK(hd_can_classify(&hd_can_default, &f[1], &msg, &u, &cnt) == HD_CAN_ERROR_FRAME);
+    f[1] = frame_of(inputs[2], 0.0, 0xFFFF, 3); /* not available */
+    CHECK(hd_can_classify(&hd_can_default, &f[1], &msg, &u, &cnt) == HD_CAN_OK);
+    CHECK(!hd_can_signal_value(&hd_can_default.sig[hd_can_default.msg[msg].sig0], u, &v));
+
+    /* a burst of every input closes its window at once; its sample holds every value */
+    o = out_with(CAP);
+    n = burst(f, 0.00625, 0, 100);
+    CHECK(hd_smp_feed(&st, &cfg, &hd_can_default, f, n, &o) == n);
+    CHECK(o.n == 1 && o.k[0] == 0 && o.valid[0] == (1u << HD_CAN_DEFAULT_N_SLOT) - 1u);
+    CHECK_NEAR(o.t[0], 0.0, 1e-12);
+    CHECK(o.t_close[0] == f[n - 1].t && o.stale[0] == 0u);
+
+    /* ten windows later (frames lost): nine stale-free held samples, then stale */
+    o = out_with(CAP);
+    n = burst(f, 0.00625 + 10 * 0.0125, 10, 100);
+    CHECK(hd_smp_feed(&st, &cfg, &hd_can_default, f, n, &o) == n);
+    CHECK(o.n == 10);
+    CHECK(o.stale[3] == 0u && o.stale[5] == (1u << HD_CAN_DEFAULT_N_IN) - 1u);
+    CHECK(o.valid[9] == (1u << HD_CAN_DEFAULT_N_SLOT) - 1u);
+    CHECK(st.stats.lost[2] == 9 && st.stats.lost[0] == 0); /* counter vs no counter */
+
+    /* a full output stops feeding; the rest goes in with an emptied one */
+    o = out_with(3);
+    n = burst(f, 0.00625 + 20 * 0.0125, 4, 100);
+    CHECK(hd_smp_feed(&st, &cfg, &hd_can_default, f, n, &o) == HD_SMP_ERR_FULL);
+    o = out_with(CAP);
+    CHECK(hd_smp_feed(&st, &cfg, &hd_can_default, f, n, &o) == n && o.n == 10);
+
+    /* an hour of silence: the grid is anchored anew, nothing emitted for the gap */
+    o = out_with(CAP);
+    n = burst(f, 3600.0, 5, 100);
+    CHECK(hd_smp_feed(&st, &cfg, &hd_can_default, f, n, &o) == n);
+    CHECK(o.n == 1 && st.stats.restarts == 1 && o.k[0] == 0);
+    CHECK(hd_smp_flush(&st, &cfg, &o) == 0);
+    DONE("test_sampler");
+}

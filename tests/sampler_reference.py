@@ -1,0 +1,364 @@
+"""Reference model of the sampler, in numpy: the implementation before the C one.
+
+hybridiag.can.sampler runs csrc/hd_sampler.c; this vectorised numpy version of the same
+rules is kept as an independent model that tests compare the C sampler with, sample for
+sample and counter for counter. One rule differs on purpose: here a time jump is looked
+for between consecutive frames of any id; the C sampler looks between input frames
+(a silence of the inputs, whatever else is on the bus). Tests avoid that corner.
+
+The zero-order-hold 80 Hz sampler, clocked by frame timestamps alone (DESIGN.md "Time").
+
+A fixed 12.5 ms grid is anchored at the first usable input frame: with that frame at
+``a`` (the plant stamps sample k's frames at ``t_k + Ts/2 + j*stagger``), window k
+holds the frames received in ``[a + (k - 1/2) Ts, a + (k + 1/2) Ts)`` and is labelled
+with the plant's sample time ``t_k = a - Ts/2 + k Ts``. Each sample holds the latest
+value of every signal received up to its window (zero-order hold).
+
+A window closes when a frame of a later window arrives or, earlier, as soon as every
+input message has been received in it (so a live ECU need not wait for the next
+burst; a frame of the closed window that comes after that belongs to the next one).
+Both rules look at the frame sequence only, so the same frames give the same samples
+whether they come in one array, in chunks, or frame by frame.
+
+A signal is NaN in a sample when its last frame is older than ``timeout`` when the sample is
+taken (the end of its window, or the frame that closed it if that came earlier), or
+when it carried not-available/error: the tests that need it become invalid.
+
+Usage::
+
+    s = Sampler()
+    for chunk in chunks:            # frame arrays (hybridiag.can.frames)
+        table = s.feed(chunk)       # completed samples: t, t_close, DIAG_INPUTS, ...
+    table = s.flush()               # end of stream: the open window too
+    s.stats                         # frames used, unknown ids, lost frames, stale spans
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+from hybridiag import signals as S
+from hybridiag.can import codec as cd
+
+DEFAULT_TIMEOUT_CYCLES = 5
+DEFAULT_MAX_GAP = 60.0  # s: a longer silence (or a jump back) anchors the grid anew
+
+
+@dataclass
+class SamplerStats:
+    frames_in: int = 0
+    frames_used: int = 0
+    frames_other: int = 0          # known, OK, but not an input (the ECU's own outputs, DM1, ...)
+    unknown_ids: int = 0
+    bad_dlc: int = 0
+    bad_checksum: int = 0
+    bad_time: int = 0              # frames with a NaN/inf timestamp (not used)
+    restarts: int = 0              # time jumps over max_gap: the grid was anchored anew
+    error_frames: int = 0
+    late_frames: int = 0           # stamped before their window (time went back, or after early close)
+    samples: int = 0
+    received: dict[str, int] = field(default_factory=dict)      # used frames per input message
+    lost: dict[str, int] = field(default_factory=dict)          # per message, from counter/time gaps
+    invalid_values: dict[str, int] = field(default_factory=dict)  # NA/error raw values per signal
+    stale_samples: dict[str, int] = field(default_factory=dict)
+    stale_spans: dict[str, list[list[float]]] = field(default_factory=dict)  # [t_first, t_last]
+
+    def as_dict(self) -> dict:
+        return {k: (dict(v) if isinstance(v, dict) else v) for k, v in self.__dict__.items()}
+
+
+class Sampler:
+    """Stateful ZOH sampler; see the module docstring."""
+
+    def __init__(self, codec: cd.Codec | None = None, Ts: float = cd.TS,
+                 timeout: float | None = None, close_early: bool = True,
+                 max_gap: float = DEFAULT_MAX_GAP):
+        self.codec = codec or cd.Codec.default()
+        self.max_gap = float(max_gap)
+        self.Ts = float(Ts)
+        self.timeout = float(timeout) if timeout is not None else DEFAULT_TIMEOUT_CYCLES * self.Ts
+        self.close_early = close_early
+        self.inputs = self.codec.plant_messages()
+        self._input_pos = {m.index: j for j, m in enumerate(self.inputs)}
+        self._lut = np.full(len(self.codec.messages) + 1, -1, dtype=np.int16)
+        for m in self.inputs:
+            self._lut[m.index] = self._input_pos[m.index]
+        signals = [s.name for m in self.inputs for s in m.signals]
+        self.columns = [c for c in S.DIAG_INPUTS if c in signals] + \
+            [c for c in signals if c not in S.DIAG_INPUTS]
+        self._full = (1 << len(self.inputs)) - 1
+        self.anchor: float | None = None
+        self.k_open = 0
+        self.seen = 0                                    # bitmask of inputs seen in the open window
+        self.last_v = {c: np.nan for c in signals}
+        self.last_t = {c: -np.inf for c in signals}
+        self.last_cnt: dict[int, int] = {}
+        self.last_msg_k: dict[int, int] = {}
+        self.last_frame_t = -np.inf
+        self.stats = SamplerStats(lost={m.name: 0 for m in self.inputs},
+                                  received={m.name: 0 for m in self.inputs})
+        self._stale_open: dict[str, bool] = {c: False for c in signals}
+
+    # ---- public -------------------------------------------------------------------------
+    def feed(self, frames: np.ndarray) -> pd.DataFrame:
+        """Take a frame array; return the samples it completed (maybe none).
+
+        A silence longer than ``max_gap`` (or a jump back in time by as much) closes the
+        open sample and anchors the grid anew at the next frame, instead of filling hours
+        with stale samples; the labels ``t`` follow the new frames.
+        """
+        t = frames["t"]
+        finite = np.isfinite(t)
+        if not finite.all():
+            self.stats.bad_time += int(np.count_nonzero(~finite))
+            frames, t = frames[finite], t[finite]
+        if len(frames) == 0:
+            return self._feed(frames, flush=False)
+        prev = np.concatenate([[self.last_frame_t if np.isfinite(self.last_frame_t) else t[0]], t[:-1]])
+        jumps = np.flatnonzero(np.abs(t - prev) > self.max_gap)
+        if len(jumps) == 0:
+            return self._feed(frames, flush=False)
+        parts, start = [], 0
+        for c in jumps:
+            parts.append(self._feed(frames[start:c], flush=False))
+            parts.append(self._restart())
+            start = c
+        parts.append(self._feed(frames[start:], flush=False))
+        return pd.concat([p for p in parts if len(p)] or [parts[0]], ignore_index=True)
+
+    def _restart(self) -> pd.DataFrame:
+        out = self._feed(None, flush=True)
+        self.stats.restarts += 1
+        self.anchor = None
+        self.k_open = 0
+        self.seen = 0
+        self.last_t = {c: -np.inf for c in self.last_t}
+        self.last_cnt.clear()
+        self.last_msg_k.clear()
+        return out
+
+    def flush(self) -> pd.DataFrame:
+        """End of stream: close the open window if it holds any frame."""
+        return self._feed(None, flush=True)
+
+    def t_of(self, k: np.ndarray) -> np.ndarray:
+        assert self.anchor is not None
+        return (self.anchor - self.Ts / 2) + np.asarray(k) * self.Ts
+
+    # ---- internals ----------------------------------------------------------------------
+    def _feed(self, frames: np.ndarray | None, flush: bool) -> pd.DataFrame:
+        st = self.stats
+        if frames is None or len(frames) == 0:
+            if flush and self.seen and self.anchor is not None:
+                ks = np.array([self.k_open])
+                self.k_open += 1
+                self.seen = 0
+                return self._table(ks, {}, np.array([self.last_frame_t]))
+            return self._table(np.zeros(0, dtype=np.int64), {}, np.zeros(0))
+        dec = self.codec.decode(frames)
+        st.frames_in += len(frames)
+        st.unknown_ids += dec.count(cd.UNKNOWN_ID)
+        st.error_frames += dec.count(cd.ERROR_FRAME)
+        st.bad_dlc += dec.count(cd.BAD_DLC)
+        st.bad_checksum += dec.count(cd.BAD_CRC)
+        for k, v in dec.invalid_values.items():
+            st.invalid_values[k] = st.invalid_values.get(k, 0) + v
+        # usable input frames, in arrival order
+        ok = dec.status == cd.OK
+        j_all = np.where(ok, self._lut[dec.msg], -1)
+        st.frames_other += int(np.count_nonzero(ok & (j_all < 0)))
+        use = np.flatnonzero(j_all >= 0)
+        st.frames_used += len(use)
+        if len(use) == 0:
+            return self._feed(None, flush)
+        j = j_all[use].astype(np.int64)
+        t = frames["t"][use].astype(np.float64)
+        if self.anchor is None:
+            self.anchor = float(t[0])
+        kn = np.floor((t - self.anchor) / self.Ts + 0.5).astype(np.int64)
+        k = np.maximum.accumulate(np.maximum(kn, self.k_open))
+        if self.close_early:
+            k = self._close_early(k, j)
+        st.late_frames += int(np.count_nonzero(k > kn))
+        # which windows closed: all before the last one; the last one if complete
+        k_last = int(k[-1])
+        in_last = k == k_last
+        mask_last = int(np.bitwise_or.reduce(np.left_shift(1, j[in_last])))
+        if k_last == self.k_open:
+            mask_last |= self.seen
+        complete = self.close_early and mask_last == self._full
+        k_end = k_last + 1 if (complete or flush) else k_last
+        ks = np.arange(self.k_open, k_end, dtype=np.int64)
+        # closing time of each sample: the frame that completed it, else the first frame of
+        # a later window, else (flush) the last frame
+        t_close = np.full(len(ks), t[-1])
+        if len(ks):
+            nxt = np.searchsorted(k, ks, side="right")
+            has_next = nxt < len(k)
+            t_close[has_next] = t[nxt[has_next]]
+            if self.close_early:
+                wins, comp = self._completion(k, j)
+                w = np.searchsorted(wins, ks)
+                w = np.minimum(w, len(wins) - 1)
+                hit = (wins[w] == ks) & (comp[w] < len(k))
+                t_close[hit] = t[comp[w[hit]]]
+        per_msg = self._per_message(dec, use, j, k, t)
+        self._count_missing(ks, k, j)
+        out = self._table(ks, per_msg, t_close)
+        self.k_open = k_end
+        self.seen = 0 if k_end > k_last else mask_last
+        self.last_frame_t = float(t[-1])
+        return out
+
+    def _count_missing(self, ks: np.ndarray, k: np.ndarray, j: np.ndarray) -> None:
+        """Lost frames of the messages without counter (EEC1, ETC2): closed samples whose
+        window had input frames but none of that message. A window without any input frame
+        is a timing gap (jitter), not a lost frame."""
+        plain = [(jj, m) for jj, m in enumerate(self.inputs) if m.counter is None]
+        if not len(ks) or not plain:
+            return
+        masks = np.zeros(len(ks), dtype=np.int64)
+        lo = np.searchsorted(k, ks, side="left")
+        hi = np.searchsorted(k, ks, side="right")
+        bits = np.left_shift(np.int64(1), j.astype(np.int64))
+        has = hi > lo
+        if has.any():
+            # the emitted windows with frames are contiguous in frame order
+            masks[has] = np.bitwise_or.reduceat(bits[: hi[has][-1]], lo[has])
+        if ks[0] == self.k_open:
+            masks[0] |= self.seen
+        for jj, m in plain:
+            self.stats.lost[m.name] += int(np.count_nonzero((masks != 0) & (((masks >> jj) & 1) == 0)))
+
+    def _completion(self, k: np.ndarray, j: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Windows present in ``k`` and, per window, the position of the frame that completed
+        its set of inputs (``len(k)`` if it never did)."""
+        M, n = len(self.inputs), len(k)
+        k0 = k[0]
+        key = (k - k0) * M + j
+        uniq, first = np.unique(key, return_index=True)
+        win = uniq // M + k0
+        wins, start = np.unique(win, return_index=True)
+        count = np.diff(np.append(start, len(win)))
+        last_first = np.maximum.reduceat(first, start)
+        if wins[0] == self.k_open and self.seen:
+            # inputs already seen in the open window count as present, and their frames in
+            # this chunk complete nothing
+            jj = uniq[start[0]:start[0] + count[0]] % M
+            fresh = ((self.seen >> jj) & 1) == 0
+            count = count.copy()
+            count[0] = int(np.count_nonzero(fresh)) + bin(self.seen).count("1")
+            last_first = last_first.copy()
+            ff = first[start[0]:start[0] + len(jj)]
+            last_first[0] = ff[fresh].max() if fresh.any() else -1
+        comp = np.full(len(wins), n, dtype=np.int64)
+        done = count == M
+        comp[done] = last_first[done]
+        return wins, comp
+
+    def _close_early(self, k: np.ndarray, j: np.ndarray) -> np.ndarray:
+        """Move frames that come after their window's set is complete into the next window."""
+        idx = np.arange(len(k))
+        while True:
+            wins, comp = self._completion(k, j)
+            shift = idx > comp[np.searchsorted(wins, k)]
+            if not shift.any():
+                return k
+            k = np.maximum.accumulate(k + shift)
+
+    def _per_message(self, dec: cd.Decoded, use: np.ndarray, j: np.ndarray, k: np.ndarray,
+                     t: np.ndarray) -> dict[int, tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]]:
+        """Per input message: (window, time, values) of its used frames; counts lost frames."""
+        out = {}
+        pos_in_use = np.full(len(dec.status), -1, dtype=np.int64)
+        pos_in_use[use] = np.arange(len(use))
+        for m in self.inputs:
+            p = dec.pos.get(m.index)
+            if p is None or len(p) == 0:
+                continue
+            q = pos_in_use[p]
+            q = q[q >= 0]
+            vals = {name: v for name, v in dec.values[m.index].items()}
+            out[m.index] = (k[q], t[q], vals)
+            self.stats.received[m.name] += len(q)
+            # lost frames of counted messages, from the counter, unwrapped by the sampler
+            # windows between two frames (windows advance one per sample whether frames
+            # come on the grid or faster: SocketCAN stamps wall time, an as-fast-as-possible
+            # run compresses it)
+            kk = k[q]
+            prev_k = self.last_msg_k.get(m.index)
+            steps = np.diff(kk if prev_k is None else np.concatenate([[prev_k], kk]))
+            if m.counter is not None:
+                # counter step d (mod 16), unwrapped by the window step: a gap of 16 frames
+                # or more would otherwise look like no gap at all
+                c = dec.counter[m.index].astype(np.int64)
+                prev = self.last_cnt.get(m.index)
+                d = np.diff(c if prev is None else np.concatenate([[prev], c])) % 16
+                nstep = d + 16 * np.round((steps - d) / 16.0).astype(np.int64)
+                self.stats.lost[m.name] += int(np.sum(np.maximum(nstep - 1, 0)))
+                self.last_cnt[m.index] = int(c[-1])
+            self.last_msg_k[m.index] = int(kk[-1])
+        return out
+
+    def _table(self, ks: np.ndarray, per_msg: dict, t_close: np.ndarray) -> pd.DataFrame:
+        n = len(ks)
+        data: dict[str, np.ndarray] = {}
+        if n:
+            data["t"] = self.t_of(ks)
+            data["t_close"] = t_close
+        else:
+            data["t"] = np.zeros(0)
+            data["t_close"] = np.zeros(0)
+        # the instant a sample is taken: the end of its window, or earlier the frame that
+        # closed it (when frames come faster than the grid, e.g. an as-fast-as-possible run
+        # on SocketCAN, whose kernel stamps are wall time)
+        b = np.minimum(self.anchor + self.Ts / 2 + ks * self.Ts, t_close) if n else np.zeros(0)
+        cols: dict[str, np.ndarray] = {}
+        for m in self.inputs:
+            got = per_msg.get(m.index)
+            first = m.signals[0].name  # a message's signals arrive, and go stale, together
+            if got is not None:
+                kf, tf, vals = got
+                i = np.searchsorted(kf, ks, side="right") - 1 if n else np.zeros(0, dtype=np.int64)
+                have = i >= 0
+                i0 = np.maximum(i, 0)
+                tl = np.where(have, tf[i0], self.last_t[first]) if n else np.zeros(0)
+            else:
+                tl = np.full(n, self.last_t[first])
+            stale = (b - tl) > self.timeout + 1e-9 if n else np.zeros(0, dtype=bool)
+            for s in m.signals:
+                c = s.name
+                if got is not None:
+                    vf = vals[c]
+                    v = np.where(have, vf[i0], self.last_v[c]) if n else np.zeros(0)
+                    self.last_v[c] = float(vf[-1])
+                    self.last_t[c] = float(tf[-1])
+                else:
+                    v = np.full(n, self.last_v[c])
+                if n:
+                    v[stale] = np.nan
+                    self._count_stale(c, stale, data["t"])
+                cols[c] = v
+        self.stats.samples += n
+        for c in self.columns:
+            data[c] = cols[c]
+        return pd.DataFrame(data)
+
+    def _count_stale(self, c: str, stale: np.ndarray, t: np.ndarray) -> None:
+        st = self.stats
+        ns = int(np.count_nonzero(stale))
+        if ns == 0:
+            self._stale_open[c] = False
+            return
+        st.stale_samples[c] = st.stale_samples.get(c, 0) + ns
+        spans = st.stale_spans.setdefault(c, [])
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], stale.astype(np.int8), [0]])))
+        for a, e in zip(edges[::2], edges[1::2]):
+            if a == 0 and self._stale_open[c] and spans:
+                spans[-1][1] = float(t[e - 1])
+            else:
+                spans.append([float(t[a]), float(t[e - 1])])
+        self._stale_open[c] = bool(stale[-1])
