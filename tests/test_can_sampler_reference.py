@@ -13,12 +13,12 @@ import zlib
 import numpy as np
 import pandas as pd
 import pytest
+from sampler_reference import Sampler as Reference
+from test_can_sampler import _table
 
 from hybridiag.can import codec as cd
 from hybridiag.can import frames as fr
 from hybridiag.can.sampler import Sampler
-from sampler_reference import Sampler as Reference
-from test_can_sampler import _table
 
 
 def _both(frames, rng, **kw):

@@ -79,7 +79,8 @@ def fill(ffi, codec: Codec):
         m.sig0, m.nsig = sig, len(r.sigs)
         for (_name, start, length, scale, offset, raw_max, slot) in r.sigs:
             s = mx.sig[sig]
-            s.start, s.length, s.scale, s.offset, s.raw_max, s.slot = start, length, scale, offset, raw_max, slot
+            s.start, s.length, s.scale, s.offset = start, length, scale, offset
+            s.raw_max, s.slot = raw_max, slot
             sig += 1
     mx.n_msg, mx.n_sig = len(table), sig
     return mx
