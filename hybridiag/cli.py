@@ -14,6 +14,10 @@ import sys
 
 from .errors import HybridiagError
 
+# Nothing here does linear algebra: OpenBLAS's thread pool would only add CPU time
+# (about 50 ms at numpy's import, on every command). The user's own setting wins.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 # name -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
     "sim": ("hybridiag.sim.cli", "simulate the truck on a cycle, to a table or a CAN log"),
