@@ -180,6 +180,11 @@ class Diagnoser:
 
     # -- internals ----------------------------------------------------------------
     def _run_arrays(self, cols: dict[str, np.ndarray], n: int) -> np.ndarray:
+        return self._run_packed(self._pack(cols, n))
+
+    def _pack(self, cols: dict[str, np.ndarray], n: int) -> np.ndarray:
+        """hd_input records of n samples (float64 columns by name; NaN = unavailable).
+        The same records serve every system of the same precision (replay runs three)."""
         inp = np.zeros(n, dtype=self._in_dtype)
         valid = np.zeros(n, dtype=np.uint32)
         with np.errstate(over="ignore", invalid="ignore"):
@@ -191,6 +196,10 @@ class Diagnoser:
                 inp[name] = np.where(ok, v, 0.0)  # cast on assignment; overflow to inf: the core rejects it
                 valid |= ok.astype(np.uint32) << np.uint32(i)
         inp["valid"] = valid
+        return inp
+
+    def _run_packed(self, inp: np.ndarray) -> np.ndarray:
+        n = len(inp)
         out = np.zeros(n, dtype=self._out_dtype)
         if n > 2**31 - 1:
             raise InputError("too many samples in one call (split the log)")

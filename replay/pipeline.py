@@ -127,10 +127,11 @@ class _Segment:
         for c in DIAG_INPUTS:
             cols[c] = table[c].to_numpy() if c in table.columns else np.full(len(t), np.nan)
         inputs = pd.DataFrame(cols)
-        outs = [d.run(inputs) for d in self.diags]
-        verdicts = outs[0] if len(outs) == 1 else pd.concat(
-            [outs[0]] + [o.drop(columns="t") for o in outs[1:]], axis=1
-        )
+        # what Diagnoser.run does, with the C inputs packed once for all systems
+        packed = self.diags[0]._pack(cols, len(t))
+        outs = [d._unpack(d._run_packed(packed)) for d in self.diags]
+        outs[0].insert(0, "t", t)
+        verdicts = outs[0] if len(outs) == 1 else pd.concat(outs, axis=1)
         if self.seg is None:
             self.seg = Segment(float(t[0]), float(t[-1]))
             info.segments.append(self.seg)
