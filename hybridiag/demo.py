@@ -93,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
     sim_s = float(v["t"].iloc[-1] - v["t"].iloc[0]) if len(v) else 0.0
     print(f"{len(v)} samples ({sim_s:.0f} s of driving) in {wall:.1f} s, "
           f"{sum(r.sent_per_message.values())} plant frames, "
-          f"{'nothing lost' if r.nothing_lost else 'LOST: ' + str(r.lost)}")
+          f"{r.loss_text}")
     confirmed = dm1.faults_of(v[f"dtc_{s}"].iloc[-1]) if len(v) else ()
     onset = _onset(args.fault)
     if confirmed:

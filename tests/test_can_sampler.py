@@ -214,3 +214,19 @@ def test_a_long_silence_anchors_the_grid_anew_and_bad_times_are_counted(data):
     np.testing.assert_allclose(out["t"][half // 9:], df["t"][half // 9:] + 3600.0, atol=1e-6)
     assert not out[list(S.DIAG_INPUTS)].isna().any().any()
     assert sum(s.stats.lost.values()) == 1        # the frame with the NaN time
+
+
+def test_a_stall_mid_burst_in_compressed_time_splits_the_burst_without_losing_a_frame(data):
+    # What the vcan HIL (as fast as possible, kernel wall-time stamps) occasionally showed
+    # as "1 ETC2 lost": the plant runs ahead of the grid, stalls between EEC1 and ETC2 just
+    # long enough for its stamps to catch up, and ETC2 lands in the next window. Every
+    # frame is received; the window without ETC2 is what the sampler counts.
+    _, f = data
+    g = f[: 9 * 400].copy()
+    g["t"] = 1.7e9 + np.repeat(np.arange(400) * 0.002, 9) + np.tile(np.arange(9) * 2e-5, 400)
+    i = 9 * 200 + 1                                   # ETC2 of sample 200
+    lead = (i // 9) * (cd.TS - 0.002)                 # how far the stamps ran ahead of the grid
+    g["t"][i:] += lead + 0.5 * cd.TS                  # the stall: stamps land in the next window
+    out, s = _run(g)
+    assert s.stats.received == {m: 400 for m in s.stats.received}
+    assert {k: v for k, v in s.stats.lost.items() if v} == {"ETC2": 1}

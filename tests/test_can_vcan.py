@@ -23,7 +23,6 @@ import shutil
 import subprocess
 import sys
 import time
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -124,16 +123,11 @@ def _vcan_run():
 
 def test_socketcan_scenarios_on_vcan0(tmp_path):
     # one test, so that pytest-xdist boots the guest once, not once per worker
+    # hil exits 0 only when every plant frame reached the ECU, message by message. (The
+    # "1 ETC2 lost" seen before, about 1 run in 5, was the sampler's count of a window
+    # without ETC2 when wall-time stamps split a burst, not a lost frame: see
+    # HilResult.nothing_lost and tests/test_can_sampler.py.)
     run = _vcan_run()
-    if run[1].get("hil.rc") != b"0" and "FRAMES LOST" in run[2].stdout:
-        # Seen in about 1 of 5 runs in the emulated guest (TCG, no KVM) on a loaded
-        # machine: one frame of the ~8700 of the as-fast-as-possible HIL goes missing.
-        # The cause is not found (see the issue note). Nothing is lost on the virtual bus
-        # over a full FTP75 (test_can_hil). The run is retried once, and a loss that
-        # repeats fails the test.
-        warnings.warn("vcan HIL lost frames once; retrying the guest run: "
-                      + run[2].stdout[-300:].strip().replace("\n", " | "), stacklevel=1)
-        run = _vcan_run()
     check_hil_over_vcan0_in_two_processes_isolates_and_equals_its_replay(run, tmp_path)
     check_canplayer_log_into_the_ecu_gives_the_same_dm1(run, tmp_path)
 

@@ -43,7 +43,26 @@ class HilResult:
 
     @property
     def nothing_lost(self) -> bool:
-        return self.sent_per_message == self.received_per_message and not any(self.lost.values())
+        """Every frame the plant sent reached the ECU's sampler, message by message.
+
+        The transport truth, which a HIL run can count at both ends. The sampler's own
+        ``lost`` is an inference from counters and windows, for logs that have no sender
+        count; it is exact when the stamps follow the plant's grid (the virtual bus carries
+        the plant's times), but on SocketCAN the kernel stamps wall time, and an
+        as-fast-as-possible run whose stamps catch up with the grid in the middle of a
+        burst splits that burst over two windows: one window without ETC2, counted as a
+        lost ETC2 although the frame came (tests/test_can_sampler.py reproduces it)."""
+        return self.sent_per_message == self.received_per_message
+
+    @property
+    def loss_text(self) -> str:
+        if self.nothing_lost:
+            gaps = {k: v for k, v in self.lost.items() if v}
+            return "nothing lost" + (f" (sampler windows without a message: {gaps})" if gaps else "")
+        diff = {m: (self.sent_per_message.get(m, 0), self.received_per_message.get(m, 0))
+                for m in sorted(set(self.sent_per_message) | set(self.received_per_message))
+                if self.sent_per_message.get(m, 0) != self.received_per_message.get(m, 0)}
+        return f"FRAMES LOST (message: sent, received): {diff}"
 
 
 def run_hil(cycle: str = "ftp75", system: str = "ds1", faults=(), seed: int = 0,

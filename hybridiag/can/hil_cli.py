@@ -30,6 +30,6 @@ def run(args: argparse.Namespace) -> int:
         v = r.verdicts
         dtc = v[f"dtc_{args.system}"].iloc[-1] if len(v) else ""
         print(f"hybridiag hil: {len(v)} samples in {r.wall_s:.1f} s, "
-              f"{'nothing lost' if r.nothing_lost else 'FRAMES LOST: ' + str(r.lost)}, "
+              f"{r.loss_text}, "
               f"confirmed: {dtc or 'none'}", file=sys.stderr)
     return 0 if r.nothing_lost else 1
