@@ -45,11 +45,31 @@ def open_bus(interface: str | None = None, channel: str | None = None, **kw) -> 
     if interface == "socketcan":
         sock = getattr(bus, "socket", None)
         if sock is not None:
-            try:
-                sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
-            except OSError:
-                pass
+            _large_rcvbuf(sock, f"{interface}:{channel}")
     return bus
+
+
+def _large_rcvbuf(sock: socket.socket, name: str) -> int:
+    """Ask for RCVBUF_BYTES; SO_RCVBUF is capped by net.core.rmem_max (often 208 KiB,
+    a few hundred CAN frames), so try SO_RCVBUFFORCE (root) first, and say so on stderr
+    when the buffer stays small: a burst beyond it is dropped by the kernel, silently."""
+    for opt in (getattr(socket, "SO_RCVBUFFORCE", 33), socket.SO_RCVBUF):
+        try:
+            sock.setsockopt(socket.SOL_SOCKET, opt, RCVBUF_BYTES)
+            break
+        except OSError:
+            continue
+    try:
+        got = int(sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF))
+    except OSError:
+        return 0
+    if got < RCVBUF_BYTES:  # the kernel reports twice what it grants: got is the real size
+        import sys
+
+        print(f"hybridiag: warning: {name}: receive buffer {got // 1024} KiB, not "
+              f"{RCVBUF_BYTES // 1024} KiB (net.core.rmem_max); bursts beyond it are dropped "
+              f"(sysctl -w net.core.rmem_max={RCVBUF_BYTES})", file=sys.stderr)
+    return got
 
 
 def bus_kind(bus: can.BusABC) -> str:
