@@ -35,39 +35,18 @@ Usage::
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import numpy as np
 import pandas as pd
 
 from hybridiag import signals as S
 from hybridiag.can import codec as cd
+from hybridiag.can.sampler import SamplerStats
 
 DEFAULT_TIMEOUT_CYCLES = 5
 DEFAULT_MAX_GAP = 60.0  # s: a longer silence (or a jump back) anchors the grid anew
 
 
-@dataclass
-class SamplerStats:
-    frames_in: int = 0
-    frames_used: int = 0
-    frames_other: int = 0          # known, OK, but not an input (the ECU's own outputs, DM1, ...)
-    unknown_ids: int = 0
-    bad_dlc: int = 0
-    bad_checksum: int = 0
-    bad_time: int = 0              # frames with a NaN/inf timestamp (not used)
-    restarts: int = 0              # time jumps over max_gap: the grid was anchored anew
-    error_frames: int = 0
-    late_frames: int = 0           # stamped before their window (time went back, or after early close)
-    samples: int = 0
-    received: dict[str, int] = field(default_factory=dict)      # used frames per input message
-    lost: dict[str, int] = field(default_factory=dict)          # per message, from counter/time gaps
-    invalid_values: dict[str, int] = field(default_factory=dict)  # NA/error raw values per signal
-    stale_samples: dict[str, int] = field(default_factory=dict)
-    stale_spans: dict[str, list[list[float]]] = field(default_factory=dict)  # [t_first, t_last]
-
-    def as_dict(self) -> dict:
-        return {k: (dict(v) if isinstance(v, dict) else v) for k, v in self.__dict__.items()}
+# the statistics are the C sampler's own dataclass: the comparison is field for field
 
 
 class Sampler:
