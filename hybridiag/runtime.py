@@ -27,6 +27,15 @@ import pandas as pd
 from .errors import HybridiagError, InputError
 from .signals import DIAG_INPUTS, FAULTS, SYSTEMS
 
+
+def _arrow_str_dtype():
+    """pandas' default string dtype when it is Arrow-backed (pandas 3), else None."""
+    dt = pd.Series(["x"]).dtype
+    return dt if isinstance(dt, pd.StringDtype) and dt.storage == "pyarrow" else None
+
+
+_ARROW_STR = _arrow_str_dtype()
+
 _SYSTEM_IDS = {"ds1": 1, "ds2": 2, "ds3": 3}
 _MODULES = {"float": "hybridiag._hdcore", "double": "hybridiag._hdcore_d"}
 
@@ -234,6 +243,22 @@ class Diagnoser:
         names = np.array([self._fault_names(int(k) // 4, int(k) % 4) for k in key[starts]], dtype=object)
         return np.repeat(names, np.diff(np.r_[starts, key.size]))
 
+    def _names_column(self, masks: np.ndarray, status: np.ndarray | None):
+        """:meth:`_masks_to_names` as a column for pandas, built the cheap way for the
+        pandas in use: where strings are Arrow-backed (pandas 3), by Arrow's take over the
+        few distinct names, instead of converting every Python string."""
+        if _ARROW_STR is None or masks.size == 0:
+            return self._masks_to_names(masks, status)
+        import pyarrow as pa
+
+        st = np.where(masks != 0, 1, 0) if status is None else status
+        key = masks.astype(np.int64) * 4 + st.astype(np.int64)
+        starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
+        uniq, run_code = np.unique(key[starts], return_inverse=True)
+        names = pa.array([self._fault_names(int(k) // 4, int(k) % 4) for k in uniq], pa.large_string())
+        codes = np.repeat(run_code.astype(np.int32), np.diff(np.r_[starts, key.size]))
+        return pd.array(names.take(pa.array(codes)), dtype=_ARROW_STR)
+
     def _unpack(self, out: np.ndarray) -> pd.DataFrame:
         # One 2-D block per dtype, laid out as pandas stores it (columns x rows), so the
         # frame is built without the copy that consolidating 50 separate columns costs.
@@ -250,8 +275,8 @@ class Diagnoser:
         parts = [
             pd.DataFrame(reals.T, columns=names[:3 * m], copy=False),
             pd.DataFrame(flags.T, columns=names[3 * m:], copy=False),
-            pd.DataFrame({f"diag_{s}": self._masks_to_names(out["diag"], out["diag_status"]),
-                          f"dtc_{s}": self._masks_to_names(out["dtc"], None)}),
+            pd.DataFrame({f"diag_{s}": self._names_column(out["diag"], out["diag_status"]),
+                          f"dtc_{s}": self._names_column(out["dtc"], None)}),
         ]
         return pd.concat(parts, axis=1)
 
