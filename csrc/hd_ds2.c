@@ -38,19 +38,14 @@ static bool t2(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool fir
  * m_f,r from m_f_r integrated with mdot_f(ice_ctrl, w_e) (4.6.2). */
 static bool t3(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r)
 {
-    hd_truck_dyn_in d;
-    hd_real a, b;
     const hd_real w_e = c->x[HD_IN_W_E_SENS];
     const hd_real w_gb = c->x[HD_IN_W_GB_SENS];
     const hd_real w_em = cal->u_em * c->u_gb * w_gb;
     if (!c->Uf_ctrl_ok || !c->w_lp_ok) {
         return false;
     }
-    hd_gen_dyn_in(cal, c, ts, first, w_gb, w_e, &d);
-    d.T_em = (c->Uf_ctrl * cal->k_a - w_em * cal->k_a * cal->k_i) / cal->R_em;
-    hd_truck_ab(cal, &d, &a, &b);
-    *r = hd_gen_dyn(cal, &ts->vt[0], first, c->w_gb_lp, a, w_gb, b);
-    hd_gen_fuel_advance(cal, c, ts, w_e);
+    *r = hd_gen_dyn_test(cal, c, ts, first, w_gb, w_e,
+                         (c->Uf_ctrl * cal->k_a - w_em * cal->k_a * cal->k_i) / cal->R_em, c->w_gb_lp);
     return true;
 }
 
@@ -59,8 +54,7 @@ static bool t3(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool fir
  * U_b = n U_oc(SoC) - n R_b I_b, SoC from soc_ctrl, w_e = w_e,sens. */
 static bool t4(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r)
 {
-    hd_truck_dyn_in d;
-    hd_real a, b, I_em;
+    hd_real I_em;
     const hd_real w_e = c->x[HD_IN_W_E_SENS];
     const hd_real w_gb = c->x[HD_IN_W_GB_SENS];
     const hd_real I_b = c->x[HD_IN_I_B_SENS];
@@ -73,11 +67,7 @@ static bool t4(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool fir
     if (!hd_div(I_b * U_b, c->Uf_sens, cal->U_em_min, &I_em)) { /* (4.9) */
         return false;
     }
-    hd_gen_dyn_in(cal, c, ts, first, w_gb, w_e, &d);
-    d.T_em = I_em * cal->k_a;
-    hd_truck_ab(cal, &d, &a, &b);
-    *r = hd_gen_dyn(cal, &ts->vt[0], first, c->w_gb_lp, a, w_gb, b);
-    hd_gen_fuel_advance(cal, c, ts, w_e);
+    *r = hd_gen_dyn_test(cal, c, ts, first, w_gb, w_e, I_em * cal->k_a, c->w_gb_lp);
     hd_gen_soc_advance(cal, ts, I_b);
     return true;
 }

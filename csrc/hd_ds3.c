@@ -38,18 +38,13 @@ static bool t2(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool fir
 /* Test 3 (B.2): T_em = (U~_em k_a - w_em k_a k_i)/R_em, U~_em from U_em,ctrl. */
 static bool t3(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r)
 {
-    hd_truck_dyn_in d;
-    hd_real a, b;
     const hd_real w_gb = c->x[HD_IN_W_GB_SENS];
     const hd_real w_em = cal->u_em * c->u_gb * w_gb;
     if (!c->Uf_ctrl_ok || !c->w_lp_ok) {
         return false;
     }
-    hd_gen_dyn_in(cal, c, ts, first, w_gb, c->u_gb * w_gb, &d); /* w_e = w_mj */
-    d.T_em = (c->Uf_ctrl * cal->k_a - w_em * cal->k_a * cal->k_i) / cal->R_em;
-    hd_truck_ab(cal, &d, &a, &b);
-    *r = hd_gen_dyn(cal, &ts->vt[0], first, c->w_gb_lp, a, w_gb, b);
-    hd_gen_fuel_advance(cal, c, ts, d.w_in);
+    *r = hd_gen_dyn_test(cal, c, ts, first, w_gb, c->u_gb * w_gb, /* w_e = w_mj */
+                         (c->Uf_ctrl * cal->k_a - w_em * cal->k_a * cal->k_i) / cal->R_em, c->w_gb_lp);
     return true;
 }
 
@@ -94,8 +89,7 @@ static bool t4(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool fir
  * T_em = k_a I_em. */
 static bool t5(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r)
 {
-    hd_truck_dyn_in d;
-    hd_real a, b, soc, I_b, I_em;
+    hd_real soc, I_b, I_em;
     const hd_real w_gb = c->x[HD_IN_W_GB_SENS];
     const hd_real U_b = c->x[HD_IN_U_B_SENS_B];
     if (!c->Uf_ctrl_ok || !c->w_lp_ok || !(hd_fabs(c->Uf_ctrl) >= cal->U_em_min)) {
@@ -106,11 +100,8 @@ static bool t5(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool fir
     if (!hd_div(I_b * U_b, c->Uf_ctrl, cal->U_em_min, &I_em)) {
         return false;
     }
-    hd_gen_dyn_in(cal, c, ts, first, w_gb, c->u_gb * w_gb, &d); /* w_e = w_mj */
-    d.T_em = cal->k_a * I_em;
-    hd_truck_ab(cal, &d, &a, &b);
-    *r = hd_gen_dyn(cal, &ts->vt[0], first, c->w_gb_lp, a, w_gb, b);
-    hd_gen_fuel_advance(cal, c, ts, d.w_in);
+    *r = hd_gen_dyn_test(cal, c, ts, first, w_gb, c->u_gb * w_gb, cal->k_a * I_em, /* w_e = w_mj */
+                         c->w_gb_lp);
     hd_gen_soc_advance(cal, ts, I_b);
     return true;
 }
@@ -148,8 +139,7 @@ static void t6_track(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts)
 
 static bool t6(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r)
 {
-    hd_truck_dyn_in d;
-    hd_real a, b, soc, w_gb, I_b, I_em;
+    hd_real soc, w_gb, I_b, I_em;
     /* ts->w_lp is the lag before this sample's value (the runtime tracks after the
      * residual), the same order as the lag of w_gb,sens */
     if (!ts->w_lp.ready) {
@@ -159,11 +149,8 @@ static bool t6(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool fir
     if (!t6_speed(cal, c, soc, &w_gb, &I_b, &I_em)) {
         return false;
     }
-    hd_gen_dyn_in(cal, c, ts, first, w_gb, c->u_gb * w_gb, &d); /* w_e = w_mj */
-    d.T_em = cal->k_a * I_em;
-    hd_truck_ab(cal, &d, &a, &b);
-    *r = hd_gen_dyn(cal, &ts->vt[0], first, ts->w_lp.y, a, w_gb, b);
-    hd_gen_fuel_advance(cal, c, ts, d.w_in);
+    *r = hd_gen_dyn_test(cal, c, ts, first, w_gb, c->u_gb * w_gb, cal->k_a * I_em, /* w_e = w_mj */
+                         ts->w_lp.y);
     hd_gen_soc_advance(cal, ts, I_b);
     return true;
 }

@@ -85,4 +85,21 @@ static inline hd_real hd_gen_dyn(const hd_calib *cal, hd_vt *vt, bool first, hd_
     return vt->rf;
 }
 
+/* A single-root dynamic test (4.6)-(4.8) (DS2 T3/T4, DS3 T3/T5/T6): the residual of
+ * the truck model with the test's T_em, engine speed w_e and re-initialisation speed
+ * w_lp, through vt[0]; the fuel integrator moves on (the SoC one is the caller's). */
+static inline hd_real hd_gen_dyn_test(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts,
+                                      bool first, hd_real w_gb, hd_real w_e, hd_real T_em,
+                                      hd_real w_lp)
+{
+    hd_truck_dyn_in d;
+    hd_real a, b, r;
+    hd_gen_dyn_in(cal, c, ts, first, w_gb, w_e, &d);
+    d.T_em = T_em;
+    hd_truck_ab(cal, &d, &a, &b);
+    r = hd_gen_dyn(cal, &ts->vt[0], first, w_lp, a, w_gb, b);
+    hd_gen_fuel_advance(cal, c, ts, w_e);
+    return r;
+}
+
 #endif
