@@ -234,14 +234,20 @@ class Diagnoser:
 
     def _masks_to_names(self, masks: np.ndarray, status: np.ndarray | None) -> np.ndarray:
         """Fault masks as names joined by '|'; status (HD_DIAG_x) None: '' for mask 0."""
+        if masks.size == 0:
+            return np.empty(0, dtype=object)
+        run_keys, lengths = self._name_runs(masks, status)
+        names = np.array([self._fault_names(int(k) // 4, int(k) % 4) for k in run_keys], dtype=object)
+        return np.repeat(names, lengths)
+
+    @staticmethod
+    def _name_runs(masks: np.ndarray, status: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """Runs of equal (mask, status): the key (mask * 4 + status) and length of each.
+        The diagnosis changes rarely, so each run is named once (no sort)."""
         st = np.where(masks != 0, 1, 0) if status is None else status
         key = masks.astype(np.int64) * 4 + st.astype(np.int64)
-        if key.size == 0:
-            return np.empty(0, dtype=object)
-        # the diagnosis changes rarely: name each run of equal keys once (no sort)
         starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
-        names = np.array([self._fault_names(int(k) // 4, int(k) % 4) for k in key[starts]], dtype=object)
-        return np.repeat(names, np.diff(np.r_[starts, key.size]))
+        return key[starts], np.diff(np.r_[starts, key.size])
 
     def _names_column(self, masks: np.ndarray, status: np.ndarray | None):
         """:meth:`_masks_to_names` as a column for pandas, built the cheap way for the
@@ -251,12 +257,10 @@ class Diagnoser:
             return self._masks_to_names(masks, status)
         import pyarrow as pa
 
-        st = np.where(masks != 0, 1, 0) if status is None else status
-        key = masks.astype(np.int64) * 4 + st.astype(np.int64)
-        starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
-        uniq, run_code = np.unique(key[starts], return_inverse=True)
+        run_keys, lengths = self._name_runs(masks, status)
+        uniq, run_code = np.unique(run_keys, return_inverse=True)
         names = pa.array([self._fault_names(int(k) // 4, int(k) % 4) for k in uniq], pa.large_string())
-        codes = np.repeat(run_code.astype(np.int32), np.diff(np.r_[starts, key.size]))
+        codes = np.repeat(run_code.astype(np.int32), lengths)
         return pd.array(names.take(pa.array(codes)), dtype=_ARROW_STR)
 
     def _unpack(self, out: np.ndarray) -> pd.DataFrame:

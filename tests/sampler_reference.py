@@ -6,31 +6,7 @@ sample and counter for counter. One rule differs on purpose: here a time jump is
 for between consecutive frames of any id; the C sampler looks between input frames
 (a silence of the inputs, whatever else is on the bus). Tests avoid that corner.
 
-The zero-order-hold 80 Hz sampler, clocked by frame timestamps alone (DESIGN.md "Time").
-
-A fixed 12.5 ms grid is anchored at the first usable input frame: with that frame at
-``a`` (the plant stamps sample k's frames at ``t_k + Ts/2 + j*stagger``), window k
-holds the frames received in ``[a + (k - 1/2) Ts, a + (k + 1/2) Ts)`` and is labelled
-with the plant's sample time ``t_k = a - Ts/2 + k Ts``. Each sample holds the latest
-value of every signal received up to its window (zero-order hold).
-
-A window closes when a frame of a later window arrives or, earlier, as soon as every
-input message has been received in it (so a live ECU need not wait for the next
-burst; a frame of the closed window that comes after that belongs to the next one).
-Both rules look at the frame sequence only, so the same frames give the same samples
-whether they come in one array, in chunks, or frame by frame.
-
-A signal is NaN in a sample when its last frame is older than ``timeout`` when the sample is
-taken (the end of its window, or the frame that closed it if that came earlier), or
-when it carried not-available/error: the tests that need it become invalid.
-
-Usage::
-
-    s = Sampler()
-    for chunk in chunks:            # frame arrays (hybridiag.can.frames)
-        table = s.feed(chunk)       # completed samples: t, t_close, DIAG_INPUTS, ...
-    table = s.flush()               # end of stream: the open window too
-    s.stats                         # frames used, unknown ids, lost frames, stale spans
+The rules are stated in csrc/hd_sampler.h; usage is that of hybridiag.can.sampler.
 """
 
 from __future__ import annotations

@@ -84,9 +84,6 @@ class Sampler:
         self.inputs = self.codec.plant_messages()
         self.columns = matrix.slot_names(self.codec)
         self._signals = matrix.signal_names(self.codec)
-        # slots of each input message, for staleness per signal
-        slot = {c: i for i, c in enumerate(self.columns)}
-        self._msg_slots = [[slot[s.name] for s in m.signals] for m in self.inputs]
         self._mx = matrix.fill(ffi, self.codec)
         self._cfg = ffi.new("hd_smp_config *", {
             "Ts": self.Ts, "timeout": self.timeout, "max_gap": self.max_gap,
@@ -99,7 +96,6 @@ class Sampler:
             from ..errors import InputError
 
             raise InputError(f"sampler: the CAN matrix or the timing is not usable (hd_smp_init {rc})")
-        self._cap = 0
         self._grow(_MIN_CAP)
         self._stale_open = [False] * len(self.inputs)
         self._stale_samples: dict[str, int] = {}
@@ -118,7 +114,7 @@ class Sampler:
             self._out.n = 0
             got = self._lib.hd_smp_feed(self._st, self._cfg, self._mx, cf + done, n - done, self._out)
             if got < 0:  # an empty output could not take one frame's samples: make it larger
-                self._grow(2 * self._cap)
+                self._grow(2 * int(self._out.cap))
                 continue
             done += got
             parts.append(self._take())
@@ -177,7 +173,6 @@ class Sampler:
             setattr(self._out, k, ffi.cast("double *", self._keep[k]))
         for k in ("valid", "stale", "window"):
             setattr(self._out, k, ffi.cast("uint32_t *", self._keep[k]))
-        self._cap = cap
 
     def _take(self) -> dict[str, np.ndarray]:
         n = int(self._out.n)
