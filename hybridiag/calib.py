@@ -35,9 +35,9 @@ def as_dict(ffi, cal) -> dict[str, Any]:
 
 def default(precision: str = "float") -> dict[str, Any]:
     """The default calibration (generated from params.toml) as a dict."""
-    from .runtime import _load_core
+    from ._core import load_core
 
-    ffi, lib = _load_core(precision)
+    ffi, lib = load_core(precision)
     return as_dict(ffi, lib.hd_calib_default_ptr())
 
 

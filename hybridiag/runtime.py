@@ -15,7 +15,6 @@ there. A column the system's sensor configuration needs (4.5: its sensors, and
 
 from __future__ import annotations
 
-import importlib
 import json
 from collections.abc import Mapping
 from importlib import resources
@@ -24,6 +23,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from ._core import load_core
 from .errors import HybridiagError, InputError
 from .signals import DIAG_INPUTS, FAULTS, SYSTEMS
 
@@ -37,20 +37,6 @@ def _arrow_str_dtype():
 _ARROW_STR = _arrow_str_dtype()
 
 _SYSTEM_IDS = {"ds1": 1, "ds2": 2, "ds3": 3}
-_MODULES = {"float": "hybridiag._hdcore", "double": "hybridiag._hdcore_d"}
-
-
-def _load_core(precision: str):
-    """(ffi, lib) of the float or the double build of the C core."""
-    if precision not in _MODULES:
-        raise InputError(f"unknown precision {precision!r} (choose from float, double)")
-    try:
-        mod = importlib.import_module(_MODULES[precision])
-    except ImportError as e:  # pragma: no cover - a broken install
-        raise HybridiagError(f"the C core {_MODULES[precision]} is not built: {e}") from None
-    return mod.ffi, mod.lib
-
-
 def _thesis_sensors(system: str) -> tuple[str, ...]:
     text = (resources.files("hybridiag") / "data" / "thesis_tables.json").read_text()
     return tuple(json.loads(text)["systems"][system]["sensors"])
@@ -72,7 +58,7 @@ class Diagnoser:
 
         self.system = system
         self.precision = precision
-        self._ffi, self._lib = _load_core(precision)
+        self._ffi, self._lib = load_core(precision)
         ffi, lib = self._ffi, self._lib
         self._st = ffi.new("hd_state *")
         self._cal = build(ffi, lib, _SYSTEM_IDS[system] - 1, calib)  # kept alive with self

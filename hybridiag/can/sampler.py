@@ -68,9 +68,9 @@ class Sampler:
     def __init__(self, codec: cd.Codec | None = None, Ts: float = cd.TS,
                  timeout: float | None = None, close_early: bool = True,
                  max_gap: float = DEFAULT_MAX_GAP):
-        from .. import _hdcore
+        from .._core import load_core
 
-        self._ffi, self._lib = _hdcore.ffi, _hdcore.lib
+        self._ffi, self._lib = load_core("float")
         ffi = self._ffi
         if ffi.sizeof("hd_can_frame") != fr.FRAME_DTYPE.itemsize or any(
             ffi.offsetof("hd_can_frame", f) != fr.FRAME_DTYPE.fields[f][1] for f in fr.FRAME_DTYPE.names
