@@ -28,7 +28,7 @@ def main(argv=None) -> int:
                     help="also run this many seconds as fast as possible (0 = skip)")
     a = ap.parse_args(argv)
     from hybridiag.can.codec import TS
-    from hybridiag.can.hil import run_hil
+    from hybridiag.nodes.hil import run_hil
 
     r = run_hil(a.cycle, a.system, faults=["f_em_R=-0.5@30"], duration=a.duration, realtime=a.realtime)
     n = min(len(r.send_times), len(r.verdict_times))

@@ -85,9 +85,8 @@ def ours(log: Path, system: str, out: Path, extra: tuple[str, ...] = ()) -> list
 
 
 def prepare(work: Path, quick: bool) -> tuple[np.ndarray, dict[str, Path]]:
-    from hybridiag.replay.writers import write_frames
-
     from hybridiag.can.codec import Codec
+    from hybridiag.formats.writers import write_frames
 
     tag = "quick" if quick else "full"
     paths = {fmt: work / f"highway_{tag}.{fmt}" for fmt in ("log", "mcap", "blf", "asc", "trc")}
@@ -152,12 +151,12 @@ def main() -> int:
     # inputs of the 1 h and 10 h runs, written before anything is timed
     one_h = work / f"highway_1h{'_quick' if args.quick else ''}.mcap"
     if not one_h.exists():
-        from hybridiag.replay.writers import write_frames
+        from hybridiag.formats.writers import write_frames
 
         write_frames(frames[frames["t"] - frames["t"][0] < 3600.0], one_h)
     ten_h = work / f"highway_10h{'_quick' if args.quick else ''}.mcap"
     if not ten_h.exists():
-        from hybridiag.replay.results_mcap import McapOut
+        from hybridiag.formats.results_mcap import McapOut
 
         with McapOut(ten_h) as m:
             m.frames(repeated(frames, 1.0 if args.quick else 10.0))

@@ -257,10 +257,9 @@ def run(args: argparse.Namespace) -> int:
     if args.jobs < 1:
         raise InputError("--jobs must be at least 1")
     out = Path(args.out)
-    if out.suffix not in (".csv", ".parquet"):
-        raise InputError(f"--out {out}: use a .csv or .parquet file")
-    if not out.parent.exists() or not os.access(out.parent, os.W_OK):
-        raise InputError(f"--out {out}: directory is not writable")
+    from .formats.registry import TABLE_SUFFIXES, check_output
+
+    check_output(out, TABLE_SUFFIXES, "--out")
     if args.plot:
         Path(args.plot).mkdir(parents=True, exist_ok=True)
     jobs = plan(systems, cycles, range(args.seed_base, args.seed_base + args.seeds), faults,

@@ -20,10 +20,10 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 # name -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
-    "sim": ("hybridiag.sim.cli", "simulate the truck on a cycle, to a table or a CAN log"),
-    "ecu": ("hybridiag.can.ecu_cli", "run the diagnosis ECU node on a CAN bus"),
-    "plant": ("hybridiag.can.plant_cli", "run the truck simulator as a CAN bus node"),
-    "hil": ("hybridiag.can.hil_cli", "plant and ECU on one bus (HIL run)"),
+    "sim": ("hybridiag.nodes.sim_cli", "simulate the truck on a cycle, to a table or a CAN log"),
+    "ecu": ("hybridiag.nodes.ecu_cli", "run the diagnosis ECU node on a CAN bus"),
+    "plant": ("hybridiag.nodes.plant_cli", "run the truck simulator as a CAN bus node"),
+    "hil": ("hybridiag.nodes.hil_cli", "plant and ECU on one bus (HIL run)"),
     "replay": ("hybridiag.replay.cli", "replay CAN logs or MCAP files through the diagnosis"),
     "campaign": ("hybridiag.campaign", "fault x system x cycle x seed evaluation"),
     "demo": ("hybridiag.demo", "the main job in one go, on the embedded default bus"),

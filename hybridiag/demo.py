@@ -70,7 +70,7 @@ class Timeline:
 
 def run(args: argparse.Namespace) -> int:
     from .can import dm1
-    from .can.hil import run_hil
+    from .nodes.hil import run_hil
     from .plots import plot_test_quantities
 
     try:

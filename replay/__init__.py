@@ -2,14 +2,14 @@
 
 ``read_frames(path, chunk=...)`` yields the frames of any supported log as
 FRAME_DTYPE arrays; ``replay(path, system=...)`` runs them through the same decode,
-sampler and C step as the ECU node and returns the verdict table; the writers are in
-:mod:`hybridiag.replay.writers`.
+sampler and C step as the ECU node and returns the verdict table; the log readers and
+writers live in :mod:`hybridiag.formats`.
 """
 
 from __future__ import annotations
 
-from .readers import read_frames
-from .report import ReadReport
+from hybridiag.formats.registry import read_frames
+from hybridiag.formats.report import ReadReport
 
 __all__ = ["read_frames", "ReadReport", "replay"]
 

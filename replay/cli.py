@@ -16,10 +16,10 @@ import numpy as np
 import pandas as pd
 
 from hybridiag.errors import HybridiagError, InputError
+from hybridiag.formats.registry import DEFAULT_CHUNK, FIGURE_SUFFIXES, check_output
+from hybridiag.formats.report import ReadReport
 
 from .pipeline import MAX_GAP_S, ReplayInfo, stream, systems_of
-from .readers import DEFAULT_CHUNK
-from .report import ReadReport
 from .sinks import Sink, check_out
 from .summary import Summary, row, text
 
@@ -172,8 +172,8 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--end ({args.end}) must be after --start ({args.start})")
     if args.out:
         check_out(args.out)
-    if args.plot and not args.plot.lower().endswith((".png", ".svg", ".pdf")):
-        raise InputError(f"--plot {args.plot}: give a .png, .svg or .pdf file")
+    if args.plot:
+        check_output(args.plot, FIGURE_SUFFIXES, "--plot")
     for log in args.logs:
         if not os.path.isfile(log):
             raise InputError(f"{log}: no such file")

@@ -24,13 +24,13 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
+from hybridiag.can.sampler import DEFAULT_MAX_GAP
 from hybridiag.errors import InputError
+from hybridiag.formats.registry import DEFAULT_CHUNK, read_frames
+from hybridiag.formats.report import ReadReport
 from hybridiag.signals import DIAG_INPUTS, SYSTEMS
 
-from .readers import DEFAULT_CHUNK, read_frames
-from .report import ReadReport
-
-MAX_GAP_S = 60.0
+MAX_GAP_S = DEFAULT_MAX_GAP  # the sampler's rule, one value
 # |t| beyond this (~3000 years) is no clock's: at that magnitude a float64 cannot even
 # tell 12.5 ms apart, so such frames are skipped and counted instead of sampled.
 MAX_ABS_TIME_S = 1e11

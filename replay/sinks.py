@@ -8,27 +8,15 @@ stamped with the sample's log time, so that Foxglove plots them as they are.
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 import pandas as pd
 import pyarrow as pa
 
-from hybridiag.errors import InputError
-
-OUT_SUFFIXES = (".parquet", ".csv", ".mcap")
+from hybridiag.formats.registry import RESULT_SUFFIXES, check_output
 
 
 def check_out(path: str) -> str:
-    suffix = os.path.splitext(path)[1].lower()
-    if suffix not in OUT_SUFFIXES:
-        raise InputError(
-            f"--out {path}: unknown results format '{suffix}' (choose from {', '.join(OUT_SUFFIXES)})"
-        )
-    parent = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(parent):
-        raise InputError(f"--out {path}: no such directory {parent}")
-    return suffix
+    return check_output(path, RESULT_SUFFIXES, "--out")
 
 
 class Sink:
@@ -70,7 +58,7 @@ class Sink:
                 self._csv = pacsv.CSVWriter(self.path, self._schema)
             self._csv.write_table(table.cast(self._schema))
         else:
-            from .results_mcap import McapOut
+            from hybridiag.formats.results_mcap import McapOut
 
             if self._mcap is None:
                 self._mcap = McapOut(self.path)

@@ -9,11 +9,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from hybridiag.can import dm1
+from hybridiag.can import dm1, j1939
 from hybridiag.can import frames as fr
 from hybridiag.can.bus import frames_to_messages, open_bus, send_all
 from hybridiag.can.codec import TS, Codec, checksum
-from hybridiag.can.ecu import EcuNode, EcuRunner
+from hybridiag.nodes.ecu import EcuNode, EcuRunner
 
 
 def _plant(duration, faults=(), seed=1):
@@ -134,7 +134,7 @@ def test_dm11_clears_the_dtc_and_dm1_follows():
     c = Codec.default()
     rq = c.by_name["RQST"]
     t_clear = 80.0 + 0.001
-    req = c.frames_of(rq, c.pack(rq, {"RQST_PGN": np.array([dm1.PGN_DM11])}, n=1), np.array([t_clear]))
+    req = c.frames_of(rq, c.pack(rq, {"RQST_PGN": np.array([j1939.PGN_DM11])}, n=1), np.array([t_clear]))
     stream = np.concatenate([frames, req])
     stream = stream[np.argsort(stream["t"], kind="stable")]
     node = EcuNode("ds1")
@@ -177,7 +177,7 @@ def test_ecu_cli_bad_options_are_one_line_errors(capsys):
     assert main(["ecu", "--system", "ds1", "--interface", "udp_multicast"]) == 2
     assert main(["ecu", "--system", "ds1", "--out", "x.xlsx", "--idle-stop", "0.1",
                  "--interface", "virtual", "--channel", "hd-cli-test"]) == 2
-    assert "unknown table format" in capsys.readouterr().err
+    assert "unknown format" in capsys.readouterr().err
     assert main(["hil", "--log", "x.txt"]) == 2
 
 

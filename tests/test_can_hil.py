@@ -17,8 +17,8 @@ import pytest
 
 from hybridiag.can import dm1
 from hybridiag.can.codec import dbc_path
-from hybridiag.can.hil import run_hil
 from hybridiag.can.sampler import Sampler
+from hybridiag.nodes.hil import run_hil
 
 
 def test_full_ftp75_hil_over_the_virtual_bus(tmp_path):
@@ -58,9 +58,8 @@ def check_fault_isolated_and_confirmed_after_onset_only(hil):
 
 
 def check_verdicts_equal_the_replay_of_the_recorded_log_sample_for_sample(hil):
-    from hybridiag.replay.readers import read_all
-
     from hybridiag import Diagnoser
+    from hybridiag.formats.registry import read_all
 
     r, log, out = hil
     frames = read_all(log)
@@ -109,9 +108,8 @@ def check_recorded_log_opens_in_python_can_and_cantools(hil):
 
 
 def check_other_log_formats_open(hil, tmp_path, suffix):
-    from hybridiag.replay.readers import read_all
-
-    from hybridiag.can.ecu import write_log
+    from hybridiag.formats.registry import read_all
+    from hybridiag.nodes.ecu import write_log
 
     r, _, _ = hil
     part = r.record[:5000]

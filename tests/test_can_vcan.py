@@ -52,10 +52,10 @@ def _vm_tool() -> Path | None:
 
 def _plant_log(d: Path) -> None:
     """Plant frames only, as a candump -L log on 'can0' (canplayer maps it to vcan0)."""
-    from hybridiag.replay.writers import write_frames
     from hybridiag.sim import simulate
 
     from hybridiag.can.codec import Codec
+    from hybridiag.formats.writers import write_frames
 
     df = simulate(str(d / "cycle.csv"), faults=[FAULT], seed=3)
     write_frames(Codec.default().encode(df), d / "plant.log")
@@ -134,10 +134,10 @@ def test_socketcan_scenarios_on_vcan0(tmp_path):
 
 def _verdicts_of_log(data: bytes, tmp: Path):
     import pandas as pd
-    from hybridiag.replay.readers import read_all
 
     from hybridiag import Diagnoser
     from hybridiag.can.sampler import Sampler
+    from hybridiag.formats.registry import read_all
 
     (tmp / "x.log").write_bytes(data)
     frames = read_all(tmp / "x.log")
@@ -172,7 +172,7 @@ def check_hil_over_vcan0_in_two_processes_isolates_and_equals_its_replay(vcan_ru
 def check_canplayer_log_into_the_ecu_gives_the_same_dm1(vcan_run, tmp_path):
 
     from hybridiag.can import dm1
-    from hybridiag.can.ecu import EcuNode
+    from hybridiag.nodes.ecu import EcuNode
 
     d, files, p = vcan_run
     assert files.get("play.rc") == b"0" and files.get("ecu.rc") == b"0", p.stdout[-3000:]
@@ -192,7 +192,7 @@ def check_canplayer_log_into_the_ecu_gives_the_same_dm1(vcan_run, tmp_path):
 
 
 def _plant_frames(files, tmp):
-    from hybridiag.replay.readers import read_all
+    from hybridiag.formats.registry import read_all
 
     (tmp / "p.log").write_bytes(files["plant.log"])
     return read_all(tmp / "p.log")

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hybridiag.replay.readers import read_all
-from hybridiag.replay.report import ReadReport
-from hybridiag.replay.writers import write_frames
 from test_replay_readers import synthetic
 
 from hybridiag.errors import InputError
+from hybridiag.formats.registry import read_all
+from hybridiag.formats.report import ReadReport
+from hybridiag.formats.writers import write_frames
 
 
 @pytest.mark.parametrize("fmt", ["log", "asc", "blf", "trc", "csv", "mcap"])

@@ -9,11 +9,11 @@ import numpy as np
 import pandas as pd
 import pytest
 from hybridiag.replay import replay
-from hybridiag.replay.writers import write_frames
 
 from hybridiag.can.codec import Codec
 from hybridiag.cli import main
 from hybridiag.errors import InputError
+from hybridiag.formats.writers import write_frames
 
 
 @pytest.fixture(scope="module")
@@ -91,7 +91,7 @@ def test_nothing_usable_is_one_line_and_nonzero(tmp_path, capsys, content, messa
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["--out", "r.xlsx"], "unknown results format"),
+    (["--out", "r.xlsx"], "unknown format"),
     (["--jobs", "0"], "--jobs"),
     (["--start", "10", "--end", "5"], "--end"),
     (["--dbc", "nope.dbc"], "DBC"),

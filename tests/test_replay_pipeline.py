@@ -11,11 +11,11 @@ import numpy as np
 import pandas as pd
 import pytest
 from hybridiag.replay import replay
-from hybridiag.replay.writers import write_frames
 
 from hybridiag import Diagnoser
 from hybridiag.can.codec import Codec
 from hybridiag.can.sampler import Sampler
+from hybridiag.formats.writers import write_frames
 from hybridiag.signals import DIAG_INPUTS, SYSTEMS
 
 FORMATS = ["log", "asc", "blf", "trc", "csv", "mcap", "ros2.mcap"]

@@ -8,11 +8,12 @@ import shutil
 import can
 import numpy as np
 import pytest
-from hybridiag.replay.readers import message_row, read_all, read_frames, rows_to_frames
-from hybridiag.replay.report import ReadReport
-from hybridiag.replay.writers import frames_equal, write_frames
 
 from hybridiag.can.frames import FLAG_ERROR, FLAG_REMOTE, FRAME_DTYPE, empty
+from hybridiag.formats.common import message_row, rows_to_frames
+from hybridiag.formats.registry import read_all, read_frames
+from hybridiag.formats.report import ReadReport
+from hybridiag.formats.writers import frames_equal, write_frames
 
 FORMATS = ["log", "asc", "blf", "trc", "csv"]
 
@@ -125,7 +126,7 @@ def python_can_frames_norm(path):
 
 
 def test_mcap_with_both_conventions_is_read_once(tmp_path):
-    from hybridiag.replay.results_mcap import McapOut
+    from hybridiag.formats.results_mcap import McapOut
 
     frames = synthetic(2000, special=False)
     frames["channel"] = 0
@@ -156,7 +157,7 @@ def test_trc_lines_off_the_fast_path_match_python_can(tmp_path):
 
 
 def test_decimal_parser_is_float_bit_for_bit():
-    from hybridiag.replay import _textscan as ts
+    from hybridiag.formats import _textscan as ts
 
     rng = np.random.default_rng(7)
     values = np.concatenate([

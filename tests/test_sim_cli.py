@@ -42,7 +42,7 @@ def test_can_log_output_or_clear_error(tmp_path):
     if r.returncode == 0:
         assert out.stat().st_size > 0
     else:
-        _one_line_error(r, "CAN log output needs hybridiag.replay.writers")
+        _one_line_error(r, "CAN log output needs hybridiag.formats.writers")
 
 
 @pytest.mark.parametrize("args,words", [
@@ -66,7 +66,7 @@ def test_bad_cycle_files(tmp_path):
 
 
 def test_bad_output_paths_fail_before_simulating(tmp_path):
-    _one_line_error(sim("--cycle", "ftp75", "--out", str(tmp_path / "x.xlsx")), "unknown suffix")
+    _one_line_error(sim("--cycle", "ftp75", "--out", str(tmp_path / "x.xlsx")), "unknown format")
     _one_line_error(sim("--cycle", "ftp75", "--out", str(tmp_path / "no" / "x.parquet")), "does not exist")
     _one_line_error(sim("--cycle", "ftp75", "--out", str(tmp_path / "x.csv"),
                         "--plot", str(tmp_path / "f.txt")), "--plot")

@@ -29,6 +29,7 @@ import pandas as pd
 from ..errors import InputError
 from ..params import load as load_params
 from . import frames as fr
+from . import j1939
 
 U64 = np.uint64
 ALL_ONES = np.uint64(0xFFFF_FFFF_FFFF_FFFF)
@@ -44,13 +45,9 @@ def dbc_path() -> Path:
     return Path(str(resources.files("hybridiag.dbc") / "hybridiag.dbc"))
 
 
-def pgn_of(frame_id: np.ndarray) -> np.ndarray:
-    """PGN of 29-bit ids (vectorised cantools.j1939.pgn_from_frame_id)."""
-    fid = np.asarray(frame_id, dtype=np.uint32)
-    dp = (fid >> 24) & 0x3
-    pf = (fid >> 16) & 0xFF
-    ps = (fid >> 8) & 0xFF
-    return ((dp << 16) | (pf << 8) | np.where(pf >= 240, ps, 0)).astype(np.uint32)
+def pgn_of(frame_id) -> np.ndarray:
+    """PGN of 29-bit ids, as an array."""
+    return j1939.pgn_of(np.asarray(frame_id, dtype=np.uint32))
 
 
 def checksum(payload: np.ndarray, pgn: int) -> np.ndarray:

@@ -25,18 +25,23 @@ from importlib import resources
 from pathlib import Path
 
 from ..params import load as load_params
+from . import j1939
+from .j1939 import (
+    DA_GLOBAL,
+    PGN_DM1,
+    PGN_DM11,
+    PGN_REQUEST,
+    PGN_TPCM,
+    PGN_TPDT,
+    SA_ECU,
+    SA_ENGINE,
+    SA_PLANT,
+    SA_TOOL,
+    SA_TRANSMISSION,
+)
 
 RPM = 2.0 * math.pi / 60.0  # rad/s per rpm
 
-# Source addresses (J1939-81): engine #1 and transmission #1 are the standard ones; the
-# simulated hybrid powertrain and the diagnosis ECU take addresses from the
-# self-configurable range 128-247; the off-board tool #1 (0xF9) sends DM11.
-SA_ENGINE = 0x00
-SA_TRANSMISSION = 0x03
-SA_PLANT = 0x90
-SA_ECU = 0x8C
-SA_TOOL = 0xF9
-DA_GLOBAL = 0xFF
 
 BITRATE = 500_000  # bit/s, J1939-14
 CYCLE_MS = 12.5    # Ts of params.toml [timing], checked by a test
@@ -73,10 +78,7 @@ class Msg:
 
     @property
     def frame_id(self) -> int:
-        pf = (self.pgn >> 8) & 0xFF
-        ps = self.pgn & 0xFF if pf >= 240 else self.da
-        dp = (self.pgn >> 16) & 0x3
-        return (self.priority << 26) | (dp << 24) | (pf << 16) | (ps << 8) | self.sa
+        return j1939.frame_id(self.priority, self.pgn, self.sa, self.da)
 
 
 def _n_max(length: int) -> int:
@@ -207,25 +209,25 @@ def messages() -> list[Msg]:
         Sig("DM1_CM1", 47, 1, comment="DTC 1: SPN conversion method (0 = version 4)", na=False),
     )
     ecu = _diag_messages() + [
-        Msg("DM1", 65226, SA_ECU, 6, "HD_ECU", dm_lamps,
+        Msg("DM1", PGN_DM1, SA_ECU, 6, "HD_ECU", dm_lamps,
             "J1939-73 DM1 active DTCs: the confirmed faults dtc_<sys>; more than one DTC goes by BAM",
             cycle_ms=1000.0),
-        Msg("TPCM_BAM", 0xEC00, SA_ECU, 7, "HD_ECU", (
+        Msg("TPCM_BAM", PGN_TPCM, SA_ECU, 7, "HD_ECU", (
             Sig("TPCM_control", 0, 8, comment="32 = BAM", na=False),
             Sig("TPCM_size", 8, 16, unit="byte", comment="message size", na=False),
             Sig("TPCM_packets", 24, 8, comment="number of TP.DT packets", na=False),
             Sig("TPCM_PGN", 40, 24, comment="PGN of the packeted message", na=False),
         ), "J1939-21 TP.CM broadcast announce", cycle_ms=None),
-        Msg("TPDT", 0xEB00, SA_ECU, 7, "HD_ECU", (
+        Msg("TPDT", PGN_TPDT, SA_ECU, 7, "HD_ECU", (
             Sig("TPDT_seq", 0, 8, comment="sequence number 1..255", na=False),
             Sig("TPDT_data", 8, 56, comment="7 data bytes", na=False),
         ), "J1939-21 TP.DT data transfer", cycle_ms=None),
     ]
     tool = [
-        Msg("DM11", 65235, SA_TOOL, 6, "HD_TOOL", (
+        Msg("DM11", PGN_DM11, SA_TOOL, 6, "HD_TOOL", (
             Sig("DM11_unused", 0, 64, comment="all 0xFF", na=False),
         ), "J1939-73 DM11: clear active DTCs", cycle_ms=None),
-        Msg("RQST", 0xEA00, SA_TOOL, 6, "HD_TOOL", (
+        Msg("RQST", PGN_REQUEST, SA_TOOL, 6, "HD_TOOL", (
             Sig("RQST_PGN", 0, 24, comment="requested PGN (65235 = DM11)", na=False),
         ), "J1939-21 Request, to the diagnosis ECU", da=SA_ECU, cycle_ms=None, dlc=3),
     ]

@@ -25,13 +25,9 @@ import numpy as np
 
 from .. import signals as S
 from . import frames as fr
-from .dbcgen import SA_ECU
+from . import j1939
+from .j1939 import PGN_DM1, PGN_TPCM, PGN_TPDT, SA_ECU
 
-PGN_DM1 = 65226
-PGN_DM11 = 65235
-PGN_TPCM = 0xEC00
-PGN_TPDT = 0xEB00
-PGN_REQUEST = 0xEA00
 BAM_CONTROL = 32
 BAM_GAP = 0.050      # s between TP.DT packets (J1939-21: 50..200 ms)
 T1 = 0.750           # s, receiver timeout between packets
@@ -48,10 +44,7 @@ FAULT_DTC: dict[str, tuple[int, int]] = {
 DTC_FAULT: dict[tuple[int, int], str] = {v: k for k, v in FAULT_DTC.items()}
 
 
-def _id(priority: int, pgn: int, sa: int, da: int = 0xFF) -> int:
-    pf = (pgn >> 8) & 0xFF
-    ps = pgn & 0xFF if pf >= 240 else da
-    return (priority << 26) | (((pgn >> 16) & 3) << 24) | (pf << 16) | (ps << 8) | sa
+_id = j1939.frame_id
 
 
 @dataclass(frozen=True)
@@ -148,7 +141,7 @@ class BamSender:
         self._packets = [bytes((i + 1,)) + payload[7 * i:7 * i + 7].ljust(7, b"\xff") for i in range(n)]
         self._next_t = t + BAM_GAP
         cm = bytes((BAM_CONTROL, len(payload) & 0xFF, len(payload) >> 8, n, 0xFF,
-                    pgn & 0xFF, (pgn >> 8) & 0xFF, (pgn >> 16) & 0xFF))
+                    )) + j1939.pgn_bytes(pgn)
         return _frame(t, _id(self.priority, PGN_TPCM, self.sa), cm)
 
     def poll(self, t: float) -> np.ndarray:
@@ -182,8 +175,8 @@ class BamReceiver:
 
     def feed(self, t: float, frame_id: int, data: bytes) -> tuple[int, int, bytes] | None:
         """One frame; returns (sa, pgn, payload) when a transfer completes."""
-        pf = (frame_id >> 16) & 0xFF
-        sa = frame_id & 0xFF
+        pf = j1939.pf_of(frame_id)
+        sa = j1939.sa_of(frame_id)
         rx = self._rx.get(sa)
         if rx is not None and t - rx.t_last > T1:
             self.timeouts += 1
@@ -217,17 +210,16 @@ def dm1_timeline(frames: np.ndarray) -> list[Dm1]:
     out: list[Dm1] = []
     rx = BamReceiver()
     ids = frames["id"]
-    pf = (ids >> 16) & 0xFF
-    ps = (ids >> 8) & 0xFF
+    pgn = j1939.pgn_of(ids)
     sel = np.flatnonzero((frames["ext"] == 1) & ((frames["flags"] & fr.FLAG_ERROR) == 0) &
-                         (((pf == 0xFE) & (ps == 0xCA)) | (pf == 0xEC) | (pf == 0xEB)))
+                         ((pgn == PGN_DM1) | (pgn == PGN_TPCM) | (pgn == PGN_TPDT)))
     for i in sel:
         fid = int(ids[i])
         data = bytes(frames["data"][i][: frames["dlc"][i]])
         t = float(frames["t"][i])
-        if (fid >> 8) & 0xFFFF == 0xFECA:
+        if j1939.pgn_of(fid) == PGN_DM1:
             if len(data) == 8:
-                out.append(parse_dm1(data, t, fid & 0xFF))
+                out.append(parse_dm1(data, t, j1939.sa_of(fid)))
             continue
         got = rx.feed(t, fid, data)
         if got is not None and got[1] == PGN_DM1:

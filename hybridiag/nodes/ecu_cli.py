@@ -8,11 +8,12 @@ import sys
 import threading
 
 from ..errors import InputError
-from .cli_common import add_bus_arguments, check_paths
+from ..signals import SYSTEMS
+from .options import add_bus_arguments, check_paths
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--system", required=True, choices=["ds1", "ds2", "ds3"], help="diagnosis system")
+    p.add_argument("--system", required=True, choices=SYSTEMS, help="diagnosis system")
     add_bus_arguments(p)
     p.add_argument("--out", default=None, metavar="FILE", help="verdicts: .parquet, .csv or .mcap")
     p.add_argument("--log", default=None, metavar="FILE",
@@ -25,7 +26,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .bus import open_bus
+    from ..can.bus import open_bus
     from .ecu import EcuNode, EcuRunner
 
     for path, what in ((args.out, "--out"), (args.log, "--log")):

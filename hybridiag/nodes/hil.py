@@ -18,9 +18,9 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from ..can.bus import open_bus
+from ..can.codec import Codec
 from ..errors import HybridiagError
-from .bus import open_bus
-from .codec import Codec
 from .ecu import EcuNode, EcuRunner
 from .plant import PlantNode, PlantStats, simulate_frames
 

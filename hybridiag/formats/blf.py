@@ -22,7 +22,7 @@ import numpy as np
 from hybridiag.can.frames import FLAG_ERROR, FLAG_REMOTE, empty
 from hybridiag.errors import InputError
 
-from .readers import message_row, rows_to_frames
+from .common import message_row, rows_to_frames
 from .report import ReadReport
 
 FILE_HEADER = struct.Struct("<4sLBBBBBBBBQQLL8H8H")

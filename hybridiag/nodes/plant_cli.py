@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from .cli_common import add_bus_arguments, add_plant_arguments, check_realtime
+from .options import add_bus_arguments, add_plant_arguments, check_realtime
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -18,7 +18,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .bus import open_bus
+    from ..can.bus import open_bus
     from .plant import PlantNode, simulate_frames
 
     check_realtime(args.realtime)

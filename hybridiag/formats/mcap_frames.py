@@ -3,7 +3,7 @@
 Read with mcap's streaming reader (CRCs checked), so a truncated or corrupted file
 delivers every message before the damage and reports where it stopped. Channels of
 other schemas (results, decoded signals) are ignored; the schemas are documented in
-:mod:`hybridiag.replay.mcap_schema`. A file with both conventions is read from the
+:mod:`hybridiag.formats.mcap_schema`. A file with both conventions is read from the
 batch channel (ROS 2 frames seen after it are counted as skipped, not replayed twice).
 """
 

@@ -18,9 +18,10 @@ import can
 import numpy as np
 import pandas as pd
 
+from ..can import j1939
+from ..can.bus import bus_kind, frames_to_messages, send_all
+from ..can.codec import Codec
 from ..errors import HybridiagError
-from .bus import bus_kind, frames_to_messages, send_all
-from .codec import Codec
 
 DEFAULT_WINDOW = 256         # samples in flight at realtime = 0 (~2300 frames: far below 8 MiB of rcvbuf)
 VERDICT_TIMEOUT = 10.0       # s without a verdict frame before the plant gives up
@@ -66,7 +67,7 @@ class PlantNode:
         self.stats = PlantStats(sent_per_message={n: 0 for n in names})
         self._names = names
         verdict_pgns = [m.pgn for m in self.codec.messages if m.name.endswith("_A") and m.sender == "HD_ECU"]
-        self._verdict_pf_ps = {((p >> 8) & 0xFF, p & 0xFF) for p in verdict_pgns}
+        self._verdict_pgns = set(verdict_pgns)
         self._virtual = bus_kind(bus) == "virtual"
         self.send_times: list[float] = []   # wall time each sample went out (monotonic)
 
@@ -75,7 +76,7 @@ class PlantNode:
         m = self.bus.recv(timeout=timeout)
         while m is not None:
             fid = m.arbitration_id
-            if ((fid >> 16) & 0xFF, (fid >> 8) & 0xFF) in self._verdict_pf_ps:
+            if j1939.pgn_of(fid) in self._verdict_pgns:
                 n += 1
             m = self.bus.recv(timeout=0.0)
         self.stats.verdicts_seen += n

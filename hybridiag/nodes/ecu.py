@@ -24,13 +24,14 @@ import can
 import numpy as np
 import pandas as pd
 
+from ..can import dm1 as dm
+from ..can import frames as fr
+from ..can import j1939
+from ..can.bus import bus_kind, frames_to_messages, messages_to_frames, send_all
+from ..can.codec import STAGGER, Codec
+from ..can.j1939 import SA_ECU
+from ..can.sampler import Sampler
 from ..errors import InputError
-from . import dm1 as dm
-from . import frames as fr
-from .bus import bus_kind, frames_to_messages, messages_to_frames, send_all
-from .codec import STAGGER, Codec
-from .dbcgen import SA_ECU
-from .sampler import Sampler
 
 ECU_DELAY = 0.2e-3  # s of bus time between a sample's last frame and its verdict frames
 
@@ -39,12 +40,13 @@ def _is_dm11(frames: np.ndarray, sa: int) -> np.ndarray:
     """DM11 frames, or Requests for PGN 65235 sent to us or to everyone."""
     ids = frames["id"].astype(np.int64)
     ok = (frames["ext"] == 1) & ((frames["flags"] & (fr.FLAG_ERROR | fr.FLAG_REMOTE)) == 0)
-    pf = (ids >> 16) & 0xFF
-    ps = (ids >> 8) & 0xFF
-    direct = (pf == 0xFE) & (ps == 0xD3)
+    pgn = j1939.pgn_of(ids)
+    ps = j1939.ps_of(ids)
+    direct = pgn == j1939.PGN_DM11
     d = frames["data"].astype(np.int64)
     req_pgn = d[:, 0] | d[:, 1] << 8 | d[:, 2] << 16
-    req = (pf == 0xEA) & ((ps == sa) | (ps == 0xFF)) & (req_pgn == dm.PGN_DM11) & (frames["dlc"] >= 3)
+    req = ((pgn == j1939.PGN_REQUEST) & ((ps == sa) | (ps == j1939.DA_GLOBAL))
+           & (req_pgn == j1939.PGN_DM11) & (frames["dlc"] >= 3))
     return ok & (direct | req)
 
 
@@ -266,7 +268,7 @@ def quantise_us(t: np.ndarray) -> np.ndarray:
 
 def write_log(frames: np.ndarray, path: str) -> None:
     try:
-        from ..replay.writers import write_frames
+        from ..formats.writers import write_frames
     except ImportError:  # pragma: no cover - replay not installed
         write_frames = None
     suffix = os.path.splitext(path)[1].lower()
@@ -274,7 +276,7 @@ def write_log(frames: np.ndarray, path: str) -> None:
         write_frames(frames, path)
         return
     if suffix == ".mcap":
-        raise InputError("writing .mcap needs hybridiag.replay.writers, which is unavailable")
+        raise InputError("writing .mcap needs hybridiag.formats.writers, which is unavailable")
     with can.Logger(path) as w:
         for m in frames_to_messages(frames):
             w.on_message_received(m)
@@ -288,7 +290,7 @@ def write_table(df: pd.DataFrame, path: str) -> None:
         df.to_csv(path, index=False)
     elif suffix == ".mcap":
         try:
-            from ..replay.results_mcap import McapOut
+            from ..formats.results_mcap import McapOut
         except ImportError:
             raise InputError("writing .mcap results needs hybridiag.replay, which is unavailable") from None
         with McapOut(path) as out:

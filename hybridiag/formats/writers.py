@@ -18,7 +18,7 @@ import numpy as np
 from hybridiag.can.frames import FLAG_ERROR, FLAG_FD, FLAG_REMOTE, FRAME_DTYPE
 from hybridiag.errors import InputError
 
-LOG_SUFFIXES = (".log", ".asc", ".blf", ".trc", ".csv", ".mcap")
+from .registry import LOG_SUFFIXES
 
 
 def _chunks(frames: np.ndarray | Iterable[np.ndarray]) -> Iterable[np.ndarray]:

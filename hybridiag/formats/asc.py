@@ -18,7 +18,7 @@ import numpy as np
 from hybridiag.can.frames import empty
 
 from . import _textscan as ts
-from .readers import message_row, python_can_reader, rows_to_frames
+from .common import message_row, python_can_reader, rows_to_frames
 from .report import ReadReport
 
 _HEADER = re.compile(

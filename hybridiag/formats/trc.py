@@ -16,7 +16,7 @@ import numpy as np
 from hybridiag.can.frames import empty
 
 from . import _textscan as ts
-from .readers import message_row, python_can_reader, rows_to_frames
+from .common import message_row, python_can_reader, rows_to_frames
 from .report import ReadReport
 
 
@@ -72,7 +72,7 @@ def _header(path: str) -> _Header | None:
 
 def read(path: str, report: ReadReport) -> Iterator[np.ndarray]:
     report.format = "trc"
-    from .readers import format_suffix
+    from .common import format_suffix
 
     hdr = _header(path) if not path.endswith(".gz") and format_suffix(path) == ".trc" else None
     if hdr is None or not {"O", "T", "I", "L", "D"} <= set(hdr.columns):

@@ -1,0 +1,133 @@
+"""The registry of file formats: which suffix is read and written by which module.
+
+Frame logs are registered by suffix, as python-can does (``.gz`` is looked through); a
+suffix not listed goes to python-can's LogReader. Each reader module has a generator
+``read(path, report) -> Iterator[np.ndarray]`` that fills a :class:`ReadReport` as it
+goes; :func:`read_frames` re-chunks its output so memory stays bounded whatever the file
+size. A reader that meets a corrupted tail records it in ``report.error`` and stops:
+what came before is delivered. Result tables and figures have their suffix sets here too,
+with :func:`check_output`, the one check of an output path every command makes before
+it starts work.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+
+import numpy as np
+
+from hybridiag.can.frames import empty
+from hybridiag.errors import InputError
+
+from .common import format_suffix, python_can_reader
+from .report import ReadReport
+
+DEFAULT_CHUNK = 200_000
+
+Reader = Callable[[str, ReadReport], Iterator[np.ndarray]]
+
+
+@dataclass(frozen=True)
+class LogFormat:
+    suffix: str
+    name: str
+    module: str     # hybridiag.formats.<module> has read(path, report)
+    writable: bool  # hybridiag.formats.writers writes it
+
+
+LOG_FORMATS: dict[str, LogFormat] = {f.suffix: f for f in (
+    LogFormat(".log", "candump -L", "candump", True),
+    LogFormat(".asc", "Vector ASC", "asc", True),
+    LogFormat(".blf", "Vector BLF", "blf", True),
+    LogFormat(".trc", "PEAK TRC", "trc", True),
+    LogFormat(".csv", "python-can CSV", "csv_log", True),
+    LogFormat(".mcap", "MCAP", "mcap_frames", True),
+)}
+LOG_SUFFIXES: tuple[str, ...] = tuple(s for s, f in LOG_FORMATS.items() if f.writable)
+# a drive or a verdict table (a .csv output is a table, a .csv input a python-can log)
+TABLE_SUFFIXES: tuple[str, ...] = (".parquet", ".csv")
+# frame logs a command writes where a .csv would mean a table
+LOG_OUT_SUFFIXES: tuple[str, ...] = tuple(s for s in LOG_SUFFIXES if s not in TABLE_SUFFIXES)
+# where verdicts go: a table, or a results MCAP
+RESULT_SUFFIXES: tuple[str, ...] = TABLE_SUFFIXES + (".mcap",)
+FIGURE_SUFFIXES: tuple[str, ...] = (".png", ".pdf", ".svg")
+
+
+def pick_reader(path: str) -> Reader:
+    fmt = LOG_FORMATS.get(format_suffix(path))
+    if fmt is None:
+        return python_can_reader
+    return importlib.import_module(f"{__package__}.{fmt.module}").read
+
+
+def check_output(path: str | os.PathLike, allowed: tuple[str, ...], what: str) -> str:
+    """The suffix of an output ``path`` after checking, before any work, that it is one of
+    ``allowed`` and can be written; ``what`` names the option in the one-line error."""
+    path = os.fspath(path)
+    if not path:
+        raise InputError(f"{what}: empty path")
+    suffix = os.path.splitext(path)[1].lower()
+    if suffix not in allowed:
+        raise InputError(f"{what} {path}: unknown format '{suffix}' (choose from {', '.join(allowed)})")
+    if os.path.isdir(path):
+        raise InputError(f"{what} {path} is a directory")
+    parent = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(parent):
+        raise InputError(f"{what} {path}: directory {parent} does not exist")
+    if os.path.exists(path) and not os.access(path, os.W_OK):
+        raise InputError(f"{what} {path} is not writable")
+    if not os.path.exists(path) and not os.access(parent, os.W_OK):
+        raise InputError(f"{what} {path}: directory {parent} is not writable")
+    return suffix
+
+
+def _rechunk(arrays: Iterator[np.ndarray], chunk: int) -> Iterator[np.ndarray]:
+    pending: list[np.ndarray] = []
+    n = 0
+    for a in arrays:
+        if a.size == 0:
+            continue
+        pending.append(a)
+        n += a.size
+        while n >= chunk:
+            whole = np.concatenate(pending) if len(pending) > 1 else pending[0]
+            yield whole[:chunk]
+            rest = whole[chunk:]
+            pending = [rest] if rest.size else []
+            n = rest.size
+    if n:
+        yield np.concatenate(pending) if len(pending) > 1 else pending[0]
+
+
+def read_frames(
+    path: str | os.PathLike, chunk: int = DEFAULT_CHUNK, report: ReadReport | None = None
+) -> Iterator[np.ndarray]:
+    """Yield the frames of a CAN log or MCAP file as FRAME_DTYPE arrays of <= ``chunk``.
+
+    The format follows the suffix (``.log`` candump -L, ``.asc``, ``.blf``, ``.trc``,
+    ``.csv`` python-can CSV, ``.mcap``; ``.gz`` looked through; anything else goes to
+    python-can's LogReader). Pass a :class:`ReadReport` to learn what was skipped.
+    """
+    path = os.fspath(path)
+    if chunk < 1:
+        raise InputError(f"chunk must be >= 1 frame, got {chunk}")
+    if not os.path.exists(path):
+        raise InputError(f"{path}: no such file")
+    if os.path.isdir(path):
+        raise InputError(f"{path}: is a directory, not a log")
+    if os.path.getsize(path) == 0:
+        raise InputError(f"{path}: empty file")
+    report = report if report is not None else ReadReport(path)
+    reader = pick_reader(path)
+    for a in _rechunk(reader(path, report), chunk):
+        report.frames += a.size
+        yield a
+
+
+def read_all(path: str | os.PathLike, report: ReadReport | None = None) -> np.ndarray:
+    """All frames of a log in one array (for tests and small logs)."""
+    parts = list(read_frames(path, chunk=1 << 30, report=report))
+    return np.concatenate(parts) if parts else empty(0)
