@@ -14,7 +14,7 @@ int32_t hd_smp_init(hd_smp_state *st, const hd_smp_config *cfg, const hd_can_mat
         return HD_ERR_ARG;
     }
     if (!(cfg->Ts > 1e-6 && cfg->Ts < 1e3) || !(cfg->timeout >= 0.0 && cfg->timeout < 1e6) ||
-        !(cfg->max_gap > 0.0 && cfg->max_gap <= 1e6) || cfg->n_in < 1 ||
+        !(cfg->max_gap >= cfg->Ts && cfg->max_gap <= cfg->Ts * HD_SMP_MAX_GAP_SAMPLES) || cfg->n_in < 1 ||
         cfg->n_in > HD_SMP_MAX_IN || cfg->n_slot < 0 || cfg->n_slot > HD_SMP_MAX_SLOT) {
         return HD_ERR_ARG;
     }
@@ -49,7 +49,7 @@ int32_t hd_smp_init(hd_smp_state *st, const hd_smp_config *cfg, const hd_can_mat
     }
     for (i = 0; i < mx->n_sig; ++i) {
         int32_t slot = mx->sig[i].slot;
-        if (slot >= 0 && !((slots >> slot) & 1u)) {
+        if (slot >= 0 && (slot >= HD_SMP_MAX_SLOT || !((slots >> slot) & 1u))) {
             return HD_ERR_ARG; /* a slot on a signal of a message that is not an input */
         }
     }

@@ -31,13 +31,14 @@
 
 #define HD_SMP_MAX_IN 16    /* input messages */
 #define HD_SMP_MAX_SLOT 32  /* input signals held */
+#define HD_SMP_MAX_GAP_SAMPLES 65536 /* max_gap / Ts at most: bounds the samples one frame emits */
 
 #define HD_SMP_ERR_FULL (-3) /* the output cannot take the samples of one frame */
 
 typedef struct {
     double Ts;          /* s, sample period */
     double timeout;     /* s, age at which a held value goes stale */
-    double max_gap;     /* s, silence (or jump back) that anchors the grid anew */
+    double max_gap;     /* s, silence (or jump back) that anchors the grid anew; Ts .. Ts * HD_SMP_MAX_GAP_SAMPLES */
     int32_t close_early; /* 1: close a window as soon as every input message is in it */
     int32_t n_in;       /* input messages: those with mx.msg[].input = 0 .. n_in - 1 */
     int32_t n_slot;     /* input signals: mx.sig[].slot = 0 .. n_slot - 1 */

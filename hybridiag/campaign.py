@@ -54,6 +54,9 @@ def system_faults(system: str) -> tuple[str, ...]:
     return tuple(Diagnoser(system).faults)
 
 
+MAX_SEEDS = 10_000
+
+
 def plan(systems: Sequence[str], cycles: Sequence[str], seeds: Iterable[int],
          faults: Sequence[str] | None = None, duration: float | None = None,
          plot_dir: str | None = None) -> list[Job]:
@@ -250,12 +253,14 @@ def run(args: argparse.Namespace) -> int:
     cycles = _csv_list(args.cycle, CYCLES, "cycle")
     systems = _csv_list(args.systems, SYSTEMS, "system")
     faults = _csv_list(args.faults, ("none",) + FAULTS, "fault") if args.faults else None
-    if args.seeds < 1:
-        raise InputError("--seeds must be at least 1")
-    if args.duration is not None and args.duration <= 0:
-        raise InputError("--duration must be positive")
-    if args.jobs < 1:
-        raise InputError("--jobs must be at least 1")
+    from .validate import count, in_range
+
+    # a campaign plans every run before it starts: keep the plan a size one machine runs
+    count(args.seeds, "--seeds", 1, MAX_SEEDS)
+    count(args.seed_base, "--seed-base", 0, 2**31 - 1 - args.seeds)
+    if args.duration is not None:
+        in_range(args.duration, "--duration", 0.0, 1e6, lo_open=True, unit="s")
+    count(args.jobs, "--jobs", 1, 1024)
     out = Path(args.out)
     from .formats.registry import TABLE_SUFFIXES, check_output
 

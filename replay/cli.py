@@ -18,8 +18,9 @@ import pandas as pd
 from hybridiag.errors import HybridiagError, InputError
 from hybridiag.formats.registry import DEFAULT_CHUNK, FIGURE_SUFFIXES, check_output
 from hybridiag.formats.report import ReadReport
+from hybridiag.validate import in_range
 
-from .pipeline import MAX_GAP_S, ReplayInfo, stream, systems_of
+from .pipeline import MAX_GAP_RANGE, MAX_GAP_S, ReplayInfo, stream, systems_of
 from .sinks import Sink, check_out
 from .summary import Summary, row, text
 
@@ -164,8 +165,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--jobs must be >= 1, got {args.jobs}")
     if args.chunk < 1000:
         raise InputError(f"--chunk must be >= 1000 frames, got {args.chunk}")
-    if args.max_gap <= 0:
-        raise InputError(f"--max-gap must be > 0 s, got {args.max_gap}")
+    in_range(args.max_gap, "--max-gap", MAX_GAP_RANGE[0], MAX_GAP_RANGE[1], unit="s")
     if args.start is not None and args.start < 0:
         raise InputError(f"--start must be >= 0 s, got {args.start}")
     if args.end is not None and args.start is not None and args.end <= args.start:

@@ -31,6 +31,9 @@ from hybridiag.formats.report import ReadReport
 from hybridiag.signals import DIAG_INPUTS, SYSTEMS
 
 MAX_GAP_S = DEFAULT_MAX_GAP  # the sampler's rule, one value
+# a gap shorter than a few periods would restart on every sample; a longer one than
+# this makes the sampler hold (and emit) that many empty samples per frame
+MAX_GAP_RANGE = (0.5, 600.0)
 # |t| beyond this (~3000 years) is no clock's: at that magnitude a float64 cannot even
 # tell 12.5 ms apart, so such frames are skipped and counted instead of sampled.
 MAX_ABS_TIME_S = 1e11
@@ -100,21 +103,26 @@ class ReplayInfo:
 class _Segment:
     """One sampler + one Diagnoser per system, from a restart to the next."""
 
-    def __init__(self, codec, systems, offset: float | None, info: ReplayInfo) -> None:
+    def __init__(self, codec, systems, offset: float | None, info: ReplayInfo, max_gap: float) -> None:
         from hybridiag import Diagnoser
         from hybridiag.can.sampler import Sampler
 
-        self.sampler = Sampler(codec)
+        self.sampler = Sampler(codec, max_gap=max_gap)
         self.diags = [Diagnoser(s) for s in systems]
         self.offset = offset    # output time of this segment's sample 0 (None: the first)
         self.info = info
         self.seg: Segment | None = None
 
-    def run(self, frames: np.ndarray | None) -> tuple[pd.DataFrame, pd.DataFrame] | None:
+    def run(self, frames: np.ndarray | None) -> Iterator[tuple[pd.DataFrame, pd.DataFrame]]:
+        """(inputs, verdicts) of the samples these frames complete (None: end of stream),
+        in batches of bounded size."""
         s = self.sampler
-        table = s.flush() if frames is None else s.feed(frames)
-        if len(table) == 0:
-            return None
+        for table in ([s.flush()] if frames is None else s.feed_batches(frames)):
+            if len(table):
+                yield self._diagnose(table)
+
+    def _diagnose(self, table: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
+        s = self.sampler
         info = self.info
         t_log0 = float(s.t_of(0))
         if info.t0_log is None:
@@ -139,10 +147,9 @@ class _Segment:
         self.seg.samples += len(t)
         return inputs, verdicts
 
-    def close(self) -> tuple[pd.DataFrame, pd.DataFrame] | None:
-        out = self.run(None)
+    def close(self) -> Iterator[tuple[pd.DataFrame, pd.DataFrame]]:
+        yield from self.run(None)
         self.info.add_sampler_stats(self.sampler.stats)
-        return out
 
 
 def stream(
@@ -173,7 +180,9 @@ def stream(
     report = ReadReport(path)
     info = info if info is not None else ReplayInfo(path, systems, report)
     info.read = report
-    seg = _Segment(codec, systems, None, info)
+    if not MAX_GAP_RANGE[0] <= max_gap <= MAX_GAP_RANGE[1]:  # NaN fails too
+        raise InputError(f"max_gap must be in [{MAX_GAP_RANGE[0]:g}, {MAX_GAP_RANGE[1]:g}] s, not {max_gap}")
+    seg = _Segment(codec, systems, None, info, max_gap)
     order = _Reorder(info)
     t_first: float | None = None
     t_prev: float | None = None
@@ -205,33 +214,62 @@ def stream(
         # segment boundaries: |step| > max_gap between consecutive frames (file order)
         prev = np.concatenate(([t_prev if t_prev is not None else t[0]], t[:-1]))
         jumps = np.flatnonzero(np.abs(t - prev) > max_gap)
+        if jumps.size:
+            out = _time_outliers(t, prev, jumps, max_gap)
+            if out.any():  # a few frames stamped far off, the rest on time: bad frames, not jumps
+                report.skip("frames with an outlying time", int(out.sum()))
+                frames, t = frames[~out], t[~out]
+                if frames.size == 0:
+                    continue
+                prev = np.concatenate(([t_prev if t_prev is not None else t[0]], t[:-1]))
+                jumps = np.flatnonzero(np.abs(t - prev) > max_gap)
         t_prev = float(t[-1])
         bounds = [0, *jumps.tolist(), t.size]
         for n_piece, (lo, hi) in enumerate(zip(bounds[:-1], bounds[1:])):
             if n_piece > 0:  # a jump before this piece: finish the segment, start another
                 yield from _fed(seg, order.flush())
-                got = seg.close()
-                if got is not None:
-                    yield got
+                yield from seg.close()
                 before = float(t[lo - 1] if lo > 0 else prev[0])
                 at = before - (info.t0_log if info.t0_log is not None else before)
                 info.time_jumps.append((at, float(t[lo]) - before))
-                seg = _Segment(codec, systems, None, info)
+                seg = _Segment(codec, systems, None, info, max_gap)
                 order = _Reorder(info)
             if hi > lo:
                 yield from _fed(seg, order.push(frames[lo:hi]))
     yield from _fed(seg, order.flush())
-    got = seg.close()
-    if got is not None:
-        yield got
+    yield from seg.close()
     _check_usable(info, codec)
+
+
+# At most this many consecutive frames stamped away from the timeline, which then goes on
+# where it was, are outliers (a logger's glitch), not two jumps of the clock.
+OUTLIER_MAX_FRAMES = 16
+
+
+def _time_outliers(t: np.ndarray, prev: np.ndarray, jumps: np.ndarray, max_gap: float) -> np.ndarray:
+    """Mask of the frames between a jump away and a jump back to within ``max_gap`` of
+    the time before it, at most OUTLIER_MAX_FRAMES frames later."""
+    out = np.zeros(t.size, dtype=bool)
+    js = jumps.tolist()
+    i = 0
+    while i < len(js):
+        j = js[i]
+        before = prev[j]
+        for k in range(i + 1, len(js)):
+            j2 = js[k]
+            if j2 - j > OUTLIER_MAX_FRAMES:
+                break
+            if abs(t[j2] - before) <= max_gap:
+                out[j:j2] = True
+                i = k
+                break
+        i += 1
+    return out
 
 
 def _fed(seg: _Segment, frames: np.ndarray):
     if frames.size:
-        got = seg.run(frames)
-        if got is not None:
-            yield got
+        yield from seg.run(frames)
 
 
 class _Reorder:

@@ -72,8 +72,10 @@ def validate(f: Fault, params: dict) -> Fault:
         raise InputError(f"fault {f.name}: size and onset must be finite")
     if t0 < 0:
         raise InputError(f"fault {f.name}: onset {t0} s is negative")
-    if f.name in ("f_em_ka", "f_em_R") and size <= -1.0:
-        raise InputError(f"fault {f.name}: size must be > -1 (the parameter is (1+f) times nominal)")
+    rng = params["faults"].get("range", {}).get(f.name)
+    if rng is not None and not rng[0] <= size <= rng[1]:
+        raise InputError(f"fault {f.name}: size {size:g} is outside [{rng[0]:g}, {rng[1]:g}], "
+                         "the sizes the plant model can take")
     if f.name == "f_b_sc":
         n = round((1.0 + size) * int(params["battery"]["n_cells"]))
         if n < 1:

@@ -62,6 +62,9 @@ def simulate(cycle, faults=(), seed=0, noise=True, duration=None, params=None, s
             raise InputError(f"duration must be a number of seconds, not {duration!r}") from None
         if not math.isfinite(duration) or duration <= 0:
             raise InputError(f"duration must be > 0 s, got {duration}")
+        if duration > t_end + Ts / 2:
+            raise InputError(f"duration {duration:g} s is longer than the cycle ({t_end:g} s); "
+                             "a longer drive needs a longer cycle file")
         t_end = min(t_end, duration)
     N = int(p["timing"]["sim_substeps"] if substeps is None else substeps)
     if N < 1:
@@ -107,7 +110,21 @@ def simulate(cycle, faults=(), seed=0, noise=True, duration=None, params=None, s
     for f in flist:
         data[f.name] = np.where(np.arange(n) >= k0[f.name], f.size, 0.0)
     df = pd.DataFrame(data)
+    _check_finite(df)
     df.attrs["energy"] = ledger
     if with_ledger:
         return df, ledger
     return df
+
+
+def _check_finite(df) -> None:
+    """A drive with a non-finite value left the model (a fault too large for it): say
+    where, instead of handing NaN to whoever reads the table."""
+    x = df.to_numpy(dtype=float, copy=False)
+    bad = ~np.isfinite(x)
+    if bad.any():
+        row = int(np.flatnonzero(bad.any(axis=1))[0])
+        cols = [c for c, b in zip(df.columns, bad[row]) if b]
+        t = float(df["t"].iloc[row])
+        raise InputError(f"the simulation left its model at t = {t:.3f} s ({', '.join(cols[:4])} not "
+                         "finite): a fault or a cycle beyond what the plant can take")

@@ -26,9 +26,10 @@ def test_parse_forms():
     ("f_em_R=big@3", "not a number"),
     ("f_em_R=-0.5@soon", "not a number"),
     ("f_em_R=-0.5@-1", "negative"),
-    ("f_em_R=-1", "> -1"),
-    ("f_em_ka=-2", "> -1"),
-    ("f_b_sc=-0.99", "no cell"),
+    ("f_em_R=-1", r"outside \[-0.9, 1\]"),
+    ("f_em_ka=-2", "outside"),
+    ("f_b_sc=-0.99", "outside"),
+    ("f_b_sc=0.2", "outside"),
     ("f_pe=inf", "finite"),
 ])
 def test_bad_faults(text, msg):

@@ -91,6 +91,24 @@ int main(void)
         hd_smp_config bad = cfg;
         bad.Ts = 0.0;
         CHECK(hd_smp_init(&st, &bad, &hd_can_default) == HD_ERR_ARG);
+        bad = cfg;
+        bad.max_gap = cfg.Ts / 2.0; /* shorter than a period */
+        CHECK(hd_smp_init(&st, &bad, &hd_can_default) == HD_ERR_ARG);
+        bad.max_gap = cfg.Ts * (HD_SMP_MAX_GAP_SAMPLES + 1.0); /* unbounded samples per frame */
+        CHECK(hd_smp_init(&st, &bad, &hd_can_default) == HD_ERR_ARG);
+        CHECK(hd_smp_init(&st, &cfg, &hd_can_default) == HD_OK);
+    }
+    {
+        /* a slot on a signal of a non-input message, beyond the slot bits: refused, and
+         * (under the sanitizer build) without shifting a 32-bit value by the slot */
+        static hd_can_matrix mx;
+        int32_t j;
+        mx = hd_can_default;
+        for (j = 0; j < mx.n_msg && mx.msg[j].input >= 0; ++j) {
+        }
+        CHECK(j < mx.n_msg);
+        mx.sig[mx.msg[j].sig0].slot = 40;
+        CHECK(hd_smp_init(&st, &cfg, &mx) == HD_ERR_ARG);
         CHECK(hd_smp_init(&st, &cfg, &hd_can_default) == HD_OK);
     }
 

@@ -21,6 +21,7 @@ Usage::
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -104,12 +105,22 @@ class Sampler:
     # ---- public -------------------------------------------------------------------------
     def feed(self, frames: np.ndarray) -> pd.DataFrame:
         """Take a frame array; return the samples it completed (maybe none)."""
+        return self._table([p for p in self._feed_parts(frames)])
+
+    def feed_batches(self, frames: np.ndarray) -> Iterator[pd.DataFrame]:
+        """As :meth:`feed`, in tables of at most the output capacity (``_MIN_CAP``
+        samples, or one frame's worth after a long silence), so that memory stays bounded
+        however many empty windows sparse frames open."""
+        for p in self._feed_parts(frames):
+            yield self._table([p])
+
+    def _feed_parts(self, frames: np.ndarray) -> Iterator[dict[str, np.ndarray]]:
         f = np.ascontiguousarray(frames, dtype=fr.FRAME_DTYPE)
         n = len(f)
         if n == 0:
-            return self._table([])
+            return
         cf = self._ffi.from_buffer("hd_can_frame[]", f)
-        parts, done = [], 0
+        done = 0
         while done < n:
             self._out.n = 0
             got = self._lib.hd_smp_feed(self._st, self._cfg, self._mx, cf + done, n - done, self._out)
@@ -117,8 +128,7 @@ class Sampler:
                 self._grow(2 * int(self._out.cap))
                 continue
             done += got
-            parts.append(self._take())
-        return self._table(parts)
+            yield self._take()
 
     def flush(self) -> pd.DataFrame:
         """End of stream: close the open window if it holds any frame."""

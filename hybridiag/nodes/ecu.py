@@ -196,12 +196,11 @@ class EcuRunner:
 
     def _loop(self) -> None:
         bus, node = self.bus, self.node
-        last_rx = None  # the idle timer starts with the first frame
+        last_rx = time.monotonic()  # idle since listening began, until a frame comes
         while not self.stop.is_set():
             msg = bus.recv(timeout=0.02)
             if msg is None:
-                if self.idle_stop is not None and last_rx is not None \
-                        and time.monotonic() - last_rx > self.idle_stop:
+                if self.idle_stop is not None and time.monotonic() - last_rx > self.idle_stop:
                     break
                 continue
             t_wall = time.monotonic()

@@ -9,6 +9,7 @@ import threading
 
 from ..errors import InputError
 from ..signals import SYSTEMS
+from ..validate import in_range
 from .options import add_bus_arguments, check_paths
 
 
@@ -21,7 +22,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--timeout", type=float, default=None, metavar="S",
                    help="a signal older than this is unavailable (default 5 x 12.5 ms)")
     p.add_argument("--idle-stop", type=float, default=None, metavar="S",
-                   help="stop S seconds after the last frame (default: run until stopped)")
+                   help="stop once no frame has come for S seconds, counted from the start too "
+                        "(default: run until stopped)")
     p.add_argument("-q", "--quiet", action="store_true", help="no summary line at the end")
 
 
@@ -33,8 +35,10 @@ def run(args: argparse.Namespace) -> int:
         if path is not None and not str(path).strip():
             raise InputError(f"{what} needs a file name")
     check_paths(args.out, args.log)
-    if args.timeout is not None and not args.timeout > 0:
-        raise InputError("--timeout must be > 0")
+    if args.timeout is not None:
+        in_range(args.timeout, "--timeout", 0.0, 60.0, lo_open=True, unit="s")
+    if args.idle_stop is not None:
+        in_range(args.idle_stop, "--idle-stop", 0.0, 1e6, lo_open=True, unit="s")
     node = EcuNode(args.system, timeout=args.timeout)
     bus = open_bus(args.interface, args.channel)
     stop = threading.Event()

@@ -37,12 +37,14 @@ def add_plant_arguments(p: argparse.ArgumentParser) -> None:
                    help="real-time factor (1 = real time, 0 = as fast as the bus carries without loss)")
 
 
-def check_realtime(x: float) -> float:
-    from ..errors import InputError
+# Pacing faster than this is "as fast as possible" by another name (and 1/x overflows)
+REALTIME_MAX = 1000.0
 
-    if not x >= 0 or x != x or x == float("inf"):
-        raise InputError(f"--realtime must be >= 0 and finite, not {x}")
-    return x
+
+def check_realtime(x: float) -> float:
+    from ..validate import in_range
+
+    return in_range(x, "--realtime", 1.0 / REALTIME_MAX, REALTIME_MAX, zero_ok=True)
 
 
 def check_paths(out: str | None, log: str | None) -> None:
