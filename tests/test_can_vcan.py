@@ -112,9 +112,9 @@ def _vcan_run():
             cmd = [str(tool), "--timeout", "500", "--", *cmd]
         p = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=560)
         files = {f.name: f.read_bytes() for f in d.iterdir()}
-        if "hil.rc" not in files:  # the guest never ran our command: an infrastructure problem
+        if "hil.rc" not in files:  # the tool is here, so a guest that never reported is a failure
             why = (p.stderr.strip().splitlines() or [f"exit {p.returncode}"])[-1]
-            pytest.skip(f"the vcan guest did not run the scenarios: {why}")
+            pytest.fail(f"the vcan guest did not run the scenarios: {why}\n{p.stdout[-2000:]}")
         print(p.stdout[-2000:], p.stderr[-500:])
         return d, files, p
     finally:

@@ -26,11 +26,10 @@ from importlib import resources
 import numpy as np
 import pandas as pd
 import pytest
+from hybridiag.sim import simulate as _simulate  # a broken simulator must fail here, not skip
 
 import hybridiag
 from hybridiag import params
-
-sim = pytest.importorskip("hybridiag.sim.simulate")
 
 P = params.load()
 SYSTEMS = ("ds1", "ds2", "ds3")
@@ -74,7 +73,7 @@ def deviation(df: pd.DataFrame, out: pd.DataFrame, s: str, t: str) -> tuple[np.n
 
 @pytest.fixture(scope="module")
 def fault_free():
-    return {c: sim.simulate(c, noise=False) for c in ("ftp75", "highway")}
+    return {c: _simulate(c, noise=False) for c in ("ftp75", "highway")}
 
 
 @pytest.mark.parametrize("cycle", ["ftp75", "highway"])
@@ -99,7 +98,7 @@ FAULT_LIST = sorted({f for s in SYSTEMS for f in hybridiag.Diagnoser(s).faults},
 
 @pytest.fixture(scope="module")
 def single_faults():
-    return {f: sim.simulate("ftp75", faults=[f"{f}@{ONSET}"], noise=False, duration=FAULT_DURATION)
+    return {f: _simulate("ftp75", faults=[f"{f}@{ONSET}"], noise=False, duration=FAULT_DURATION)
             for f in FAULT_LIST}
 
 
@@ -129,7 +128,7 @@ def test_empirical_fault_signature_equals_decision_structure(single_faults, syst
 
 
 def test_float_and_double_give_the_same_verdicts_on_a_noisy_faulty_drive():
-    df = sim.simulate("ftp75", faults=[f"f_b_sc@{ONSET}"], seed=1, duration=900.0)
+    df = _simulate("ftp75", faults=[f"f_b_sc@{ONSET}"], seed=1, duration=900.0)
     for s in SYSTEMS:
         f = hybridiag.Diagnoser(s).run(df)
         d = hybridiag.Diagnoser(s, precision="double").run(df)

@@ -36,13 +36,14 @@ def test_table_outputs_and_plot(tmp_path):
     assert (c.w_e_sens == c.w_e).all()
 
 
-def test_can_log_output_or_clear_error(tmp_path):
+def test_can_log_output(tmp_path):
+    from hybridiag.formats.registry import read_all
+
     out = tmp_path / "d.log"
     r = sim("--cycle", "ftp75", "--duration", "2", "--out", str(out))
-    if r.returncode == 0:
-        assert out.stat().st_size > 0
-    else:
-        _one_line_error(r, "CAN log output needs hybridiag.formats.writers")
+    assert r.returncode == 0, r.stderr
+    frames = read_all(out)
+    assert frames.size > 2 * 80 * 9 and frames["t"].max() < 2.0 + 0.0125
 
 
 @pytest.mark.parametrize("args,words", [

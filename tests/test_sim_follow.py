@@ -97,3 +97,34 @@ def test_stops_and_starts_on_a_grade_without_rolling_back():
     d = simulate(c, seed=2)
     assert d.v.min() > -0.05 and d.v.iloc[-800:].abs().max() < 1e-9
     assert _rms(d) < 0.3
+
+
+# A.2's m-code evaluated by hand for the values of params.toml (maxEMTorque 200 Nm,
+# maxEMBrakeTorque 200 Nm, traction factor 0.7, SoC_ref 0.5, SoC_UpperLimit 0.75, u_em 1):
+# (T_req, soc, gear, connected, Gr) -> (Tice, Tem, Tbrake)
+M_CODE_CASES = [
+    ((-100.0, 0.50, 5, True, 3.0), (0.0, -100.0, 0.0)),      # regeneration within the machine's limit
+    ((-500.0, 0.50, 5, True, 3.0), (0.0, -200.0, -900.0)),   # the rest, (T_req + 200) Gr, to the brakes
+    ((-500.0, 0.80, 5, True, 3.0), (0.0, 0.0, -1500.0)),     # battery full: brakes only, with Gr
+    ((-100.0, 0.50, 0, False, 1.0), (0.0, 0.0, -100.0)),     # neutral: brakes only
+    ((300.0, 0.50, 5, True, 3.0), (300.0, 0.0, 0.0)),        # SoC at the reference: engine alone
+    ((100.0, 0.53, 5, True, 3.0), (0.0, 100.0, 0.0)),        # T_req < 0.7 x 200: machine alone
+    ((300.0, 0.53, 5, True, 3.0), (160.0, 140.0, 0.0)),      # machine 0.7 x 200, engine the rest
+    ((300.0, 0.51, 5, True, 3.0), (230.0, 70.0, 0.0)),       # ramp: 50 x 0.01 x 200 = 100, x 0.7
+    ((300.0, 0.44, 5, True, 3.0), (370.0, -70.0, 0.0)),      # charging ramp: 50 x (-0.01) x 200
+    ((300.0, 0.40, 5, True, 3.0), (440.0, -140.0, 0.0)),     # low SoC: charge with 0.7 x 200
+    ((100.0, 0.53, 5, False, 3.0), (0.0, 100.0, 0.0)),       # disconnected: machine alone
+    ((300.0, 0.53, 5, False, 3.0), (0.0, 200.0, 0.0)),       # disconnected, at the machine's limit
+    ((300.0, 0.53, 0, False, 1.0), (0.0, 0.0, 0.0)),         # neutral, traction: nothing
+]
+
+
+@pytest.mark.parametrize("args,want", M_CODE_CASES)
+def test_ems_is_the_m_code_case_by_case(args, want):
+    from hybridiag.sim.ems import make_ems
+
+    e = P["ems"]
+    assert (e["maxEMTorque"], e["maxEMBrakeTorque"], e["traction_factor"], e["SoC_ref"],
+            e["SoC_UpperLimit"], P["em"]["u_em"]) == (200, 200, 0.7, 0.5, 0.75, 1)
+    got = make_ems(P)(*args)
+    assert got == pytest.approx(want, abs=1e-9)

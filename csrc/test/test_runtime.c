@@ -74,7 +74,7 @@ int main(void)
         }
         CHECK(closed == 40);
         CHECK(valid_at == closed + hd_calib_default.settle_n);
-        CHECK(moved_at >= valid_at + hd_calib_default.holdoff_n);
+        CHECK(moved_at == valid_at + hd_calib_default.holdoff_n); /* the CUSUM moves at the first sample it may */
     }
 
     /* DTC: DS1 T1 and T4 alarm together -> f_em_U_sens alone -> confirmed after
