@@ -8,7 +8,7 @@ CSRC    := $(wildcard csrc/*.c csrc/*.h)
 # pytest workers: the suite is sized for 2 cores
 JOBS    ?= 2
 
-.PHONY: all demo test test-c test-py lint bench ext clean
+.PHONY: all demo test test-c test-py lint bench ext clean fuzz fuzz-regress
 
 all: test
 
@@ -40,6 +40,17 @@ test-py: $(EXT_STAMP)
 lint: $(STAMP)
 	$(BIN)/ruff check hybridiag sim replay tests bench tools
 	$(MAKE) -C csrc lint
+
+# libFuzzer targets of the C core under ASan/UBSan (clang), then the seeded mutation loop
+# over every log format; FUZZ_SECONDS per target (and for the loop)
+FUZZ_SECONDS ?= 60
+fuzz: $(EXT_STAMP)
+	$(MAKE) -C csrc/test/fuzz regress run FUZZ_SECONDS=$(FUZZ_SECONDS)
+	$(BIN)/python bench/fuzz_logs.py --seconds $(FUZZ_SECONDS)
+
+# every kept fuzz input (corpus and past crashes) once: seconds
+fuzz-regress:
+	$(MAKE) -C csrc/test/fuzz regress
 
 bench: $(EXT_STAMP)
 	$(BIN)/python bench/run_all.py

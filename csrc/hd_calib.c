@@ -1,37 +1,43 @@
 #include "hd_calib.h"
 #include "hd_math.h"
 
-static bool pos(hd_real x) { return hd_isfinite(x) && x > (hd_real)0; }
-static bool nonneg(hd_real x) { return hd_isfinite(x) && x >= (hd_real)0; }
-static bool unit_open(hd_real x) { return nonneg(x) && x < (hd_real)1; }
+/* finite and within [lo, hi] (a NaN fails every comparison) */
+static bool in(hd_real x, double lo, double hi) { return hd_isfinite(x) && (double)x >= lo && (double)x <= hi; }
+static bool unit_open(hd_real x) { return in(x, 0.0, 1.0) && x < (hd_real)1; }
 
 int32_t hd_calib_check(const hd_calib *cal)
 {
     int32_t i, j;
-    bool ok = pos(cal->Ts) && pos(cal->g) && nonneg(cal->rho_air) && pos(cal->N_cyl) && pos(cal->S) &&
-              pos(cal->B) && pos(cal->eta_ei) && hd_isfinite(cal->k1) && hd_isfinite(cal->k2) &&
-              hd_isfinite(cal->k3) && nonneg(cal->sqrt_k4_B) && hd_isfinite(cal->Pi_bl) &&
-              hd_isfinite(cal->p_me0g) && pos(cal->q_LHV) && pos(cal->n_cells) && pos(cal->Q_b) &&
-              pos(cal->R_b) && pos(cal->R_em) && pos(cal->k_a) && pos(cal->k_i) && pos(cal->u_em) &&
-              unit_open(cal->a_em) && hd_isfinite(cal->ped_engaged) && nonneg(cal->J_mj) &&
-              nonneg(cal->J_gb) && pos(cal->eta_pos) && pos(cal->eta_neg) && hd_isfinite(cal->T_gbl0) &&
-              hd_isfinite(cal->T_gbl1) && pos(cal->m_v0) && pos(cal->r_w) && nonneg(cal->C_r) &&
-              nonneg(cal->C_d) && nonneg(cal->A_f) && pos(cal->u_f) && nonneg(cal->k_roll_low) &&
-              pos(cal->alpha_f) && unit_open(cal->a_reinit) && unit_open(cal->a_r) && pos(cal->U_em_min) &&
+    /* the ranges of hd_calib.h: wide enough for any truck, narrow enough that no
+     * product or quotient of the step can overflow a float */
+    bool ok = in(cal->Ts, 1e-4, 1.0) && in(cal->g, 1.0, 100.0) && in(cal->rho_air, 0.0, 10.0) &&
+              in(cal->N_cyl, 1.0, 64.0) && in(cal->S, 1e-3, 10.0) && in(cal->B, 1e-3, 10.0) &&
+              in(cal->eta_ei, 1e-3, 1.0) && in(cal->k1, -1e9, 1e9) && in(cal->k2, -1e9, 1e9) &&
+              in(cal->k3, -1e9, 1e9) && in(cal->sqrt_k4_B, 0.0, 1e6) && in(cal->Pi_bl, -1e6, 1e6) &&
+              in(cal->p_me0g, -1e9, 1e9) && in(cal->q_LHV, 1e5, 1e9) && in(cal->n_cells, 1.0, 1000.0) &&
+              in(cal->Q_b, 1.0, 1e8) && in(cal->R_b, 1e-6, 100.0) && in(cal->R_em, 1e-6, 100.0) &&
+              in(cal->k_a, 1e-3, 1e3) && in(cal->k_i, 1e-3, 1e3) && in(cal->u_em, 1e-2, 1e2) &&
+              unit_open(cal->a_em) && in(cal->ped_engaged, 0.0, 1.0) && in(cal->J_mj, 0.0, 1e4) &&
+              in(cal->J_gb, 0.0, 1e4) && in(cal->eta_pos, 0.1, 10.0) && in(cal->eta_neg, 0.1, 10.0) &&
+              in(cal->T_gbl0, -1e4, 1e4) && in(cal->T_gbl1, -1e3, 1e3) && in(cal->m_v0, 1.0, 1e6) &&
+              in(cal->r_w, 1e-2, 10.0) && in(cal->C_r, 0.0, 1.0) && in(cal->C_d, 0.0, 10.0) &&
+              in(cal->A_f, 0.0, 100.0) && in(cal->u_f, 1e-2, 1e2) && in(cal->k_roll_low, 0.0, 1e9) &&
+              in(cal->alpha_f, 1e-3, 1e3) && unit_open(cal->a_reinit) && unit_open(cal->a_r) &&
+              in(cal->U_em_min, 1e-3, 1e4) &&
               cal->ds1_t2_min_gear >= 1 && cal->ds1_t2_min_gear <= HD_N_GEARS && cal->settle_n >= 0 &&
               cal->holdoff_n >= 0 && cal->debounce_n >= 1;
     for (i = 0; i < HD_UOC_N; i++) {
-        ok = ok && hd_isfinite(cal->U_oc_soc[i]) && hd_isfinite(cal->U_oc[i]);
+        ok = ok && in(cal->U_oc_soc[i], 0.0, 1.0) && in(cal->U_oc[i], 0.0, 100.0);
         if (i > 0) {
             ok = ok && cal->U_oc_soc[i] > cal->U_oc_soc[i - 1]; /* strictly increasing */
         }
     }
     for (i = 0; i < HD_N_GEARS; i++) {
-        ok = ok && pos(cal->ratios[i]);
+        ok = ok && in(cal->ratios[i], 1e-2, 1e2);
     }
     for (i = 0; i < HD_N_SYSTEMS; i++) {
         for (j = 0; j < HD_MAX_TESTS; j++) {
-            ok = ok && nonneg(cal->cusum[i][j].nu) && pos(cal->cusum[i][j].J);
+            ok = ok && in(cal->cusum[i][j].nu, 0.0, 1e9) && in(cal->cusum[i][j].J, 1e-3, 1e12);
         }
     }
     return ok ? HD_OK : HD_ERR_CALIB;

@@ -71,7 +71,16 @@ typedef struct {
     hd_cusum_cfg cusum[HD_N_SYSTEMS][HD_MAX_TESTS];
 } hd_calib;
 
-/* 0 if every field is in its documented range, else HD_ERR_CALIB. Bounded work. */
+/* 0 if every field is in its range, else HD_ERR_CALIB. Bounded work. Every hd_real field
+ * must be finite and, besides what its comment says, within these inclusive ranges
+ * (SI units; wide enough for any truck, narrow enough that no step can overflow a float):
+ *   Ts 1e-4..1, g 1..100, rho_air 0..10, N_cyl 1..64, S and B 1e-3..10, eta_ei 1e-3..1,
+ *   k1 k2 k3 -1e9..1e9, sqrt_k4_B 0..1e6, Pi_bl -1e6..1e6, p_me0g -1e9..1e9, q_LHV 1e5..1e9,
+ *   n_cells 1..1000, Q_b 1..1e8, R_b and R_em 1e-6..100, U_oc_soc 0..1, U_oc 0..100,
+ *   k_a and k_i 1e-3..1e3, u_em 1e-2..1e2, ped_engaged 0..1, J_mj and J_gb 0..1e4,
+ *   ratios 1e-2..1e2, eta_pos and eta_neg 0.1..10, T_gbl0 -1e4..1e4, T_gbl1 -1e3..1e3,
+ *   m_v0 1..1e6, r_w 1e-2..10, C_r 0..1, C_d 0..10, A_f 0..100, u_f 1e-2..1e2,
+ *   k_roll_low 0..1e9, alpha_f 1e-3..1e3, U_em_min 1e-3..1e4, cusum nu 0..1e9, J 1e-3..1e12. */
 int32_t hd_calib_check(const hd_calib *cal);
 
 #endif
