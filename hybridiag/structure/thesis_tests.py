@@ -26,6 +26,8 @@ TESTS: dict[str, dict[str, tuple[tuple[str, ...], str]]] = {
         "t1": (("pe", "s_U_em_sens"), "s_U_em_sens"),
         "t2": (("s_T_em_sens", "em_T", "em_I", *_FILTER_CTRL, *_W_EM, "gb_u", "s_w_gb_sens"),
                "s_T_em_sens"),
+        # r = I_b - I_b,sens (4.6.1): I_b from I_b U_b = I_em U~_em and the battery, a loop
+        # (a quadratic in I_b) that the C core solves for the plant's root.
         "t3": (("s_I_b_sens", "s_I_em_sens", "em_I", *_W_EM, "gb_u", "s_w_gb_sens", "em_P",
                 *_BATTERY), "s_I_b_sens"),
         "t4": (("s_I_b_sens", "s_U_em_sens", "s_T_em_sens", "em_filt", "em_filt_d", "em_T", "em_P",
@@ -34,7 +36,7 @@ TESTS: dict[str, dict[str, tuple[tuple[str, ...], str]]] = {
     "ds2": {
         "t1": (("pe", "s_U_em_sens"), "s_U_em_sens"),
         "t2": (("s_I_b_sens", "s_I_em_sens", "em_I", *_W_EM, "gb_u", "s_w_gb_sens", "em_P",
-                *_BATTERY), "s_I_b_sens"),
+                *_BATTERY), "em_P"),  # I_b = I_b,sens in U_b (4.6.2)
         "t3": ((*_DRIVELINE, "s_w_e_sens", "em_T", "em_I", *_FILTER_CTRL, *_W_EM), "ch_dw"),
         "t4": ((*_DRIVELINE, "s_w_e_sens", "em_T", "em_P", "em_filt", "em_filt_d", "s_U_em_sens",
                 *_BATTERY, "s_I_b_sens"), "ch_dw"),
@@ -42,7 +44,7 @@ TESTS: dict[str, dict[str, tuple[tuple[str, ...], str]]] = {
     "ds3": {
         "t1": (("s_U_b_sens_a", "s_U_b_sens_b"), "s_U_b_sens_a"),
         "t2": (("s_U_b_sens_b", *_BATTERY, "em_P", "em_I", *_FILTER_CTRL, *_W_EM, "gb_u",
-                "s_w_gb_sens"), "s_U_b_sens_b"),
+                "s_w_gb_sens"), "bat_U"),  # r = U_b,sens,b - U_b (4.6.3)
         "t3": ((*_DRIVELINE, *_W_E_FROM_W_MJ, "em_T", "em_I", *_FILTER_CTRL, *_W_EM), "ch_dw"),
         "t4": ((*_DRIVELINE, *_W_E_FROM_W_MJ, "em_T", "em_I", "em_P", *_BATTERY, *_W_EM,
                 "s_U_b_sens_a"), "ch_dw"),
