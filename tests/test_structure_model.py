@@ -29,18 +29,19 @@ def test_unknown_sensor_is_a_one_line_error():
         model.build(["w_gb_sens", "w_gb_sens"])
 
 
-# (system, variant options) -> (MSOs, size sum, MSOs with an ICDS-feasible residual equation).
+# (system, variant options) -> (MSOs, size sum, MSOs with a residual equation of integral
+# causality and no loop, MSOs with one that is ICDS-feasible: unique steps besides).
 # The thesis: 65 (DS1 sensors), 79 / 2162 / 74 (DS2's five sensors); docs/structure.md
 # says which modelling choices give ours and why they differ.
 COUNTS = [
-    ("ds1", {}, (60, 1699, 59)),
-    ("ds2", {}, (66, 1885, 61)),
-    ("ds3", {}, (14, 426, 12)),
-    ("ds2", {"T_gbl_speed": "w_mj"}, (74, 2156, 69)),
-    ("ds1", {"u_gb_unknown": False}, (47, 1213, 46)),
-    ("ds2", {"u_gb_unknown": False}, (50, 1303, 46)),
-    ("ds1", {"em_form": "literal"}, (50, 1328, 36)),
-    ("ds2", {"em_form": "literal"}, (71, 2059, 44)),
+    ("ds1", {}, (60, 1699, 59, 46)),
+    ("ds2", {}, (66, 1885, 61, 46)),
+    ("ds3", {}, (14, 426, 12, 10)),
+    ("ds2", {"T_gbl_speed": "w_mj"}, (74, 2156, 69, 54)),
+    ("ds1", {"u_gb_unknown": False}, (47, 1213, 46, 46)),
+    ("ds2", {"u_gb_unknown": False}, (50, 1303, 46, 46)),
+    ("ds1", {"em_form": "literal"}, (50, 1328, 49, 32)),
+    ("ds2", {"em_form": "literal"}, (71, 2059, 66, 37)),
 ]
 
 
@@ -48,8 +49,10 @@ COUNTS = [
 def test_counts(system, options, expected):
     m = model.build_system(system, **options)
     ms = analysis.msos(m)
-    feasible = sum(any(g.icds for g in analysis.sweep(m, s)) for s in ms)
-    assert (len(ms), sum(len(s) for s in ms), feasible) == expected
+    sweeps = [analysis.sweep(m, s) for s in ms]
+    no_loop = sum(any(g.integral_no_loop for g in sw) for sw in sweeps)
+    feasible = sum(any(g.icds for g in sw) for sw in sweeps)
+    assert (len(ms), sum(len(s) for s in ms), no_loop, feasible) == expected
 
 
 @pytest.mark.parametrize("system", ["ds1", "ds2", "ds3"])

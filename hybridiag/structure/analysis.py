@@ -122,6 +122,11 @@ class Generator:
     not_unique: tuple[tuple[int, str], ...]  # (equation, variable) solved non-uniquely
 
     @property
+    def integral_no_loop(self) -> bool:
+        """Integral (or no) causality and no algebraic loop; steps may be non-unique."""
+        return self.causality in ("algebraic", "int") and not self.loops
+
+    @property
     def icds(self) -> bool:
         """Integral causality, no loop, every step unique: the ICDS rules of 5.3.1."""
         return self.causality in ("algebraic", "int") and not self.loops and not self.not_unique

@@ -190,10 +190,11 @@ def model_equations(*, u_gb_unknown: bool = True, T_gbl_speed: str = "w_e",
     add(_E("gb_l", "(2.44)", "gearbox", f"T_gbl = f(gear, {T_gbl_speed})",
            ["T_gbl", T_gbl_speed], ["gear"]))
     add(_E("gb_T", "(2.44)", "gearbox", "T_gb = (T_mj - T_gbl) eta_gb u_gb",
-           ["T_gb", "T_mj", "T_gbl", "eta_gb", *ugb], ugb_k))
+           ["T_gb", "T_mj", "T_gbl", "eta_gb", *ugb], ugb_k, not_unique=["eta_gb", *ugb]))
     add(_E("gb_Jtot", "(4.6)", "gearbox", "J_tot = (J_gb + J_mj) u_gb^2",
            ["J_tot", "J_gb", "J_mj", *ugb], ugb_k))
-    add(_E("gb_w", "(2.45)", "gearbox", "w_mj = u_gb w_gb", ["w_mj", "w_gb", *ugb], ugb_k))
+    add(_E("gb_w", "(2.45)", "gearbox", "w_mj = u_gb w_gb", ["w_mj", "w_gb", *ugb], ugb_k,
+           not_unique=ugb))  # u_gb = w_mj/w_gb: no ratio at standstill
 
     # Chassis, chassis_simple4 (2.51)-(2.60), A.3.9.
     add(_E("ch_mv", "A.3.9", "chassis", "m_v = m_v0 - m_f_r", ["m_v", "m_f_r"]))
@@ -207,7 +208,7 @@ def model_equations(*, u_gb_unknown: bool = True, T_gbl_speed: str = "w_e",
     add(_E("ch_Tnet", "(2.55)", "chassis", "T_net = T_gb u_f - T_d - T_b - T_r - T_g",
            ["T_net", "T_gb", "T_d", "T_b", "T_r", "T_g"]))
     add(_E("ch_dw", "(5.10)", "chassis", "d_w_w = T_net/(J_tot u_f^2 + m_v r_w^2)",
-           ["d_w_w", "T_net", "J_tot", "m_v"]))
+           ["d_w_w", "T_net", "J_tot", "m_v"], not_unique=["J_tot", "m_v"]))
     add(_E("ch_dw_d", "(5.2)", "chassis", "d/dt w_w = d_w_w", ["w_w", "d_w_w"], diff=("w_w", "d_w_w")))
     add(_E("ch_w", "(5.12)", "chassis", "w_w = w_gb/u_f", ["w_w", "w_gb"]))
     return eqs

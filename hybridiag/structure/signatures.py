@@ -63,13 +63,15 @@ def system_signatures(system: str) -> dict:
 
 def counts(system: str, **options) -> dict:
     """MSOs, their size sum (= candidate residual generators, 5.4.1) and how many MSOs
-    have at least one ICDS-feasible residual equation (integral causality, no loop,
-    every step unique)."""
+    have at least one residual equation with integral causality and no loop, and with
+    every step unique besides (ICDS-feasible, 5.3.1)."""
     m = model.build_system(system, **options)
     ms = analysis.msos(m)
-    feasible = sum(any(g.icds for g in analysis.sweep(m, s)) for s in ms)
+    sweeps = [analysis.sweep(m, s) for s in ms]
     return {"equations": len(m.equations), "unknowns": len(m.unknowns), "msos": len(ms),
-            "size_sum": sum(len(s) for s in ms), "icds_feasible": feasible}
+            "size_sum": sum(len(s) for s in ms),
+            "integral_no_loop": sum(any(g.integral_no_loop for g in sw) for sw in sweeps),
+            "icds_feasible": sum(any(g.icds for g in sw) for sw in sweeps)}
 
 
 def generate() -> dict:

@@ -20,7 +20,8 @@ def _toolbox():
     try:
         import faultdiagnosistoolbox as fdt  # noqa: PLC0415 (optional extra)
     except ImportError as e:
-        raise InputError("the Fault Diagnosis Toolbox is not installed (pip install 'hybridiag[design]')") from e
+        msg = "the Fault Diagnosis Toolbox is not installed (pip install 'hybridiag[design]')"
+        raise InputError(msg) from e
     return fdt
 
 
