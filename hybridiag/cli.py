@@ -27,7 +27,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "replay": ("hybridiag.replay.cli", "replay CAN logs or MCAP files through the diagnosis"),
     "campaign": ("hybridiag.campaign", "fault x system x cycle x seed evaluation"),
     "demo": ("hybridiag.demo", "the main job in one go, on the embedded default bus"),
-    "design": ("hybridiag.design", "structural analysis: MSOs, isolability, causality sweep for a sensor set"),
+    "design": ("hybridiag.design", "structural analysis of a sensor set: MSOs, isolability, causality"),
 }
 
 

@@ -28,7 +28,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--faults", help="comma-separated monitored faults (default: the four component "
                    "faults and the vocabulary's fault of each chosen sensor that has one)")
     p.add_argument("--mso", type=int, metavar="N", help="print MSO N's full causality sweep")
-    p.add_argument("--residual", metavar="EQ", help="with --mso: the computation order for this residual equation")
+    p.add_argument("--residual", metavar="EQ",
+                   help="with --mso: the computation order for this residual equation")
     p.add_argument("--plot", metavar="FILE", help="figure: MSO sizes and ICDS-feasible residual "
                    "equations (as Fig 5.1) and the isolability matrix (.png, .pdf, .svg)")
     p.add_argument("--json", metavar="FILE", help="everything above as JSON")
