@@ -28,7 +28,10 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 CSRC = ROOT / "csrc"
 CFLAGS = ["-std=c99", "-O2", "-ffp-contract=off", "-Wall", "-Wextra", "-Wconversion", "-Werror", "-pedantic"]
-SYSTEMS = {"ds1": 1, "ds2": 2, "ds3": 3}
+sys.path.insert(0, str(ROOT))
+from hybridiag.systems import all_specs  # noqa: E402
+
+SYSTEMS = {s.name: s.id for s in all_specs()}
 
 
 def build(tmp: Path, double: bool) -> Path:

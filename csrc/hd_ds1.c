@@ -1,9 +1,11 @@
-/* Diagnosis system 1, 4.6.1: the residual generators and the test table (Table 4.4). */
-#include "hd_ds1.h"
+/* Diagnosis system 1, 4.6.1: the residual generators of the tests of Table 4.4. The
+ * test table (needs, flags, signature) is generated from hybridiag/data/systems/ds1.toml
+ * (tools/gen_systems.py, hd_registry.c). */
+#include "hd_registry.h"
 #include "hd_gen.h"
 
 /* Test 1: r = U_em,sens - U_em with U_em = U_em,ctrl (4.6.1). */
-static bool t1(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r)
+bool hd_ds1_t1(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r)
 {
     (void)cal;
     (void)ts;
@@ -14,7 +16,7 @@ static bool t1(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool fir
 
 /* Test 2: r = T_em,sens - T_em, T_em = U~_em k_a/R_em - w_em k_a k_i/R_em,
  * U~_em = U_em,ctrl through tau_em, w_em = u_em u_gb w_gb,sens (4.6.1). */
-static bool t2(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r)
+bool hd_ds1_t2(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r)
 {
     hd_real w_em, T_em;
     (void)ts;
@@ -31,7 +33,7 @@ static bool t2(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool fir
 /* Test 3: r = I_b - I_b,sens with U~_em = I_em R_em + w_em k_i, I_em = I_em,sens and
  * I_b U_b = I_em U~_em, U_b = n U_oc(SoC) - n R_b I_b solved for I_b (the plant's root);
  * SoC' = -I_b/Q_b from soc_ctrl (4.6.1). */
-static bool t3(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r)
+bool hd_ds1_t3(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r)
 {
     const hd_real I_em = c->x[HD_IN_I_EM_SENS];
     const hd_real w_em = cal->u_em * c->u_gb * c->x[HD_IN_W_GB_SENS];
@@ -48,7 +50,7 @@ static bool t3(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool fir
 
 /* Test 4: r = T_em U~_em - I_b U_b k_a with T_em = T_em,sens, U~_em = U_em,sens through
  * tau_em, I_b = I_b,sens, U_b = n U_oc(SoC) - n R_b I_b, SoC from soc_ctrl (4.6.1). */
-static bool t4(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r)
+bool hd_ds1_t4(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r)
 {
     const hd_real I_b = c->x[HD_IN_I_B_SENS];
     const hd_real soc = hd_gen_soc(c, ts, first);
@@ -60,23 +62,3 @@ static bool t4(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool fir
     hd_gen_soc_advance(cal, ts, I_b);
     return true;
 }
-
-#define B HD_BIT
-static const hd_test_def ds1_tests[HD_DS1_N_TESTS] = {
-    {t1, NULL, B(HD_IN_U_EM_SENS) | B(HD_IN_U_EM_CTRL), 0u,
-     B(HD_F_PE) | B(HD_F_EM_U_SENS)},
-    {t2, NULL, B(HD_IN_T_EM_SENS) | B(HD_IN_W_GB_SENS) | B(HD_IN_U_EM_CTRL) | B(HD_IN_GEAR),
-     HD_TF_GEAR | HD_TF_MIN_GEAR, /* "not valid for gears 1-4" (4.6.1) */
-     B(HD_F_EM_KA) | B(HD_F_EM_R) | B(HD_F_PE)},
-    {t3, NULL, B(HD_IN_I_B_SENS) | B(HD_IN_I_EM_SENS) | B(HD_IN_W_GB_SENS) | B(HD_IN_GEAR) | B(HD_IN_SOC_CTRL),
-     HD_TF_GEAR, B(HD_F_EM_R) | B(HD_F_B_SC)},
-    {t4, NULL, B(HD_IN_I_B_SENS) | B(HD_IN_U_EM_SENS) | B(HD_IN_T_EM_SENS) | B(HD_IN_SOC_CTRL), 0u,
-     B(HD_F_EM_KA) | B(HD_F_B_SC) | B(HD_F_EM_U_SENS)},
-};
-#undef B
-
-const hd_system hd_ds1_system = {
-    HD_DS1_N_TESTS,
-    HD_BIT(HD_F_EM_KA) | HD_BIT(HD_F_EM_R) | HD_BIT(HD_F_PE) | HD_BIT(HD_F_B_SC) | HD_BIT(HD_F_EM_U_SENS),
-    ds1_tests,
-};

@@ -1,11 +1,12 @@
-/* Diagnosis system 3, 4.6.3 and Appendix B.2-B.5: the residual generators and the test
- * table (Table 4.8). In every test the engine speed is the joint speed,
+/* Diagnosis system 3, 4.6.3 and Appendix B.2-B.5: the residual generators of the tests
+ * of Table 4.8. The test table is generated from hybridiag/data/systems/ds3.toml
+ * (tools/gen_systems.py, hd_registry.c). In every test the engine speed is the joint speed,
  * w_e = w_mj = u_gb w_gb (the clutch is engaged whenever the tests are valid). */
-#include "hd_ds3.h"
+#include "hd_registry.h"
 #include "hd_gen.h"
 
 /* Test 1: r = U_b,sens,a - U_b,sens,b (4.6.3). */
-static bool t1(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r)
+bool hd_ds3_t1(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r)
 {
     (void)cal;
     (void)ts;
@@ -17,7 +18,7 @@ static bool t1(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool fir
 /* Test 2: r = U_b,sens,b - U_b, U_b = n U_oc(SoC) - n R_b I_b, I_b = I_em U~_em/U_b,sens,b,
  * I_em = (U~_em - w_em k_i)/R_em ((2.25) sign), U~_em from U_em,ctrl,
  * SoC' = -I_b/Q_b from soc_ctrl (4.6.3). */
-static bool t2(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r)
+bool hd_ds3_t2(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r)
 {
     const hd_real U_bs = c->x[HD_IN_U_B_SENS_B];
     const hd_real w_em = cal->u_em * c->u_gb * c->x[HD_IN_W_GB_SENS];
@@ -36,7 +37,7 @@ static bool t2(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool fir
 }
 
 /* Test 3 (B.2): T_em = (U~_em k_a - w_em k_a k_i)/R_em, U~_em from U_em,ctrl. */
-static bool t3(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r)
+bool hd_ds3_t3(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r)
 {
     const hd_real w_gb = c->x[HD_IN_W_GB_SENS];
     const hd_real w_em = cal->u_em * c->u_gb * w_gb;
@@ -54,7 +55,7 @@ static bool t3(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool fir
  * T_em = k_a I_em. Each root's residual is filtered by its own (4.7) state; the one of
  * smaller |r| is the test's residual (4.6.3). A slightly negative discriminant (noise;
  * it is a square, (w_em k_i + 2 R_em I_em)^2, for a consistent model) is taken as 0. */
-static bool t4(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r)
+bool hd_ds3_t4(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r)
 {
     hd_truck_dyn_in d;
     hd_real a, b0, b1, r0, r1, soc, U_oc, I_b, P, h, disc, sq;
@@ -87,7 +88,7 @@ static bool t4(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool fir
 /* Test 5 (B.4): U_b = U_b,sens,b, I_b = (n U_oc - U_b)/(n R_b), SoC from soc_ctrl,
  * I_em = I_b U_b / U~_em with U~_em from U_em,ctrl (invalid while |U~_em| < U_em_min),
  * T_em = k_a I_em. */
-static bool t5(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r)
+bool hd_ds3_t5(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r)
 {
     hd_real soc, I_b, I_em;
     const hd_real w_gb = c->x[HD_IN_W_GB_SENS];
@@ -126,7 +127,7 @@ static bool t6_speed(const hd_calib *cal, const hd_ctx *c, hd_real soc, hd_real 
 
 /* The re-initialisation lag (4.8) of T6 runs on its computed w_gb whenever that exists
  * (with SoC = soc_ctrl), as the lag of w_gb,sens runs for the other tests. */
-static void t6_track(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts)
+void hd_ds3_t6_track(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts)
 {
     hd_real w_gb, I_b, I_em;
     const uint32_t need = HD_BIT(HD_IN_U_B_SENS_B) | HD_BIT(HD_IN_SOC_CTRL);
@@ -137,7 +138,7 @@ static void t6_track(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts)
     }
 }
 
-static bool t6(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r)
+bool hd_ds3_t6(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r)
 {
     hd_real soc, w_gb, I_b, I_em;
     /* ts->w_lp is the lag before this sample's value (the runtime tracks after the
@@ -154,34 +155,3 @@ static bool t6(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool fir
     hd_gen_soc_advance(cal, ts, I_b);
     return true;
 }
-
-#define B HD_BIT
-#define DYN_IN (B(HD_IN_ICE_CTRL) | B(HD_IN_T_B_CTRL) | B(HD_IN_ALPHA) | B(HD_IN_M_F_R) | B(HD_IN_GEAR) | \
-                B(HD_IN_CLUTCH_PED))
-#define CL (HD_TF_CLUTCH)
-#define CLD (HD_TF_CLUTCH | HD_TF_DYNAMIC)
-static const hd_test_def ds3_tests[HD_DS3_N_TESTS] = {
-    {t1, NULL, B(HD_IN_U_B_SENS_A) | B(HD_IN_U_B_SENS_B), 0u, B(HD_F_B_U_SENS_A) | B(HD_F_B_U_SENS_B)},
-    {t2, NULL, B(HD_IN_W_GB_SENS) | B(HD_IN_U_B_SENS_B) | B(HD_IN_U_EM_CTRL) | B(HD_IN_SOC_CTRL) |
-                   B(HD_IN_GEAR) | B(HD_IN_CLUTCH_PED),
-     CL, B(HD_F_EM_R) | B(HD_F_PE) | B(HD_F_B_SC) | B(HD_F_B_U_SENS_B) | B(HD_F_GB_W_SENS)},
-    {t3, NULL, DYN_IN | B(HD_IN_W_GB_SENS) | B(HD_IN_U_EM_CTRL), CLD,
-     B(HD_F_EM_KA) | B(HD_F_EM_R) | B(HD_F_PE) | B(HD_F_GB_W_SENS)},
-    {t4, NULL, DYN_IN | B(HD_IN_W_GB_SENS) | B(HD_IN_U_B_SENS_A) | B(HD_IN_SOC_CTRL), CLD,
-     B(HD_F_EM_KA) | B(HD_F_EM_R) | B(HD_F_B_SC) | B(HD_F_B_U_SENS_A) | B(HD_F_GB_W_SENS)},
-    {t5, NULL, DYN_IN | B(HD_IN_W_GB_SENS) | B(HD_IN_U_B_SENS_B) | B(HD_IN_U_EM_CTRL) | B(HD_IN_SOC_CTRL), CLD,
-     B(HD_F_EM_KA) | B(HD_F_PE) | B(HD_F_B_SC) | B(HD_F_B_U_SENS_B) | B(HD_F_GB_W_SENS)},
-    {t6, t6_track, DYN_IN | B(HD_IN_U_B_SENS_B) | B(HD_IN_U_EM_CTRL) | B(HD_IN_SOC_CTRL), CLD,
-     B(HD_F_EM_KA) | B(HD_F_EM_R) | B(HD_F_PE) | B(HD_F_B_SC) | B(HD_F_B_U_SENS_B)},
-};
-#undef CLD
-#undef CL
-#undef DYN_IN
-#undef B
-
-const hd_system hd_ds3_system = {
-    HD_DS3_N_TESTS,
-    HD_BIT(HD_F_EM_KA) | HD_BIT(HD_F_EM_R) | HD_BIT(HD_F_PE) | HD_BIT(HD_F_B_SC) | HD_BIT(HD_F_B_U_SENS_A) |
-        HD_BIT(HD_F_B_U_SENS_B) | HD_BIT(HD_F_GB_W_SENS),
-    ds3_tests,
-};

@@ -1,6 +1,6 @@
 /* The runtime: common validity rules, the test loop, isolation and trouble codes. */
 #include "hd_runtime.h"
-#include "hd_system.h"
+#include "hd_registry.h"
 #include "hd_isolation.h"
 #include "hd_truck.h"
 #include "hd_math.h"
@@ -11,12 +11,7 @@
 
 static const hd_system *system_table(int32_t system)
 {
-    switch (system) {
-    case HD_SYS_DS1: return &hd_ds1_system;
-    case HD_SYS_DS2: return &hd_ds2_system;
-    case HD_SYS_DS3: return &hd_ds3_system;
-    default: return NULL;
-    }
+    return (system >= 1 && system <= HD_N_SYSTEMS) ? &hd_systems[system - 1] : NULL;
 }
 
 int32_t hd_state_size(void) { return (int32_t)sizeof(hd_state); }
@@ -63,12 +58,9 @@ void hd_clear_dtc(hd_state *st)
 /* Inputs in index order, availability from the valid bits, finiteness and plausibility. */
 static void load_inputs(const hd_input *in, hd_ctx *c)
 {
-    const hd_real v[HD_N_INPUTS] = {
-        in->gear, in->clutch_ped, in->U_em_ctrl, in->T_em_req, in->ice_ctrl, in->T_b_ctrl,
-        in->alpha, in->soc_ctrl, in->m_f_r, in->w_gb_sens, in->w_e_sens, in->w_em_sens,
-        in->I_b_sens, in->I_em_sens, in->U_em_sens, in->T_em_sens, in->U_b_sens_a, in->U_b_sens_b,
-    };
+    hd_real v[HD_N_INPUTS];
     int32_t i;
+    hd_input_values(in, v);
     c->avail = 0u;
     for (i = 0; i < HD_N_INPUTS; i++) {
         bool ok = ((in->valid >> i) & 1u) != 0u && hd_isfinite(v[i]) && hd_fabs(v[i]) < IN_ABS_MAX;
@@ -235,5 +227,15 @@ int32_t hd_system_info(int32_t system, int32_t *n_tests, uint32_t *faults, uint3
     for (i = 0; i < HD_MAX_TESTS; i++) {
         signature[i] = i < sys->n_tests ? sys->tests[i].signature : 0u;
     }
+    return HD_OK;
+}
+
+int32_t hd_system_sensors(int32_t system, uint32_t *sensors)
+{
+    const hd_system *sys = system_table(system);
+    if (sys == NULL || sensors == NULL) {
+        return HD_ERR_ARG;
+    }
+    *sensors = sys->sensors;
     return HD_OK;
 }

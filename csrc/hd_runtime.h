@@ -23,31 +23,9 @@
 #include "hd_cusum.h"
 #include "hd_filter.h"
 #include "hd_calib.h"
+#include "hd_input.h"
 
-/* One 80 Hz sample. Fields in the order of hybridiag.signals.DIAG_INPUTS, SI units.
- * Bit i of valid (HD_IN_x) = field i available; a non-finite value, or |value| >= 1e7
- * (no truck signal comes near that in SI units), is unavailable too. */
-typedef struct {
-    hd_real gear;       /* selected gear, 0 (neutral) .. 12; a non-integer is unavailable */
-    hd_real clutch_ped; /* clutch pedal, 0 pressed (open) .. 1 released (engaged) */
-    hd_real U_em_ctrl;  /* requested machine voltage, V */
-    hd_real T_em_req;   /* EM torque request, Nm (not used by DS1-DS3) */
-    hd_real ice_ctrl;   /* engine control signal p_mf V_d, J */
-    hd_real T_b_ctrl;   /* mechanical brake torque at the wheels, Nm, >= 0 */
-    hd_real alpha;      /* road grade angle, rad */
-    hd_real soc_ctrl;   /* battery controller's SoC estimate, 0 .. 1 (outside: unavailable) */
-    hd_real m_f_r;      /* fuel used since start, kg, >= 0 */
-    hd_real w_gb_sens;  /* gearbox output speed, rad/s */
-    hd_real w_e_sens;   /* engine speed, rad/s */
-    hd_real w_em_sens;  /* EM speed, rad/s (not used by DS1-DS3) */
-    hd_real I_b_sens;   /* battery current, A, positive = discharge */
-    hd_real I_em_sens;  /* EM current, A */
-    hd_real U_em_sens;  /* EM voltage, V */
-    hd_real T_em_sens;  /* EM torque, Nm */
-    hd_real U_b_sens_a; /* battery voltage, sensor a, V */
-    hd_real U_b_sens_b; /* battery voltage, sensor b, V */
-    uint32_t valid;     /* availability bits, HD_IN_x; HD_IN_ALL_VALID = all */
-} hd_input;
+/* One 80 Hz sample: hd_input, generated from the one list of inputs (hd_input.h). */
 
 /* One sample of verdicts. Test i of the system is index i (0 = Test 1). */
 typedef struct {
@@ -94,7 +72,7 @@ typedef struct {
 /* sizeof(hd_state), bytes. Cannot fail. */
 int32_t hd_state_size(void);
 
-/* Initialise st for system HD_SYS_DS1..HD_SYS_DS3 with calibration cal (kept by
+/* Initialise st for system 1..HD_N_SYSTEMS (HD_SYS_x, hd_ids.h) with calibration cal (kept by
  * pointer: it must outlive st). Returns HD_OK, HD_ERR_ARG (NULL, unknown system) or
  * HD_ERR_CALIB (cal out of its ranges, hd_calib.h); on error st is not usable. */
 int32_t hd_init(hd_state *st, const hd_calib *cal, int32_t system);
@@ -117,5 +95,9 @@ int32_t hd_run(hd_state *st, const hd_input *in, hd_output *out, int32_t n);
  * signature must hold HD_MAX_TESTS entries; unused ones are set to 0.
  * Returns HD_OK or HD_ERR_ARG. */
 int32_t hd_system_info(int32_t system, int32_t *n_tests, uint32_t *faults, uint32_t *signature);
+
+/* The sensor configuration of system `system` (4.5): *sensors = the input bits
+ * (1 << HD_IN_x) of its sensors. Returns HD_OK or HD_ERR_ARG. */
+int32_t hd_system_sensors(int32_t system, uint32_t *sensors);
 
 #endif

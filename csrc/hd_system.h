@@ -1,11 +1,12 @@
-/* hd_system.h - private: what a diagnosis system is, for hd_ds1.c .. hd_ds3.c and
- * hd_runtime.c.
+/* hd_system.h - private: what a diagnosis system is, for the residual generators
+ * (hd_<system>.c), the generated tables (hd_registry.c) and hd_runtime.c.
  *
  * A test is data: a residual generator, the inputs it needs, validity flags, and the
  * fault signature (its row of the decision structure). Its CUSUM nu and J live in the
  * calibration (cal->cusum[system - 1][test]). A system is a table of tests. The
  * runtime evaluates the common validity rules (inputs, gear, clutch) and calls the
- * generator only when they hold; the generator adds its own guards.
+ * generator only when they hold; the generator adds its own guards. The tables are
+ * generated from the systems' declarations (tools/gen_systems.py, hd_registry.c).
  */
 #ifndef HD_SYSTEM_H
 #define HD_SYSTEM_H
@@ -54,13 +55,10 @@ typedef struct {
 struct hd_system {
     int32_t n_tests;           /* 1 .. HD_MAX_TESTS */
     uint32_t faults;           /* fault bits of the system's faults */
+    uint32_t sensors;          /* input bits of its sensor configuration (4.5) */
     const hd_test_def *tests;  /* n_tests entries */
 };
 typedef struct hd_system hd_system;
-
-extern const hd_system hd_ds1_system;
-extern const hd_system hd_ds2_system;
-extern const hd_system hd_ds3_system;
 
 #define HD_BIT(i) (1u << (i))
 

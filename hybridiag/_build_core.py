@@ -21,7 +21,9 @@ CSRC = ROOT / "csrc"
 
 # Public headers, in dependency order, whose declarations Python sees.
 PUBLIC_HEADERS = [
+    "hd_ids.h",
     "hd_types.h",
+    "hd_input.h",
     "hd_cusum.h",
     "hd_filter.h",
     "hd_calib.h",

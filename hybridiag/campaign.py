@@ -29,7 +29,7 @@ import pandas as pd
 
 from . import params as _params
 from .errors import InputError
-from .signals import SYSTEMS
+from .systems import SYSTEMS
 
 CYCLES = ("ftp75", "highway")
 COLUMNS = [

@@ -17,11 +17,12 @@ import numpy as np
 import pandas as pd
 
 from .errors import InputError
+from .systems import SYSTEMS
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cycle", default="ftp75", help="driving cycle (default ftp75)")
-    p.add_argument("--system", default="ds1", choices=["ds1", "ds2", "ds3"],
+    p.add_argument("--system", default="ds1", choices=list(SYSTEMS),
                    help="diagnosis system (default ds1)")
     p.add_argument("--fault", default="f_em_R=-0.5@400", help="injected fault (default f_em_R=-0.5@400)")
     p.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")

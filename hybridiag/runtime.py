@@ -15,9 +15,7 @@ there. A column the system's sensor configuration needs (4.5: its sensors, and
 
 from __future__ import annotations
 
-import json
 from collections.abc import Mapping
-from importlib import resources
 from typing import Any
 
 import numpy as np
@@ -25,7 +23,7 @@ import pandas as pd
 
 from ._core import load_core
 from .errors import HybridiagError, InputError
-from .signals import DIAG_INPUTS, FAULTS, SYSTEMS
+from .signals import DIAG_INPUTS, FAULTS
 
 
 def _arrow_str_dtype():
@@ -36,33 +34,41 @@ def _arrow_str_dtype():
 
 _ARROW_STR = _arrow_str_dtype()
 
-_SYSTEM_IDS = {"ds1": 1, "ds2": 2, "ds3": 3}
-def _thesis_sensors(system: str) -> tuple[str, ...]:
-    text = (resources.files("hybridiag") / "data" / "thesis_tables.json").read_text()
-    return tuple(json.loads(text)["systems"][system]["sensors"])
+
+def core_systems(lib) -> dict[str, int]:
+    """Name -> id of every system compiled into the core ``lib`` (its HD_SYS_x constants)."""
+    return {k[len("HD_SYS_"):].lower(): int(getattr(lib, k)) for k in dir(lib) if k.startswith("HD_SYS_")}
+
 
 
 class Diagnoser:
-    """One diagnosis system (``'ds1'``, ``'ds2'`` or ``'ds3'``) running in the C core.
+    """One diagnosis system (``'ds1'``, ``'ds2'``, ``'ds3'``: hybridiag.systems.SYSTEMS)
+    running in the C core.
 
     ``precision='double'`` uses the core built with ``hd_real = double``. ``calib``
     overrides fields of the default calibration (see :mod:`hybridiag.calib`), e.g.
-    ``{"cusum": {"t6": {"nu": 400, "J": 20000}}}`` for tuning.
+    ``{"cusum": {"t6": {"nu": 400, "J": 20000}}}`` for tuning. ``core``: the (ffi, lib)
+    of another build of the core (one with a system of one's own, docs/core.md "Adding
+    a diagnosis system") instead of the package's. Tests, signatures and sensors are
+    what the core reports (hd_system_info, hd_system_sensors).
     """
 
     def __init__(self, system: str, precision: str = "float",
-                 calib: Mapping[str, Any] | None = None) -> None:
-        if system not in _SYSTEM_IDS:
-            raise InputError(f"unknown diagnosis system {system!r} (choose from {', '.join(SYSTEMS)})")
+                 calib: Mapping[str, Any] | None = None, core: tuple[Any, Any] | None = None) -> None:
         from .calib import build
 
-        self.system = system
-        self.precision = precision
-        self._ffi, self._lib = load_core(precision)
+        self._ffi, self._lib = core if core is not None else load_core(precision)
         ffi, lib = self._ffi, self._lib
+        ids = core_systems(lib)
+        if system not in ids:
+            choices = ", ".join(sorted(ids, key=ids.get))
+            raise InputError(f"unknown diagnosis system {system!r} (choose from {choices})")
+        sid = ids[system]
+        self.system = system
+        self.precision = "double" if ffi.sizeof("hd_real") == 8 else "float"
         self._st = ffi.new("hd_state *")
-        self._cal = build(ffi, lib, _SYSTEM_IDS[system] - 1, calib)  # kept alive with self
-        rc = lib.hd_init(self._st, self._cal, _SYSTEM_IDS[system])
+        self._cal = build(ffi, lib, sid - 1, calib)  # kept alive with self
+        rc = lib.hd_init(self._st, self._cal, sid)
         if rc == lib.HD_ERR_CALIB:
             raise InputError(f"calibration out of its ranges (csrc/hd_calib.h) for {system}")
         if rc != lib.HD_OK:
@@ -71,7 +77,9 @@ class Diagnoser:
         n = ffi.new("int32_t *")
         fmask = ffi.new("uint32_t *")
         sig = ffi.new("uint32_t[]", lib.HD_MAX_TESTS)
-        if lib.hd_system_info(_SYSTEM_IDS[system], n, fmask, sig) != lib.HD_OK:
+        sensors = ffi.new("uint32_t *")
+        if lib.hd_system_info(sid, n, fmask, sig) != lib.HD_OK or \
+                lib.hd_system_sensors(sid, sensors) != lib.HD_OK:
             raise HybridiagError(f"hd_system_info failed for {system}")
         self._n = int(n[0])
         self._fault_bits = [j for j in range(len(FAULTS)) if (fmask[0] >> j) & 1]
@@ -81,7 +89,10 @@ class Diagnoser:
             [[(sig[i] >> j) & 1 for j in self._fault_bits] for i in range(self._n)],
             index=self.tests, columns=self.faults, dtype=int,
         )
-        self.required: tuple[str, ...] = ("gear",) + _thesis_sensors(system)
+        # the sensor configuration (4.5) must be present as columns, and the gear
+        self.required: tuple[str, ...] = ("gear",) + tuple(
+            x for i, x in enumerate(DIAG_INPUTS) if x != "gear" and (sensors[0] >> i) & 1)
+        self._diag_none, self._diag_unexplained = int(lib.HD_DIAG_NONE), int(lib.HD_DIAG_UNEXPLAINED)
 
         real = np.float64 if ffi.sizeof("hd_real") == 8 else np.float32
         self._real = real
@@ -207,9 +218,9 @@ class Diagnoser:
         return out
 
     def _fault_names(self, mask: int, status: int) -> str:
-        if status == 0:
+        if status == self._diag_none:
             return ""
-        if status == 2:
+        if status == self._diag_unexplained:
             return "?"
         key = int(mask)
         s = self._names_cache.get(key)

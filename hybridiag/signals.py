@@ -21,21 +21,36 @@ CONTROL: tuple[str, ...] = (
 # Known signals a truck's bus carries besides sensors and controls.
 KNOWN: tuple[str, ...] = ("alpha", "soc_ctrl", "m_f_r")
 
-# What the diagnosis core reads, in the order of the C input struct. A NaN in a
-# DataFrame column (or a cleared validity bit in C) means "not available at this
-# sample" and makes the tests that need the signal invalid.
-DIAG_INPUTS: tuple[str, ...] = (
-    "gear", "clutch_ped", "U_em_ctrl", "T_em_req", "ice_ctrl", "T_b_ctrl",
-    "alpha", "soc_ctrl", "m_f_r",
-    "w_gb_sens", "w_e_sens", "w_em_sens",
-    "I_b_sens", "I_em_sens", "U_em_sens", "T_em_sens",
-    "U_b_sens_a", "U_b_sens_b",
+# What the diagnosis core reads, in the order of the C input struct: the one list of
+# the input vector. tools/gen_systems.py makes C's HD_IN_x, hd_input (csrc/hd_input.h)
+# and its value order of it. Each entry: name, what it is (SI unit, range) for hd_input's
+# field comment. A NaN in a DataFrame column (or a cleared validity bit in C) means "not
+# available at this sample" and makes the tests that need the signal invalid.
+DIAG_INPUT_DOC: tuple[tuple[str, str], ...] = (
+    ("gear", "selected gear, 0 (neutral) .. 12; a non-integer is unavailable"),
+    ("clutch_ped", "clutch pedal, 0 pressed (open) .. 1 released (engaged)"),
+    ("U_em_ctrl", "requested machine voltage, V"),
+    ("T_em_req", "EM torque request, Nm"),
+    ("ice_ctrl", "engine control signal p_mf V_d, J"),
+    ("T_b_ctrl", "mechanical brake torque at the wheels, Nm, >= 0"),
+    ("alpha", "road grade angle, rad"),
+    ("soc_ctrl", "battery controller's SoC estimate, 0 .. 1 (outside: unavailable)"),
+    ("m_f_r", "fuel used since start, kg, >= 0"),
+    ("w_gb_sens", "gearbox output speed, rad/s"),
+    ("w_e_sens", "engine speed, rad/s"),
+    ("w_em_sens", "EM speed, rad/s"),
+    ("I_b_sens", "battery current, A, positive = discharge"),
+    ("I_em_sens", "EM current, A"),
+    ("U_em_sens", "EM voltage, V"),
+    ("T_em_sens", "EM torque, Nm"),
+    ("U_b_sens_a", "battery voltage, sensor a, V"),
+    ("U_b_sens_b", "battery voltage, sensor b, V"),
 )
+DIAG_INPUTS: tuple[str, ...] = tuple(name for name, _ in DIAG_INPUT_DOC)
 
-# Faults of Table 4.1 plus the DS3 sensor pair (and f_em_k of chapter 6).
+# Faults of Table 4.1 plus the DS3 sensor pair, in the order of C's HD_F_x (generated
+# from this list by tools/gen_systems.py).
 FAULTS: tuple[str, ...] = (
     "f_em_ka", "f_em_R", "f_pe", "f_b_sc",
     "f_em_U_sens", "f_b_U_sens_a", "f_b_U_sens_b", "f_gb_w_sens",
 )
-
-SYSTEMS: tuple[str, ...] = ("ds1", "ds2", "ds3")

@@ -16,6 +16,7 @@ import numpy as np
 import pandas as pd
 
 from hybridiag.errors import HybridiagError, InputError
+from hybridiag.systems import SYSTEMS
 
 from .pipeline import MAX_GAP_S, ReplayInfo, stream, systems_of
 from .readers import DEFAULT_CHUNK
@@ -30,7 +31,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("logs", nargs="+", metavar="LOG",
                    help="CAN logs: .log (candump -L), .asc, .blf, .trc, .csv (python-can), "
                         ".mcap; .gz looked through")
-    p.add_argument("--system", default="all", choices=["ds1", "ds2", "ds3", "all"],
+    p.add_argument("--system", default="all", choices=[*SYSTEMS, "all"],
                    help="diagnosis system(s) to run (default: all)")
     p.add_argument("--dbc", metavar="FILE", help="CAN matrix (default: the packaged hybridiag.dbc)")
     p.add_argument("--start", type=float, metavar="S", help="seconds from the log's first frame")

@@ -25,7 +25,8 @@ import numpy as np
 import pandas as pd
 
 from hybridiag.errors import InputError
-from hybridiag.signals import DIAG_INPUTS, SYSTEMS
+from hybridiag.signals import DIAG_INPUTS
+from hybridiag.systems import SYSTEMS
 
 from .readers import DEFAULT_CHUNK, read_frames
 from .report import ReadReport

@@ -11,6 +11,7 @@ from hybridiag import signals as S
 from hybridiag.can import dbcgen
 from hybridiag.can.codec import Codec, bus_load, dbc_path
 from hybridiag.params import load
+from hybridiag.systems import SYSTEMS
 
 
 def test_dbc_file_is_generated_from_dbcgen():
@@ -29,13 +30,13 @@ def test_every_diagnosis_input_and_output_is_in_the_dbc():
     assert set(S.DIAG_INPUTS) <= names
     assert set(S.SENSORS) | set(S.CONTROL) <= names
     assert set(S.KNOWN) <= names
-    for system in S.SYSTEMS:
+    for system in SYSTEMS:
         tests = list(load()["diagnosis"][system])
         for t in tests:
             for p in ("Tn", "alarm", "valid"):
                 assert f"{p}_{system}_{t}" in names
     from hybridiag import Diagnoser
-    for system in S.SYSTEMS:          # what the runtime publishes, column for column
+    for system in SYSTEMS:          # what the runtime publishes, column for column
         published = [c for c in Diagnoser(system).columns() if c.startswith(("Tn_", "alarm_", "valid_"))]
         assert published and set(published) <= names
 

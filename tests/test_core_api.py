@@ -2,18 +2,13 @@
 
 from __future__ import annotations
 
-import json
-from importlib import resources
-
 import numpy as np
 import pandas as pd
 import pytest
 
 import hybridiag
-from hybridiag import InputError
+from hybridiag import InputError, systems
 from hybridiag.signals import DIAG_INPUTS, FAULTS
-
-TABLES = json.loads((resources.files("hybridiag") / "data" / "thesis_tables.json").read_text())
 
 
 def _synthetic(n: int, seed: int = 0) -> pd.DataFrame:
@@ -34,18 +29,20 @@ def _synthetic(n: int, seed: int = 0) -> pd.DataFrame:
     return df
 
 
-@pytest.mark.parametrize("system", ["ds1", "ds2", "ds3"])
-def test_signature_equals_thesis_tables(system):
+@pytest.mark.parametrize("system", systems.SYSTEMS)
+def test_signature_equals_declaration(system):
+    """What the compiled core reports is its declaration (hybridiag/data/systems/)."""
     d = hybridiag.Diagnoser(system)
-    spec = TABLES["systems"][system]
-    assert d.faults == spec["faults"]
-    assert d.faults == [f for f in FAULTS if f in spec["faults"]]  # FAULTS order
-    assert d.tests == list(spec["tests"])
+    spec = systems.spec(system)
+    assert d.faults == list(spec.faults)
+    assert d.faults == [f for f in FAULTS if f in spec.faults]  # FAULTS order
+    assert d.tests == list(spec.test_names)
     expected = pd.DataFrame(
-        [[int(f in spec["tests"][t]["faults"]) for f in d.faults] for t in d.tests],
+        [[int(f in t.faults) for f in d.faults] for t in spec.tests],
         index=d.tests, columns=d.faults,
     )
     pd.testing.assert_frame_equal(d.signature, expected, check_dtype=False)
+    assert set(d.required) == {"gear", *spec.sensors}
 
 
 @pytest.mark.parametrize("system", ["ds1", "ds2", "ds3"])

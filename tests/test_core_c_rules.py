@@ -11,6 +11,8 @@ from pathlib import Path
 
 import pytest
 
+from hybridiag import systems
+
 ROOT = Path(__file__).resolve().parent.parent
 CSRC = ROOT / "csrc"
 STACK_LIMIT = 1024  # bytes for hd_step and everything it calls
@@ -44,9 +46,11 @@ def _compile(tmp: Path) -> tuple[dict[str, int], dict[str, set[str]]]:
         for m in re.finditer(r'edge: \{ sourcename: "([^"]+)" targetname: "([^"]+)"', ci):
             raw_edges.append((src.name, m.group(1), m.group(2)))
     globals_ = {t: key for local in nodes.values() for t, key in local.items() if ":" not in t}
-    tables = {key for f, local in nodes.items() if f.startswith("hd_ds") for key in local.values()
-              if re.fullmatch(r"t\d(_track)?", key.split(":")[1])}
-    assert len(tables) == 4 + 4 + 7, sorted(tables)  # DS1 4, DS2 4, DS3 6 + t6_track
+    # the residual generators and trackers the generated tables (hd_registry.c) point to
+    wanted = {f"hd_{s.name}.c:hd_{s.name}_{t.name}{x}" for s in systems.all_specs() for t in s.tests
+              for x in ("", "_track") if x == "" or t.track}
+    tables = {key for local in nodes.values() for key in local.values() if key in wanted}
+    assert tables == wanted, sorted(wanted - tables)
     edges: dict[str, set[str]] = {}
     for f, a, b in raw_edges:
         src = nodes[f].get(a, globals_.get(a, a))

@@ -7,7 +7,7 @@ import math
 from pathlib import Path
 
 import hybridiag
-from hybridiag import params
+from hybridiag import params, systems
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -39,7 +39,7 @@ def test_calibration_values_reach_the_core():
         assert cal.settle_n == round(p["diagnosis"]["clutch_settle"] / Ts) == 240
         assert cal.holdoff_n == round(p["diagnosis"]["cusum_holdoff"] / Ts) == 800
         assert cal.debounce_n == 80
-        for si, s in enumerate(("ds1", "ds2", "ds3")):
+        for si, s in enumerate(systems.SYSTEMS):
             for ti, (name, e) in enumerate(p["diagnosis"][s].items()):
                 assert name == f"t{ti + 1}"
                 as_real = [float(d._ffi.cast("hd_real", e[k])) for k in ("nu", "J")]

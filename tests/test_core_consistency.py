@@ -20,15 +20,12 @@ and there one-sidedly (|r| <= |decay| + bound, as it keeps the smaller of the tw
 
 from __future__ import annotations
 
-import json
-from importlib import resources
-
 import numpy as np
 import pandas as pd
 import pytest
 
 import hybridiag
-from hybridiag import params
+from hybridiag import params, systems
 
 sim = pytest.importorskip("hybridiag.sim.simulate")
 
@@ -36,8 +33,7 @@ P = params.load()
 SYSTEMS = ("ds1", "ds2", "ds3")
 # The oracle judges the model, not the calibration: its bounds scale with the thesis's
 # offsets (Tables 4.3/4.5/4.7), which stay put when params.toml's nu are retuned.
-_TABLES = json.loads((resources.files("hybridiag") / "data" / "thesis_tables.json").read_text())
-NU = {s: {t: float(v["nu"]) for t, v in _TABLES["systems"][s]["tests"].items()} for s in SYSTEMS}
+NU = {s: {t.name: float(t.thesis["nu"]) for t in systems.spec(s).tests} for s in SYSTEMS}
 TS = P["timing"]["Ts"]
 Q = 1.0 - P["diagnosis"]["alpha_f"] * TS
 A_R = float(np.exp(-TS / P["diagnosis"]["tau_r"])) if P["diagnosis"]["tau_r"] > 0 else 0.0

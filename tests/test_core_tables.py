@@ -1,19 +1,18 @@
 """The decision structures transcribed in csrc/test/test_isolation.c (which the pure-C
-isolation test runs against) equal hybridiag/data/thesis_tables.json."""
+isolation test runs against the generated tables) equal the systems' declarations,
+hybridiag/data/systems/<name>.toml: two transcriptions of Tables 4.4/4.6/4.8."""
 
 from __future__ import annotations
 
-import json
 import re
-from importlib import resources
 from pathlib import Path
 
 import pytest
 
+from hybridiag import systems
 from hybridiag.signals import FAULTS
 
 ROOT = Path(__file__).resolve().parent.parent
-TABLES = json.loads((resources.files("hybridiag") / "data" / "thesis_tables.json").read_text())
 C_TEST = (ROOT / "csrc" / "test" / "test_isolation.c").read_text()
 
 
@@ -25,6 +24,5 @@ def _c_table(name: str) -> list[list[int]]:
 
 @pytest.mark.parametrize("system,table", [("ds1", "TABLE_4_4"), ("ds2", "TABLE_4_6"), ("ds3", "TABLE_4_8")])
 def test_c_transcription_equals_json(system, table):
-    tests = TABLES["systems"][system]["tests"]
-    expected = [[int(f in tests[t]["faults"]) for f in FAULTS] for t in tests]
+    expected = [[int(f in t.faults) for f in FAULTS] for t in systems.spec(system).tests]
     assert _c_table(table) == expected

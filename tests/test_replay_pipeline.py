@@ -16,7 +16,8 @@ from hybridiag.replay.writers import write_frames
 from hybridiag import Diagnoser
 from hybridiag.can.codec import Codec
 from hybridiag.can.sampler import Sampler
-from hybridiag.signals import DIAG_INPUTS, SYSTEMS
+from hybridiag.signals import DIAG_INPUTS
+from hybridiag.systems import SYSTEMS
 
 FORMATS = ["log", "asc", "blf", "trc", "csv", "mcap", "ros2.mcap"]
 

@@ -55,7 +55,7 @@ int main(void)
     hd_input in, clean;
     hd_output out, out_ref;
     unsigned int seed, rnd = 99u;
-    for (sys = HD_SYS_DS1; sys <= HD_SYS_DS3; sys++) {
+    for (sys = 1; sys <= HD_N_SYSTEMS; sys++) {
         CHECK(hd_init(&st, &hd_calib_default, sys) == HD_OK);
         CHECK(hd_init(&ref, &hd_calib_default, sys) == HD_OK);
         seed = 7u;

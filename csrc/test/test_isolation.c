@@ -91,7 +91,7 @@ int main(void)
     CHECK(hd_isolate(sig, n, f, 0x5u, &st) == 0u && st == HD_DIAG_UNEXPLAINED);
     /* bad arguments */
     CHECK(hd_system_info(0, &n, &f, sig) == HD_ERR_ARG);
-    CHECK(hd_system_info(4, &n, &f, sig) == HD_ERR_ARG);
+    CHECK(hd_system_info(HD_N_SYSTEMS + 1, &n, &f, sig) == HD_ERR_ARG);
     CHECK(hd_system_info(HD_SYS_DS1, NULL, &f, sig) == HD_ERR_ARG);
     DONE("test_isolation");
 }

@@ -12,7 +12,7 @@ int main(void)
     hd_input in;
     hd_output out;
     unsigned int seed;
-    for (sys = HD_SYS_DS1; sys <= HD_SYS_DS3; sys++) {
+    for (sys = 1; sys <= HD_N_SYSTEMS; sys++) {
         if (hd_init(&st, &hd_calib_default, sys) != HD_OK) {
             return 1;
         }

@@ -28,6 +28,7 @@ import pandas as pd
 
 from ..errors import InputError
 from ..params import load as load_params
+from ..systems import SYSTEMS
 from . import frames as fr
 
 U64 = np.uint64
@@ -316,7 +317,7 @@ def bus_load(codec: Codec | None = None, systems: int = 1, bitrate: int = 500_00
     """
     c = codec or Codec.default()
     plant = len(c.plant_messages())
-    ecu = sum(len(c.diag_messages(s)) for s in ("ds1", "ds2", "ds3")[:3]) / 3 * systems
+    ecu = sum(len(c.diag_messages(s)) for s in SYSTEMS) / len(SYSTEMS) * systems
     bits = 160.0
     fps = (plant + ecu) / TS + 1.0  # + DM1 once a second
     return {"frames_per_s": fps, "bits_per_s": fps * bits, "load": fps * bits / bitrate}

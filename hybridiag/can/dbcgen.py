@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 
-from ..params import load as load_params
+from .. import systems as registry
 
 RPM = 2.0 * math.pi / 60.0  # rad/s per rpm
 
@@ -114,17 +114,19 @@ def _speed(name: str, start: int, what: str) -> Sig:
 
 
 def test_names(system: str) -> tuple[str, ...]:
-    """Test names of a diagnosis system, in order (from the parameter source)."""
-    tests = load_params()["diagnosis"][system]
-    return tuple(sorted(tests, key=lambda s: int(s[1:])))
+    """Test names of a diagnosis system, in order (from its declaration)."""
+    return registry.spec(system).test_names
 
 
-def _diag_messages() -> list[Msg]:
+def _diag_messages(specs=None) -> list[Msg]:
+    """The test-quantity frames of every declared system: HD_<SYS>_A, _B, .. on the
+    system's PGNs (can_pgn of its declaration), three tests per frame."""
     out: list[Msg] = []
-    for i, system in enumerate(("ds1", "ds2", "ds3")):
-        tests = test_names(system)
-        for part in range(0, len(tests), 3):
-            chunk = tests[part:part + 3]
+    per = registry.TESTS_PER_FRAME
+    for spec in specs or registry.all_specs():
+        system, tests = spec.name, spec.test_names
+        for part in range(0, len(tests), per):
+            chunk = tests[part:part + per]
             sigs: list[Sig] = []
             for slot, test in enumerate(chunk):
                 base = 18 * slot
@@ -136,8 +138,8 @@ def _diag_messages() -> list[Msg]:
                                 choices=_state_choices()))
                 sigs.append(Sig(f"valid_{tag}", base + 16, 2, comment=f"{system} {test} valid at this sample",
                                 choices=_state_choices()))
-            name = f"HD_{system.upper()}_{chr(ord('A') + part // 3)}"
-            out.append(_prop(name, 0xFF40 + 2 * i + part // 3, SA_ECU, "HD_ECU", tuple(sigs),
+            name = f"HD_{system.upper()}_{chr(ord('A') + part // per)}"
+            out.append(_prop(name, spec.can_pgns[part // per], SA_ECU, "HD_ECU", tuple(sigs),
                              f"diagnosis ECU, {system}: tests {chunk[0]}..{chunk[-1]}, one frame per sample",
                              priority=6))
     return out

@@ -8,11 +8,12 @@ import sys
 import threading
 
 from ..errors import InputError
+from ..systems import SYSTEMS
 from .cli_common import add_bus_arguments, check_paths
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--system", required=True, choices=["ds1", "ds2", "ds3"], help="diagnosis system")
+    p.add_argument("--system", required=True, choices=list(SYSTEMS), help="diagnosis system")
     add_bus_arguments(p)
     p.add_argument("--out", default=None, metavar="FILE", help="verdicts: .parquet, .csv or .mcap")
     p.add_argument("--log", default=None, metavar="FILE",

@@ -5,11 +5,12 @@ from __future__ import annotations
 import argparse
 import sys
 
+from ..systems import SYSTEMS
 from .cli_common import add_bus_arguments, add_plant_arguments, check_paths, check_realtime
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--system", default="ds1", choices=["ds1", "ds2", "ds3"], help="diagnosis system")
+    p.add_argument("--system", default="ds1", choices=list(SYSTEMS), help="diagnosis system")
     add_plant_arguments(p)
     p.set_defaults(realtime=0.0)
     add_bus_arguments(p)

@@ -16,10 +16,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from .. import signals as S
+from .._core import load_core
 from .codec import Codec
 
-NO_FIELD = 255  # HD_CAN_NO_FIELD
-MAX_MSG, MAX_SIG, MAX_IN, MAX_SLOT = 64, 256, 16, 32  # HD_CAN_MAX_x, HD_SMP_MAX_x
+# The C table's sizes, as the compiled core defines them (hd_can.h, hd_sampler.h).
+_LIB = load_core("float")[1]
+NO_FIELD = int(_LIB.HD_CAN_NO_FIELD)
+MAX_MSG, MAX_SIG = int(_LIB.HD_CAN_MAX_MSG), int(_LIB.HD_CAN_MAX_SIG)
+MAX_IN, MAX_SLOT = int(_LIB.HD_SMP_MAX_IN), int(_LIB.HD_SMP_MAX_SLOT)
 
 
 @dataclass(frozen=True)
