@@ -3,103 +3,99 @@
  * regenerate (a test fails on any difference). */
 #include "hd_registry.h"
 
-#define B HD_BIT
-
 /* Diagnosis system 1 (4.5.1, 4.6.1, Tables 4.3-4.4) */
 static const hd_test_def ds1_tests[4] = {
     /* t1: r = U_em,sens - U_em,ctrl */
     {hd_ds1_t1, NULL,
-     B(HD_IN_U_EM_CTRL) | B(HD_IN_U_EM_SENS),
+     HD_BIT(HD_IN_U_EM_CTRL) | HD_BIT(HD_IN_U_EM_SENS),
      0u,
-     B(HD_F_PE) | B(HD_F_EM_U_SENS)},
+     HD_BIT(HD_F_PE) | HD_BIT(HD_F_EM_U_SENS)},
     /* t2: r = T_em,sens - k_a (U~_em - k_i w_em)/R_em */
     {hd_ds1_t2, NULL,
-     B(HD_IN_GEAR) | B(HD_IN_U_EM_CTRL) | B(HD_IN_W_GB_SENS) | B(HD_IN_T_EM_SENS),
+     HD_BIT(HD_IN_GEAR) | HD_BIT(HD_IN_U_EM_CTRL) | HD_BIT(HD_IN_W_GB_SENS) | HD_BIT(HD_IN_T_EM_SENS),
      HD_TF_GEAR | HD_TF_MIN_GEAR,
-     B(HD_F_EM_KA) | B(HD_F_EM_R) | B(HD_F_PE)},
+     HD_BIT(HD_F_EM_KA) | HD_BIT(HD_F_EM_R) | HD_BIT(HD_F_PE)},
     /* t3: r = I_b - I_b,sens, I_b from I_em U~_em = I_b U_b */
     {hd_ds1_t3, NULL,
-     B(HD_IN_GEAR) | B(HD_IN_SOC_CTRL) | B(HD_IN_W_GB_SENS) | B(HD_IN_I_B_SENS) | B(HD_IN_I_EM_SENS),
+     HD_BIT(HD_IN_GEAR) | HD_BIT(HD_IN_SOC_CTRL) | HD_BIT(HD_IN_W_GB_SENS) | HD_BIT(HD_IN_I_B_SENS) | HD_BIT(HD_IN_I_EM_SENS),
      HD_TF_GEAR,
-     B(HD_F_EM_R) | B(HD_F_B_SC)},
+     HD_BIT(HD_F_EM_R) | HD_BIT(HD_F_B_SC)},
     /* t4: r = T_em,sens U~_em - I_b,sens U_b k_a */
     {hd_ds1_t4, NULL,
-     B(HD_IN_SOC_CTRL) | B(HD_IN_I_B_SENS) | B(HD_IN_U_EM_SENS) | B(HD_IN_T_EM_SENS),
+     HD_BIT(HD_IN_SOC_CTRL) | HD_BIT(HD_IN_I_B_SENS) | HD_BIT(HD_IN_U_EM_SENS) | HD_BIT(HD_IN_T_EM_SENS),
      0u,
-     B(HD_F_EM_KA) | B(HD_F_B_SC) | B(HD_F_EM_U_SENS)},
+     HD_BIT(HD_F_EM_KA) | HD_BIT(HD_F_B_SC) | HD_BIT(HD_F_EM_U_SENS)},
 };
 
 /* Diagnosis system 2 (4.5.2, 4.6.2, Appendix B.1, Tables 4.5-4.6) */
 static const hd_test_def ds2_tests[4] = {
     /* t1: r = U_em,ctrl - U_em,sens */
     {hd_ds2_t1, NULL,
-     B(HD_IN_U_EM_CTRL) | B(HD_IN_U_EM_SENS),
+     HD_BIT(HD_IN_U_EM_CTRL) | HD_BIT(HD_IN_U_EM_SENS),
      0u,
-     B(HD_F_PE) | B(HD_F_EM_U_SENS)},
+     HD_BIT(HD_F_PE) | HD_BIT(HD_F_EM_U_SENS)},
     /* t2: r = I_b,sens - I_em U~_em/(n U_oc - n R_b I_b,sens) */
     {hd_ds2_t2, NULL,
-     B(HD_IN_GEAR) | B(HD_IN_SOC_CTRL) | B(HD_IN_W_GB_SENS) | B(HD_IN_I_B_SENS) | B(HD_IN_I_EM_SENS),
+     HD_BIT(HD_IN_GEAR) | HD_BIT(HD_IN_SOC_CTRL) | HD_BIT(HD_IN_W_GB_SENS) | HD_BIT(HD_IN_I_B_SENS) | HD_BIT(HD_IN_I_EM_SENS),
      HD_TF_GEAR,
-     B(HD_F_EM_R) | B(HD_F_B_SC)},
+     HD_BIT(HD_F_EM_R) | HD_BIT(HD_F_B_SC)},
     /* t3: (4.6)-(4.8), T_em from U_em,ctrl, w_e = w_e,sens */
     {hd_ds2_t3, NULL,
-     B(HD_IN_GEAR) | B(HD_IN_CLUTCH_PED) | B(HD_IN_U_EM_CTRL) | B(HD_IN_ICE_CTRL) | B(HD_IN_T_B_CTRL) | B(HD_IN_ALPHA) | B(HD_IN_M_F_R) | B(HD_IN_W_GB_SENS) | B(HD_IN_W_E_SENS),
+     HD_BIT(HD_IN_GEAR) | HD_BIT(HD_IN_CLUTCH_PED) | HD_BIT(HD_IN_U_EM_CTRL) | HD_BIT(HD_IN_ICE_CTRL) | HD_BIT(HD_IN_T_B_CTRL) | HD_BIT(HD_IN_ALPHA) | HD_BIT(HD_IN_M_F_R) | HD_BIT(HD_IN_W_GB_SENS) | HD_BIT(HD_IN_W_E_SENS),
      HD_TF_CLUTCH | HD_TF_DYNAMIC,
-     B(HD_F_EM_KA) | B(HD_F_EM_R) | B(HD_F_PE)},
+     HD_BIT(HD_F_EM_KA) | HD_BIT(HD_F_EM_R) | HD_BIT(HD_F_PE)},
     /* t4: (4.6)-(4.9), B.1, T_em = k_a I_b U_b / U~_em,sens */
     {hd_ds2_t4, NULL,
-     B(HD_IN_GEAR) | B(HD_IN_CLUTCH_PED) | B(HD_IN_ICE_CTRL) | B(HD_IN_T_B_CTRL) | B(HD_IN_ALPHA) | B(HD_IN_SOC_CTRL) | B(HD_IN_M_F_R) | B(HD_IN_W_GB_SENS) | B(HD_IN_W_E_SENS) | B(HD_IN_I_B_SENS) | B(HD_IN_U_EM_SENS),
+     HD_BIT(HD_IN_GEAR) | HD_BIT(HD_IN_CLUTCH_PED) | HD_BIT(HD_IN_ICE_CTRL) | HD_BIT(HD_IN_T_B_CTRL) | HD_BIT(HD_IN_ALPHA) | HD_BIT(HD_IN_SOC_CTRL) | HD_BIT(HD_IN_M_F_R) | HD_BIT(HD_IN_W_GB_SENS) | HD_BIT(HD_IN_W_E_SENS) | HD_BIT(HD_IN_I_B_SENS) | HD_BIT(HD_IN_U_EM_SENS),
      HD_TF_CLUTCH | HD_TF_DYNAMIC,
-     B(HD_F_EM_KA) | B(HD_F_B_SC) | B(HD_F_EM_U_SENS)},
+     HD_BIT(HD_F_EM_KA) | HD_BIT(HD_F_B_SC) | HD_BIT(HD_F_EM_U_SENS)},
 };
 
 /* Diagnosis system 3 (4.5.3, 4.6.3, Appendix B.2-B.5, Tables 4.7-4.8; filter alpha = 0.1 in Tests 3-6) */
 static const hd_test_def ds3_tests[6] = {
     /* t1: r = U_b,sens,a - U_b,sens,b */
     {hd_ds3_t1, NULL,
-     B(HD_IN_U_B_SENS_A) | B(HD_IN_U_B_SENS_B),
+     HD_BIT(HD_IN_U_B_SENS_A) | HD_BIT(HD_IN_U_B_SENS_B),
      0u,
-     B(HD_F_B_U_SENS_A) | B(HD_F_B_U_SENS_B)},
+     HD_BIT(HD_F_B_U_SENS_A) | HD_BIT(HD_F_B_U_SENS_B)},
     /* t2: r = U_b,sens,b - U_b (battery, EM, gearbox) */
     {hd_ds3_t2, NULL,
-     B(HD_IN_GEAR) | B(HD_IN_CLUTCH_PED) | B(HD_IN_U_EM_CTRL) | B(HD_IN_SOC_CTRL) | B(HD_IN_W_GB_SENS) | B(HD_IN_U_B_SENS_B),
+     HD_BIT(HD_IN_GEAR) | HD_BIT(HD_IN_CLUTCH_PED) | HD_BIT(HD_IN_U_EM_CTRL) | HD_BIT(HD_IN_SOC_CTRL) | HD_BIT(HD_IN_W_GB_SENS) | HD_BIT(HD_IN_U_B_SENS_B),
      HD_TF_CLUTCH,
-     B(HD_F_EM_R) | B(HD_F_PE) | B(HD_F_B_SC) | B(HD_F_B_U_SENS_B) | B(HD_F_GB_W_SENS)},
+     HD_BIT(HD_F_EM_R) | HD_BIT(HD_F_PE) | HD_BIT(HD_F_B_SC) | HD_BIT(HD_F_B_U_SENS_B) | HD_BIT(HD_F_GB_W_SENS)},
     /* t3: (4.6)-(4.8), B.2: T_em from U_em,ctrl */
     {hd_ds3_t3, NULL,
-     B(HD_IN_GEAR) | B(HD_IN_CLUTCH_PED) | B(HD_IN_U_EM_CTRL) | B(HD_IN_ICE_CTRL) | B(HD_IN_T_B_CTRL) | B(HD_IN_ALPHA) | B(HD_IN_M_F_R) | B(HD_IN_W_GB_SENS),
+     HD_BIT(HD_IN_GEAR) | HD_BIT(HD_IN_CLUTCH_PED) | HD_BIT(HD_IN_U_EM_CTRL) | HD_BIT(HD_IN_ICE_CTRL) | HD_BIT(HD_IN_T_B_CTRL) | HD_BIT(HD_IN_ALPHA) | HD_BIT(HD_IN_M_F_R) | HD_BIT(HD_IN_W_GB_SENS),
      HD_TF_CLUTCH | HD_TF_DYNAMIC,
-     B(HD_F_EM_KA) | B(HD_F_EM_R) | B(HD_F_PE) | B(HD_F_GB_W_SENS)},
+     HD_BIT(HD_F_EM_KA) | HD_BIT(HD_F_EM_R) | HD_BIT(HD_F_PE) | HD_BIT(HD_F_GB_W_SENS)},
     /* t4: (4.6)-(4.8), B.3: both roots of (4.11), U_b,a */
     {hd_ds3_t4, NULL,
-     B(HD_IN_GEAR) | B(HD_IN_CLUTCH_PED) | B(HD_IN_ICE_CTRL) | B(HD_IN_T_B_CTRL) | B(HD_IN_ALPHA) | B(HD_IN_SOC_CTRL) | B(HD_IN_M_F_R) | B(HD_IN_W_GB_SENS) | B(HD_IN_U_B_SENS_A),
+     HD_BIT(HD_IN_GEAR) | HD_BIT(HD_IN_CLUTCH_PED) | HD_BIT(HD_IN_ICE_CTRL) | HD_BIT(HD_IN_T_B_CTRL) | HD_BIT(HD_IN_ALPHA) | HD_BIT(HD_IN_SOC_CTRL) | HD_BIT(HD_IN_M_F_R) | HD_BIT(HD_IN_W_GB_SENS) | HD_BIT(HD_IN_U_B_SENS_A),
      HD_TF_CLUTCH | HD_TF_DYNAMIC,
-     B(HD_F_EM_KA) | B(HD_F_EM_R) | B(HD_F_B_SC) | B(HD_F_B_U_SENS_A) | B(HD_F_GB_W_SENS)},
+     HD_BIT(HD_F_EM_KA) | HD_BIT(HD_F_EM_R) | HD_BIT(HD_F_B_SC) | HD_BIT(HD_F_B_U_SENS_A) | HD_BIT(HD_F_GB_W_SENS)},
     /* t5: (4.6)-(4.8), B.4: I_em = I_b U_b/U~_em, U_b,b */
     {hd_ds3_t5, NULL,
-     B(HD_IN_GEAR) | B(HD_IN_CLUTCH_PED) | B(HD_IN_U_EM_CTRL) | B(HD_IN_ICE_CTRL) | B(HD_IN_T_B_CTRL) | B(HD_IN_ALPHA) | B(HD_IN_SOC_CTRL) | B(HD_IN_M_F_R) | B(HD_IN_W_GB_SENS) | B(HD_IN_U_B_SENS_B),
+     HD_BIT(HD_IN_GEAR) | HD_BIT(HD_IN_CLUTCH_PED) | HD_BIT(HD_IN_U_EM_CTRL) | HD_BIT(HD_IN_ICE_CTRL) | HD_BIT(HD_IN_T_B_CTRL) | HD_BIT(HD_IN_ALPHA) | HD_BIT(HD_IN_SOC_CTRL) | HD_BIT(HD_IN_M_F_R) | HD_BIT(HD_IN_W_GB_SENS) | HD_BIT(HD_IN_U_B_SENS_B),
      HD_TF_CLUTCH | HD_TF_DYNAMIC,
-     B(HD_F_EM_KA) | B(HD_F_PE) | B(HD_F_B_SC) | B(HD_F_B_U_SENS_B) | B(HD_F_GB_W_SENS)},
+     HD_BIT(HD_F_EM_KA) | HD_BIT(HD_F_PE) | HD_BIT(HD_F_B_SC) | HD_BIT(HD_F_B_U_SENS_B) | HD_BIT(HD_F_GB_W_SENS)},
     /* t6: (4.6)-(4.8), B.5: w_gb from the EM, U_b,b */
     {hd_ds3_t6, hd_ds3_t6_track,
-     B(HD_IN_GEAR) | B(HD_IN_CLUTCH_PED) | B(HD_IN_U_EM_CTRL) | B(HD_IN_ICE_CTRL) | B(HD_IN_T_B_CTRL) | B(HD_IN_ALPHA) | B(HD_IN_SOC_CTRL) | B(HD_IN_M_F_R) | B(HD_IN_U_B_SENS_B),
+     HD_BIT(HD_IN_GEAR) | HD_BIT(HD_IN_CLUTCH_PED) | HD_BIT(HD_IN_U_EM_CTRL) | HD_BIT(HD_IN_ICE_CTRL) | HD_BIT(HD_IN_T_B_CTRL) | HD_BIT(HD_IN_ALPHA) | HD_BIT(HD_IN_SOC_CTRL) | HD_BIT(HD_IN_M_F_R) | HD_BIT(HD_IN_U_B_SENS_B),
      HD_TF_CLUTCH | HD_TF_DYNAMIC,
-     B(HD_F_EM_KA) | B(HD_F_EM_R) | B(HD_F_PE) | B(HD_F_B_SC) | B(HD_F_B_U_SENS_B)},
+     HD_BIT(HD_F_EM_KA) | HD_BIT(HD_F_EM_R) | HD_BIT(HD_F_PE) | HD_BIT(HD_F_B_SC) | HD_BIT(HD_F_B_U_SENS_B)},
 };
 
 const hd_system hd_systems[HD_N_SYSTEMS] = {
     {4, /* ds1 */
-     B(HD_F_EM_KA) | B(HD_F_EM_R) | B(HD_F_PE) | B(HD_F_B_SC) | B(HD_F_EM_U_SENS),
-     B(HD_IN_W_GB_SENS) | B(HD_IN_I_B_SENS) | B(HD_IN_I_EM_SENS) | B(HD_IN_U_EM_SENS) | B(HD_IN_T_EM_SENS),
+     HD_BIT(HD_F_EM_KA) | HD_BIT(HD_F_EM_R) | HD_BIT(HD_F_PE) | HD_BIT(HD_F_B_SC) | HD_BIT(HD_F_EM_U_SENS),
+     HD_BIT(HD_IN_W_GB_SENS) | HD_BIT(HD_IN_I_B_SENS) | HD_BIT(HD_IN_I_EM_SENS) | HD_BIT(HD_IN_U_EM_SENS) | HD_BIT(HD_IN_T_EM_SENS),
      ds1_tests},
     {4, /* ds2 */
-     B(HD_F_EM_KA) | B(HD_F_EM_R) | B(HD_F_PE) | B(HD_F_B_SC) | B(HD_F_EM_U_SENS),
-     B(HD_IN_W_E_SENS) | B(HD_IN_W_GB_SENS) | B(HD_IN_I_B_SENS) | B(HD_IN_I_EM_SENS) | B(HD_IN_U_EM_SENS),
+     HD_BIT(HD_F_EM_KA) | HD_BIT(HD_F_EM_R) | HD_BIT(HD_F_PE) | HD_BIT(HD_F_B_SC) | HD_BIT(HD_F_EM_U_SENS),
+     HD_BIT(HD_IN_W_E_SENS) | HD_BIT(HD_IN_W_GB_SENS) | HD_BIT(HD_IN_I_B_SENS) | HD_BIT(HD_IN_I_EM_SENS) | HD_BIT(HD_IN_U_EM_SENS),
      ds2_tests},
     {6, /* ds3 */
-     B(HD_F_EM_KA) | B(HD_F_EM_R) | B(HD_F_PE) | B(HD_F_B_SC) | B(HD_F_B_U_SENS_A) | B(HD_F_B_U_SENS_B) | B(HD_F_GB_W_SENS),
-     B(HD_IN_W_GB_SENS) | B(HD_IN_U_B_SENS_A) | B(HD_IN_U_B_SENS_B),
+     HD_BIT(HD_F_EM_KA) | HD_BIT(HD_F_EM_R) | HD_BIT(HD_F_PE) | HD_BIT(HD_F_B_SC) | HD_BIT(HD_F_B_U_SENS_A) | HD_BIT(HD_F_B_U_SENS_B) | HD_BIT(HD_F_GB_W_SENS),
+     HD_BIT(HD_IN_W_GB_SENS) | HD_BIT(HD_IN_U_B_SENS_A) | HD_BIT(HD_IN_U_B_SENS_B),
      ds3_tests},
 };
-
-#undef B

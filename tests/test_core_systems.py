@@ -28,7 +28,8 @@ def test_generated_tables_are_up_to_date(tmp_path):
     files = _gen().generate(tmp_path)
     assert {f.name for f in files} == {"hd_ids.h", "hd_input.h", "hd_registry.h", "hd_registry.c"}
     for f in files:
-        assert f.read_text() == (ROOT / "csrc" / f.name).read_text(), f"csrc/{f.name} is stale: run tools/gen_systems.py"
+        stale = f"csrc/{f.name} is stale: run tools/gen_systems.py"
+        assert f.read_text() == (ROOT / "csrc" / f.name).read_text(), stale
 
 
 @pytest.mark.parametrize("precision", ["float", "double"])

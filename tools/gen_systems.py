@@ -46,7 +46,7 @@ def c_system(name: str) -> str:
 
 
 def _mask(bits: list[str]) -> str:
-    return " | ".join(f"B({b})" for b in bits) if bits else "0u"
+    return " | ".join(f"HD_BIT({b})" for b in bits) if bits else "0u"
 
 
 def render_ids(specs) -> str:
@@ -105,7 +105,7 @@ def render_registry_h(specs) -> str:
 
 
 def render_registry_c(specs) -> str:
-    lines = [GENERATED.format(name="hd_registry.c") + '#include "hd_registry.h"', "", "#define B HD_BIT"]
+    lines = [GENERATED.format(name="hd_registry.c") + '#include "hd_registry.h"']
     for s in specs:
         lines += ["", f"/* {s.title} ({s.source}) */",
                   f"static const hd_test_def {s.name}_tests[{len(s.tests)}] = {{"]
@@ -124,7 +124,7 @@ def render_registry_c(specs) -> str:
                   f"     {_mask([c_fault(f) for f in s.faults])},",
                   f"     {_mask([c_input(x) for x in s.sensors])},",
                   f"     {s.name}_tests}},"]
-    lines += ["};", "", "#undef B", ""]
+    lines += ["};", ""]
     return "\n".join(lines)
 
 

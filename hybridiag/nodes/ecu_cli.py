@@ -9,11 +9,11 @@ import threading
 
 from ..errors import InputError
 from ..systems import SYSTEMS
-from .cli_common import add_bus_arguments, check_paths
+from .options import add_bus_arguments, check_paths
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--system", required=True, choices=list(SYSTEMS), help="diagnosis system")
+    p.add_argument("--system", required=True, choices=SYSTEMS, help="diagnosis system")
     add_bus_arguments(p)
     p.add_argument("--out", default=None, metavar="FILE", help="verdicts: .parquet, .csv or .mcap")
     p.add_argument("--log", default=None, metavar="FILE",
@@ -26,7 +26,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .bus import open_bus
+    from ..can.bus import open_bus
     from .ecu import EcuNode, EcuRunner
 
     for path, what in ((args.out, "--out"), (args.log, "--log")):
