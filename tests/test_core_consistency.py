@@ -23,11 +23,10 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
+from hybridiag.sim import simulate as _simulate  # a broken simulator must fail here, not skip
 
 import hybridiag
 from hybridiag import params, systems
-
-sim = pytest.importorskip("hybridiag.sim.simulate")
 
 P = params.load()
 SYSTEMS = ("ds1", "ds2", "ds3")
@@ -70,7 +69,7 @@ def deviation(df: pd.DataFrame, out: pd.DataFrame, s: str, t: str) -> tuple[np.n
 
 @pytest.fixture(scope="module")
 def fault_free():
-    return {c: sim.simulate(c, noise=False) for c in ("ftp75", "highway")}
+    return {c: _simulate(c, noise=False) for c in ("ftp75", "highway")}
 
 
 @pytest.mark.parametrize("cycle", ["ftp75", "highway"])
@@ -95,7 +94,7 @@ FAULT_LIST = sorted({f for s in SYSTEMS for f in hybridiag.Diagnoser(s).faults},
 
 @pytest.fixture(scope="module")
 def single_faults():
-    return {f: sim.simulate("ftp75", faults=[f"{f}@{ONSET}"], noise=False, duration=FAULT_DURATION)
+    return {f: _simulate("ftp75", faults=[f"{f}@{ONSET}"], noise=False, duration=FAULT_DURATION)
             for f in FAULT_LIST}
 
 
@@ -125,7 +124,7 @@ def test_empirical_fault_signature_equals_decision_structure(single_faults, syst
 
 
 def test_float_and_double_give_the_same_verdicts_on_a_noisy_faulty_drive():
-    df = sim.simulate("ftp75", faults=[f"f_b_sc@{ONSET}"], seed=1, duration=900.0)
+    df = _simulate("ftp75", faults=[f"f_b_sc@{ONSET}"], seed=1, duration=900.0)
     for s in SYSTEMS:
         f = hybridiag.Diagnoser(s).run(df)
         d = hybridiag.Diagnoser(s, precision="double").run(df)
