@@ -67,7 +67,8 @@ uint64_t hd_can_payload(const hd_can_frame *f)
     int32_t b;
     int32_t n = f->dlc < 8u ? (int32_t)f->dlc : 8;
     for (b = 0; b < n; ++b) {
-        u |= (uint64_t)f->data[b] << (8 * b);
+        uint32_t shift = 8u * (uint32_t)b;
+        u |= (uint64_t)f->data[b] << shift;
     }
     return u;
 }
@@ -77,7 +78,8 @@ static uint32_t checksum(uint64_t u, uint32_t pgn)
     uint32_t s = 0;
     int32_t i;
     for (i = 0; i < 15; ++i) { /* nibble 15 is the checksum itself */
-        s += (uint32_t)((u >> (4 * i)) & 0xFu);
+        uint32_t shift = 4u * (uint32_t)i;
+        s += (uint32_t)((u >> shift) & 0xFu);
     }
     s += (pgn & 0xFFu) + ((pgn >> 8) & 0xFFu) + ((pgn >> 16) & 0xFFu);
     return s & 0xFu;
@@ -92,7 +94,7 @@ int32_t hd_can_classify(const hd_can_matrix *mx, const hd_can_frame *f, int32_t 
     *msg = -1;
     *counter = 0;
     *payload = 0;
-    if ((f->flags & (HD_CAN_FLAG_ERROR | HD_CAN_FLAG_REMOTE)) != 0u) {
+    if (((uint32_t)f->flags & ((uint32_t)HD_CAN_FLAG_ERROR | (uint32_t)HD_CAN_FLAG_REMOTE)) != 0u) {
         return HD_CAN_ERROR_FRAME;
     }
     i = hd_can_lookup(mx, f);
@@ -110,7 +112,8 @@ int32_t hd_can_classify(const hd_can_matrix *mx, const hd_can_frame *f, int32_t 
         return HD_CAN_BAD_CRC;
     }
     if (m->cnt_start != HD_CAN_NO_FIELD) {
-        *counter = (int32_t)((u >> m->cnt_start) & 0xFu);
+        uint64_t cnt = (u >> m->cnt_start) & 0xFu;
+        *counter = (int32_t)cnt;
     }
     *payload = u;
     return HD_CAN_OK;

@@ -25,7 +25,7 @@
 
 #define HD_CAN_MAX_MSG 64   /* messages of a matrix */
 #define HD_CAN_MAX_SIG 256  /* signals of a matrix, all messages together */
-#define HD_CAN_NO_FIELD 255 /* counter/checksum start bit of a message without one */
+#define HD_CAN_NO_FIELD 255u /* counter/checksum start bit of a message without one */
 
 /* frame flags, = hybridiag.can.frames.FLAG_x */
 #define HD_CAN_FLAG_ERROR 1

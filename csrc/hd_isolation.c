@@ -7,7 +7,7 @@ uint32_t hd_isolate(const uint32_t *signature, int32_t n_tests, uint32_t faults,
     uint32_t cand = faults;
     bool any = false;
     for (i = 0; i < n_tests && i < 32; i++) {
-        if ((alarm >> i) & 1u) {
+        if (((alarm >> (uint32_t)i) & 1u) != 0u) {
             cand &= signature[i]; /* intersection of the alarmed tests' rows */
             any = true;
         }
@@ -16,6 +16,10 @@ uint32_t hd_isolate(const uint32_t *signature, int32_t n_tests, uint32_t faults,
         *status = HD_DIAG_NONE;
         return 0u;
     }
-    *status = cand != 0u ? HD_DIAG_CANDIDATES : HD_DIAG_UNEXPLAINED;
+    if (cand != 0u) {
+        *status = HD_DIAG_CANDIDATES;
+    } else {
+        *status = HD_DIAG_UNEXPLAINED;
+    }
     return cand;
 }

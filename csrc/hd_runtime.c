@@ -23,7 +23,7 @@ int32_t hd_state_size(void) { return (int32_t)sizeof(hd_state); }
 
 static void reset_tests(hd_state *st)
 {
-    memset(st->test, 0, sizeof st->test);
+    (void)memset(st->test, 0, sizeof st->test);
     hd_lag_drop(&st->Uf_ctrl);
     hd_lag_drop(&st->Uf_sens);
     hd_lag_drop(&st->w_gb_lp);
@@ -40,7 +40,7 @@ int32_t hd_init(hd_state *st, const hd_calib *cal, int32_t system)
     if (st != NULL && cal != NULL && sys != NULL) {
         rc = hd_calib_check(cal);
         if (rc == HD_OK) {
-            memset(st, 0, sizeof *st);
+            (void)memset(st, 0, sizeof *st);
             st->cal = cal;
             st->sys = sys;
             st->system = system;
@@ -71,20 +71,22 @@ static void load_inputs(const hd_input *in, hd_ctx *c)
     int32_t i;
     c->avail = 0u;
     for (i = 0; i < HD_N_INPUTS; i++) {
-        bool ok = ((in->valid >> i) & 1u) != 0u && hd_isfinite(v[i]) && hd_fabs(v[i]) < IN_ABS_MAX;
+        bool ok = (in->valid & HD_BIT(i)) != 0u && hd_isfinite(v[i]) && hd_fabs(v[i]) < IN_ABS_MAX;
         if (i == HD_IN_SOC_CTRL) {
             ok = ok && v[i] >= (hd_real)0 && v[i] <= (hd_real)1;
         } else if (i == HD_IN_M_F_R) {
             ok = ok && v[i] >= (hd_real)0;
         } else if (i == HD_IN_GEAR) {
             ok = ok && hd_truck_gear(v[i]) >= 0;
+        } else {
+            /* no further rule for the other inputs */
         }
         c->x[i] = ok ? v[i] : (hd_real)0;
         c->avail |= ok ? HD_BIT(i) : 0u;
     }
 }
 
-static bool avail(const hd_ctx *c, int32_t i) { return ((c->avail >> i) & 1u) != 0u; }
+static bool avail(const hd_ctx *c, int32_t i) { return (c->avail & HD_BIT(i)) != 0u; }
 
 static void lag_feed(hd_lag *f, hd_real a, const hd_ctx *c, int32_t i)
 {
@@ -154,7 +156,7 @@ void hd_step(hd_state *st, const hd_input *in, hd_output *out)
     hd_ctx c;
     int32_t i;
 
-    memset(out, 0, sizeof *out);
+    (void)memset(out, 0, sizeof *out);
     load_inputs(in, &c);
     front_end(st, &c);
 
@@ -202,7 +204,10 @@ void hd_step(hd_state *st, const hd_input *in, hd_output *out)
     if (single != 0u && single == st->alone_fault) {
         st->alone_n = st->alone_n < COUNT_CAP ? st->alone_n + 1 : COUNT_CAP;
     } else {
-        st->alone_n = single != 0u ? 1 : 0;
+        st->alone_n = 0;
+        if (single != 0u) {
+            st->alone_n = 1;
+        }
     }
     st->alone_fault = single;
     if (single != 0u && st->alone_n >= cal->debounce_n) {

@@ -6,10 +6,15 @@
 /* |window index| beyond this cannot be an int64: such a time is not used */
 #define K_LIMIT 4.0e18
 
+/* bit i of a 32-bit mask, i in 0 .. 31 */
+static uint32_t bit_of(int32_t i) { return (uint32_t)1u << (uint32_t)i; }
+
+static bool has_bit(uint32_t mask, int32_t i) { return (mask & bit_of(i)) != 0u; }
+
 int32_t hd_smp_init(hd_smp_state *st, const hd_smp_config *cfg, const hd_can_matrix *mx)
 {
-    int32_t i, n_in_seen = 0;
-    uint32_t slots = 0;
+    int32_t i;
+    uint32_t n_in_seen = 0u, slots = 0u;
     if (st == NULL || cfg == NULL || hd_can_check(mx) != HD_OK) {
         return HD_ERR_ARG;
     }
@@ -18,38 +23,38 @@ int32_t hd_smp_init(hd_smp_state *st, const hd_smp_config *cfg, const hd_can_mat
         cfg->n_in > HD_SMP_MAX_IN || cfg->n_slot < 0 || cfg->n_slot > HD_SMP_MAX_SLOT) {
         return HD_ERR_ARG;
     }
-    memset(st, 0, sizeof *st);
+    (void)memset(st, 0, sizeof *st);
     for (i = 0; i < mx->n_msg; ++i) {
         const hd_can_message *m = &mx->msg[i];
         uint32_t k;
         if (m->input < 0) {
             continue;
         }
-        if (m->input >= cfg->n_in || (n_in_seen >> m->input) & 1) {
+        if (m->input >= cfg->n_in || has_bit(n_in_seen, m->input)) {
             return HD_ERR_ARG; /* out of range, or two messages share an input index */
         }
-        n_in_seen |= 1 << m->input;
+        n_in_seen |= bit_of(m->input);
         if (m->cnt_start != HD_CAN_NO_FIELD) {
-            st->counted |= 1u << m->input;
+            st->counted |= bit_of(m->input);
         }
         for (k = 0; k < m->nsig; ++k) {
             int32_t slot = mx->sig[m->sig0 + k].slot;
             if (slot < 0) {
                 continue;
             }
-            if (slot >= cfg->n_slot || (slots >> slot) & 1u) {
+            if (slot >= cfg->n_slot || has_bit(slots, slot)) {
                 return HD_ERR_ARG;
             }
-            slots |= 1u << slot;
-            st->slots_of[m->input] |= 1u << slot;
+            slots |= bit_of(slot);
+            st->slots_of[m->input] |= bit_of(slot);
         }
     }
-    if (n_in_seen != (1 << cfg->n_in) - 1) {
+    if (n_in_seen != bit_of(cfg->n_in) - 1u) {
         return HD_ERR_ARG; /* an input index without its message */
     }
     for (i = 0; i < mx->n_sig; ++i) {
         int32_t slot = mx->sig[i].slot;
-        if (slot >= 0 && !((slots >> slot) & 1u)) {
+        if (slot >= 0 && !has_bit(slots, slot)) {
             return HD_ERR_ARG; /* a slot on a signal of a message that is not an input */
         }
     }
@@ -61,14 +66,15 @@ int32_t hd_smp_init(hd_smp_state *st, const hd_smp_config *cfg, const hd_can_mat
 static void emit(hd_smp_state *st, const hd_smp_config *cfg, hd_smp_out *out, int64_t ks,
                  double t_close, uint32_t window, bool count)
 {
-    int32_t i = out->n++, j;
+    int32_t i = out->n;
+    int32_t j;
     double b = (st->anchor + cfg->Ts / 2.0) + (double)ks * cfg->Ts; /* end of the window */
     uint32_t stale = 0, valid = st->value_ok;
     if (t_close < b) {
         b = t_close;
     }
     for (j = 0; j < cfg->n_in; ++j) {
-        uint32_t bit = 1u << j;
+        uint32_t bit = bit_of(j);
         if (!st->have_msg[j] || (b - st->t_last[j]) > cfg->timeout + 1e-9) {
             stale |= bit;
             valid &= ~st->slots_of[j];
@@ -77,11 +83,12 @@ static void emit(hd_smp_state *st, const hd_smp_config *cfg, hd_smp_out *out, in
             st->stats.lost[j] += 1; /* a window with input frames, none of this one's */
         }
     }
+    out->n = i + 1;
     out->k[i] = ks;
     out->t[i] = (st->anchor - cfg->Ts / 2.0) + (double)ks * cfg->Ts;
     out->t_close[i] = t_close;
     if (cfg->n_slot > 0) {
-        memcpy(&out->value[(size_t)i * (size_t)cfg->n_slot], st->value,
+        (void)memcpy(&out->value[(size_t)i * (size_t)cfg->n_slot], st->value,
                (size_t)cfg->n_slot * sizeof(double));
     }
     out->valid[i] = valid;
@@ -114,7 +121,7 @@ static void restart(hd_smp_state *st)
     st->anchored = false;
     st->k_open = 0;
     st->seen = 0;
-    memset(st->have_msg, 0, sizeof st->have_msg);
+    (void)memset(st->have_msg, 0, sizeof st->have_msg);
 }
 
 /* x / 16 rounded half to even, for integers (numpy's round of the unwrapping step) */
@@ -137,7 +144,7 @@ int32_t hd_smp_feed(hd_smp_state *st, const hd_smp_config *cfg, const hd_can_mat
         n < 0 || out->n < 0 || out->n > out->cap) {
         return HD_ERR_ARG;
     }
-    full = (uint32_t)((1u << cfg->n_in) - 1u);
+    full = bit_of(cfg->n_in) - 1u;
     for (c = 0; c < n; ++c) {
         const hd_can_frame *fr = &f[c];
         const hd_can_message *m;
@@ -183,7 +190,10 @@ int32_t hd_smp_feed(hd_smp_state *st, const hd_smp_config *cfg, const hd_can_mat
         if (again || !st->anchored) {
             kn = 0;
             k = 0;
-            need = (again && st->anchored && st->seen != 0u) ? 2 : 1;
+            need = 1;
+            if (again && st->anchored && st->seen != 0u) {
+                need = 2;
+            }
         } else {
             x = (t - st->anchor) / cfg->Ts + 0.5;
             if (!(fabs(x) < K_LIMIT)) {
@@ -221,7 +231,7 @@ int32_t hd_smp_feed(hd_smp_state *st, const hd_smp_config *cfg, const hd_can_mat
             st->k_open = k;
             st->seen = 0;
         }
-        if ((st->counted >> j) & 1u) {
+        if (has_bit(st->counted, j)) {
             if (st->have_msg[j]) {
                 int64_t d = (int64_t)(((cnt - st->last_cnt[j]) % 16 + 16) % 16);
                 int64_t nstep = d + 16 * div16_round_even((k - st->last_k[j]) - d);
@@ -242,7 +252,7 @@ int32_t hd_smp_feed(hd_smp_state *st, const hd_smp_config *cfg, const hd_can_mat
                 st->stats.invalid_values[m->sig0 + k_sig] += 1;
             }
             if (s->slot >= 0) {
-                uint32_t bit = 1u << s->slot;
+                uint32_t bit = bit_of(s->slot);
                 if (ok) {
                     st->value[s->slot] = v;
                     st->value_ok |= bit;
@@ -251,7 +261,7 @@ int32_t hd_smp_feed(hd_smp_state *st, const hd_smp_config *cfg, const hd_can_mat
                 }
             }
         }
-        st->seen |= 1u << j;
+        st->seen |= bit_of(j);
         st->have_used = true;
         st->last_used_t = t;
         if (cfg->close_early && st->seen == full) { /* every input is in: close now */

@@ -62,6 +62,6 @@ extern const hd_system hd_ds1_system;
 extern const hd_system hd_ds2_system;
 extern const hd_system hd_ds3_system;
 
-#define HD_BIT(i) (1u << (i))
+#define HD_BIT(i) ((uint32_t)1u << (uint32_t)(i)) /* i in 0 .. 31 */
 
 #endif

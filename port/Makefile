@@ -29,6 +29,7 @@ APT := apt-get update && apt-get install -y --no-install-recommends gcc-arm-none
 
 check: tools cross elf host budget
 	$(PY) pil/pil.py check --build $(BUILD)
+	$(PY) misra/misra.py
 
 # Name what is missing and how to get it, before anything is built.
 tools:
@@ -87,7 +88,7 @@ $(BUILD)/budget_%.elf: $(BUILD)/budget_%.o $(OBJF) cortex-m4/mps2_an386.ld
 	  -Wl,-e,_start -Wl,-Map=$(BUILD)/budget_$*.map -o $@ $< $(OBJF) -lm
 
 misra:
-	$(PY) pil/misra.py --build $(BUILD)
+	$(PY) misra/misra.py
 
 clean:
 	rm -rf $(BUILD)
