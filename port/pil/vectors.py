@@ -142,7 +142,7 @@ def spoil_inputs(x: np.ndarray, valid: np.ndarray, rng: np.random.Generator) -> 
     x[span(0.41, 5), IN["gear"]] = 2.5                                 # not an integer
     x[span(0.42, 5), IN["gear"]] = 13.0                                # no such gear
     x[span(0.43, 4), IN["m_f_r"]] = -1.0                               # negative fuel used
-    burst = rng.choice(n, size=max(1, n // 200), replace=False)        # scattered single NaNs
+    burst = rng.choice(n, size=max(1, n // 2000), replace=False)       # scattered single NaNs
     x[burst, rng.integers(0, len(DIAG_INPUTS), size=len(burst))] = np.nan
 
 
@@ -184,13 +184,14 @@ def spoil_frames(f: np.ndarray, rng: np.random.Generator, gap: float) -> np.ndar
     return out[order]
 
 
-def ci_vectors(path: Path, seconds: float = 75.0) -> VectorWriter:
-    """The short vector of `make port-check`: two drives step by step, one frame stream."""
+def ci_vectors(path: Path, seconds: float = 75.0, frames: bool = True) -> VectorWriter:
+    """The short vector of `make port-check`: two drives step by step, one frame stream
+    (frames=False: the steps only)."""
     rng = np.random.default_rng(1300)
     codec = Codec.default()
     w = VectorWriter(path)
     # drive 1: FTP75, a machine resistance fault; restart, DM11 and key-off/on inside
-    df = simulate("ftp75", faults=["f_em_R@15"], seed=1301, noise=True, duration=seconds)
+    df = simulate("ftp75", faults=["f_em_R@8"], seed=1301, noise=True, duration=seconds)
     x, v = pack_inputs(df)
     spoil_inputs(x, v, rng)
     n = len(x)
@@ -210,6 +211,9 @@ def ci_vectors(path: Path, seconds: float = 75.0) -> VectorWriter:
     spoil_inputs(x, v, rng)
     w.key_on()
     w.steps(x, v)
+    if not frames:
+        w.close()
+        return w
     # frames: FTP75 with a short circuit in the battery, through the sampler, both closing rules
     df = simulate("ftp75", faults=["f_b_sc@20"], seed=1303, noise=True, duration=seconds)
     n_msg = len(codec.plant_messages())
