@@ -1,4 +1,4 @@
-# make demo | make test | make lint | make bench — each bootstraps .venv by itself.
+# make demo | make test | make lint | make bench | make port-check — each bootstraps .venv by itself.
 PY      ?= python3
 VENV    := .venv
 BIN     := $(VENV)/bin
@@ -8,7 +8,7 @@ CSRC    := $(wildcard csrc/*.c csrc/*.h)
 # pytest workers: the suite is sized for 2 cores
 JOBS    ?= 2
 
-.PHONY: all demo test test-c test-py lint bench ext clean
+.PHONY: all demo test test-c test-py lint bench ext port-check clean
 
 all: test
 
@@ -44,5 +44,12 @@ lint: $(STAMP)
 bench: $(EXT_STAMP)
 	$(BIN)/python bench/run_all.py
 
+# ECU porting kit (docs/porting.md): the toolchain first (it names what is missing and
+# how to install it), then the cross build, PIL on the emulated Cortex-M4F, budgets, MISRA.
+port-check:
+	$(MAKE) -C port tools
+	$(MAKE) $(EXT_STAMP)
+	$(MAKE) -C port check PY=$(abspath $(BIN)/python)
+
 clean:
-	rm -rf build $(VENV) *.egg-info hybridiag/*.so csrc/test/build
+	rm -rf build $(VENV) *.egg-info hybridiag/*.so csrc/test/build port/build

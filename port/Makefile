@@ -28,6 +28,7 @@ APT := apt-get update && apt-get install -y --no-install-recommends gcc-arm-none
 .PHONY: check tools cross elf host budget misra clean
 
 check: tools cross elf host budget
+	@test -x $(PY) || { echo "port-check: no $(PY): run 'make ext' at the top level first"; exit 1; }
 	$(PY) pil/pil.py check --build $(BUILD)
 	$(PY) misra/misra.py
 
@@ -40,8 +41,7 @@ tools:
 	  missing="$$missing newlib(librdimon.a)"; fi; \
 	if [ -n "$$missing" ]; then \
 	  echo "port-check: missing:$$missing"; \
-	  echo "port-check: install them (Debian/Ubuntu, as root, about 20 s): $(APT)"; exit 1; fi; \
-	test -x $(PY) || { echo "port-check: no $(PY): run 'make ext' at the top level first"; exit 1; }
+	  echo "port-check: install them (Debian/Ubuntu, as root, about 20 s): $(APT)"; exit 1; fi
 
 # Every file of csrc/ outside csrc/test, float and double, warning-free; the float
 # objects also report their stack frames and call graph (for the worst-case stack).
@@ -64,12 +64,20 @@ $(BUILD)/pil_runner.o: $(PIL_SRC) $(HDRS) | $(ARMF)
 	$(ARM_CC) $(ARM_CFLAGS) -I$(CSRC) -Ipil -c $< -o $@
 
 # The board image: startup, runner, core; unused sections dropped, a map for the budgets.
-elf: $(BUILD)/pil_runner.elf
+elf: $(BUILD)/pil_runner.elf $(BUILD)/bench_board.elf
 $(BUILD)/pil_runner.elf: $(BUILD)/startup.o $(BUILD)/pil_runner.o $(OBJF) cortex-m4/mps2_an386.ld
 	$(ARM_CC) $(MCU) --specs=rdimon.specs -nostartfiles -T cortex-m4/mps2_an386.ld \
 	  $(BUILD)/startup.o $(BUILD)/pil_runner.o $(OBJF) -lm -Wl,--gc-sections \
 	  -Wl,-Map=$(BUILD)/pil_runner.map -o $@
 	$(ARM_SIZE) $@
+
+# The x86 benchmark's drive on the board (csrc/test/scenario.h), for the budgets.
+$(BUILD)/bench_board.o: pil/bench_board.c pil/pil_target.h $(CSRC)/test/scenario.h $(HDRS) | $(ARMF)
+	$(ARM_CC) $(MCU) -std=c99 -ffp-contract=off -O2 -fno-math-errno -Wall -Wextra -Werror \
+	  -I$(CSRC) -I$(CSRC)/test -Ipil -c $< -o $@
+$(BUILD)/bench_board.elf: $(BUILD)/startup.o $(BUILD)/bench_board.o $(OBJF) cortex-m4/mps2_an386.ld
+	$(ARM_CC) $(MCU) --specs=rdimon.specs -nostartfiles -T cortex-m4/mps2_an386.ld \
+	  $(BUILD)/startup.o $(BUILD)/bench_board.o $(OBJF) -lm -Wl,--gc-sections -o $@
 
 # The x86 reference: the same runner and core, the flags of the cffi extension.
 host: $(BUILD)/pil_runner_host
