@@ -4,7 +4,11 @@ packaged DBC, dbc/hybridiag.dbc, through hybridiag.can.matrix (the same descript
 the sampler fills at run time). Deterministic; a test regenerates it and fails on any
 difference with the checked-in files.
 
-usage: python tools/gen_can.py [--out DIR]
+An ECU team regenerates the table for its own DBC with --dbc (the inputs are the
+messages sent by node HD_PLANT, their signals named as hybridiag.signals.DIAG_INPUTS;
+docs/porting.md).
+
+usage: python tools/gen_can.py [--dbc FILE] [--out DIR]
 """
 
 from __future__ import annotations
@@ -20,8 +24,11 @@ from hybridiag.can.codec import Codec  # noqa: E402
 from hybridiag.can.matrix import c_source  # noqa: E402
 
 
-def generate(out_dir: Path) -> list[Path]:
-    head, src = c_source(Codec(ROOT / "dbc" / "hybridiag.dbc"), "dbc/hybridiag.dbc")
+def generate(out_dir: Path, dbc: Path | None = None) -> list[Path]:
+    if dbc is None:
+        head, src = c_source(Codec(ROOT / "dbc" / "hybridiag.dbc"), "dbc/hybridiag.dbc")
+    else:
+        head, src = c_source(Codec(dbc), dbc.name)
     paths = [out_dir / "hd_can_default.h", out_dir / "hd_can_default.c"]
     for p, text in zip(paths, (head, src)):
         p.write_text(text)
@@ -31,8 +38,9 @@ def generate(out_dir: Path) -> list[Path]:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=ROOT / "csrc")
+    ap.add_argument("--dbc", type=Path, default=None, help="DBC file (default: the packaged dbc/hybridiag.dbc)")
     args = ap.parse_args(argv)
-    for p in generate(args.out):
+    for p in generate(args.out, args.dbc):
         print(f"wrote {p}")
     return 0
 

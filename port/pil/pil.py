@@ -21,6 +21,7 @@ x86 instructions per step from callgrind on the same vectors when valgrind is pr
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import os
 import re
 import shutil
@@ -178,6 +179,9 @@ def parse_board(text: str) -> dict:
         res[key] = {"calls": calls,
                     "insn_mean": (ticks - overhead * calls) * per_tick / calls if calls else 0.0,
                     "insn_max": (int(tmax) - overhead) * per_tick, "stack_max": int(smax)}
+    for k, b in res.items():
+        if isinstance(b, dict) and b.get("stack_max", 0) >= 1024:
+            raise PilError(f"{k}: the stack probe (1024 B below the caller) was used up: raise PROBE_BYTES")
     m = re.search(r"state_bytes (\d+) smp_state_bytes (\d+)", text)
     if m:
         res["state_bytes"], res["smp_state_bytes"] = int(m.group(1)), int(m.group(2))
@@ -297,6 +301,34 @@ def callgrind(build: Path, vec: Path) -> float | None:
         return int(tot.group(1)) / calls  # per step of all systems together
 
 
+def bench_board(build: Path) -> dict[str, dict[str, float]]:
+    """Thumb-2 instructions per hd_step on csrc/test/scenario.h's drive (bench_board.c)."""
+    p = subprocess.run([*QEMU, "-kernel", str(build / "bench_board.elf")], capture_output=True, text=True,
+                       timeout=600)
+    if p.returncode != 0:
+        raise PilError(f"bench_board failed: exit {p.returncode} {p.stdout[-300:]}")
+    m = re.search(r"spin_insn (\d+) spin_ticks (\d+)", p.stdout)
+    per_tick = int(m.group(1)) / int(m.group(2))
+    res: dict[str, dict[str, float]] = {}
+    for sys_, mode, steps, ticks, tmax in re.findall(
+            r"bench (\d+) (\w+) steps (\d+) ticks (\d+) ticks_max (\d+)", p.stdout):
+        res.setdefault(f"ds{sys_}", {})[mode] = int(ticks) * per_tick / int(steps)
+        res[f"ds{sys_}"][mode + "_max"] = int(tmax) * per_tick
+    return res
+
+
+def bench_x86(steps: int = 9600) -> dict[str, float]:
+    """callgrind's x86 instructions per hd_step on the same drive (bench/bench_core.py)."""
+    if shutil.which("valgrind") is None:
+        return {}
+    spec = importlib.util.spec_from_file_location("bench_core", ROOT / "bench" / "bench_core.py")
+    bc = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bc)
+    with tempfile.TemporaryDirectory(prefix="hd-bench-") as d:
+        exe = bc.build(Path(d), False)
+        return {f"ds{i}": bc.instructions(exe, i, steps, False, Path(d))[0] for i in range(1, 4)}
+
+
 # ---- reports ------------------------------------------------------------------------------
 def report(board: dict, flash: dict, stack: dict, x86_all: float | None, sizes: dict) -> list[str]:
     lines = []
@@ -369,6 +401,19 @@ def cmd_check(a) -> int:
     stack = stack_budget(build)
     for line in report(board, flash, stack, x86_all, board):
         print(line)
+    arm = bench_board(build)
+    x86 = bench_x86() if a.x86 else {}
+    print("Instructions per hd_step on csrc/test/bench_step.c's drive (9600 steps): Thumb-2 (qemu) "
+          + ("beside x86 (callgrind)" if x86 else "(x86: valgrind not installed or --no-x86)"))
+    tot_arm = tot_x86 = 0.0
+    for s in sorted(arm):
+        tot_arm += arm[s]["drive"]
+        tot_x86 += x86.get(s, 0.0)
+        tail = f"  x86 {x86[s]:6.0f}" if s in x86 else ""
+        print(f"  {s:8} Thumb-2 {arm[s]['drive']:6.0f} (max {arm[s]['drive_max']:5.0f}, all inputs invalid "
+              f"{arm[s]['invalid']:5.0f}){tail}")
+    print(f"  {'all':8} Thumb-2 {tot_arm:6.0f}" + (f"  x86 {tot_x86:6.0f}" if x86 else "")
+          + f"  goal <= {GOAL['insn']}")
     print(f"port-check: done in {time.time() - t0:.0f} s")
     return 0
 
@@ -409,7 +454,8 @@ def main(argv: list[str] | None = None) -> int:
     c = sub.add_parser("check")
     c.add_argument("--build", default=str(PORT / "build"))
     c.add_argument("--seconds", type=float, default=75.0, help="length of each simulated drive")
-    c.add_argument("--callgrind", action="store_true", help="x86 instructions on the same vectors")
+    c.add_argument("--callgrind", action="store_true", help="x86 instructions on the golden vectors too")
+    c.add_argument("--no-x86", dest="x86", action="store_false", help="skip callgrind on bench_step's drive")
     d = sub.add_parser("drive")
     d.add_argument("--build", default=str(PORT / "build"))
     d.add_argument("--hours", type=float, default=1.0)

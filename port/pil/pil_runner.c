@@ -4,7 +4,8 @@
  * host (the x86 reference). It reads a vector file record by record and writes what the
  * core answers to an output file, so a drive of any length passes through a few KiB of
  * the board's RAM. port/pil/pil.py writes the vectors, runs both builds and compares the
- * two output files byte for byte. Record layouts: port/pil/pil_format.md.
+ * two output files byte for byte. Record layouts: docs/porting.md, "Running the PIL
+ * test on your own board".
  *
  * Every diagnosis system (1 .. HD_N_SYSTEMS) runs side by side on the default
  * calibration (const, in flash); the sampler runs on the default CAN matrix, and each
@@ -29,7 +30,7 @@
 #define PIL_VERSION 1u
 #define N_SYS HD_N_SYSTEMS
 #define SMP_CAP 4810          /* >= max_gap / Ts + 3 for max_gap 60 s, Ts 12.5 ms */
-#define PROBE_BYTES 4096u     /* stack painted below the caller's stack pointer */
+#define PROBE_BYTES 1024u     /* stack painted below the caller's stack pointer (2x the worst seen) */
 #define PAINT 0xC5C5C5C5u
 #define IO_BUF 8192
 
