@@ -38,7 +38,8 @@ def generate(out_dir: Path, dbc: Path | None = None) -> list[Path]:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=ROOT / "csrc")
-    ap.add_argument("--dbc", type=Path, default=None, help="DBC file (default: the packaged dbc/hybridiag.dbc)")
+    ap.add_argument("--dbc", type=Path, default=None,
+                    help="DBC file (default: the packaged dbc/hybridiag.dbc)")
     args = ap.parse_args(argv)
     for p in generate(args.out, args.dbc):
         print(f"wrote {p}")

@@ -37,6 +37,7 @@ ROOT = PORT.parent
 sys.path.insert(0, str(HERE))
 
 N_TESTS = 6  # HD_MAX_TESTS
+N_SLOT = 20  # HD_CAN_DEFAULT_N_SLOT: the vectors' sampler runs on the default CAN table
 OUT_FIELDS = [f"{q}[{i}]" for q in ("r", "T", "Tn") for i in range(N_TESTS)] + [
     "valid", "alarm", "diag", "diag_status", "dtc"]
 STATS_HEAD = ["frames_in", "frames_used", "frames_other", "unknown_ids", "bad_dlc", "bad_checksum",
@@ -99,7 +100,7 @@ def describe(path: Path, off: int, other: Path) -> str:
         return "the output header (systems or sizeof(hd_real) differ)"
     n_sys, real = struct.unpack_from("<II", data, 8)
     step_b = len(OUT_FIELDS) * 4
-    pos, rec, n_slot = 16, 0, 20
+    pos, rec, n_slot = 16, 0, N_SLOT
 
     def field(base: int, names: list[str], sizes: list[int]) -> str:
         o = base
@@ -111,8 +112,9 @@ def describe(path: Path, off: int, other: Path) -> str:
 
     def steps_at(base: int, label: str) -> str | None:
         if base <= off < base + n_sys * step_b:
-            s, r = divmod(off - base, step_b)
-            return f"{label}, system ds{s + 1}, " + field(base + s * step_b, OUT_FIELDS, [4] * len(OUT_FIELDS))
+            s = (off - base) // step_b
+            words = [4] * len(OUT_FIELDS)
+            return f"{label}, system ds{s + 1}, " + field(base + s * step_b, OUT_FIELDS, words)
         return None
 
     while pos < len(data):
@@ -134,17 +136,18 @@ def describe(path: Path, off: int, other: Path) -> str:
             for i in range(n):
                 smp = 8 + 8 + 8 + 8 * n_slot + 12
                 if pos <= off < pos + smp:
-                    names = ["k", "t", "t_close"] + [f"value[{j}]" for j in range(n_slot)] + ["valid", "stale",
-                                                                                             "window"]
-                    return f"sample {i} of frame record {rec}, " + field(pos, names, [8] * (3 + n_slot) + [4] * 3)
+                    names = (["k", "t", "t_close"] + [f"value[{j}]" for j in range(n_slot)]
+                             + ["valid", "stale", "window"])
+                    sizes = [8] * (3 + n_slot) + [4] * 3
+                    return f"sample {i} of frame record {rec}, " + field(pos, names, sizes)
                 pos += smp
                 hit = steps_at(pos, f"step of sample {i} of frame record {rec}")
                 if hit:
                     return hit
                 pos += n_sys * step_b
             if tag == "e":
-                names = STATS_HEAD + [f"received[{j}]" for j in range(16)] + [f"lost[{j}]" for j in range(16)] + [
-                    f"invalid_values[{j}]" for j in range(256)]
+                names = (STATS_HEAD + [f"received[{j}]" for j in range(16)]
+                         + [f"lost[{j}]" for j in range(16)] + [f"invalid_values[{j}]" for j in range(256)])
                 if pos <= off < pos + 8 * len(names):
                     return "sampler counters, " + field(pos, names, [8] * len(names))
                 pos += 8 * len(names)
@@ -290,8 +293,9 @@ def callgrind(build: Path, vec: Path) -> float | None:
         return None
     with tempfile.TemporaryDirectory(prefix="hd-cg-") as d:
         cg = Path(d) / "cg.out"
-        p = subprocess.run(["valgrind", "--tool=callgrind", "--toggle-collect=hd_step", f"--callgrind-out-file={cg}",
-                            str(build / "pil_runner_host"), str(vec), str(Path(d) / "out.bin")],
+        p = subprocess.run(["valgrind", "--tool=callgrind", "--toggle-collect=hd_step",
+                            f"--callgrind-out-file={cg}", str(build / "pil_runner_host"), str(vec),
+                            str(Path(d) / "out.bin")],
                            capture_output=True, text=True)
         tot = re.search(r"^(?:summary|totals):\s+(\d+)", cg.read_text(), re.M) if cg.exists() else None
         steps = re.search(r"steps (\d+) frames \d+ samples (\d+)", p.stdout)
@@ -340,7 +344,8 @@ def report(board: dict, flash: dict, stack: dict, x86_all: float | None, sizes: 
         lines.append(f"  {s:8} mean {b['insn_mean']:7.0f}  max {b['insn_max']:7.0f}  over {b['calls']} steps")
     a = board["all"]
     tail = f"   (x86 callgrind, same vectors: {x86_all:.0f})" if x86_all else ""
-    lines.append(f"  {'all':8} mean {a['insn_mean']:7.0f}  max {a['insn_max']:7.0f}  goal <= {GOAL['insn']}{tail}")
+    lines.append(f"  {'all':8} mean {a['insn_mean']:7.0f}  max {a['insn_max']:7.0f}  "
+                 f"goal <= {GOAL['insn']}{tail}")
     if board.get("feed", {}).get("calls"):
         f = board["feed"]
         lines.append(f"  sampler  mean {f['insn_mean']:7.0f}  max {f['insn_max']:7.0f}  per frame "
@@ -362,8 +367,8 @@ def report(board: dict, flash: dict, stack: dict, x86_all: float | None, sizes: 
     st = stack["hd_step"][0]
     ram_sys = sizes["state_bytes"] * len(systems)
     lines.append("RAM, bytes:")
-    lines.append(f"  hd_state {sizes['state_bytes']} x {len(systems)} systems = {ram_sys}; hd_input + hd_output on the "
-                 f"caller's stack; no .data/.bss in the core")
+    lines.append(f"  hd_state {sizes['state_bytes']} x {len(systems)} systems = {ram_sys}; "
+                 "hd_input + hd_output on the caller's stack; no .data/.bss in the core")
     lines.append(f"  stack of hd_step: {st} worst case (call graph: {' > '.join(stack['hd_step'][1])}), "
                  f"{max(board[s]['stack_max'] for s in systems)} painted on the board")
     lines.append(f"  systems, total: {ram_sys + st}  goal <= {GOAL['ram']}")
@@ -441,7 +446,8 @@ def cmd_drive(a) -> int:
     board = parse_board(text)
     for s in sorted(k for k in board if re.fullmatch(r"ds\d+|all|feed", k)):
         b = board[s]
-        print(f"  {s:5} mean {b['insn_mean']:7.0f} max {b['insn_max']:7.0f} instructions, stack {b['stack_max']} B")
+        print(f"  {s:5} mean {b['insn_mean']:7.0f} max {b['insn_max']:7.0f} instructions, "
+              f"stack {b['stack_max']} B")
     if not a.keep:
         for p in (vec, x86, brd):
             p.unlink()

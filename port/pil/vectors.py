@@ -23,12 +23,12 @@ import struct
 from pathlib import Path
 
 import numpy as np
+from hybridiag.sim import simulate
 
 from hybridiag.can import frames as fr
 from hybridiag.can.codec import TS, Codec
 from hybridiag.can.sampler import DEFAULT_MAX_GAP, DEFAULT_TIMEOUT_CYCLES
 from hybridiag.signals import DIAG_INPUTS
-from hybridiag.sim import simulate
 
 MAGIC = 0x56504448  # "HDPV"
 VERSION = 1
