@@ -253,7 +253,7 @@ def flash_budget(build: Path) -> dict[str, dict[str, int]]:
     return res
 
 
-def stack_budget(build: Path) -> dict[str, tuple[int, list[str]]]:
+def stack_budget(build: Path, system: str | None = None) -> dict[str, tuple[int, list[str]]]:
     """Worst-case stack of each entry point from gcc's -fcallgraph-info=su files. An
     indirect call (a test's residual or tracker, through the system table) is taken to
     reach any function of hd_ds*.c. Library leaf functions (memset, __aeabi_*) are not in
@@ -270,7 +270,7 @@ def stack_budget(build: Path) -> dict[str, tuple[int, list[str]]]:
                 where[title] = ci.stem
         for a, b in re.findall(r'edge: \{ sourcename: "([^"]+)" targetname: "([^"]+)"', text):
             edges.setdefault(a, set()).add(b)
-    indirect = {f for f, w in where.items() if w.startswith("hd_ds")}
+    indirect = {f for f, w in where.items() if w.startswith(f"hd_{system}" if system else "hd_ds")}
 
     def worst(f: str, path: tuple[str, ...]) -> tuple[int, list[str]]:
         if f in path:
@@ -334,7 +334,8 @@ def bench_x86(steps: int = 9600) -> dict[str, float]:
 
 
 # ---- reports ------------------------------------------------------------------------------
-def report(board: dict, flash: dict, stack: dict, x86_all: float | None, sizes: dict) -> list[str]:
+def report(board: dict, flash: dict, stack: dict, x86_all: float | None, sizes: dict,
+           per_system_stack: dict[str, tuple[int, list[str]]]) -> list[str]:
     lines = []
     systems = sorted(k for k in board if re.fullmatch(r"ds\d+", k))
     lines.append("Thumb-2 instructions per 12.5 ms step (qemu -icount, SysTick; "
@@ -364,14 +365,24 @@ def report(board: dict, flash: dict, stack: dict, x86_all: float | None, sizes: 
         if extra[g]:
             lines.append(f"  + {g:16} {extra[g]:6d}  (CAN path)")
     lines.append(f"  {'with CAN path':18} {tot_node:6d}")
-    st = stack["hd_step"][0]
+    st = max(stack["hd_step"][0], max(board[s]["stack_max"] for s in systems))
     ram_sys = sizes["state_bytes"] * len(systems)
     lines.append("RAM, bytes:")
     lines.append(f"  hd_state {sizes['state_bytes']} x {len(systems)} systems = {ram_sys}; "
                  "hd_input + hd_output on the caller's stack; no .data/.bss in the core")
-    lines.append(f"  stack of hd_step: {st} worst case (call graph: {' > '.join(stack['hd_step'][1])}), "
-                 f"{max(board[s]['stack_max'] for s in systems)} painted on the board")
+    path = " > ".join(stack["hd_step"][1])
+    painted = max(board[s]["stack_max"] for s in systems)
+    lines.append(f"  stack of hd_step: {stack['hd_step'][0]} by the call graph ({path}), {painted} painted "
+                 f"on the board; worst case taken: {st}")
     lines.append(f"  systems, total: {ram_sys + st}  goal <= {GOAL['ram']}")
+    shared = sum(v["flash"] for g, v in sysd.items() if not g.startswith("hd_ds"))
+    lines.append("Per system (flash of its own file, beside the shared core of "
+                 f"{shared} B; RAM = its state + the worst-case stack of its hd_step):")
+    for s_ in systems:
+        st_s = max(per_system_stack.get(s_, (0, []))[0], board[s_]["stack_max"])  # painted sees libc leaves
+        lines.append(f"  {s_:8} flash {sysd.get('hd_' + s_, {'flash': 0})['flash']:5d} (+{shared} shared)  "
+                     f"RAM {sizes['state_bytes']} + {st_s} = {sizes['state_bytes'] + st_s}  "
+                     f"(stack painted {board[s_]['stack_max']})")
     if "hd_smp_feed" in stack:
         lines.append(f"  CAN path: hd_smp_state {sizes['smp_state_bytes']}, stack of hd_smp_feed "
                      f"{stack['hd_smp_feed'][0]} worst case ({board['feed']['stack_max']} painted), plus the "
@@ -404,7 +415,8 @@ def cmd_check(a) -> int:
         x86_all = callgrind(build, vec) if a.callgrind else None
     flash = flash_budget(build)
     stack = stack_budget(build)
-    for line in report(board, flash, stack, x86_all, board):
+    per_sys = {k: stack_budget(build, k)["hd_step"] for k in board if re.fullmatch(r"ds\d+", k)}
+    for line in report(board, flash, stack, x86_all, board, per_sys):
         print(line)
     arm = bench_board(build)
     x86 = bench_x86() if a.x86 else {}
