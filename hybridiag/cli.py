@@ -25,6 +25,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "plant": ("hybridiag.can.plant_cli", "run the truck simulator as a CAN bus node"),
     "hil": ("hybridiag.can.hil_cli", "plant and ECU on one bus (HIL run)"),
     "replay": ("hybridiag.replay.cli", "replay CAN logs or MCAP files through the diagnosis"),
+    "fleet": ("hybridiag.fleet.cli", "replay a fleet's logs on a Dask cluster into one dataset"),
     "campaign": ("hybridiag.campaign", "fault x system x cycle x seed evaluation"),
     "demo": ("hybridiag.demo", "the main job in one go, on the embedded default bus"),
 }

@@ -1,0 +1,89 @@
+"""``hybridiag fleet LOGS... --system ds1|ds2|ds3|all --out DIR`` on a Dask cluster.
+
+Prints where the work goes (and the dashboard link), a progress bar, the vehicle table,
+the failed logs (one line each) and where the tables and the figure are. Exit status 0
+when every log gave verdicts, 1 when some failed, 2 when all did (or on bad options).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+from hybridiag.errors import InputError
+from hybridiag.replay.pipeline import DEFAULT_CHUNK, MAX_GAP_S
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("logs", nargs="+", metavar="LOGS",
+                   help="a directory (LOGS/<vehicle>/...), a quoted glob, a manifest CSV "
+                        "(columns path, vehicle[, dbc][, start]) or log files")
+    p.add_argument("--system", default="all", choices=["ds1", "ds2", "ds3", "all"],
+                   help="diagnosis system(s) to run (default: all)")
+    p.add_argument("--out", required=True, metavar="DIR",
+                   help="the Parquet dataset (vehicle=<id>/day=<date>/...) and _summary/")
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+                   help="a running Dask scheduler (default: $DASK_SCHEDULER_ADDRESS, else a "
+                        "local cluster on 127.0.0.1)")
+    p.add_argument("--workers", type=int, metavar="N",
+                   help="worker processes of the local cluster (default: the cores)")
+    p.add_argument("--no-dashboard", action="store_true", help="local cluster without the dashboard")
+    p.add_argument("--redo", action="store_true", help="replay every log again, done or not")
+    p.add_argument("--chunk", type=int, default=DEFAULT_CHUNK, metavar="FRAMES",
+                   help=f"frames per chunk inside a task (memory bound; default {DEFAULT_CHUNK})")
+    p.add_argument("--max-gap", type=float, default=MAX_GAP_S, metavar="S",
+                   help=f"a time jump longer than this restarts the replay (default {MAX_GAP_S:g} s)")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    import pandas as pd
+
+    from hybridiag.replay.pipeline import systems_of
+
+    from .cluster import connect, scheduler_address
+    from .logs import discover
+    from .run import run_fleet
+    from .summary import vehicle_table, write_all
+    from .task import FleetOptions
+
+    if args.workers is not None and args.workers < 1:
+        raise InputError(f"--workers must be >= 1, got {args.workers}")
+    if args.chunk < 1000:
+        raise InputError(f"--chunk must be >= 1000 frames, got {args.chunk}")
+    if args.max_gap <= 0:
+        raise InputError(f"--max-gap must be > 0 s, got {args.max_gap}")
+    systems = systems_of(args.system)
+    entries = discover(args.logs)
+    opt = FleetOptions(systems, args.chunk, args.max_gap)
+    addr = scheduler_address(args.scheduler)
+    if addr and args.workers is not None:
+        raise InputError("--workers is for the local cluster; the scheduler at "
+                         f"{addr} has its own workers")
+    vehicles = len({e.vehicle for e in entries})
+    with connect(addr, args.workers, dashboard=not args.no_dashboard) as client:
+        n_workers = len(client.scheduler_info().get("workers", {}))
+        where = f"scheduler {addr}" if addr else f"local cluster {client.scheduler.address}"
+        print(f"fleet: {len(entries)} logs of {vehicles} vehicle(s) on {where}, "
+              f"{n_workers} worker(s)", file=sys.stderr)
+        if client.dashboard_link and not (not addr and args.no_dashboard):
+            print(f"fleet: dashboard {client.dashboard_link}", file=sys.stderr, flush=True)
+        res = run_fleet(entries, args.out, opt, client, redo=args.redo, progress=not args.quiet)
+    paths = write_all(res.records, systems, os.path.join(args.out, "_summary"))
+    vt = vehicle_table(res.records, systems)
+    with pd.option_context("display.width", 200, "display.max_columns", 30):
+        cols = [c for c in ["vehicle", "logs", "failed", "frames", "hours", "lost_frames", "faults",
+                            "first_alarm", "first_alarm_test", "first_dtc", "dtc_events"]
+                + [f"invalid_{s}" for s in systems] if c in vt.columns]
+        print(vt[cols].to_string(index=False, float_format=lambda x: f"{x:.3g}"))
+    print(f"\n{res.replayed} replayed, {res.skipped} already done, {len(res.failed)} failed"
+          + (f", {res.interrupted} attempt(s) lost with a worker and run again" if res.interrupted else ""))
+    print(f"dataset -> {args.out}")
+    for name, p in paths.items():
+        print(f"{name} -> {p}")
+    for r in res.failed:
+        print(f"hybridiag: error: {r['error']}", file=sys.stderr)
+    if not res.failed:
+        return 0
+    return 2 if len(res.failed) == len(entries) else 1
