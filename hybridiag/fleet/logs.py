@@ -52,9 +52,9 @@ def log_key(path: str) -> str:
 
 
 def log_suffixes() -> tuple[str, ...]:
-    from hybridiag.replay.readers import READERS
+    from hybridiag.formats.registry import LOG_FORMATS
 
-    return tuple(READERS)
+    return tuple(LOG_FORMATS)
 
 
 def is_log(path: str) -> bool:

@@ -151,7 +151,7 @@ def error_record(entry: LogEntry, message: str) -> dict:
 
 def _replay_log(entry: LogEntry, out: str, opt: FleetOptions) -> dict:
     from hybridiag.replay.pipeline import ReplayInfo, stream
-    from hybridiag.replay.report import ReadReport
+    from hybridiag.formats.report import ReadReport
     from hybridiag.replay.summary import Summary
 
     store = Store(out)
