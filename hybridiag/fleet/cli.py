@@ -45,6 +45,7 @@ def run(args: argparse.Namespace) -> int:
     from .cluster import connect, scheduler_address
     from .logs import discover
     from .run import run_fleet
+    from .store import Store
     from .summary import vehicle_table, write_all
     from .task import FleetOptions
 
@@ -61,6 +62,7 @@ def run(args: argparse.Namespace) -> int:
     if addr and args.workers is not None:
         raise InputError("--workers is for the local cluster; the scheduler at "
                          f"{addr} has its own workers")
+    Store(args.out).open(systems)  # a directory that cannot take this run fails before any work
     vehicles = len({e.vehicle for e in entries})
     with connect(addr, args.workers, dashboard=not args.no_dashboard) as client:
         n_workers = len(client.scheduler_info().get("workers", {}))

@@ -127,11 +127,11 @@ def _from_directory(d: str) -> list[LogEntry]:
     for root, dirs, files in os.walk(d):
         dirs[:] = sorted(x for x in dirs if not x.startswith((".", "_")))
         for name in sorted(files):
-            if name.startswith(".") or not is_log(name):
+            p = os.path.join(root, name)
+            if name.startswith(".") or not is_log(name) or is_manifest(p):
                 continue
             rel = os.path.relpath(root, d)
             vehicle = own if rel == "." else rel.split(os.sep)[0]
-            p = os.path.join(root, name)
             out.append(LogEntry(p, check_vehicle(vehicle, p)))
     return out
 

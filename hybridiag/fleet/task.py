@@ -150,8 +150,8 @@ def error_record(entry: LogEntry, message: str) -> dict:
 
 
 def _replay_log(entry: LogEntry, out: str, opt: FleetOptions) -> dict:
-    from hybridiag.replay.pipeline import ReplayInfo, stream
     from hybridiag.formats.report import ReadReport
+    from hybridiag.replay.pipeline import ReplayInfo, stream
     from hybridiag.replay.summary import Summary
 
     store = Store(out)
