@@ -248,7 +248,7 @@ def test_cli_on_the_scheduler_named_by_the_dask_convention(first_run, fleet_logs
     assert rc == 1, err  # one log of six failed
     assert f"on scheduler {client.scheduler.address}" in err
     assert "hybridiag: error: " in err and "junk.log" in err and "Traceback" not in o + err
-    assert "6 replayed, 0 already done, 1 failed" in o
+    assert "6 replayed in " in o and " s, 0 already done, 1 failed" in o
     for name in ("vehicles.csv", "logs.csv", "dtc_events.csv", "dtc_events.parquet", "timeline.png"):
         assert os.path.getsize(out / "_summary" / name) > 0, name
     v = pd.read_csv(out / "_summary" / "vehicles.csv")

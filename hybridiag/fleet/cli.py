@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import time
 
 from hybridiag.errors import InputError
 from hybridiag.replay.pipeline import DEFAULT_CHUNK, MAX_GAP_S
@@ -71,7 +72,9 @@ def run(args: argparse.Namespace) -> int:
               f"{n_workers} worker(s)", file=sys.stderr)
         if client.dashboard_link and not (not addr and args.no_dashboard):
             print(f"fleet: dashboard {client.dashboard_link}", file=sys.stderr, flush=True)
+        t_run = time.perf_counter()
         res = run_fleet(entries, args.out, opt, client, redo=args.redo, progress=not args.quiet)
+        t_run = time.perf_counter() - t_run
     paths = write_all(res.records, systems, os.path.join(args.out, "_summary"))
     vt = vehicle_table(res.records, systems)
     with pd.option_context("display.width", 200, "display.max_columns", 30):
@@ -79,9 +82,10 @@ def run(args: argparse.Namespace) -> int:
                             "first_alarm", "first_alarm_test", "first_dtc", "dtc_events"]
                 + [f"invalid_{s}" for s in systems] if c in vt.columns]
         print(vt[cols].to_string(index=False, float_format=lambda x: f"{x:.3g}"))
-    print(f"\n{res.replayed} replayed, {res.skipped} already done, {len(res.failed)} failed"
+    frames = sum(r.get("frames", 0) for r in res.records if not r.get("error"))
+    print(f"\n{res.replayed} replayed in {t_run:.2f} s, {res.skipped} already done, {len(res.failed)} failed"
           + (f", {res.interrupted} attempt(s) lost with a worker and run again" if res.interrupted else ""))
-    print(f"dataset -> {args.out}")
+    print(f"dataset -> {args.out} ({frames} frames)")
     for name, p in paths.items():
         print(f"{name} -> {p}")
     for r in res.failed:

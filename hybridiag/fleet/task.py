@@ -132,16 +132,20 @@ def replay_log(entry: LogEntry, out: str, opt: FleetOptions) -> dict:
     """
     t_start = time.perf_counter()
     try:
-        rec = _replay_log(entry, out, opt)
+        rec = _replay_log(entry, out, opt, t_start)
     except HybridiagError as e:
         rec = error_record(entry, str(e))
     except OSError as e:
         rec = error_record(entry, f"{entry.path}: {e.strerror or e}")
     except Exception as e:  # noqa: BLE001 - one line per log, the run goes on
         rec = error_record(entry, f"{entry.path}: internal error: {type(e).__name__}: {e}")
-    rec["worker"] = f"{socket.gethostname()}:{os.getpid()}"
-    rec["seconds"] = round(time.perf_counter() - t_start, 3)
+    rec.setdefault("worker", _worker())
+    rec.setdefault("seconds", round(time.perf_counter() - t_start, 3))
     return rec
+
+
+def _worker() -> str:
+    return f"{socket.gethostname()}:{os.getpid()}"
 
 
 def error_record(entry: LogEntry, message: str) -> dict:
@@ -149,7 +153,7 @@ def error_record(entry: LogEntry, message: str) -> dict:
             "vehicle": entry.vehicle, "error": message}
 
 
-def _replay_log(entry: LogEntry, out: str, opt: FleetOptions) -> dict:
+def _replay_log(entry: LogEntry, out: str, opt: FleetOptions, t_start: float) -> dict:
     from hybridiag.formats.report import ReadReport
     from hybridiag.replay.pipeline import ReplayInfo, stream
     from hybridiag.replay.summary import Summary
@@ -189,6 +193,8 @@ def _replay_log(entry: LogEntry, out: str, opt: FleetOptions) -> dict:
         os.replace(src, dst)
     rec = _record(entry, info, summary, dtc, base, size, mtime, opt)
     rec["files"] = sorted(os.path.relpath(p, store.root) for p in final)
+    rec["worker"] = _worker()
+    rec["seconds"] = round(time.perf_counter() - t_start, 3)
     store.write_marker(rec)
     os.remove(started)
     return rec
