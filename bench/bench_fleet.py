@@ -112,6 +112,9 @@ def run(cmd: list[str], label: str) -> dict:
                 errs.append(line)
                 if "dashboard" in line or line.startswith("fleet:"):
                     print(f"  [{label}] {line.rstrip()}", flush=True)
+                m = re.search(r"dashboard (http://127\.0\.0\.1:[0-9]+/\S*)", line)
+                if m:
+                    print(f"  [{label}] dashboard answers: {probe(m.group(1))}", flush=True)
 
         th = threading.Thread(target=relay, daemon=True)
         th.start()
@@ -129,6 +132,17 @@ def run(cmd: list[str], label: str) -> dict:
     m = re.search(r"replayed in ([0-9.]+) s", text)
     return {"wall": wall, "cpu": ru.ru_utime + ru.ru_stime, "run": float(m.group(1)) if m else None,
             "out": text}
+
+
+def probe(url: str) -> str:
+    """GET the dashboard page once (loopback only, 5 s): its HTTP status."""
+    import urllib.request
+
+    try:
+        with urllib.request.urlopen(url, timeout=5) as r:
+            return f"HTTP {r.status}"
+    except OSError as e:
+        return f"no ({e})"
 
 
 def load() -> str:

@@ -130,7 +130,7 @@ def replay_log(entry: LogEntry, out: str, opt: FleetOptions) -> dict:
     that log only. A dying worker is the engine's business: the scheduler runs the
     task again elsewhere, and the new attempt's files replace or outlive the old.
     """
-    t_start = time.perf_counter()
+    t_start = (time.perf_counter(), time.process_time())
     try:
         rec = _replay_log(entry, out, opt, t_start)
     except HybridiagError as e:
@@ -140,8 +140,15 @@ def replay_log(entry: LogEntry, out: str, opt: FleetOptions) -> dict:
     except Exception as e:  # noqa: BLE001 - one line per log, the run goes on
         rec = error_record(entry, f"{entry.path}: internal error: {type(e).__name__}: {e}")
     rec.setdefault("worker", _worker())
-    rec.setdefault("seconds", round(time.perf_counter() - t_start, 3))
+    if "seconds" not in rec:
+        rec.update(_elapsed(t_start))
     return rec
+
+
+def _elapsed(t_start: tuple[float, float]) -> dict:
+    """Wall and CPU seconds of the task (CPU of the worker process, its threads included)."""
+    return {"seconds": round(time.perf_counter() - t_start[0], 3),
+            "cpu_seconds": round(time.process_time() - t_start[1], 3)}
 
 
 def _worker() -> str:
@@ -153,7 +160,7 @@ def error_record(entry: LogEntry, message: str) -> dict:
             "vehicle": entry.vehicle, "error": message}
 
 
-def _replay_log(entry: LogEntry, out: str, opt: FleetOptions, t_start: float) -> dict:
+def _replay_log(entry: LogEntry, out: str, opt: FleetOptions, t_start: tuple[float, float]) -> dict:
     from hybridiag.formats.report import ReadReport
     from hybridiag.replay.pipeline import ReplayInfo, stream
     from hybridiag.replay.summary import Summary
@@ -194,7 +201,7 @@ def _replay_log(entry: LogEntry, out: str, opt: FleetOptions, t_start: float) ->
     rec = _record(entry, info, summary, dtc, base, size, mtime, opt)
     rec["files"] = sorted(os.path.relpath(p, store.root) for p in final)
     rec["worker"] = _worker()
-    rec["seconds"] = round(time.perf_counter() - t_start, 3)
+    rec.update(_elapsed(t_start))
     store.write_marker(rec)
     os.remove(started)
     return rec
