@@ -261,7 +261,8 @@ def test_cli_on_the_scheduler_named_by_the_dask_convention(first_run, fleet_logs
 
 @pytest.mark.parametrize("argv, message", [
     (["--scheduler", "nowhere"], "expected PROTOCOL://HOST:PORT"),
-    (["--workers", "0"], "--workers must be >= 1"),
+    (["--workers", "0"], "--workers must be in [1, 1024]"),
+    (["--max-gap", "0"], "--max-gap must be in [0.5, 600]"),
     (["--chunk", "10"], "--chunk must be >= 1000"),
 ])
 def test_cli_bad_options_are_one_line(fleet_logs, tmp_path, capsys, argv, message):

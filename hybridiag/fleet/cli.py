@@ -13,7 +13,8 @@ import sys
 import time
 
 from hybridiag.errors import InputError
-from hybridiag.replay.pipeline import DEFAULT_CHUNK, MAX_GAP_S
+from hybridiag.replay.pipeline import DEFAULT_CHUNK, MAX_GAP_RANGE, MAX_GAP_S
+from hybridiag.validate import count, in_range
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -50,12 +51,11 @@ def run(args: argparse.Namespace) -> int:
     from .summary import vehicle_table, write_all
     from .task import FleetOptions
 
-    if args.workers is not None and args.workers < 1:
-        raise InputError(f"--workers must be >= 1, got {args.workers}")
+    if args.workers is not None:
+        count(args.workers, "--workers", 1, 1024)
     if args.chunk < 1000:
         raise InputError(f"--chunk must be >= 1000 frames, got {args.chunk}")
-    if args.max_gap <= 0:
-        raise InputError(f"--max-gap must be > 0 s, got {args.max_gap}")
+    in_range(args.max_gap, "--max-gap", MAX_GAP_RANGE[0], MAX_GAP_RANGE[1], unit="s")
     systems = systems_of(args.system)
     entries = discover(args.logs)
     opt = FleetOptions(systems, args.chunk, args.max_gap)
