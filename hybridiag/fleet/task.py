@@ -81,11 +81,15 @@ def stamps(base: float | None, t: np.ndarray, index=None) -> pd.Series:
     return pd.Series(pd.to_datetime(us, unit="us", utc=True).as_unit("us"), index=index)
 
 
-def days_of(base: float | None, t: np.ndarray) -> np.ndarray:
+def day_numbers(base: float | None, t: np.ndarray) -> np.ndarray | None:
+    """Days since 1970-01-01 (UTC) of each sample; None when the time base is unknown."""
     if base is None:
-        return np.full(t.size, UNKNOWN_DAY, dtype=object)
-    d = np.floor((base + t) / 86400.0).astype("int64").astype("datetime64[D]")
-    return d.astype(str).astype(object)
+        return None
+    return np.floor((base + t) / 86400.0).astype(np.int64)
+
+
+def day_name(n: int | None) -> str:
+    return UNKNOWN_DAY if n is None else str(np.datetime64(int(n), "D"))
 
 
 class _DayFiles:
@@ -99,16 +103,21 @@ class _DayFiles:
         from hybridiag.replay.sinks import Sink
 
         t = verdicts["t"].to_numpy()
-        days = days_of(base, t)
-        for day in dict.fromkeys(days.tolist()):  # in order of appearance
-            part = verdicts if days.size and (days[0] == days[-1] == day) else verdicts[days == day]
-            table = part.copy()
-            table.insert(0, "log", self.entry.path)
-            table.insert(1, "time", stamps(base, part["t"].to_numpy(), part.index))
+        days = day_numbers(base, t)
+        # the log and the UTC time in front of the verdicts (concat: no copy of the chunk)
+        head = pd.DataFrame({"log": np.full(t.size, self.entry.path, dtype=object),
+                             "time": stamps(base, t, verdicts.index)}, index=verdicts.index)
+        table = pd.concat([head, verdicts], axis=1)
+        if days is None or days[0] == days[-1] and (days.size < 2 or (days == days[0]).all()):
+            parts = [(None if days is None else int(days[0]), table)]
+        else:  # the chunk crosses midnight (or jumps back a day)
+            parts = [(int(n), table[days == n].reset_index(drop=True)) for n in dict.fromkeys(days.tolist())]
+        for n, part in parts:
+            day = day_name(n)
             if day not in self.sinks:
                 self.sinks[day] = Sink(self.store.tmp_path(self.entry.key, self.attempt, f"{day}.parquet"),
                                        self.systems)
-            self.sinks[day].write(inputs, table.reset_index(drop=True), 0.0)
+            self.sinks[day].write(inputs, part, 0.0)
 
     def close(self) -> None:
         for s in self.sinks.values():
