@@ -95,10 +95,10 @@ class _Worker:
 
 def _write_drive(d: Path) -> dict[str, Path]:
     import numpy as np
+    from hybridiag.sim import simulate
 
     from hybridiag.can.codec import Codec
     from hybridiag.formats.writers import write_frames
-    from hybridiag.sim import simulate
 
     df = simulate("ftp75", faults=["f_em_R=-0.5@10"], seed=4, duration=30)
     frames = Codec.default().encode(df)

@@ -25,12 +25,17 @@ int32_t hd_calib_check(const hd_calib *cal)
               in(cal->alpha_f, 1e-3, 1e3) && unit_open(cal->a_reinit) && unit_open(cal->a_r) &&
               in(cal->U_em_min, 1e-3, 1e4) &&
               cal->ds1_t2_min_gear >= 1 && cal->ds1_t2_min_gear <= HD_N_GEARS && cal->settle_n >= 0 &&
-              cal->holdoff_n >= 0 && cal->debounce_n >= 1;
+              cal->holdoff_n >= 0 && cal->debounce_n >= 1 && cal->lag_settle_n >= 0 &&
+              cal->lag_settle_n <= 1000000;
     for (i = 0; i < HD_UOC_N; i++) {
         ok = ok && in(cal->U_oc_soc[i], 0.0, 1.0) && in(cal->U_oc[i], 0.0, 100.0);
         if (i > 0) {
             ok = ok && cal->U_oc_soc[i] > cal->U_oc_soc[i - 1]; /* strictly increasing */
         }
+    }
+    for (i = 0; i < HD_N_INPUTS; i++) {
+        ok = ok && in(cal->in_min[i], -1e7, 1e7) && in(cal->in_max[i], -1e7, 1e7) &&
+             cal->in_min[i] < cal->in_max[i] && in(cal->in_slew[i], 0.0, 1e7);
     }
     for (i = 0; i < HD_N_GEARS; i++) {
         ok = ok && in(cal->ratios[i], 1e-2, 1e2);

@@ -70,6 +70,14 @@ typedef struct {
     int32_t settle_n;    /* samples after clutch engagement before clutch tests run, >= 0 */
     int32_t holdoff_n;   /* CUSUM hold-off after a dynamic test becomes valid, samples, >= 0 */
     int32_t debounce_n;  /* samples a fault must be diagnosed alone to become a DTC, >= 1 */
+    int32_t lag_settle_n; /* available inputs a lag needs after a gap before it is used, >= 0 */
+    /* input plausibility, per input HD_IN_x (unit of the input): a value outside
+     * [in_min, in_max] is unavailable; with in_slew > 0, a value that jumps by more than
+     * in_slew from the previous sample, and from the last accepted value by more than
+     * 2 in_slew, is a one-sample spike and unavailable too (0 = no such check) */
+    hd_real in_min[HD_N_INPUTS];
+    hd_real in_max[HD_N_INPUTS];
+    hd_real in_slew[HD_N_INPUTS];
     /* CUSUM nu and J per system (index HD_SYS_x - 1) and test (Tables 4.3, 4.5, 4.7) */
     hd_cusum_cfg cusum[HD_N_SYSTEMS][HD_MAX_TESTS];
 } hd_calib;
@@ -83,7 +91,8 @@ typedef struct {
  *   k_a and k_i 1e-3..1e3, u_em 1e-2..1e2, ped_engaged 0..1, J_mj and J_gb 0..1e4,
  *   ratios 1e-2..1e2, eta_pos and eta_neg 0.1..10, T_gbl0 -1e4..1e4, T_gbl1 -1e3..1e3,
  *   m_v0 1..1e6, r_w 1e-2..10, C_r 0..1, C_d 0..10, A_f 0..100, u_f 1e-2..1e2,
- *   k_roll_low 0..1e9, alpha_f 1e-3..1e3, U_em_min 1e-3..1e4, cusum nu 0..1e9, J 1e-3..1e12. */
+ *   k_roll_low 0..1e9, alpha_f 1e-3..1e3, U_em_min 1e-3..1e4, cusum nu 0..1e9, J 1e-3..1e12,
+ *   lag_settle_n 0..1e6, in_min < in_max within -1e7..1e7, in_slew 0..1e7. */
 int32_t hd_calib_check(const hd_calib *cal);
 
 #endif

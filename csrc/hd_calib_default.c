@@ -97,6 +97,14 @@ const hd_calib hd_calib_default = {
     800,
     /* .debounce_n: diagnosis.debounce / Ts */
     80,
+    /* .lag_settle_n: diagnosis.lag_settle / Ts */
+    24,
+    /* .in_min: inputs.range, low end, in the order of the input vector */
+    {(hd_real)0.0, (hd_real)0.0, (hd_real)-1000.0, (hd_real)-2000.0, (hd_real)0.0, (hd_real)0.0, (hd_real)-0.5, (hd_real)0.0, (hd_real)0.0, (hd_real)-150.0, (hd_real)-50.0, (hd_real)-1500.0, (hd_real)-2000.0, (hd_real)-2000.0, (hd_real)-1600.0, (hd_real)-2000.0, (hd_real)-100.0, (hd_real)-100.0},
+    /* .in_max: inputs.range, high end */
+    {(hd_real)12.0, (hd_real)1.0, (hd_real)1000.0, (hd_real)2000.0, (hd_real)200000.0, (hd_real)200000.0, (hd_real)0.5, (hd_real)1.0, (hd_real)10000.0, (hd_real)500.0, (hd_real)500.0, (hd_real)1500.0, (hd_real)2000.0, (hd_real)2000.0, (hd_real)1600.0, (hd_real)2000.0, (hd_real)1200.0, (hd_real)1200.0},
+    /* .in_slew: inputs.slew (0: no spike check) */
+    {(hd_real)0.0, (hd_real)0.0, (hd_real)100.0, (hd_real)120.0, (hd_real)0.0, (hd_real)25000.0, (hd_real)0.01, (hd_real)0.001, (hd_real)0.01, (hd_real)15.0, (hd_real)70.0, (hd_real)180.0, (hd_real)1000.0, (hd_real)0.0, (hd_real)100.0, (hd_real)1100.0, (hd_real)100.0, (hd_real)100.0},
     /* .cusum: diagnosis.ds1..ds3 nu, J (unused slots: 0, 1) */
     {
         {{(hd_real)0.7529, (hd_real)92.82}, {(hd_real)15.95, (hd_real)1276.0}, {(hd_real)4.226, (hd_real)338.1}, {(hd_real)164.0, (hd_real)13120.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}},

@@ -134,7 +134,7 @@ void hd_ds3_t6_track(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts)
     if ((c->avail & need) == need && t6_speed(cal, c, c->x[HD_IN_SOC_CTRL], &w_gb, &I_b, &I_em)) {
         hd_lag_update(&ts->w_lp, cal->a_reinit, w_gb);
     } else {
-        hd_lag_drop(&ts->w_lp);
+        hd_lag_gap(&ts->w_lp, cal->lag_settle_n); /* held; used again once settled */
     }
 }
 

@@ -3,16 +3,28 @@
 void hd_lag_drop(hd_lag *f)
 {
     f->ready = false;
+    f->init = false;
+    f->wait = 0;
     f->y = (hd_real)0;
+}
+
+void hd_lag_gap(hd_lag *f, int32_t n)
+{
+    f->ready = false;
+    f->wait = n > 0 ? n : 0;
 }
 
 void hd_lag_update(hd_lag *f, hd_real a, hd_real u)
 {
-    if (!f->ready) {
+    if (!f->init) {
         f->y = u; /* start from the first available value, not from 0 */
-        f->ready = true;
+        f->init = true;
     }
     f->y = a * f->y + ((hd_real)1 - a) * u;
+    if (f->wait > 0) {
+        f->wait -= 1;
+    }
+    f->ready = f->wait == 0;
 }
 
 void hd_vt_reinit(hd_vt *v, hd_real alpha, hd_real a, hd_real w_lp)

@@ -5,8 +5,10 @@
  *    the calibration. Used for U~_em (2.22) and for the re-initialisation lag of (4.8).
  *    hd_lag_out() gives y[k] (the state at sample k), then hd_lag_update() moves it to
  *    k+1 - the same order as the plant. The first available input initialises y to
- *    that input; an unavailable input (hd_lag_drop) forgets the state, so the lag
- *    restarts from the next available value instead of from stale data.
+ *    that input. An unavailable input (hd_lag_gap) holds y and makes the lag not ready
+ *    until it has seen n available inputs again: by then the held state has decayed
+ *    (n ~ 3 tau / Ts), so a gap never hands a stale value to a residual. hd_lag_drop
+ *    forgets the state (a restart).
  *
  * 2. Variable transformation (4.7) of a residual r~ = a w' + b filtered by
  *    alpha/(p + alpha), without differentiating w:
@@ -23,14 +25,20 @@
 #include "hd_types.h"
 
 typedef struct {
-    hd_real y;   /* filter state, unit of the input */
-    bool ready;  /* y holds a value */
+    hd_real y;     /* filter state, unit of the input */
+    bool ready;    /* y follows the input (held, init and no gap in the last `wait` inputs) */
+    bool init;     /* y holds a value */
+    int32_t wait;  /* available inputs still to come after a gap before ready, >= 0 */
 } hd_lag;
 
-/* Forget the state (the input is unavailable). */
+/* Forget the state (a restart). */
 void hd_lag_drop(hd_lag *f);
 
-/* y[k+1] = a y[k] + (1 - a) u[k]; a in [0, 1). If !ready, y = u first. */
+/* The input is unavailable at this sample: hold y, ready again after n >= 0 available
+ * inputs. */
+void hd_lag_gap(hd_lag *f, int32_t n);
+
+/* y[k+1] = a y[k] + (1 - a) u[k]; a in [0, 1). If no value is held, y = u first. */
 void hd_lag_update(hd_lag *f, hd_real a, hd_real u);
 
 typedef struct {

@@ -26,6 +26,9 @@ static void reset_tests(hd_state *st)
     st->engaged_n = -1;
     st->alone_fault = 0u;
     st->alone_n = 0;
+    st->in_prev_ok = 0u;  /* the spike rule starts afresh */
+    st->in_last_ok = 0u;
+    st->in_acc_prev = 0u;
 }
 
 int32_t hd_init(hd_state *st, const hd_calib *cal, int32_t system)
@@ -53,39 +56,70 @@ void hd_clear_dtc(hd_state *st)
     st->dtc = 0u;
     st->alone_fault = 0u;
     st->alone_n = 0;
+    st->in_prev_ok = 0u;  /* the spike rule starts afresh */
+    st->in_last_ok = 0u;
+    st->in_acc_prev = 0u;
 }
 
-/* Inputs in index order, availability from the valid bits, finiteness and plausibility. */
-static void load_inputs(const hd_input *in, hd_ctx *c)
+/* A one-sample spike (hd_calib.h in_slew): v jumps by more than s from the previous
+ * sample, and is not the return, within 2 s, to the last accepted value after a rejected
+ * sample. A step is therefore unavailable for one sample and accepted at the next one,
+ * which agrees with it; a lone spike is rejected and the sample after it accepted. */
+static bool spike(const hd_state *st, int32_t i, hd_real v, hd_real s)
 {
+    const uint32_t bit = HD_BIT(i);
+    bool is_spike = false;
+    if ((st->in_prev_ok & bit) != 0u && hd_fabs(v - st->in_prev[i]) > s) {
+        is_spike = (st->in_acc_prev & bit) != 0u || (st->in_last_ok & bit) == 0u ||
+                   hd_fabs(v - st->in_last[i]) > (hd_real)2 * s;
+    }
+    return is_spike;
+}
+
+/* Inputs in index order: availability from the valid bits, finiteness, the physical
+ * range and the spike rule of the calibration; the history for the spike rule moves on. */
+static void load_inputs(hd_state *st, const hd_input *in, hd_ctx *c)
+{
+    const hd_calib *cal = st->cal;
     hd_real v[HD_N_INPUTS];
     int32_t i;
+    uint32_t prev_ok = 0u, acc = 0u;
     hd_input_values(in, v);
     c->avail = 0u;
     for (i = 0; i < HD_N_INPUTS; i++) {
-        bool ok = (in->valid & HD_BIT(i)) != 0u && hd_isfinite(v[i]) && hd_fabs(v[i]) < IN_ABS_MAX;
-        if (i == HD_IN_SOC_CTRL) {
-            ok = ok && v[i] >= (hd_real)0 && v[i] <= (hd_real)1;
-        } else if (i == HD_IN_M_F_R) {
-            ok = ok && v[i] >= (hd_real)0;
-        } else if (i == HD_IN_GEAR) {
-            ok = ok && hd_truck_gear(v[i]) >= 0;
-        } else {
-            /* no further rule for the other inputs */
+        const uint32_t bit = HD_BIT(i);
+        bool in_range = (in->valid & bit) != 0u && hd_isfinite(v[i]) && hd_fabs(v[i]) < IN_ABS_MAX &&
+                        v[i] >= cal->in_min[i] && v[i] <= cal->in_max[i];
+        bool ok;
+        if (i == HD_IN_GEAR) {
+            in_range = in_range && hd_truck_gear(v[i]) >= 0;
+        }
+        ok = in_range && !(cal->in_slew[i] > (hd_real)0 && spike(st, i, v[i], cal->in_slew[i]));
+        if (in_range) {
+            st->in_prev[i] = v[i];
+            prev_ok |= bit;
+        }
+        if (ok) {
+            st->in_last[i] = v[i];
+            st->in_last_ok |= bit;
+            acc |= bit;
         }
         c->x[i] = ok ? v[i] : (hd_real)0;
-        c->avail |= ok ? HD_BIT(i) : 0u;
+        c->avail |= ok ? bit : 0u;
     }
+    st->in_prev_ok = prev_ok;
+    st->in_acc_prev = acc;
 }
 
 static bool avail(const hd_ctx *c, int32_t i) { return (c->avail & HD_BIT(i)) != 0u; }
 
-static void lag_feed(hd_lag *f, hd_real a, const hd_ctx *c, int32_t i)
+/* An unavailable input holds the lag, which is not used again until it has settled. */
+static void lag_feed(hd_lag *f, hd_real a, int32_t settle_n, const hd_ctx *c, int32_t i)
 {
     if (avail(c, i)) {
         hd_lag_update(f, a, c->x[i]);
     } else {
-        hd_lag_drop(f);
+        hd_lag_gap(f, settle_n);
     }
 }
 
@@ -115,9 +149,9 @@ static void front_end(hd_state *st, hd_ctx *c)
     c->Uf_sens = st->Uf_sens.y;
     c->w_lp_ok = st->w_gb_lp.ready;
     c->w_gb_lp = st->w_gb_lp.y;
-    lag_feed(&st->Uf_ctrl, cal->a_em, c, HD_IN_U_EM_CTRL);   /* (2.22), exact ZOH */
-    lag_feed(&st->Uf_sens, cal->a_em, c, HD_IN_U_EM_SENS);
-    lag_feed(&st->w_gb_lp, cal->a_reinit, c, HD_IN_W_GB_SENS); /* Fig 4.5 */
+    lag_feed(&st->Uf_ctrl, cal->a_em, cal->lag_settle_n, c, HD_IN_U_EM_CTRL);   /* (2.22), exact ZOH */
+    lag_feed(&st->Uf_sens, cal->a_em, cal->lag_settle_n, c, HD_IN_U_EM_SENS);
+    lag_feed(&st->w_gb_lp, cal->a_reinit, cal->lag_settle_n, c, HD_IN_W_GB_SENS); /* Fig 4.5 */
 }
 
 /* A state that went non-finite (absurd but finite inputs) is cleared; the test is then
@@ -149,7 +183,7 @@ void hd_step(hd_state *st, const hd_input *in, hd_output *out)
     int32_t i;
 
     (void)memset(out, 0, sizeof *out);
-    load_inputs(in, &c);
+    load_inputs(st, in, &c);
     front_end(st, &c);
 
     for (i = 0; i < sys->n_tests; i++) {

@@ -62,6 +62,11 @@ typedef struct {
     hd_lag Uf_sens;                /* U~_em from U_em_sens through tau_em (2.22) */
     hd_lag w_gb_lp;                /* w_gb_sens through tau_reinit, for (4.8) */
     int32_t last_gear;             /* gear at the previous sample, -1 unknown */
+    hd_real in_prev[HD_N_INPUTS];  /* each input at the previous sample (where in range) */
+    hd_real in_last[HD_N_INPUTS];  /* each input's last accepted value */
+    uint32_t in_prev_ok;           /* bit HD_IN_x: in_prev holds the previous sample */
+    uint32_t in_last_ok;           /* bit HD_IN_x: in_last holds a value */
+    uint32_t in_acc_prev;          /* bit HD_IN_x: the previous sample was accepted */
     int32_t engaged_n;             /* samples the clutch has been engaged in this gear, saturating */
     hd_test_state test[HD_MAX_TESTS];
     uint32_t dtc;                  /* confirmed faults */

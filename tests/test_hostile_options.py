@@ -95,8 +95,11 @@ def test_sparse_bursts_keep_memory_bounded(tmp_path, drive):
     path = tmp_path / "sparse.log"
     write_frames(f, path)
     argv = ["replay", str(path), "--system", "ds1", "--out", str(tmp_path / "r.parquet"), "-q"]
-    code = ("import resource, sys; from hybridiag.cli import main; "
-            f"rc = main({argv!r}); print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss); sys.exit(rc)")
+    # VmHWM is the peak of this process's own memory; ru_maxrss would carry over the
+    # forking test worker's peak across exec
+    code = ("import sys; from hybridiag.cli import main; "
+            f"rc = main({argv!r}); "
+            "print([l.split()[1] for l in open('/proc/self/status') if l.startswith('VmHWM')][0]); sys.exit(rc)")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
                        env=dict(os.environ, OPENBLAS_NUM_THREADS="1"))
     assert r.returncode == 0, r.stderr

@@ -84,6 +84,18 @@ def _cusum_rows(p: dict, specs) -> list[str]:
     return rows
 
 
+def _input_rules(p: dict) -> tuple[list[float], list[float], list[float]]:
+    """in_min, in_max, in_slew in the order of the input vector (signals.DIAG_INPUTS)."""
+    from hybridiag.signals import DIAG_INPUTS
+
+    rng, slew = p["inputs"]["range"], p["inputs"]["slew"]
+    missing = [n for n in DIAG_INPUTS if n not in rng or n not in slew]
+    if missing:
+        raise SystemExit(f"gen_calib: params.toml [inputs.range] / [inputs.slew] lack {', '.join(missing)}")
+    return ([float(rng[n][0]) for n in DIAG_INPUTS], [float(rng[n][1]) for n in DIAG_INPUTS],
+            [float(slew[n]) for n in DIAG_INPUTS])
+
+
 def build_fields(p: dict, specs=None) -> list[tuple[str, str, str]]:
     """(C initialiser, field name, comment) in the order of hd_calib."""
     specs = specs or registry.all_specs()
@@ -100,6 +112,7 @@ def build_fields(p: dict, specs=None) -> list[tuple[str, str, str]]:
         return "{" + ", ".join(_lit(x) for x in xs) + "}"
 
     cus = _cusum_rows(p, specs)
+    lo, hi, slew = _input_rules(p)
     J_mj = em["J_em"] * em["u_em"] ** 2 + cl["J_c"] + eng["J_e"]
     return [
         (_lit(Ts), "Ts", "timing.Ts, s"),
@@ -150,6 +163,10 @@ def build_fields(p: dict, specs=None) -> list[tuple[str, str, str]]:
         (str(_samples(dg["clutch_settle"], Ts)), "settle_n", "diagnosis.clutch_settle / Ts"),
         (str(_samples(dg["cusum_holdoff"], Ts)), "holdoff_n", "diagnosis.cusum_holdoff / Ts"),
         (str(max(1, _samples(dg["debounce"], Ts))), "debounce_n", "diagnosis.debounce / Ts"),
+        (str(_samples(dg["lag_settle"], Ts)), "lag_settle_n", "diagnosis.lag_settle / Ts"),
+        (arr(lo), "in_min", "inputs.range, low end, in the order of the input vector"),
+        (arr(hi), "in_max", "inputs.range, high end"),
+        (arr(slew), "in_slew", "inputs.slew (0: no spike check)"),
         ("{\n        " + ",\n        ".join(cus) + "}", "cusum",
          f"diagnosis.{specs[0].name}..{specs[-1].name} nu, J (unused slots: 0, 1)"),
     ]
