@@ -316,9 +316,23 @@ class _Reorder:
         return p if p is not None else empty(0)
 
 
+# Above this share of the frames with known ids failing their checksum or length, the
+# DBC does not describe the log (a log's own damage stays far below it), and verdicts
+# from the frames that happen to pass would be wrong.
+MAX_BAD_FRAME_SHARE = 0.10
+
+
 def _check_usable(info: ReplayInfo, codec) -> None:
     r, s = info.read, info.sampler
     where = f"{r.path}: "
+    known = s.get("frames_in", 0) - s.get("unknown_ids", 0) - s.get("error_frames", 0)
+    bad = s.get("bad_checksum", 0) + s.get("bad_dlc", 0)
+    if info.segments and known > 0 and bad > MAX_BAD_FRAME_SHARE * known:
+        raise InputError(
+            f"{where}the DBC does not match the log: {bad} of {known} frames with known ids "
+            f"({100.0 * bad / known:.0f} %) have a wrong checksum ({s.get('bad_checksum', 0)}) "
+            f"or length ({s.get('bad_dlc', 0)})"
+        )
     if r.frames == 0:
         extra = f" ({r.summary()})" if (r.skipped or r.error) else ""
         raise InputError(f"{where}no CAN frames found{extra}")

@@ -18,6 +18,7 @@ J1939 semantics the codec applies (docs/can.md):
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -119,22 +120,54 @@ class Decoded:
         return int(np.count_nonzero(self.status == status))
 
 
+def _load_dbc(path: Path):
+    """The database of a DBC file, or one line saying why not (a UTF-8 byte-order mark,
+    which editors on Windows write, is read through)."""
+    if path.suffix.lower() != ".dbc":
+        raise InputError(f"cannot load DBC {path}: the CAN matrix must be a .dbc file")
+    try:
+        text = path.read_bytes().decode("utf-8-sig")
+    except OSError as e:
+        raise InputError(f"cannot load DBC {path}: {e.strerror}") from None
+    except UnicodeDecodeError:
+        try:
+            text = path.read_bytes().decode("cp1252")  # cantools' own default for DBC
+        except UnicodeDecodeError as e:
+            raise InputError(f"cannot load DBC {path}: not text ({e.reason})") from None
+    try:
+        return cantools.database.load_string(text, database_format="dbc", strict=True)
+    except Exception as e:  # noqa: BLE001 - any parse error of a user's file is one line
+        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise InputError(f"cannot load DBC {path}: {first}") from None
+
+
+def _check_signal(path: Path, m, s) -> None:
+    """A signal the codec (and the C table) can carry: unsigned little-endian integers
+    with a finite, non-zero scale and a range that holds at least one raw value."""
+    where = f"DBC {path}: {m.name}.{s.name}"
+    if s.byte_order != "little_endian" or s.is_signed or s.is_float:
+        raise InputError(f"{where}: only unsigned little-endian signals")
+    scale, offset = float(s.scale), float(s.offset)
+    if not (math.isfinite(scale) and scale > 0 and math.isfinite(offset)):
+        raise InputError(f"{where}: scale {s.scale} and offset {s.offset} must be finite, scale > 0")
+    lo = s.minimum if s.minimum is not None else offset
+    hi = s.maximum if s.maximum is not None else offset + ((1 << s.length) - 1) * scale
+    if not (math.isfinite(lo) and math.isfinite(hi)) or hi < offset or hi < lo:
+        raise InputError(f"{where}: range [{lo}, {hi}] holds no raw value (offset {offset})")
+
+
 class Codec:
     """The CAN matrix: lookup, pack and unpack. Build once (``Codec.default()``)."""
 
     def __init__(self, dbc: Path | str | None = None):
         path = Path(dbc) if dbc is not None else dbc_path()
-        try:
-            self.db = cantools.database.load_file(str(path), strict=True)
-        except (OSError, cantools.database.UnsupportedDatabaseFormatError) as e:
-            raise InputError(f"cannot load DBC {path}: {e}") from None
+        self.db = _load_dbc(path)
         self.path = path
         self.messages: list[MessageLayout] = []
         for i, m in enumerate(self.db.messages):
             sigs, cnt, crc, used = [], None, None, 0
             for s in m.signals:
-                if s.byte_order != "little_endian" or s.is_signed or s.is_float:
-                    raise InputError(f"DBC {path}: {m.name}.{s.name}: only unsigned little-endian signals")
+                _check_signal(path, m, s)
                 full = (1 << s.length) - 1
                 hi = s.maximum if s.maximum is not None else s.offset + full * s.scale
                 raw_max = min(full, int(round((hi - s.offset) / s.scale)))
