@@ -58,31 +58,38 @@ int main(void)
         CHECK(hd_truck_fuel_rate(cal, (hd_real)-5, (hd_real)100) == 0);
     }
 
-    /* (4.6) a and b: a w' + b = 0 for the plant's w_w' (docs/model.md, chassis) */
+    /* (4.6) a and b, checked by energy and power rather than by the torque balance they
+     * come from: a u_em is the inertia seen at the gearbox output, so a u_em w_gb^2 / 2
+     * must be the kinetic energy of the truck and its driveline (locked clutch, J_gb and
+     * J_mj turning at u_gb w_gb, (2.45)); and -b u_em w_gb must be the power that
+     * accelerates them: what leaves the gearbox, eta (T_mj - T_gb,l) w_mj (2.44), less
+     * what drag, brakes, rolling and grade take at the wheels, (T_d + T_b + T_r + T_g) w_w. */
     {
         hd_truck_dyn_in d;
         hd_real a, b;
-        const double u_gb = cal->ratios[5], m = 39800, w_gb = 30, Te = 1500, Tem = -80, Tb = 300, al = 0.02;
-        const double w_w = w_gb / cal->u_f, rw = cal->r_w;
-        const double Td = 0.5 * cal->rho_air * cal->C_d * cal->A_f * w_w * w_w * rw * rw * rw;
-        const double Tr = fmin(fmax(cal->k_roll_low * w_w, -m * cal->g * cal->C_r * rw), m * cal->g * cal->C_r * rw);
-        const double Tg = m * cal->g * rw * sin(al);
-        const double Tgbl = cal->T_gbl0 + cal->T_gbl1 * u_gb * w_gb;
-        const double Tmj = Te + cal->u_em * Tem;
-        const double eta = Tmj > Tgbl ? cal->eta_pos : cal->eta_neg;
-        const double Tgb = (Tmj - Tgbl) * eta * u_gb;
-        const double Jtot = (cal->J_gb + cal->J_mj) * u_gb * u_gb;
-        const double ww_dot = (Tgb * cal->u_f - Td - Tb - Tr - Tg) / (Jtot * cal->u_f * cal->u_f + m * rw * rw);
-        d.u_gb = (hd_real)u_gb;
-        d.m_v = (hd_real)m;
-        d.w_gb = (hd_real)w_gb;
-        d.w_in = (hd_real)(u_gb * w_gb);
-        d.T_e = (hd_real)Te;
-        d.T_em = (hd_real)Tem;
-        d.T_b = (hd_real)Tb;
-        d.alpha = (hd_real)al;
-        hd_truck_ab(cal, &d, &a, &b);
-        CHECK_NEAR((double)a * cal->u_f * ww_dot + (double)b, 0.0, 1e-3);
+        int32_t g;
+        for (g = 0; g < HD_N_GEARS; g += 3) {
+            const double u_gb = cal->ratios[g], m = 39800, w_gb = 30, Te = 1500, Tem = -80, Tb = 300, al = 0.02;
+            const double w_w = w_gb / cal->u_f, v = w_w * cal->r_w, w_mj = u_gb * w_gb;
+            const double E = 0.5 * m * v * v + 0.5 * (cal->J_gb + cal->J_mj) * w_mj * w_mj;
+            const double Tmj = Te + cal->u_em * Tem, Tgbl = cal->T_gbl0 + cal->T_gbl1 * w_mj;
+            const double eta = Tmj > Tgbl ? cal->eta_pos : cal->eta_neg;
+            const double F_res = 0.5 * cal->rho_air * cal->C_d * cal->A_f * v * v * cal->r_w /* T_d (2.53) */
+                                 + Tb + fmin(cal->k_roll_low * w_w, m * cal->g * cal->C_r * cal->r_w)
+                                 + m * cal->g * cal->r_w * sin(al);
+            const double P = eta * (Tmj - Tgbl) * w_mj - F_res * w_w;
+            d.u_gb = (hd_real)u_gb;
+            d.m_v = (hd_real)m;
+            d.w_gb = (hd_real)w_gb;
+            d.w_in = (hd_real)w_mj;
+            d.T_e = (hd_real)Te;
+            d.T_em = (hd_real)Tem;
+            d.T_b = (hd_real)Tb;
+            d.alpha = (hd_real)al;
+            hd_truck_ab(cal, &d, &a, &b);
+            CHECK_NEAR(0.5 * (double)a * cal->u_em * w_gb * w_gb, E, 1e-5 * E);
+            CHECK_NEAR(-(double)b * cal->u_em * w_gb, P, 1e-4 * fabs(P) + 1.0);
+        }
     }
     DONE("test_truck");
 }
