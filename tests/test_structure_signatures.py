@@ -82,7 +82,6 @@ def _declarations() -> dict[str, dict]:
     return {p.stem: tomllib.loads(p.read_text()) for p in sorted(SYSTEMS_DIR.glob("*.toml"))}
 
 
-@pytest.mark.skipif(not SYSTEMS_DIR.is_dir(), reason="no system declarations (hybridiag/data/systems)")
 @pytest.mark.parametrize("system", ["ds1", "ds2", "ds3"])
 def test_system_declarations_have_the_derived_signatures(system):
     """The registry's declaration of each thesis system: its tests' faults are the derived
