@@ -68,7 +68,18 @@ def main(argv: list[str]) -> int:
             if not same:
                 bad.append(k)
     if bad:
-        print(f"{len(bad)} of {len(keys)} columns differ, e.g. {', '.join(bad[:8])}")
+        print(f"{len(bad)} of {len(keys)} columns differ:")
+        with np.load(path) as ref:
+            for k in bad:
+                if k not in ref.files or k not in now:
+                    print(f"  {k}: only in {'the record' if k in ref.files else 'this run'}")
+                elif ref[k].dtype.kind == "f":
+                    d = np.abs(ref[k] - now[k].astype(np.float64))
+                    scale = np.maximum(np.abs(ref[k]), 1e-30)
+                    print(f"  {k}: {np.count_nonzero(d)} samples, max |diff| {d.max():.3g}, "
+                          f"max relative {np.max(d / scale):.3g}")
+                else:
+                    print(f"  {k}: {np.count_nonzero(ref[k] != now[k].astype(ref[k].dtype))} samples")
         return 1
     print(f"all {len(keys)} columns bit-identical "
           f"({len(FAULTS)} faulty noisy FTP75 runs x {len(SYSTEMS)} systems)")

@@ -14,19 +14,17 @@ bool hd_ds1_t1(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool fir
     return true;
 }
 
-/* Test 2: r = T_em,sens - T_em, T_em = U~_em k_a/R_em - w_em k_a k_i/R_em,
+/* Test 2: r = T_em,sens - T_em, T_em = (U~_em k_a - w_em k_a k_i)/R_em (2.25)-(2.26),
  * U~_em = U_em,ctrl through tau_em, w_em = u_em u_gb w_gb,sens (4.6.1). */
 bool hd_ds1_t2(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r)
 {
-    hd_real w_em, T_em;
+    (void)cal;
     (void)ts;
     (void)first;
     if (!c->Uf_ctrl_ok) {
         return false;
     }
-    w_em = cal->u_em * c->u_gb * c->x[HD_IN_W_GB_SENS];
-    T_em = c->Uf_ctrl * cal->k_a / cal->R_em - w_em * cal->k_a * cal->k_i / cal->R_em;
-    *r = c->x[HD_IN_T_EM_SENS] - T_em;
+    *r = c->x[HD_IN_T_EM_SENS] - c->T_em_ctrl; /* T_em of (2.25)-(2.26), hd_truck_T_em */
     return true;
 }
 
@@ -35,12 +33,10 @@ bool hd_ds1_t2(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool fir
  * SoC' = -I_b/Q_b from soc_ctrl (4.6.1). */
 bool hd_ds1_t3(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r)
 {
-    const hd_real I_em = c->x[HD_IN_I_EM_SENS];
-    const hd_real w_em = cal->u_em * c->u_gb * c->x[HD_IN_W_GB_SENS];
-    const hd_real Uf = I_em * cal->R_em + w_em * cal->k_i;
     const hd_real soc = hd_gen_soc(c, ts, first);
     hd_real I_b;
-    if (!hd_truck_I_b_from_power(cal, hd_truck_U_oc(cal, soc), I_em * Uf, &I_b)) {
+    /* P = I_em U~_em with U~_em = I_em R_em + w_em k_i (2.25), c->U_em_I */
+    if (!hd_truck_I_b_from_power(cal, hd_truck_U_oc(cal, soc), c->x[HD_IN_I_EM_SENS] * c->U_em_I, &I_b)) {
         return false;
     }
     *r = I_b - c->x[HD_IN_I_B_SENS];
@@ -54,7 +50,7 @@ bool hd_ds1_t4(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool fir
 {
     const hd_real I_b = c->x[HD_IN_I_B_SENS];
     const hd_real soc = hd_gen_soc(c, ts, first);
-    const hd_real U_b = cal->n_cells * hd_truck_U_oc(cal, soc) - cal->n_cells * cal->R_b * I_b;
+    const hd_real U_b = hd_truck_U_b(cal, soc, I_b); /* (2.8) */
     if (!c->Uf_sens_ok) {
         return false;
     }

@@ -20,13 +20,11 @@ bool hd_ds2_t1(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool fir
 bool hd_ds2_t2(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r)
 {
     const hd_real I_b_s = c->x[HD_IN_I_B_SENS];
-    const hd_real I_em = c->x[HD_IN_I_EM_SENS];
-    const hd_real w_em = cal->u_em * c->u_gb * c->x[HD_IN_W_GB_SENS];
-    const hd_real Uf = I_em * cal->R_em + w_em * cal->k_i;
     const hd_real soc = hd_gen_soc(c, ts, first);
-    const hd_real U_b = cal->n_cells * hd_truck_U_oc(cal, soc) - cal->n_cells * cal->R_b * I_b_s;
+    const hd_real U_b = hd_truck_U_b(cal, soc, I_b_s); /* (2.8) */
     hd_real I_b;
-    if (!hd_div(I_em * Uf, U_b, HD_EPS, &I_b)) {
+    /* U~_em = I_em R_em + w_em k_i (2.25): c->U_em_I */
+    if (!hd_div(c->x[HD_IN_I_EM_SENS] * c->U_em_I, U_b, HD_EPS, &I_b)) {
         return false;
     }
     *r = I_b_s - I_b;
@@ -39,14 +37,11 @@ bool hd_ds2_t2(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool fir
  * m_f,r from m_f_r integrated with mdot_f(ice_ctrl, w_e) (4.6.2). */
 bool hd_ds2_t3(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r)
 {
-    const hd_real w_e = c->x[HD_IN_W_E_SENS];
-    const hd_real w_gb = c->x[HD_IN_W_GB_SENS];
-    const hd_real w_em = cal->u_em * c->u_gb * w_gb;
     if (!c->Uf_ctrl_ok || !c->w_lp_ok) {
         return false;
     }
-    *r = hd_gen_dyn_test(cal, c, ts, first, w_gb, w_e,
-                         (c->Uf_ctrl * cal->k_a - w_em * cal->k_a * cal->k_i) / cal->R_em, c->w_gb_lp);
+    *r = hd_gen_dyn_test(cal, c, ts, first, c->x[HD_IN_W_GB_SENS], c->x[HD_IN_W_E_SENS], c->T_em_ctrl,
+                         c->w_gb_lp);
     return true;
 }
 
@@ -64,7 +59,7 @@ bool hd_ds2_t4(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool fir
         return false;
     }
     soc = hd_gen_soc(c, ts, first);
-    U_b = cal->n_cells * hd_truck_U_oc(cal, soc) - cal->n_cells * cal->R_b * I_b;
+    U_b = hd_truck_U_b(cal, soc, I_b); /* (2.8) */
     if (!hd_div(I_b * U_b, c->Uf_sens, cal->U_em_min, &I_em)) { /* (4.9) */
         return false;
     }

@@ -21,17 +21,16 @@ bool hd_ds3_t1(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool fir
 bool hd_ds3_t2(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r)
 {
     const hd_real U_bs = c->x[HD_IN_U_B_SENS_B];
-    const hd_real w_em = cal->u_em * c->u_gb * c->x[HD_IN_W_GB_SENS];
     hd_real I_em, I_b, soc;
     if (!c->Uf_ctrl_ok) {
         return false;
     }
-    I_em = (c->Uf_ctrl - w_em * cal->k_i) / cal->R_em;
+    I_em = (c->Uf_ctrl - c->w_em * cal->k_i) / cal->R_em; /* (2.25) */
     if (!hd_div(I_em * c->Uf_ctrl, U_bs, HD_EPS, &I_b)) {
         return false;
     }
     soc = hd_gen_soc(c, ts, first);
-    *r = U_bs - (cal->n_cells * hd_truck_U_oc(cal, soc) - cal->n_cells * cal->R_b * I_b);
+    *r = U_bs - hd_truck_U_b(cal, soc, I_b); /* (2.8) */
     hd_gen_soc_advance(cal, ts, I_b);
     return true;
 }
@@ -39,13 +38,11 @@ bool hd_ds3_t2(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool fir
 /* Test 3 (B.2): T_em = (U~_em k_a - w_em k_a k_i)/R_em, U~_em from U_em,ctrl. */
 bool hd_ds3_t3(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r)
 {
-    const hd_real w_gb = c->x[HD_IN_W_GB_SENS];
-    const hd_real w_em = cal->u_em * c->u_gb * w_gb;
     if (!c->Uf_ctrl_ok || !c->w_lp_ok) {
         return false;
     }
-    *r = hd_gen_dyn_test(cal, c, ts, first, w_gb, c->u_gb * w_gb, /* w_e = w_mj */
-                         (c->Uf_ctrl * cal->k_a - w_em * cal->k_a * cal->k_i) / cal->R_em, c->w_gb_lp);
+    *r = hd_gen_dyn_test(cal, c, ts, first, c->x[HD_IN_W_GB_SENS], c->w_mj, c->T_em_ctrl, /* w_e = w_mj */
+                         c->w_gb_lp);
     return true;
 }
 
@@ -60,7 +57,6 @@ bool hd_ds3_t4(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool fir
     hd_truck_dyn_in d;
     hd_real a, b0, b1, r0, r1, soc, U_oc, I_b, P, h, disc, sq;
     const hd_real w_gb = c->x[HD_IN_W_GB_SENS];
-    const hd_real w_em = cal->u_em * c->u_gb * w_gb;
     const hd_real U_b = c->x[HD_IN_U_B_SENS_A];
     if (!c->w_lp_ok) {
         return false;
@@ -69,10 +65,10 @@ bool hd_ds3_t4(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool fir
     U_oc = hd_truck_U_oc(cal, soc);
     I_b = (U_oc - U_b / cal->n_cells) / cal->R_b;
     P = I_b * U_b;
-    h = w_em * cal->k_i / ((hd_real)2 * cal->R_em);
+    h = c->w_em * cal->k_i / ((hd_real)2 * cal->R_em);
     disc = hd_fmax(h * h + P / cal->R_em, (hd_real)0); /* (4.11) */
     sq = hd_sqrt(disc);
-    hd_gen_dyn_in(cal, c, ts, first, w_gb, c->u_gb * w_gb, &d); /* w_e = w_mj */
+    hd_gen_dyn_in(cal, c, ts, first, w_gb, c->w_mj, &d); /* w_e = w_mj */
     d.T_em = cal->k_a * (-h + sq);
     hd_truck_ab(cal, &d, &a, &b0);
     d.T_em = cal->k_a * (-h - sq);
@@ -101,7 +97,7 @@ bool hd_ds3_t5(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool fir
     if (!hd_div(I_b * U_b, c->Uf_ctrl, cal->U_em_min, &I_em)) {
         return false;
     }
-    *r = hd_gen_dyn_test(cal, c, ts, first, w_gb, c->u_gb * w_gb, cal->k_a * I_em, /* w_e = w_mj */
+    *r = hd_gen_dyn_test(cal, c, ts, first, w_gb, c->w_mj, cal->k_a * I_em, /* w_e = w_mj */
                          c->w_gb_lp);
     hd_gen_soc_advance(cal, ts, I_b);
     return true;

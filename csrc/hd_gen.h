@@ -46,6 +46,30 @@ static inline void hd_gen_fuel_advance(const hd_calib *cal, const hd_ctx *c, hd_
                        (hd_real)0, (hd_real)0.5 * cal->m_v0);
 }
 
+/* sin(alpha) of this sample (2.54), computed once per sample. */
+static inline hd_real hd_gen_sin_alpha(const hd_ctx *c)
+{
+    hd_memo *m = c->memo;
+    if (!m->sin_ok) {
+        m->sin_alpha = hd_truck_sin(c->x[HD_IN_ALPHA]);
+        m->sin_ok = true;
+    }
+    return m->sin_alpha;
+}
+
+/* T_e from ice_ctrl at engine speed w_e (A.3.2), once per sample and speed: the tests
+ * of a system mostly share w_e (DS2: w_e,sens; DS3: w_mj). */
+static inline hd_real hd_gen_T_e(const hd_calib *cal, const hd_ctx *c, hd_real w_e)
+{
+    hd_memo *m = c->memo;
+    if (!m->T_e_ok || !(m->T_e_w == w_e)) {
+        m->T_e = hd_truck_T_e(cal, c->x[HD_IN_ICE_CTRL], w_e);
+        m->T_e_w = w_e;
+        m->T_e_ok = true;
+    }
+    return m->T_e;
+}
+
 /* The known part of (4.6)'s inputs, shared by every dynamic test: gear ratio, vehicle
  * mass from the fuel integrator, w_gb, the engine torque from ice_ctrl at engine speed
  * w_e (DS2: w_e,sens; DS3: w_mj = u_gb w_gb, B.2-B.5), T_b = T_b,ctrl and alpha. The
@@ -57,10 +81,10 @@ static inline void hd_gen_dyn_in(const hd_calib *cal, const hd_ctx *c, hd_test_s
     d->m_v = hd_gen_m_v(cal, c, ts, first);
     d->w_gb = w_gb;
     d->w_in = w_e;
-    d->T_e = hd_truck_T_e(cal, c->x[HD_IN_ICE_CTRL], w_e);
+    d->T_e = hd_gen_T_e(cal, c, w_e);
     d->T_em = (hd_real)0;
     d->T_b = c->x[HD_IN_T_B_CTRL];
-    d->alpha = c->x[HD_IN_ALPHA];
+    d->sin_alpha = hd_gen_sin_alpha(c);
 }
 
 /* Dynamic residual of r~ = a w' + b through (4.7), re-initialised by (4.8) from w_lp

@@ -54,4 +54,29 @@ static inline void hd_input_values(const hd_input *in, hd_real *v)
     v[HD_IN_U_B_SENS_B] = in->U_b_sens_b;
 }
 
+/* The address of field i (HD_IN_x, 0 .. HD_N_INPUTS - 1) of an hd_input. */
+static inline hd_real *hd_input_field(hd_input *in, int32_t i)
+{
+    hd_real *f[HD_N_INPUTS];
+    f[HD_IN_GEAR] = &in->gear;
+    f[HD_IN_CLUTCH_PED] = &in->clutch_ped;
+    f[HD_IN_U_EM_CTRL] = &in->U_em_ctrl;
+    f[HD_IN_T_EM_REQ] = &in->T_em_req;
+    f[HD_IN_ICE_CTRL] = &in->ice_ctrl;
+    f[HD_IN_T_B_CTRL] = &in->T_b_ctrl;
+    f[HD_IN_ALPHA] = &in->alpha;
+    f[HD_IN_SOC_CTRL] = &in->soc_ctrl;
+    f[HD_IN_M_F_R] = &in->m_f_r;
+    f[HD_IN_W_GB_SENS] = &in->w_gb_sens;
+    f[HD_IN_W_E_SENS] = &in->w_e_sens;
+    f[HD_IN_W_EM_SENS] = &in->w_em_sens;
+    f[HD_IN_I_B_SENS] = &in->I_b_sens;
+    f[HD_IN_I_EM_SENS] = &in->I_em_sens;
+    f[HD_IN_U_EM_SENS] = &in->U_em_sens;
+    f[HD_IN_T_EM_SENS] = &in->T_em_sens;
+    f[HD_IN_U_B_SENS_A] = &in->U_b_sens_a;
+    f[HD_IN_U_B_SENS_B] = &in->U_b_sens_b;
+    return f[i];
+}
+
 #endif

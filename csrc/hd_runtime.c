@@ -113,6 +113,18 @@ static void front_end(hd_state *st, hd_ctx *c)
     c->Uf_sens = st->Uf_sens.y;
     c->w_lp_ok = st->w_gb_lp.ready;
     c->w_gb_lp = st->w_gb_lp.y;
+    /* the truck quantities the tests share; every test that reads them needs a gear */
+    if (c->gear >= 1) {
+        c->w_em = hd_truck_w_em(cal, c->u_gb, c->x[HD_IN_W_GB_SENS]);    /* (4.6.1) */
+        c->w_mj = c->u_gb * c->x[HD_IN_W_GB_SENS];
+        c->T_em_ctrl = hd_truck_T_em(cal, c->Uf_ctrl, c->w_em);           /* (2.25)-(2.26) */
+        c->U_em_I = hd_truck_U_em(cal, c->x[HD_IN_I_EM_SENS], c->w_em);   /* (2.25) */
+    } else {
+        c->w_em = (hd_real)0;
+        c->w_mj = (hd_real)0;
+        c->T_em_ctrl = (hd_real)0;
+        c->U_em_I = (hd_real)0;
+    }
     lag_feed(&st->Uf_ctrl, cal->a_em, c, HD_IN_U_EM_CTRL);   /* (2.22), exact ZOH */
     lag_feed(&st->Uf_sens, cal->a_em, c, HD_IN_U_EM_SENS);
     lag_feed(&st->w_gb_lp, cal->a_reinit, c, HD_IN_W_GB_SENS); /* Fig 4.5 */
@@ -144,9 +156,13 @@ void hd_step(hd_state *st, const hd_input *in, hd_output *out)
     uint32_t sig[HD_MAX_TESTS];
     uint32_t single;
     hd_ctx c;
+    hd_memo memo;
     int32_t i;
 
     memset(out, 0, sizeof *out);
+    memo.sin_ok = false;
+    memo.T_e_ok = false;
+    c.memo = &memo;
     load_inputs(in, &c);
     front_end(st, &c);
 

@@ -12,6 +12,17 @@
 #define HD_SYSTEM_H
 #include "hd_runtime.h"
 
+/* One-entry caches of pure functions of this sample's values (hd_gen.h): tests that
+ * evaluate the same function of the same value share the work, bit for bit. Cleared
+ * at every sample; written through hd_ctx.memo. */
+typedef struct {
+    bool sin_ok;
+    hd_real sin_alpha;  /* hd_truck_sin of the alpha input */
+    bool T_e_ok;
+    hd_real T_e_w;      /* engine speed of the cached T_e */
+    hd_real T_e;        /* hd_truck_T_e(ice_ctrl, T_e_w) */
+} hd_memo;
+
 /* What the runtime knows at a sample, shared by every test of the system. */
 typedef struct {
     hd_real x[HD_N_INPUTS]; /* input values, index HD_IN_x; 0 where unavailable */
@@ -25,6 +36,14 @@ typedef struct {
     hd_real Uf_sens;        /* U~_em of U_em_sens at this sample, V (2.22) */
     bool w_lp_ok;
     hd_real w_gb_lp;        /* w_gb_sens through tau_reinit, rad/s (4.8) */
+    /* Truck quantities of this sample that several tests use, computed once by the
+     * runtime (hd_truck.h) when a gear is selected (1..12), else 0: a test that reads
+     * them has the gear (or clutch) flag and needs their inputs. */
+    hd_real w_em;           /* u_em u_gb w_gb,sens, rad/s (4.6.1) */
+    hd_real w_mj;           /* u_gb w_gb,sens, the joint (= engine, clutch engaged) speed, rad/s */
+    hd_real T_em_ctrl;      /* T_em from U~_em of U_em_ctrl at w_em, Nm (2.25)-(2.26); with Uf_ctrl_ok */
+    hd_real U_em_I;         /* U~_em = I_em,sens R_em + w_em k_i, V (2.25) */
+    hd_memo *memo;          /* this sample's caches (hd_gen_sin_alpha, hd_gen_T_e) */
 } hd_ctx;
 
 /* Residual generator: r at this sample and the state moved to the next one.

@@ -108,7 +108,7 @@ void hd_truck_ab(const hd_calib *cal, const hd_truck_dyn_in *in, hd_real *a, hd_
     const hd_real T_d = (hd_real)0.5 * cal->rho_air * cal->C_d * cal->A_f * w_w * w_w * rw * rw * rw;
     const hd_real T_rmax = in->m_v * cal->g * cal->C_r * rw;
     const hd_real T_r = hd_clamp(cal->k_roll_low * w_w, -hd_fabs(T_rmax), hd_fabs(T_rmax)); /* (2.52) */
-    const hd_real T_g = in->m_v * cal->g * rw * hd_truck_sin(in->alpha);                 /* (2.54) */
+    const hd_real T_g = in->m_v * cal->g * rw * in->sin_alpha;                           /* (2.54) */
     const hd_real T_gbl = hd_truck_T_gbl(cal, in->w_in);
     const hd_real T_mj = in->T_e + cal->u_em * in->T_em;                                 /* (2.42) */
     const hd_real eta = hd_truck_eta(cal, T_mj, T_gbl);

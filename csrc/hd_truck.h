@@ -47,6 +47,38 @@ hd_real hd_truck_U_oc(const hd_calib *cal, hd_real soc);
  * false if the discriminant is negative or n U_oc <= 0. */
 bool hd_truck_I_b_from_power(const hd_calib *cal, hd_real U_oc_cell, hd_real P, hd_real *I_b);
 
+/* The small EM and battery relations every system uses. Inline: they cost less than a
+ * call; one definition each, here. */
+
+/* EM speed w_em = u_em u_gb w_gb, rad/s (4.6.1, (2.42)): the joint turns at u_gb w_gb,
+ * the EM at u_em times that. */
+static inline hd_real hd_truck_w_em(const hd_calib *cal, hd_real u_gb, hd_real w_gb)
+{
+    return cal->u_em * u_gb * w_gb;
+}
+
+/* EM torque from the filtered voltage U~_em at speed w_em, Nm (2.25)-(2.26):
+ * T_em = k_a I_em, I_em = (U~_em - k_i w_em)/R_em, evaluated as
+ * (U~_em k_a - w_em k_a k_i)/R_em (one division). */
+static inline hd_real hd_truck_T_em(const hd_calib *cal, hd_real U_em_f, hd_real w_em)
+{
+    return (U_em_f * cal->k_a - w_em * cal->k_a * cal->k_i) / cal->R_em;
+}
+
+/* Filtered EM voltage that drives current I_em at speed w_em, V (2.25):
+ * U~_em = I_em R_em + w_em k_i. */
+static inline hd_real hd_truck_U_em(const hd_calib *cal, hd_real I_em, hd_real w_em)
+{
+    return I_em * cal->R_em + w_em * cal->k_i;
+}
+
+/* Battery terminal voltage at state of charge soc and current I_b, V (2.8), A.3.3:
+ * U_b = n U_oc(SoC) - n R_b I_b. */
+static inline hd_real hd_truck_U_b(const hd_calib *cal, hd_real soc, hd_real I_b)
+{
+    return cal->n_cells * hd_truck_U_oc(cal, soc) - cal->n_cells * cal->R_b * I_b;
+}
+
 /* J_tot = (J_gb + J_mj) u_gb^2, kg m^2 ((4.6)/App. B form, THESIS_MAP). */
 hd_real hd_truck_J_tot(const hd_calib *cal, hd_real u_gb);
 
@@ -59,7 +91,7 @@ typedef struct {
     hd_real T_e;   /* engine torque, Nm */
     hd_real T_em;  /* EM torque, Nm */
     hd_real T_b;   /* mechanical brake torque at the wheels, Nm */
-    hd_real alpha; /* road grade angle, rad */
+    hd_real sin_alpha; /* sin of the road grade angle alpha, hd_truck_sin */
 } hd_truck_dyn_in;
 
 /* r~ = a w_gb' + b (4.6):

@@ -100,7 +100,11 @@ def render_registry_h(specs) -> str:
               "/* The fields of an hd_input in index order (HD_IN_x). */",
               "static inline void hd_input_values(const hd_input *in, hd_real *v)", "{"]
     lines += [f"    v[{c_input(n)}] = in->{n};" for n, _ in DIAG_INPUT_DOC]
-    lines += ["}", "", "#endif", ""]
+    lines += ["}", "", "/* The address of field i (HD_IN_x, 0 .. HD_N_INPUTS - 1) of an hd_input. */",
+              "static inline hd_real *hd_input_field(hd_input *in, int32_t i)", "{",
+              "    hd_real *f[HD_N_INPUTS];"]
+    lines += [f"    f[{c_input(n)}] = &in->{n};" for n, _ in DIAG_INPUT_DOC]
+    lines += ["    return f[i];", "}", "", "#endif", ""]
     return "\n".join(lines)
 
 

@@ -1,6 +1,7 @@
 /* Guards: NaN, +-Inf, zero and absurd inputs keep every output finite, T >= 0, the
  * state finite, and make the tests that need the input invalid. */
 #include "hd_runtime.h"
+#include "hd_registry.h"
 #include "hd_calib_default.h"
 #include "hd_check.h"
 #include "scenario.h"
@@ -8,12 +9,7 @@
 
 static hd_real *field(hd_input *in, int i)
 {
-    hd_real *f[HD_N_INPUTS] = {
-        &in->gear, &in->clutch_ped, &in->U_em_ctrl, &in->T_em_req, &in->ice_ctrl, &in->T_b_ctrl,
-        &in->alpha, &in->soc_ctrl, &in->m_f_r, &in->w_gb_sens, &in->w_e_sens, &in->w_em_sens,
-        &in->I_b_sens, &in->I_em_sens, &in->U_em_sens, &in->T_em_sens, &in->U_b_sens_a, &in->U_b_sens_b,
-    };
-    return f[i];
+    return hd_input_field(in, (int32_t)i); /* the generated input order (hd_registry.h) */
 }
 
 static int finite_output(const hd_output *o)

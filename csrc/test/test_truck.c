@@ -26,6 +26,18 @@ int main(void)
     CHECK(hd_truck_U_oc(cal, (hd_real)-1) == cal->U_oc[0]);
     CHECK(hd_truck_U_oc(cal, (hd_real)2) == cal->U_oc[HD_UOC_N - 1]);
 
+    /* the shared EM and battery relations against their equations in double */
+    {
+        const double Uf = 300.0, w = 120.0, I = 80.0, soc = 0.55;
+        const double w_em = cal->u_em * 1.5 * w;
+        CHECK_NEAR(hd_truck_w_em(cal, (hd_real)1.5, (hd_real)w), w_em, 1e-4);
+        CHECK_NEAR(hd_truck_T_em(cal, (hd_real)Uf, (hd_real)w_em), cal->k_a * (Uf - cal->k_i * w_em) / cal->R_em,
+                   1e-6 * cal->k_a * Uf / cal->R_em);                                        /* (2.25)-(2.26) */
+        CHECK_NEAR(hd_truck_U_em(cal, (hd_real)I, (hd_real)w_em), I * cal->R_em + w_em * cal->k_i, 1e-4); /* (2.25) */
+        CHECK_NEAR(hd_truck_U_b(cal, (hd_real)soc, (hd_real)I),
+                   cal->n_cells * 0.5 * (cal->U_oc[6] + cal->U_oc[7]) - cal->n_cells * cal->R_b * I, 1e-3); /* (2.8) */
+    }
+
     /* gear */
     CHECK(hd_truck_gear(0) == 0 && hd_truck_gear(12) == 12 && hd_truck_gear((hd_real)7.0002) == 7);
     CHECK(hd_truck_gear((hd_real)6.5) == -1 && hd_truck_gear(-1) == -1 && hd_truck_gear(13) == -1);
@@ -80,7 +92,7 @@ int main(void)
         d.T_e = (hd_real)Te;
         d.T_em = (hd_real)Tem;
         d.T_b = (hd_real)Tb;
-        d.alpha = (hd_real)al;
+        d.sin_alpha = hd_truck_sin((hd_real)al);
         hd_truck_ab(cal, &d, &a, &b);
         CHECK_NEAR((double)a * cal->u_f * ww_dot + (double)b, 0.0, 1e-3);
     }
