@@ -79,6 +79,6 @@ struct hd_system {
 };
 typedef struct hd_system hd_system;
 
-#define HD_BIT(i) (1u << (i))
+#define HD_BIT(i) ((uint32_t)1u << (uint32_t)(i)) /* i in 0 .. 31 */
 
 #endif
