@@ -51,7 +51,7 @@ SENSOR_FAULT: dict[str, str] = {
 # The component faults (4.3a)-(4.3d), in the vocabulary's order.
 COMPONENT_FAULTS: tuple[str, ...] = ("f_em_ka", "f_em_R", "f_pe", "f_b_sc")
 
-# Each system's own sensors and monitored faults (4.5, 4.6; thesis_tables.json).
+# Each system's own sensors and monitored faults (4.5, 4.6; the system declarations, hybridiag/data/systems/).
 SYSTEM_SENSORS: dict[str, tuple[str, ...]] = {
     "ds1": ("w_gb_sens", "I_b_sens", "I_em_sens", "U_em_sens", "T_em_sens"),
     "ds2": ("w_e_sens", "w_gb_sens", "I_b_sens", "I_em_sens", "U_em_sens"),
