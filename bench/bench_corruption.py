@@ -19,6 +19,8 @@ with one corrupted sample of each input per kind at 20 positions after the onset
 confirmed DTC at the end must still be the injected fault alone.
 
     python bench/bench_corruption.py [--positions 100] [--seed 0] [--systems ds1,ds2,ds3]
+    python bench/bench_corruption.py --slew     the largest one-sample change of every
+                                               input on the tuning drives (params [inputs.slew])
 """
 
 from __future__ import annotations
@@ -131,8 +133,9 @@ def _used_inputs(system):
 
 
 def faulty(system, cycle, seed, positions):
-    from hybridiag import Diagnoser
     from hybridiag.sim import simulate
+
+    from hybridiag import Diagnoser
 
     out = {"runs": 0, "isolated": 0}
     fails = []
@@ -158,6 +161,24 @@ def faulty(system, cycle, seed, positions):
     return out, fails
 
 
+def slew_table(seed: int = 1000) -> None:
+    """The largest one-sample change and the range of every input on the tuning drives."""
+    from hybridiag.sim import simulate
+
+    from hybridiag.signals import DIAG_INPUTS
+
+    rows: dict[str, list[float]] = {}
+    for cycle in ("ftp75", "highway"):
+        df = simulate(cycle, seed=seed)
+        for c in DIAG_INPUTS:
+            x = df[c].to_numpy(float)
+            r = rows.setdefault(c, [0.0, np.inf, -np.inf])
+            r[0] = max(r[0], float(np.abs(np.diff(x)).max()))
+            r[1], r[2] = min(r[1], float(x.min())), max(r[2], float(x.max()))
+    for c, (d, lo, hi) in rows.items():
+        print(f"{c:12s} largest one-sample change {d:10.4g}   range [{lo:10.4g}, {hi:10.4g}]")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--positions", type=int, default=100)
@@ -165,7 +186,12 @@ def main() -> int:
     ap.add_argument("--systems", default="ds1,ds2,ds3")
     ap.add_argument("--cycles", default="ftp75,highway")
     ap.add_argument("--no-faulty", action="store_true")
+    ap.add_argument("--slew", action="store_true",
+                    help="print the inputs' one-sample changes on tuning seed 1000")
     args = ap.parse_args()
+    if args.slew:
+        slew_table()
+        return 0
     t0 = time.process_time()
     total = {"alarm": 0, "dtc": 0, "not_back": 0, "windows": 0}
     worst = []
