@@ -8,7 +8,7 @@ import sys
 import threading
 
 from ..errors import InputError
-from ..signals import SYSTEMS
+from ..systems import SYSTEMS
 from ..validate import in_range
 from .options import add_bus_arguments, check_paths
 
