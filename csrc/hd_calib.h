@@ -20,9 +20,6 @@ typedef struct {
     /* engine (2.34)-(2.37), A.3.2 */
     hd_real N_cyl;       /* cylinders, > 0 */
     hd_real S;           /* stroke, m, > 0 */
-    /* MISRA C:2012 Rule 5.5 deviation (docs/porting.md): B is the thesis's bore; the
-     * macro B of hd_ds*.c (an input bit) is local to those files and #undef'd there. */
-    /* cppcheck-suppress misra-c2012-5.5 */
     hd_real B;           /* bore, m, > 0 */
     hd_real eta_ei;      /* indicated efficiency, (0, 1] */
     hd_real k1;          /* ETH friction constant, Pa */
