@@ -261,15 +261,37 @@ def run(args: argparse.Namespace) -> int:
 
     check_output(out, TABLE_SUFFIXES, "--out")
     if args.plot:
-        Path(args.plot).mkdir(parents=True, exist_ok=True)
+        _plot_dir(args.plot)
     jobs = plan(systems, cycles, range(args.seed_base, args.seed_base + args.seeds), faults,
                 args.duration, args.plot)
     table = run_campaign(jobs, n_jobs=min(args.jobs, len(jobs)), progress=not args.quiet)
-    if out.suffix == ".csv":
-        table.to_csv(out, index=False)
-    else:
-        table.to_parquet(out, index=False)
+    from .formats.outfile import replacing
+
+    with replacing(out, "--out") as tmp:
+        if out.suffix == ".csv":
+            table.to_csv(tmp, index=False)
+        else:
+            table.to_parquet(tmp, index=False)
     with pd.option_context("display.width", 160, "display.max_rows", 200):
         print(summary(table).to_string(index=False))
     print(f"wrote {len(table)} rows to {out}")
     return 0
+
+
+def _plot_dir(path: str) -> None:
+    """The figures' folder: made if missing, but only inside a folder that exists (a typo
+    must not make a tree of folders), and checked writable before the campaign runs."""
+    from .formats.outfile import check_output
+
+    d = Path(path)
+    if d.exists() and not d.is_dir():
+        raise InputError(f"--plot {path} is not a directory")
+    if not d.exists():
+        parent = d.absolute().parent
+        if not parent.is_dir():
+            raise InputError(f"--plot {path}: directory {parent} does not exist")
+        try:
+            d.mkdir()
+        except OSError as e:
+            raise InputError(f"--plot {path}: cannot create it: {e.strerror or e}") from None
+    check_output(d / "probe.png", (".png",), "--plot")

@@ -11,3 +11,7 @@ class ParameterError(HybridiagError):
 
 class InputError(HybridiagError):
     """Bad user input: an unknown name, a malformed file, an impossible option value."""
+
+
+class OutputError(HybridiagError):
+    """An output could not be written (a full disk, an I/O error); nothing partial is left."""

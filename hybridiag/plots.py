@@ -53,8 +53,7 @@ def plot_test_quantities(verdicts: pd.DataFrame, system: str, out: str | Path,
     head = title or f"{system.upper()}" + (f", fault {fault}" if fault else "")
     axes[0, 0].set_title(head + "  (shaded: test invalid; dashed: threshold)", fontsize=9)
     fig.tight_layout()
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
+    out = Path(out)  # its folder exists: the command checked it (no folders made here)
     fig.savefig(out, dpi=110)
     plt.close(fig)
     return out

@@ -37,6 +37,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--end", type=float, metavar="S", help="seconds from the log's first frame")
     p.add_argument("--out", metavar="FILE", help="per-sample verdicts: .parquet, .csv or .mcap")
     p.add_argument("--plot", metavar="FIG.png", help="thesis-style Tn figure (one per system)")
+    p.add_argument("--onset", type=float, metavar="S",
+                   help="mark a known fault onset on the figure (s, on the replay's time axis)")
     p.add_argument("--jobs", type=int, default=1, metavar="N", help="logs replayed in parallel")
     p.add_argument("--chunk", type=int, default=DEFAULT_CHUNK, metavar="FRAMES",
                    help=f"frames per chunk (memory bound; default {DEFAULT_CHUNK})")
@@ -56,21 +58,51 @@ class Options:
     chunk: int
     max_gap: float
     progress: bool
+    tags: dict | None = None
+    onset: float | None = None
 
 
-def _named(path: str | None, log: str, many: bool, system: str | None = None) -> str | None:
+def _named(path: str | None, log: str, many: bool, system: str | None = None,
+           tag: str | None = None) -> str | None:
+    """The output for ``log``: ``path`` itself, or with several logs ``<stem>_<tag>``
+    (``tag``: the log's name without its suffixes, made unique by :func:`log_tags`)."""
     if path is None:
         return None
     stem, suffix = os.path.splitext(path)
     if many:
-        name = os.path.basename(log)
-        for s in (".gz", os.path.splitext(name[:-3] if name.endswith(".gz") else name)[1]):
-            if s and name.endswith(s):
-                name = name[: -len(s)]
-        stem = f"{stem}_{name}"
+        stem = f"{stem}_{tag or _log_name(log)}"
     if system is not None:
         stem = f"{stem}_{system}"
     return stem + suffix
+
+
+def _log_name(log: str) -> str:
+    name = os.path.basename(log)
+    for s in (".gz", os.path.splitext(name[:-3] if name.endswith(".gz") else name)[1]):
+        if s and name.endswith(s):
+            name = name[: -len(s)]
+    return name
+
+
+def log_tags(logs: list[str]) -> dict[str, str]:
+    """A distinct output tag per log: its name, or for logs of one name in several
+    folders the folder too (``a/run.log``, ``b/run.log`` -> ``a_run``, ``b_run``), or a
+    running number as the last resort."""
+    tags = {log: _log_name(log) for log in logs}
+    counts: dict[str, int] = {}
+    for t in tags.values():
+        counts[t] = counts.get(t, 0) + 1
+    for log in logs:
+        if counts[tags[log]] > 1:
+            folder = os.path.basename(os.path.dirname(os.path.abspath(log))) or "root"
+            tags[log] = f"{folder}_{tags[log]}"
+    seen: dict[str, int] = {}
+    for i, log in enumerate(logs):
+        t = tags[log]
+        if t in seen:
+            tags[log] = f"{t}_{i + 1}"
+        seen[tags[log]] = i
+    return tags
 
 
 class _PlotKeeper:
@@ -92,14 +124,18 @@ class _PlotKeeper:
                 np.where(np.isfinite(x), x, -np.inf), axis=1)
         self.parts.append(pd.DataFrame(d))
 
-    def draw(self, path: str, systems, log: str, many: bool) -> list[str]:
+    def draw(self, path: str, systems, log: str, many: bool, tag: str | None = None,
+             onset: float | None = None) -> list[str]:
+        from hybridiag.formats.outfile import replacing
         from hybridiag.plots import plot_test_quantities
 
         df = pd.concat(self.parts, ignore_index=True)
         out = []
         for s in systems:
-            target = _named(path, log, many, s if len(systems) > 1 else None)
-            plot_test_quantities(df, s, target, title=f"{s.upper()} - {os.path.basename(log)}")
+            target = _named(path, log, many, s if len(systems) > 1 else None, tag)
+            with replacing(target, "--plot") as tmp:
+                plot_test_quantities(df, s, tmp, t0=onset,
+                                     title=f"{s.upper()} - {os.path.basename(log)}")
             out.append(target)
         return out
 
@@ -119,10 +155,15 @@ def run_one(log: str, opt: Options, many: bool) -> tuple[str | None, dict | None
 
 
 def _run_one(log: str, opt: Options, many: bool) -> tuple[str, dict]:
+    from contextlib import ExitStack
+
+    from hybridiag.formats.outfile import replacing
+
     systems = systems_of(opt.system)
     info = ReplayInfo(log, systems, ReadReport(log))
     summary = Summary(systems)
-    sink = Sink(_named(opt.out, log, many), systems) if opt.out else None
+    tag = (opt.tags or {}).get(log)
+    target = _named(opt.out, log, many, tag=tag) if opt.out is not None else None
     keeper = _PlotKeeper() if opt.plot else None
     bar = None
     if opt.progress:
@@ -130,33 +171,61 @@ def _run_one(log: str, opt: Options, many: bool) -> tuple[str, dict]:
 
         bar = tqdm(unit=" frames", unit_scale=True, desc=os.path.basename(log), leave=False,
                    disable=None, file=sys.stderr)
-    try:
-        for inputs, verdicts in stream(
-            log, systems, start=opt.start, end=opt.end, dbc=opt.dbc, chunk=opt.chunk,
-            max_gap=opt.max_gap, info=info, progress=bar.update if bar is not None else None,
-        ):
-            summary.update(verdicts)
-            if sink is not None:
-                sink.write(inputs, verdicts, info.t0_log or 0.0)
-            if keeper is not None:
-                keeper.add(verdicts)
-    except BaseException:
-        if sink is not None:
-            sink.close()
-            if os.path.exists(sink.path):
-                os.remove(sink.path)  # no half-written results file named like a good one
-        raise
-    finally:
-        if bar is not None:
-            bar.close()
-    if sink is not None:
-        sink.close()
+    with ExitStack() as stack:
+        # the results go to a temporary name, renamed to the target when complete: a
+        # failure leaves whatever the target was (never a half file, never a deletion)
+        sink = None
+        if target is not None:
+            from hybridiag.formats.results import provenance
+
+            meta = provenance(systems, source=os.path.abspath(log), dbc=opt.dbc, command="replay")
+            sink = Sink(stack.enter_context(replacing(target, "--out")), systems, meta=meta,
+                        dbc=opt.dbc)
+            stack.callback(sink.close)
+        try:
+            for inputs, verdicts in stream(
+                log, systems, start=opt.start, end=opt.end, dbc=opt.dbc, chunk=opt.chunk,
+                max_gap=opt.max_gap, info=info, progress=bar.update if bar is not None else None,
+            ):
+                summary.update(verdicts)
+                if sink is not None:
+                    sink.write(inputs, verdicts, info.t0_log or 0.0)
+                if keeper is not None:
+                    keeper.add(verdicts)
+        finally:
+            if bar is not None:
+                bar.close()
     out = text(info, summary)
-    if sink is not None:
-        out += f"\n  verdicts -> {sink.path}"
+    if target is not None:
+        out += f"\n  verdicts -> {target}"
     if keeper is not None:
-        out += "\n  figure -> " + ", ".join(keeper.draw(opt.plot, systems, log, many))
+        out += "\n  figure -> " + ", ".join(keeper.draw(opt.plot, systems, log, many, tag, opt.onset))
     return out, row(info, summary)
+
+
+def check_run_outputs(args: argparse.Namespace, tags: dict[str, str]) -> None:
+    """Every output this run will write, checked before any log is read: known suffix,
+    a folder that exists, a file can be made there, none is an input, no two alike."""
+    from hybridiag.formats.outfile import check_outputs
+    from hybridiag.formats.registry import RESULT_SUFFIXES
+
+    many = len(args.logs) > 1
+    systems = systems_of(args.system)
+    outputs: dict = {}
+    for log in args.logs:
+        where = f" (for {log})" if many else ""
+        if args.out is not None:
+            outputs[f"--out{where}"] = (_named(args.out, log, many, tag=tags[log]), RESULT_SUFFIXES)
+        if args.plot is not None:
+            for s in systems:
+                outputs[f"--plot {s}{where}"] = (
+                    _named(args.plot, log, many, s if len(systems) > 1 else None, tags[log]),
+                    FIGURE_SUFFIXES)
+    if args.out is not None:
+        check_out(args.out)  # the option as given names the error first
+    if args.plot is not None:
+        check_output(args.plot, FIGURE_SUFFIXES, "--plot")
+    check_outputs(outputs, inputs=list(args.logs) + ([args.dbc] if args.dbc else []))
 
 
 def run(args: argparse.Namespace) -> int:
@@ -170,16 +239,15 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--start must be >= 0 s, got {args.start}")
     if args.end is not None and args.start is not None and args.end <= args.start:
         raise InputError(f"--end ({args.end}) must be after --start ({args.start})")
-    if args.out:
-        check_out(args.out)
-    if args.plot:
-        check_output(args.plot, FIGURE_SUFFIXES, "--plot")
     for log in args.logs:
         if not os.path.isfile(log):
             raise InputError(f"{log}: no such file")
     many = len(args.logs) > 1
+    tags = log_tags(list(args.logs))
+    check_run_outputs(args, tags)
     opt = Options(args.system, args.dbc, args.start, args.end, args.out, args.plot,
-                  args.chunk, args.max_gap, progress=not args.quiet and not many)
+                  args.chunk, args.max_gap, progress=not args.quiet and not many, tags=tags,
+                  onset=getattr(args, "onset", None))
     if args.dbc:
         from hybridiag.can.codec import Codec
 

@@ -1,8 +1,9 @@
 """Opening a python-can bus the python-can way, and frame arrays <-> can.Message.
 
-``open_bus(interface, channel)`` follows python-can's conventions: options not given
-come from its config file or the CAN_INTERFACE / CAN_CHANNEL environment variables;
-with none of those the embedded default is the in-process ``virtual`` bus. On the
+``open_bus(interface, channel, ...)`` hands what was given to ``can.Bus``, which merges
+it key by key over the CAN_INTERFACE / CAN_CHANNEL / CAN_BITRATE / CAN_CONFIG
+environment over its config file (``can.util.load_config``); only when none of them
+names an interface is the embedded default the in-process ``virtual`` bus. On the
 virtual bus the Message timestamps are passed through (the plant's bus time); on
 SocketCAN the kernel stamps them, and the socket gets a large receive buffer, or a
 burst is dropped silently.
@@ -10,7 +11,6 @@ burst is dropped silently.
 
 from __future__ import annotations
 
-import os
 import socket
 
 import can
@@ -23,30 +23,86 @@ RCVBUF_BYTES = 8 * 1024 * 1024
 DEFAULT_VIRTUAL_CHANNEL = "hybridiag"
 
 
-def open_bus(interface: str | None = None, channel: str | None = None, **kw) -> can.BusABC:
-    """A python-can bus; see the module docstring. Raises InputError with one line."""
-    cfg = {}
-    if interface is None and channel is None and not os.environ.get("CAN_INTERFACE"):
+def _interface_configured(given: dict) -> bool:
+    """Does any of python-can's sources (given, can.rc, environment, config file) name an
+    interface? If none does, python-can has no bus to open and we use the virtual one."""
+    from can import util
+
+    sources = [given, getattr(can, "rc", {}) or {}]
+    for load in (util.load_environment_config, util.load_file_config):
         try:
-            cfg = dict(can.util.load_config())
-        except Exception:  # noqa: BLE001 - no usable config: the embedded default
-            cfg = {}
-    interface = interface or os.environ.get("CAN_INTERFACE") or cfg.get("interface") or "virtual"
-    channel = channel or os.environ.get("CAN_CHANNEL") or cfg.get("channel")
-    if interface == "virtual":
-        kw.setdefault("preserve_timestamps", True)
-        channel = channel or DEFAULT_VIRTUAL_CHANNEL
-    if interface == "udp_multicast":
-        raise InputError("the udp_multicast interface is not supported (use virtual or socketcan)")
+            sources.append(load() or {})
+        except Exception:  # noqa: BLE001 - an unreadable config file names nothing
+            pass
+    return any(src.get("interface") or src.get("bustype") for src in sources)
+
+
+def given_config(interface: str | None = None, channel: str | None = None, *,
+                 bitrate: int | None = None, fd: bool | None = None,
+                 extra: dict | None = None) -> dict:
+    """What the user gave (``None`` = not given), as python-can's config keys."""
+    given = dict(extra or {})
+    for k, v in (("interface", interface), ("channel", channel), ("bitrate", bitrate), ("fd", fd)):
+        if v is not None:
+            given[k] = v
+    return given
+
+
+def resolve_config(given: dict) -> tuple[dict, bool]:
+    """python-can's own merge of ``given`` over the environment over its config file, key
+    by key (``can.util.load_config``); ``(config, defaulted)``, where ``defaulted`` says no
+    source named an interface and the embedded virtual bus was chosen."""
+    given = {k: v for k, v in given.items() if v is not None}
+    defaulted = not _interface_configured(given)
+    if defaulted:
+        given = {**given, "interface": "virtual"}
     try:
-        bus = can.Bus(interface=interface, channel=channel, **kw)
-    except (can.CanError, OSError, ValueError, ImportError, NotImplementedError) as e:
-        raise InputError(f"cannot open CAN bus {interface}:{channel}: {e}") from None
-    if interface == "socketcan":
+        cfg = dict(can.util.load_config(config=given))
+    except (can.CanInterfaceNotImplementedError, ValueError, TypeError) as e:
+        raise InputError(f"CAN bus configuration: {e}") from None
+    return cfg, defaulted
+
+
+def open_bus(interface: str | None = None, channel: str | None = None, *,
+             bitrate: int | None = None, fd: bool | None = None, extra: dict | None = None,
+             **kw) -> can.BusABC:
+    """A python-can bus; see the module docstring. Raises InputError with one line.
+
+    What was given goes to ``can.Bus`` as it is, so python-can merges it with its
+    environment variables and config file exactly as it documents; only when no source
+    names an interface does the virtual bus stand in (channel ``hybridiag``).
+    """
+    given = given_config(interface, channel, bitrate=bitrate, fd=fd, extra={**(extra or {}), **kw})
+    cfg, defaulted = resolve_config(given)
+    if defaulted:
+        given["interface"] = "virtual"
+    kind = cfg.get("interface")
+    if kind == "udp_multicast":
+        raise InputError("the udp_multicast interface is not supported (use virtual or socketcan)")
+    if kind == "virtual":
+        given.setdefault("preserve_timestamps", True)
+        if cfg.get("channel") is None:
+            given["channel"] = DEFAULT_VIRTUAL_CHANNEL
+    name = f"{kind}:{given.get('channel', cfg.get('channel'))}"
+    try:
+        bus = can.Bus(**given)
+    except (can.CanError, OSError, ValueError, TypeError, ImportError, NotImplementedError) as e:
+        raise InputError(f"cannot open CAN bus {name}: {e}") from None
+    if kind == "socketcan":
         sock = getattr(bus, "socket", None)
         if sock is not None:
-            _large_rcvbuf(sock, f"{interface}:{channel}")
+            _large_rcvbuf(sock, name)
     return bus
+
+
+def warn_if_alone(bus: can.BusABC, node: str) -> None:
+    """A node in its own process on the in-process virtual bus hears nobody: say so."""
+    if bus_kind(bus) == "virtual":
+        import sys
+
+        print(f"hybridiag: warning: {node} is on the in-process virtual bus "
+              f"({bus.channel_info}); no other process can reach it (give --interface/--channel, "
+              "CAN_INTERFACE or a python-can config file)", file=sys.stderr)
 
 
 def _large_rcvbuf(sock: socket.socket, name: str) -> int:

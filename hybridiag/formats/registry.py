@@ -6,8 +6,8 @@ suffix not listed goes to python-can's LogReader. Each reader module has a gener
 goes; :func:`read_frames` re-chunks its output so memory stays bounded whatever the file
 size. A reader that meets a corrupted tail records it in ``report.error`` and stops:
 what came before is delivered. Result tables and figures have their suffix sets here too,
-with :func:`check_output`, the one check of an output path every command makes before
-it starts work.
+with :func:`check_output` / :func:`check_outputs` (hybridiag.formats.outfile), the one
+check of the output paths every command makes before it starts work.
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ from hybridiag.can.frames import empty
 from hybridiag.errors import InputError
 
 from .common import format_suffix, python_can_reader
+from .outfile import check_output, check_outputs  # noqa: F401 - the one output check, re-exported
 from .report import ReadReport
 
 DEFAULT_CHUNK = 200_000
@@ -61,27 +62,6 @@ def pick_reader(path: str) -> Reader:
     if fmt is None:
         return python_can_reader
     return importlib.import_module(f"{__package__}.{fmt.module}").read
-
-
-def check_output(path: str | os.PathLike, allowed: tuple[str, ...], what: str) -> str:
-    """The suffix of an output ``path`` after checking, before any work, that it is one of
-    ``allowed`` and can be written; ``what`` names the option in the one-line error."""
-    path = os.fspath(path)
-    if not path:
-        raise InputError(f"{what}: empty path")
-    suffix = os.path.splitext(path)[1].lower()
-    if suffix not in allowed:
-        raise InputError(f"{what} {path}: unknown format '{suffix}' (choose from {', '.join(allowed)})")
-    if os.path.isdir(path):
-        raise InputError(f"{what} {path} is a directory")
-    parent = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(parent):
-        raise InputError(f"{what} {path}: directory {parent} does not exist")
-    if os.path.exists(path) and not os.access(path, os.W_OK):
-        raise InputError(f"{what} {path} is not writable")
-    if not os.path.exists(path) and not os.access(parent, os.W_OK):
-        raise InputError(f"{what} {path}: directory {parent} is not writable")
-    return suffix
 
 
 def _rechunk(arrays: Iterator[np.ndarray], chunk: int) -> Iterator[np.ndarray]:

@@ -185,6 +185,8 @@ class EcuRunner:
         self.verdict_wall: list[float] = []  # per sample: monotonic wall time its verdict went out
         self.error: BaseException | None = None
         self._virtual = bus_kind(bus) == "virtual"
+        self.ros2 = False       # --frames ros2: the record's MCAP as ROS 2 can_msgs/Frame
+        self.meta: dict | None = None  # provenance for the verdict file
 
     def run(self) -> None:
         try:
@@ -241,7 +243,10 @@ class EcuRunner:
             self._send(self.node.flush())
         except Exception as e:  # noqa: BLE001
             self.error = self.error or e
-        self.write()
+        try:  # in a thread too: a failed write is the caller's error, not a traceback
+            self.write()
+        except BaseException as e:  # noqa: BLE001 - reported by the caller
+            self.error = self.error or e
 
     def record(self) -> np.ndarray:
         parts = [p for p in self._rx + self._tx if len(p)]
@@ -251,10 +256,26 @@ class EcuRunner:
         return f[np.argsort(f["t"], kind="stable")]
 
     def write(self) -> None:
+        """The record and the verdicts, each under a temporary name renamed when whole;
+        the verdicts are written even when the record fails, then the first error raised."""
+        from ..formats.outfile import replacing
+
+        first: BaseException | None = None
         if self.log_path:
-            write_log(self.record(), self.log_path)
+            try:
+                with replacing(self.log_path, "--log") as tmp:
+                    write_log(self.record(), tmp, ros2=self.ros2)
+            except BaseException as e:  # noqa: BLE001
+                first = e
         if self.out_path:
-            write_table(self.node.verdict_table(), self.out_path)
+            try:
+                with replacing(self.out_path, "--out") as tmp:
+                    write_table(self.node.verdict_table(), tmp, system=self.node.system,
+                                meta=self.meta)
+            except BaseException as e:  # noqa: BLE001
+                first = first or e
+        if first is not None:
+            raise first
 
 
 def quantise_us(t: np.ndarray) -> np.ndarray:
@@ -266,34 +287,19 @@ def quantise_us(t: np.ndarray) -> np.ndarray:
     return np.array([float(f"{x:f}") for x in t.tolist()], dtype=np.float64)
 
 
-def write_log(frames: np.ndarray, path: str) -> None:
-    try:
-        from ..formats.writers import write_frames
-    except ImportError:  # pragma: no cover - replay not installed
-        write_frames = None
-    suffix = os.path.splitext(path)[1].lower()
-    if write_frames is not None:
-        write_frames(frames, path)
-        return
-    if suffix == ".mcap":
-        raise InputError("writing .mcap needs hybridiag.formats.writers, which is unavailable")
-    with can.Logger(path) as w:
-        for m in frames_to_messages(frames):
-            w.on_message_received(m)
+def write_log(frames: np.ndarray, path: str, ros2: bool = False) -> None:
+    from ..formats.writers import write_frames
+
+    write_frames(frames, path, ros2=ros2)
 
 
-def write_table(df: pd.DataFrame, path: str) -> None:
+def write_table(df: pd.DataFrame, path: str, system: str | None = None, meta: dict | None = None) -> None:
+    """The verdicts through the writer replay uses (same dtypes, same /diag/<sys> topic)."""
+    from ..formats.results import write_results
+
     suffix = os.path.splitext(path)[1].lower()
-    if suffix == ".parquet":
-        df.to_parquet(path, index=False)
-    elif suffix == ".csv":
-        df.to_csv(path, index=False)
-    elif suffix == ".mcap":
-        try:
-            from ..formats.results_mcap import McapOut
-        except ImportError:
-            raise InputError("writing .mcap results needs hybridiag.replay, which is unavailable") from None
-        with McapOut(path) as out:
-            out.table("/verdicts", df, title="hybridiag/Verdicts")
-    else:
+    if suffix not in (".parquet", ".csv", ".mcap"):
         raise InputError(f"{path}: unknown table format '{suffix}' (choose .parquet, .csv or .mcap)")
+    if system is None:
+        system = next((c[len("dtc_"):] for c in df.columns if c.startswith("dtc_")), "ds1")
+    write_results(df, path, [system], meta=meta)

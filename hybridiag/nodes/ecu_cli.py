@@ -9,7 +9,7 @@ import threading
 
 from ..errors import InputError
 from ..signals import SYSTEMS
-from .options import add_bus_arguments, check_paths
+from .options import add_bus_arguments, add_frames_argument, bus_config, check_paths
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -18,6 +18,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default=None, metavar="FILE", help="verdicts: .parquet, .csv or .mcap")
     p.add_argument("--log", default=None, metavar="FILE",
                    help="record of the bus as sampled: .log (candump), .asc, .blf, .trc, .mcap")
+    add_frames_argument(p)
     p.add_argument("--timeout", type=float, default=None, metavar="S",
                    help="a signal older than this is unavailable (default 5 x 12.5 ms)")
     p.add_argument("--idle-stop", type=float, default=None, metavar="S",
@@ -26,7 +27,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..can.bus import open_bus
+    from ..can.bus import open_bus, warn_if_alone
+    from ..formats.results import provenance
     from .ecu import EcuNode, EcuRunner
 
     for path, what in ((args.out, "--out"), (args.log, "--log")):
@@ -35,8 +37,11 @@ def run(args: argparse.Namespace) -> int:
     check_paths(args.out, args.log)
     if args.timeout is not None and not args.timeout > 0:
         raise InputError("--timeout must be > 0")
+    given = bus_config(args)
     node = EcuNode(args.system, timeout=args.timeout)
-    bus = open_bus(args.interface, args.channel)
+    bus = open_bus(**given)
+    if not args.quiet:
+        warn_if_alone(bus, "ecu")
     stop = threading.Event()
 
     def _stop(signum, frame):  # noqa: ARG001
@@ -46,6 +51,8 @@ def run(args: argparse.Namespace) -> int:
     old = {s: signal.signal(s, _stop) for s in (signal.SIGINT, signal.SIGTERM)} if main_thread else {}
     runner = EcuRunner(node, bus, log_path=args.log, out_path=args.out, stop=stop,
                        idle_stop=args.idle_stop)
+    runner.ros2 = args.frames == "ros2"
+    runner.meta = provenance([args.system], source=f"bus {bus.channel_info}", dbc=None, command="ecu")
     if not args.quiet:
         print(f"hybridiag ecu: {args.system} listening on {bus.channel_info}", file=sys.stderr, flush=True)
     try:

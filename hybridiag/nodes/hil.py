@@ -7,7 +7,6 @@ the ECU runs here. The ECU's record of the bus goes to ``log``, its verdicts to 
 
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 import threading
@@ -18,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from ..can.bus import open_bus
+from ..can.bus import given_config, open_bus, resolve_config
 from ..can.codec import Codec
 from ..errors import HybridiagError
 from .ecu import EcuNode, EcuRunner
@@ -69,18 +68,30 @@ def run_hil(cycle: str = "ftp75", system: str = "ds1", faults=(), seed: int = 0,
             duration: float | None = None, interface: str | None = "virtual",
             channel: str | None = None, realtime: float = 0.0, log: str | None = None,
             out: str | None = None, on_verdicts=None, noise: bool = True,
-            window: int | None = None) -> HilResult:
+            window: int | None = None, bus: dict | None = None, ros2: bool = False,
+            meta: dict | None = None) -> HilResult:
+    """``interface``/``channel`` and ``bus`` (more python-can keys: bitrate, fd, ...) are
+    what the user gave; python-can merges them with its environment and config file
+    (hybridiag.can.bus.resolve_config), and with no interface anywhere the run is on an
+    in-process virtual bus of its own."""
     codec = Codec.default()
     wall0 = time.monotonic()
-    df, frames = simulate_frames(cycle, faults, seed, duration, noise=noise, codec=codec)
-    interface = interface or os.environ.get("CAN_INTERFACE") or "virtual"
+    given = given_config(interface, channel, extra=bus)
+    cfg, defaulted = resolve_config(given)
+    interface = "virtual" if defaulted else cfg.get("interface")
     if interface == "virtual":
-        channel = channel or f"hybridiag-hil-{uuid.uuid4().hex[:8]}"
+        given["interface"] = "virtual"
+        if cfg.get("channel") is None:
+            given["channel"] = f"hybridiag-hil-{uuid.uuid4().hex[:8]}"
+    channel = given.get("channel", cfg.get("channel"))
+    df, frames = simulate_frames(cycle, faults, seed, duration, noise=noise, codec=codec)
     node = EcuNode(system, codec=codec)
     node.on_verdicts = on_verdicts
-    ecu_bus = open_bus(interface, channel)
+    ecu_bus = open_bus(**given)
     stop = threading.Event()
     runner = EcuRunner(node, ecu_bus, log_path=log, out_path=out, stop=stop)
+    runner.ros2 = ros2
+    runner.meta = meta
     ecu_thread = threading.Thread(target=runner.run, name="hybridiag-ecu", daemon=True)
     ecu_thread.start()
     plant_stats = None
@@ -88,7 +99,7 @@ def run_hil(cycle: str = "ftp75", system: str = "ds1", faults=(), seed: int = 0,
     send_times: list[float] = []
     try:
         if interface == "virtual":
-            plant_bus = open_bus(interface, channel)
+            plant_bus = open_bus(**given)
             try:
                 plant = PlantNode(frames, plant_bus, realtime=realtime, window=window, codec=codec)
                 plant_stats = plant.run()
@@ -97,7 +108,7 @@ def run_hil(cycle: str = "ftp75", system: str = "ds1", faults=(), seed: int = 0,
             finally:
                 plant_bus.shutdown()
         else:
-            plant_sent = _plant_process(cycle, faults, seed, duration, interface, channel, realtime, noise,
+            plant_sent = _plant_process(cycle, faults, seed, duration, given, realtime, noise,
                                         frames, codec)
         # let the ECU take the last frames, then stop it
         deadline = time.monotonic() + 10.0
@@ -118,11 +129,18 @@ def run_hil(cycle: str = "ftp75", system: str = "ds1", faults=(), seed: int = 0,
                      plant_stats.deadline_misses if plant_stats else 0)
 
 
-def _plant_process(cycle, faults, seed, duration, interface, channel, realtime, noise, frames, codec):
+def _plant_process(cycle, faults, seed, duration, given, realtime, noise, frames, codec):
+    """The plant as a second process, handed the same given bus options (it merges them
+    with the same environment and config file)."""
     cmd = [sys.executable, "-m", "hybridiag", "plant", "--cycle", str(cycle), "--seed", str(seed),
-           "--interface", interface, "--realtime", str(realtime)]
-    if channel:
-        cmd += ["--channel", channel]
+           "--realtime", str(realtime), "-q"]
+    for key, value in given.items():
+        if key in ("interface", "channel", "bitrate"):
+            cmd += [f"--{key}", str(value)]
+        elif key == "fd":
+            cmd += ["--fd"] if value else []
+        else:
+            cmd += ["--bus-kwarg", f"{key}={value}"]
     for f in faults:
         cmd += ["--fault", str(f)]
     if duration is not None:

@@ -6,7 +6,14 @@ import argparse
 import sys
 
 from ..signals import SYSTEMS
-from .options import add_bus_arguments, add_plant_arguments, check_paths, check_realtime
+from .options import (
+    add_bus_arguments,
+    add_frames_argument,
+    add_plant_arguments,
+    bus_config,
+    check_paths,
+    check_realtime,
+)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -16,17 +23,27 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_bus_arguments(p)
     p.add_argument("--log", default=None, metavar="FILE",
                    help="the ECU's record of the bus (.log .asc .blf .mcap)")
+    add_frames_argument(p)
     p.add_argument("--out", default=None, metavar="FILE", help="verdicts: .parquet, .csv or .mcap")
     p.add_argument("-q", "--quiet", action="store_true")
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..formats.results import provenance
     from .hil import run_hil
 
     check_realtime(args.realtime)
-    check_paths(args.out, args.log)
-    r = run_hil(args.cycle, args.system, args.fault, args.seed, args.duration, args.interface or "virtual",
-                args.channel, args.realtime, args.log, args.out, noise=not args.no_noise)
+    inputs = [args.cycle] if str(args.cycle).lower().endswith(".csv") else []
+    check_paths(args.out, args.log, inputs)
+    given = bus_config(args)
+    interface, channel = given.pop("interface", None), given.pop("channel", None)
+    faults = ";".join(args.fault) or "none"
+    meta = provenance([args.system], source=f"hil {args.cycle}", dbc=None, command="hil",
+                      extra={"cycle": args.cycle, "faults": faults, "seed": args.seed,
+                             "noise": not args.no_noise})
+    r = run_hil(args.cycle, args.system, args.fault, args.seed, args.duration, interface, channel,
+                args.realtime, args.log, args.out, noise=not args.no_noise, bus=given,
+                ros2=args.frames == "ros2", meta=meta)
     if not args.quiet:
         v = r.verdicts
         dtc = v[f"dtc_{args.system}"].iloc[-1] if len(v) else ""

@@ -6,11 +6,41 @@ import argparse
 
 
 def add_bus_arguments(p: argparse.ArgumentParser) -> None:
-    g = p.add_argument_group("bus (python-can; unset = its config file / CAN_INTERFACE, CAN_CHANNEL, "
-                             "else the embedded virtual bus)")
+    g = p.add_argument_group("bus (python-can: each option not given comes from CAN_INTERFACE, "
+                             "CAN_CHANNEL, CAN_BITRATE, CAN_CONFIG, else its config file, key by key; "
+                             "with no interface anywhere, the embedded virtual bus)")
     g.add_argument("--interface", "-i", default=None,
                    help="python-can interface: virtual, socketcan, ... (udp_multicast is refused)")
     g.add_argument("--channel", "-c", default=None, help="channel, e.g. vcan0")
+    g.add_argument("--bitrate", type=int, default=None, metavar="BIT/S", help="bus bitrate")
+    g.add_argument("--fd", action="store_const", const=True, default=None, help="CAN FD bus")
+    g.add_argument("--bus-kwarg", action="append", default=[], metavar="KEY=VALUE",
+                   help="any other python-can bus argument (repeatable; the value is read as "
+                        "python-can reads its config file: numbers, true/false, else text)")
+
+
+def bus_config(args: argparse.Namespace) -> dict:
+    """What the user gave for the bus, as python-can config keys (see add_bus_arguments)."""
+    from can.util import cast_from_string
+
+    from ..can.bus import given_config
+    from ..errors import InputError
+
+    if args.bitrate is not None and not args.bitrate > 0:
+        raise InputError(f"--bitrate must be > 0, got {args.bitrate}")
+    extra = {}
+    for kv in args.bus_kwarg:
+        key, eq, value = kv.partition("=")
+        if not eq or not key.strip():
+            raise InputError(f"--bus-kwarg {kv!r}: expected KEY=VALUE")
+        extra[key.strip()] = cast_from_string(value)
+    return given_config(args.interface, args.channel, bitrate=args.bitrate, fd=args.fd, extra=extra)
+
+
+def add_frames_argument(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--frames", choices=("batch", "ros2"), default="batch",
+                   help="CAN frames in an .mcap: the fast batch channel (/can/frames, default) or "
+                        "ROS 2 can_msgs/msg/Frame (/from_can_bus), which Foxglove shows as it is")
 
 
 def add_drive_arguments(p: argparse.ArgumentParser, cycle_required: bool = False) -> None:
@@ -45,11 +75,10 @@ def check_realtime(x: float) -> float:
     return x
 
 
-def check_paths(out: str | None, log: str | None) -> None:
-    """Fail before the run, not after it, on an output we cannot write."""
-    from ..formats.registry import LOG_OUT_SUFFIXES, RESULT_SUFFIXES, check_output
+def check_paths(out: str | None, log: str | None, inputs=()) -> None:
+    """Fail before the run, not after it, on an output we cannot write, on an output
+    that is an input, and on --out and --log naming one file."""
+    from ..formats.outfile import check_outputs
+    from ..formats.registry import LOG_OUT_SUFFIXES, RESULT_SUFFIXES
 
-    if out is not None:
-        check_output(out, RESULT_SUFFIXES, "--out")
-    if log is not None:
-        check_output(log, LOG_OUT_SUFFIXES, "--log")
+    check_outputs({"--out": (out, RESULT_SUFFIXES), "--log": (log, LOG_OUT_SUFFIXES)}, inputs)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from .options import add_bus_arguments, add_plant_arguments, check_realtime
+from .options import add_bus_arguments, add_plant_arguments, bus_config, check_realtime
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -18,12 +18,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..can.bus import open_bus
+    from ..can.bus import open_bus, warn_if_alone
     from .plant import PlantNode, simulate_frames
 
     check_realtime(args.realtime)
     df, frames = simulate_frames(args.cycle, args.fault, args.seed, args.duration, noise=not args.no_noise)
-    bus = open_bus(args.interface, args.channel)
+    bus = open_bus(**bus_config(args))
+    if not args.quiet:
+        warn_if_alone(bus, "plant")
     try:
         st = PlantNode(frames, bus, realtime=args.realtime, window=args.window).run()
     finally:

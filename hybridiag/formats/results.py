@@ -1,0 +1,199 @@
+"""Verdict tables to .parquet, .csv or a results .mcap, chunk by chunk, for every command.
+
+One writer behind ``replay --out``, ``ecu --out`` and ``hil --out``, so a column has one
+dtype and a topic one name whichever command wrote it: r/T/Tn float32 (the C core
+computes them in float, ``hd_real``, so float32 holds them exactly), ``t`` float64,
+flags bool, fault names strings. The results MCAP has one JSON channel per system,
+``/diag/<sys>`` (``t``, then ``r_/T_/Tn_/valid_/alarm_<sys>_<test>``, ``diag_<sys>``,
+``dtc_<sys>``), the sampled inputs on ``/signals`` when the command has them, and the
+changes of alarm, diagnosis and DTC as ``foxglove.Log`` on ``/diag/log``.
+
+Provenance (hybridiag version, systems, DBC and its SHA-256, source, command, units)
+goes into the parquet schema metadata (key ``hybridiag``, JSON) and an MCAP Metadata
+record named ``hybridiag``; a CSV has nowhere to keep it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+
+from .registry import RESULT_SUFFIXES, check_output
+
+REAL_PREFIXES = ("r_", "T_", "Tn_")
+
+
+def check_out(path: str) -> str:
+    return check_output(path, RESULT_SUFFIXES, "--out")
+
+
+def file_sha256(path: str | os.PathLike) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def units_of(columns, dbc: str | os.PathLike | None = None) -> dict[str, str]:
+    """Units of result columns: signals from the DBC, Tn = T/J (threshold 1), flags."""
+    from hybridiag.can.codec import dbc_path
+
+    sig_units: dict[str, str] = {}
+    try:
+        import cantools
+
+        db = cantools.database.load_file(str(dbc or dbc_path()), strict=False)
+        for m in db.messages:
+            for s in m.signals:
+                sig_units[s.name] = s.unit or ""
+    except Exception:  # noqa: BLE001 - units are a courtesy; a DBC problem is reported elsewhere
+        pass
+    out = {}
+    for c in columns:
+        if c == "t":
+            out[c] = "s"
+        elif c.startswith("Tn_"):
+            out[c] = "1 (T/J, (4.12); alarm above 1)"
+        elif c.startswith(("valid_", "alarm_")):
+            out[c] = "bool"
+        elif c.startswith(("diag_", "dtc_")):
+            out[c] = "fault names"
+        elif c.startswith(("r_", "T_")):
+            out[c] = "unit of the test's residual (docs/core.md)"
+        elif c in sig_units:
+            out[c] = sig_units[c]
+    return out
+
+
+def provenance(systems, *, source: str | None, dbc: str | os.PathLike | None, command: str,
+               extra: dict | None = None) -> dict:
+    """What a results file records about where it came from."""
+    from hybridiag import __version__
+    from hybridiag.can.codec import dbc_path
+
+    dbc_file = os.fspath(dbc) if dbc else os.fspath(dbc_path())
+    meta = {
+        "hybridiag_version": __version__,
+        "command": command,
+        "systems": ",".join(systems),
+        "source": os.fspath(source) if source else "",
+        "dbc": dbc_file if dbc else "packaged hybridiag.dbc",
+        "dbc_sha256": file_sha256(dbc_file) if os.path.isfile(dbc_file) else "",
+    }
+    if extra:
+        meta.update({k: str(v) for k, v in extra.items()})
+    return meta
+
+
+class ResultsWriter:
+    """Verdicts (and the sampled inputs) chunk by chunk to ``path``; ``close()`` ends it."""
+
+    def __init__(self, path: str, systems, real: type = np.float32, meta: dict | None = None,
+                 dbc: str | os.PathLike | None = None) -> None:
+        self.path = path
+        self.dbc = dbc
+        self.real = real
+        self.systems = tuple(systems)
+        self.suffix = check_out(path)
+        self.meta = dict(meta or {})
+        self._pq = None
+        self._csv = None
+        self._mcap = None
+        self._ch: dict[str, int] = {}
+        self._schema = None
+        self._log = None
+
+    def write(self, inputs: pd.DataFrame | None, verdicts: pd.DataFrame, t0_log: float = 0.0) -> None:
+        if self.meta and "units" not in self.meta:
+            cols = list(verdicts.columns) + (list(inputs.columns) if inputs is not None else [])
+            self.meta["units"] = json.dumps(units_of(cols, self.dbc), sort_keys=True)
+            self.meta["t0_log"] = repr(float(t0_log))  # absolute time of t = 0, s
+        if self.suffix == ".parquet":
+            import pyarrow.parquet as pq
+
+            table = self._arrow(verdicts)
+            if self._pq is None:
+                self._schema = table.schema.with_metadata(
+                    {"hybridiag": json.dumps(self.meta, sort_keys=True)} if self.meta else None)
+                # dictionary-encode only the fault-name strings: trying it on every float
+                # column costs more than all the rest of the write; min/max statistics
+                # only for t (what a reader filters on)
+                strings = [f.name for f in self._schema if not (
+                    pa.types.is_floating(f.type) or pa.types.is_boolean(f.type))]
+                self._pq = pq.ParquetWriter(
+                    self.path, self._schema, compression="snappy", use_dictionary=strings,
+                    write_statistics=["t"],
+                )
+            self._pq.write_table(table.cast(self._schema))
+        elif self.suffix == ".csv":
+            # pyarrow's C++ CSV writer: pandas' to_csv takes ~10x longer on long logs
+            import pyarrow.csv as pacsv
+
+            table = self._arrow(verdicts)
+            if self._csv is None:
+                self._schema = table.schema
+                self._csv = pacsv.CSVWriter(self.path, self._schema)
+            self._csv.write_table(table.cast(self._schema))
+        else:
+            from .results_mcap import DiagLog, McapOut
+
+            if self._mcap is None:
+                self._mcap = McapOut(self.path)
+                if self.meta:
+                    self._mcap.metadata("hybridiag", self.meta)
+                self._log = DiagLog(self._mcap, self.systems)
+            for s in self.systems:
+                cols = ["t"] + [c for c in verdicts.columns if c.endswith(f"_{s}") or f"_{s}_" in c]
+                part = verdicts[cols]
+                if s not in self._ch:
+                    self._ch[s] = self._mcap.channel(f"/diag/{s}", part, title=f"hybridiag.Verdicts_{s}")
+                self._mcap.rows(self._ch[s], part, t0=t0_log)
+            self._log.update(verdicts, t0_log)
+            if inputs is not None and len(inputs):
+                if "/signals" not in self._ch:
+                    self._ch["/signals"] = self._mcap.channel("/signals", inputs, title="hybridiag.Signals")
+                self._mcap.rows(self._ch["/signals"], inputs, t0=t0_log)
+
+    def _arrow(self, verdicts: pd.DataFrame):
+        """The verdicts as an Arrow table, column by column (no pandas conversion threads).
+
+        r/T/Tn are stored as ``real`` (float32 by default, see the module docstring); a
+        double-precision core's verdicts would keep float64.
+        """
+        cols = {}
+        for c in verdicts.columns:
+            x = verdicts[c]
+            if c != "t" and x.dtype.kind == "f" and c.startswith(REAL_PREFIXES):
+                cols[c] = pa.array(x.to_numpy(dtype=self.real))
+            else:
+                cols[c] = pa.array(x.to_numpy() if x.dtype != object and x.dtype.kind in "fbiu" else x)
+        return pa.table(cols)
+
+    def close(self) -> None:
+        pq, csv, mc = self._pq, self._csv, self._mcap
+        self._pq = self._csv = self._mcap = None
+        if pq is not None:
+            pq.close()
+        if csv is not None:
+            csv.close()
+        if mc is not None:
+            mc.close()
+
+
+def write_results(df: pd.DataFrame, path: str, systems, meta: dict | None = None,
+                  inputs: pd.DataFrame | None = None, dbc=None) -> None:
+    """A whole verdict table at once (ecu, hil), through the same writer as replay."""
+    w = ResultsWriter(path, systems, meta=meta, dbc=dbc)
+    try:
+        if len(df):
+            w.write(inputs, df, 0.0)
+        elif w.suffix != ".mcap":
+            w.write(None, df)
+    finally:
+        w.close()
