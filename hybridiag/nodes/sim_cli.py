@@ -5,9 +5,9 @@ from __future__ import annotations
 from pathlib import Path
 
 from hybridiag.errors import InputError
-from hybridiag.formats.registry import FIGURE_SUFFIXES, LOG_OUT_SUFFIXES, TABLE_SUFFIXES, check_output
+from hybridiag.formats.registry import FIGURE_SUFFIXES, LOG_OUT_SUFFIXES, TABLE_SUFFIXES
 
-from .options import add_drive_arguments
+from .options import add_drive_arguments, add_frames_argument
 
 
 def add_arguments(parser) -> None:
@@ -17,12 +17,15 @@ def add_arguments(parser) -> None:
                              f"({' '.join(LOG_OUT_SUFFIXES)})")
     parser.add_argument("--plot", default=None, metavar="FIG.png",
                         help="also draw speed, torques and SoC (like Figs 3.5-3.6)")
+    add_frames_argument(parser)
 
 
 def run(args) -> int:
-    suffix = check_output(args.out, TABLE_SUFFIXES + LOG_OUT_SUFFIXES, "--out")
-    if args.plot is not None:
-        check_output(args.plot, FIGURE_SUFFIXES, "--plot")
+    from hybridiag.formats.outfile import check_outputs, replacing
+
+    cycle_file = [args.cycle] if str(args.cycle).lower().endswith(".csv") else []
+    suffix = check_outputs({"--out": (args.out, TABLE_SUFFIXES + LOG_OUT_SUFFIXES),
+                            "--plot": (args.plot, FIGURE_SUFFIXES)}, cycle_file)["--out"]
     if args.duration is not None and not args.duration > 0:
         raise InputError(f"--duration must be > 0 s, got {args.duration}")
 
@@ -30,21 +33,22 @@ def run(args) -> int:
 
     df = simulate(args.cycle, faults=args.fault, seed=args.seed, noise=not args.no_noise,
                   duration=args.duration)
-    out = Path(args.out)
-    if suffix == ".parquet":
-        df.attrs = {}  # the ledger is a run summary, not table metadata
-        df.to_parquet(out, index=False)
-    elif suffix == ".csv":
-        df.to_csv(out, index=False)
-    else:
-        from hybridiag.formats.writers import write_log
+    with replacing(args.out, "--out") as out:
+        if suffix == ".parquet":
+            df.attrs = {}  # the ledger is a run summary, not table metadata
+            df.to_parquet(out, index=False)
+        elif suffix == ".csv":
+            df.to_csv(out, index=False)
+        else:
+            from hybridiag.formats.writers import write_log
 
-        write_log(df, out)
+            write_log(df, out, ros2=args.frames == "ros2")
     if args.plot is not None:
         from hybridiag.sim.plot import plot_drive
 
         name = Path(str(args.cycle)).name
         faults = ", ".join(args.fault) if args.fault else "no fault"
         noise = ", no noise" if args.no_noise else ""
-        plot_drive(df, args.plot, f"{name}: {faults}, seed {args.seed}{noise}")
+        with replacing(args.plot, "--plot") as fig:
+            plot_drive(df, fig, f"{name}: {faults}, seed {args.seed}{noise}")
     return 0
