@@ -52,13 +52,14 @@ def test_cli_results_mcap_has_json_channels(tmp_path, frames, capsys):
         reader = make_reader(f)
         summary = reader.get_summary()
         topics = {c.topic: summary.schemas[c.schema_id] for c in summary.channels.values()}
-        assert set(topics) == {"/diag/ds2", "/signals"}
+        assert set(topics) == {"/diag/ds2", "/signals", "/diag/log"}
         assert all(s.encoding == "jsonschema" for s in topics.values())
-        first = {}
+        keys: dict[str, set] = {}
         for _, ch, msg in reader.iter_messages():
-            first.setdefault(ch.topic, json.loads(msg.data))
-    assert {"t", "Tn_ds2_t1", "alarm_ds2_t1", "diag_ds2", "dtc_ds2"} <= set(first["/diag/ds2"])
-    assert {"t", "w_gb_sens", "U_b_sens_a"} <= set(first["/signals"])
+            keys.setdefault(ch.topic, set()).update(json.loads(msg.data))
+    # a missing value (an invalid test's Tn) is an absent field in that message
+    assert {"t", "Tn_ds2_t1", "alarm_ds2_t1", "diag_ds2", "dtc_ds2"} <= keys["/diag/ds2"]
+    assert {"t", "w_gb_sens", "U_b_sens_a"} <= keys["/signals"]
 
 
 def test_several_logs_in_parallel_one_table(tmp_path, frames, capsys):
