@@ -237,3 +237,16 @@ int32_t hd_system_info(int32_t system, int32_t *n_tests, uint32_t *faults, uint3
     }
     return HD_OK;
 }
+
+int32_t hd_test_needs(int32_t system, uint32_t *needs)
+{
+    int32_t i;
+    const hd_system *sys = system_table(system);
+    if (sys == NULL || needs == NULL) {
+        return HD_ERR_ARG;
+    }
+    for (i = 0; i < HD_MAX_TESTS; i++) {
+        needs[i] = i < sys->n_tests ? sys->tests[i].needs : 0u;
+    }
+    return HD_OK;
+}

@@ -118,4 +118,10 @@ int32_t hd_run(hd_state *st, const hd_input *in, hd_output *out, int32_t n);
  * Returns HD_OK or HD_ERR_ARG. */
 int32_t hd_system_info(int32_t system, int32_t *n_tests, uint32_t *faults, uint32_t *signature);
 
+/* needs[i] = input bits (1 << HD_IN_x) that test i of system `system` must have available
+ * to be valid (its table row); what a CAN matrix must carry for the test to run.
+ * needs must hold HD_MAX_TESTS entries; unused ones are set to 0.
+ * Returns HD_OK or HD_ERR_ARG. */
+int32_t hd_test_needs(int32_t system, uint32_t *needs);
+
 #endif

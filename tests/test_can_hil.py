@@ -70,7 +70,9 @@ def check_verdicts_equal_the_replay_of_the_recorded_log_sample_for_sample(hil):
     assert len(live) == len(replayed) == len(r.plant)
     j = live.merge(r.plant[["t"]], on="t", how="inner")
     assert len(j) == len(r.plant)              # joins on the plant's t
-    pd.testing.assert_frame_equal(live.reset_index(drop=True), replayed.reset_index(drop=True))
+    # the file keeps r/T/Tn as float32 (the core's float values, exactly; as replay writes)
+    pd.testing.assert_frame_equal(live.reset_index(drop=True), replayed.reset_index(drop=True),
+                                  check_dtype=False, check_exact=True)
 
 
 def check_replay_cli_gives_the_same_verdicts(hil, tmp_path):

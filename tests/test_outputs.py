@@ -208,3 +208,22 @@ def test_hil_honours_can_interface(tmp_path, monkeypatch, capsys):
     rc, out, err = _cli(capsys, "hil", "--duration", "5", "-q")
     _one_line_error(rc, err)
     assert "socketcan" in err
+
+
+def test_one_dtype_per_column_and_provenance_whichever_command_wrote_it(tmp_path, capsys):
+    import json
+
+    import pyarrow.parquet as pq
+
+    h, log, r = tmp_path / "hil.parquet", tmp_path / "hil.log", tmp_path / "replay.parquet"
+    assert main(["hil", "--system", "ds2", "--duration", "10", "--out", str(h), "--log", str(log), "-q"]) == 0
+    assert main(["replay", str(log), "--system", "ds2", "--out", str(r), "-q"]) == 0
+    sh, sr = pq.read_schema(h), pq.read_schema(r)
+    assert sh.names == sr.names
+    assert [str(t) for t in sh.types] == [str(t) for t in sr.types]
+    assert str(sh.field("Tn_ds2_t1").type) == "float" and str(sh.field("t").type) == "double"
+    for schema, cmd in ((sh, "hil"), (sr, "replay")):
+        meta = json.loads(schema.metadata[b"hybridiag"])
+        assert meta["command"] == cmd and meta["systems"] == "ds2" and len(meta["dbc_sha256"]) == 64
+        assert json.loads(meta["units"])["t"] == "s"
+    assert json.loads(sr.metadata[b"hybridiag"])["source"] == str(log)

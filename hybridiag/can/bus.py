@@ -59,7 +59,7 @@ def resolve_config(given: dict) -> tuple[dict, bool]:
     try:
         cfg = dict(can.util.load_config(config=given))
     except (can.CanInterfaceNotImplementedError, ValueError, TypeError) as e:
-        raise InputError(f"CAN bus configuration: {e}") from None
+        raise InputError(f"cannot open CAN bus: {e}") from None
     return cfg, defaulted
 
 

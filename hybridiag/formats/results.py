@@ -135,7 +135,8 @@ class ResultsWriter:
             # pyarrow's C++ CSV writer: pandas' to_csv takes ~10x longer on long logs
             import pyarrow.csv as pacsv
 
-            table = self._arrow(verdicts)
+            # text: float64 digits of the float values, which read back to them exactly
+            table = self._arrow(verdicts, real=np.float64)
             if self._csv is None:
                 self._schema = table.schema
                 self._csv = pacsv.CSVWriter(self.path, self._schema)
@@ -160,17 +161,18 @@ class ResultsWriter:
                     self._ch["/signals"] = self._mcap.channel("/signals", inputs, title="hybridiag.Signals")
                 self._mcap.rows(self._ch["/signals"], inputs, t0=t0_log)
 
-    def _arrow(self, verdicts: pd.DataFrame):
+    def _arrow(self, verdicts: pd.DataFrame, real: type | None = None):
         """The verdicts as an Arrow table, column by column (no pandas conversion threads).
 
         r/T/Tn are stored as ``real`` (float32 by default, see the module docstring); a
         double-precision core's verdicts would keep float64.
         """
+        real = real or self.real
         cols = {}
         for c in verdicts.columns:
             x = verdicts[c]
             if c != "t" and x.dtype.kind == "f" and c.startswith(REAL_PREFIXES):
-                cols[c] = pa.array(x.to_numpy(dtype=self.real))
+                cols[c] = pa.array(x.to_numpy(dtype=real))
             else:
                 cols[c] = pa.array(x.to_numpy() if x.dtype != object and x.dtype.kind in "fbiu" else x)
         return pa.table(cols)

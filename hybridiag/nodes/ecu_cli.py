@@ -40,8 +40,6 @@ def run(args: argparse.Namespace) -> int:
     given = bus_config(args)
     node = EcuNode(args.system, timeout=args.timeout)
     bus = open_bus(**given)
-    if not args.quiet:
-        warn_if_alone(bus, "ecu")
     stop = threading.Event()
 
     def _stop(signum, frame):  # noqa: ARG001
@@ -55,6 +53,7 @@ def run(args: argparse.Namespace) -> int:
     runner.meta = provenance([args.system], source=f"bus {bus.channel_info}", dbc=None, command="ecu")
     if not args.quiet:
         print(f"hybridiag ecu: {args.system} listening on {bus.channel_info}", file=sys.stderr, flush=True)
+        warn_if_alone(bus, "ecu")
     try:
         runner.run()
     finally:
