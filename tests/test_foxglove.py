@@ -190,8 +190,9 @@ def test_node_results_mcap_same_topics_and_loads(faulty_log, tmp_path, cmd):
 
 
 def test_sim_signals_mcap_loads(tmp_path):
-    from hybridiag.formats.writers import write_log
     from hybridiag.sim import simulate
+
+    from hybridiag.formats.writers import write_log
 
     df = simulate("ftp75", seed=1, duration=10)
     df.loc[5, "w_gb_sens"] = np.nan  # a missing value: left out of that message
@@ -234,7 +235,7 @@ def test_ros2_frames_decode_with_mcap_ros2_support(tmp_path, cmd):
     ours = read_all(out)  # the project's reader of the same file
     got = []
     with open(out, "rb") as f:
-        for schema, channel, msg, ros in make_reader(f, decoder_factories=[DecoderFactory()]) \
+        for schema, channel, _msg, ros in make_reader(f, decoder_factories=[DecoderFactory()]) \
                 .iter_decoded_messages():
             assert schema.name == "can_msgs/msg/Frame" and channel.message_encoding == "cdr"
             got.append(ros)
