@@ -42,6 +42,23 @@ def _thesis_sensors(system: str) -> tuple[str, ...]:
     return tuple(json.loads(text)["systems"][system]["sensors"])
 
 
+def test_needs(system: str) -> dict[str, tuple[str, ...]]:
+    """The input signals each test of ``system`` must have to be valid (the C test
+    table's ``needs``, read through hd_test_needs): what a CAN matrix must carry."""
+    if system not in _SYSTEM_IDS:
+        raise InputError(f"unknown diagnosis system {system!r} (choose from {', '.join(SYSTEMS)})")
+    ffi, lib = load_core("float")
+    n = ffi.new("int32_t *")
+    fmask = ffi.new("uint32_t *")
+    sig = ffi.new("uint32_t[]", lib.HD_MAX_TESTS)
+    needs = ffi.new("uint32_t[]", lib.HD_MAX_TESTS)
+    if lib.hd_system_info(_SYSTEM_IDS[system], n, fmask, sig) != lib.HD_OK or \
+            lib.hd_test_needs(_SYSTEM_IDS[system], needs) != lib.HD_OK:
+        raise HybridiagError(f"hd_test_needs failed for {system}")
+    return {f"t{i + 1}": tuple(x for j, x in enumerate(DIAG_INPUTS) if (needs[i] >> j) & 1)
+            for i in range(int(n[0]))}
+
+
 class Diagnoser:
     """One diagnosis system (``'ds1'``, ``'ds2'`` or ``'ds3'``) running in the C core.
 

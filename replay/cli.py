@@ -34,6 +34,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--system", default="all", choices=["ds1", "ds2", "ds3", "all"],
                    help="diagnosis system(s) to run (default: all)")
     p.add_argument("--dbc", metavar="FILE", help="CAN matrix (default: the packaged hybridiag.dbc)")
+    p.add_argument("--signal-map", metavar="FILE.toml",
+                   help="the DBC's names for the vocabulary's signals ([signals] U_b_sens_a = \"Name\")")
     p.add_argument("--start", type=float, metavar="S", help="seconds from the log's first frame")
     p.add_argument("--end", type=float, metavar="S", help="seconds from the log's first frame")
     p.add_argument("--out", metavar="FILE", help="per-sample verdicts: .parquet, .csv or .mcap")
@@ -61,6 +63,7 @@ class Options:
     progress: bool
     tags: dict | None = None
     onset: float | None = None
+    signal_map: dict | None = None
 
 
 def _named(path: str | None, log: str, many: bool, system: str | None = None,
@@ -187,6 +190,7 @@ def _run_one(log: str, opt: Options, many: bool) -> tuple[str, dict]:
             for inputs, verdicts in stream(
                 log, systems, start=opt.start, end=opt.end, dbc=opt.dbc, chunk=opt.chunk,
                 max_gap=opt.max_gap, info=info, progress=bar.update if bar is not None else None,
+                signal_map=opt.signal_map,
             ):
                 summary.update(verdicts)
                 if sink is not None:
@@ -248,10 +252,17 @@ def run(args: argparse.Namespace) -> int:
     opt = Options(args.system, args.dbc, args.start, args.end, args.out, args.plot,
                   args.chunk, args.max_gap, progress=not args.quiet and not many, tags=tags,
                   onset=getattr(args, "onset", None))
-    if args.dbc:
-        from hybridiag.can.codec import Codec
+    if args.signal_map:
+        from hybridiag.can.dbccheck import load_signal_map
 
-        Codec(args.dbc)  # a DBC that does not load fails once, here, in one line
+        opt.signal_map = load_signal_map(args.signal_map)
+    if args.dbc or opt.signal_map:
+        from hybridiag.can.codec import Codec
+        from hybridiag.can.dbccheck import check_systems
+
+        # a DBC that does not load, or lacks a signal a system needs, fails once, here,
+        # in one line, before any log is read
+        check_systems(Codec(args.dbc, opt.signal_map), systems_of(args.system))
     results = _run_all(args.logs, opt, args.jobs, many, quiet=args.quiet)
     failed = [(log, err) for log, (_, _, err) in zip(args.logs, results) if err]
     if not many:

@@ -163,20 +163,25 @@ def stream(
     max_gap: float = MAX_GAP_S,
     info: ReplayInfo | None = None,
     progress: Callable[[int], None] | None = None,
+    signal_map: dict[str, str] | None = None,
 ) -> Iterator[tuple[pd.DataFrame, pd.DataFrame]]:
     """Yield (inputs, verdicts) tables chunk by chunk; fills ``info`` as it goes.
 
-    Raises InputError when nothing usable was found (no frames, none of the DBC's ids).
+    Raises InputError when nothing usable was found (no frames, none of the DBC's ids),
+    and before reading the log when the DBC lacks a signal a system needs
+    (hybridiag.can.dbccheck; ``signal_map`` maps a DBC's names onto the vocabulary).
     """
     from hybridiag.can.codec import Codec
+    from hybridiag.can.dbccheck import check_systems
 
     path = os.fspath(path)
     systems = systems_of(system)
     if start is not None and end is not None and end <= start:
         raise InputError(f"--end ({end}) must be after --start ({start})")
-    codec = Codec(dbc) if dbc else Codec.default()
+    codec = Codec(dbc, signal_map) if (dbc or signal_map) else Codec.default()
     if not codec.plant_messages():
         raise InputError(f"DBC {dbc}: it defines none of the plant's input messages")
+    check_systems(codec, systems)
     report = ReadReport(path)
     info = info if info is not None else ReplayInfo(path, systems, report)
     info.read = report
@@ -347,6 +352,7 @@ def replay(
     chunk: int = DEFAULT_CHUNK,
     max_gap: float = MAX_GAP_S,
     with_inputs: bool = False,
+    signal_map: dict[str, str] | None = None,
 ) -> pd.DataFrame:
     """Replay a CAN log or MCAP through the diagnosis; the per-sample verdict table.
 
@@ -359,7 +365,8 @@ def replay(
     info = ReplayInfo(os.fspath(path), systems_of(system), ReadReport(os.fspath(path)))
     parts = []
     for inputs, verdicts in stream(
-        path, system, start=start, end=end, dbc=dbc, chunk=chunk, max_gap=max_gap, info=info
+        path, system, start=start, end=end, dbc=dbc, chunk=chunk, max_gap=max_gap, info=info,
+        signal_map=signal_map,
     ):
         parts.append(
             pd.concat([verdicts, inputs.drop(columns="t")], axis=1) if with_inputs else verdicts

@@ -121,8 +121,11 @@ class Decoded:
 class Codec:
     """The CAN matrix: lookup, pack and unpack. Build once (``Codec.default()``)."""
 
-    def __init__(self, dbc: Path | str | None = None):
+    def __init__(self, dbc: Path | str | None = None, aliases: dict[str, str] | None = None):
+        """``aliases`` maps a DBC's own signal names to the vocabulary's (--signal-map)."""
         path = Path(dbc) if dbc is not None else dbc_path()
+        aliases = dict(aliases or {})
+        self.aliases = aliases
         try:
             self.db = cantools.database.load_file(str(path), strict=True)
         except (OSError, cantools.database.UnsupportedDatabaseFormatError) as e:
@@ -137,8 +140,8 @@ class Codec:
                 full = (1 << s.length) - 1
                 hi = s.maximum if s.maximum is not None else s.offset + full * s.scale
                 raw_max = min(full, int(round((hi - s.offset) / s.scale)))
-                lay = SignalLayout(s.name, s.start, s.length, float(s.scale), float(s.offset),
-                                   raw_max, s.unit or "")
+                lay = SignalLayout(aliases.get(s.name, s.name), s.start, s.length, float(s.scale),
+                                   float(s.offset), raw_max, s.unit or "")
                 used |= ((1 << s.length) - 1) << s.start
                 if s.name.endswith("_cnt"):
                     cnt = lay
