@@ -155,8 +155,12 @@ def run_job(job: Job) -> list[dict]:
             from .plots import plot_test_quantities
 
             out = Path(job.plot_dir) / f"{system}_{job.cycle}_{job.fault}.png"
+            from .plots import title_of
+
+            size = float(p["faults"]["size"][job.fault]) if job.fault != "none" else None
             plot_test_quantities(v, system, out, fault=job.fault, t0=t0 if job.fault != "none" else None,
-                                 title=f"{system.upper()} on {job.cycle}, fault {job.fault}")
+                                 title=title_of(system, job.fault if job.fault != "none" else "", size,
+                                                job.cycle, job.seed, f"onset {t0:g} s" if size else None))
     return rows
 
 

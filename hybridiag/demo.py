@@ -107,7 +107,8 @@ def run(args: argparse.Namespace) -> int:
     if fault_name not in confirmed:
         print(f"note: the injected fault {fault_name} was not the one confirmed")
     plot_test_quantities(v, s, fig, fault=fault_name, t0=onset,
-                         title=f"{s.upper()} on {args.cycle}, {args.fault} (HIL over virtual CAN)")
+                         title=f"{s.upper()} on {args.cycle}, fault {args.fault}, seed {args.seed} "
+                               "(HIL over virtual CAN)")
     print(f"figure: {fig}")
     print(f"CAN log (the ECU's record of the bus): {log}")
     print(f"verdicts: {out}")

@@ -116,16 +116,23 @@ class _PlotKeeper:
         self.parts: list[pd.DataFrame] = []
 
     def add(self, v: pd.DataFrame) -> None:
-        cols = [c for c in v.columns if c.startswith(("Tn_", "valid_"))]
+        cols = [c for c in v.columns if c.startswith(("Tn_", "valid_", "alarm_", "dtc_"))]
         n = len(v) // PLOT_BLOCK * PLOT_BLOCK
         if n == 0:
             self.parts.append(v[["t"] + cols].iloc[:1])
             return
         d = {"t": v["t"].to_numpy()[:n:PLOT_BLOCK]}
         for c in cols:
+            if c.startswith("dtc_"):  # the block's last word: when a DTC was confirmed
+                d[c] = v[c].to_numpy()[PLOT_BLOCK - 1:n:PLOT_BLOCK]
+                continue
             x = v[c].to_numpy()[:n].reshape(-1, PLOT_BLOCK)
-            d[c] = x.min(axis=1) if c.startswith("valid_") else np.nanmax(
-                np.where(np.isfinite(x), x, -np.inf), axis=1)
+            if c.startswith("valid_"):
+                d[c] = x.min(axis=1)
+            elif c.startswith("alarm_"):
+                d[c] = x.max(axis=1)
+            else:
+                d[c] = np.nanmax(np.where(np.isfinite(x), x, -np.inf), axis=1)
         self.parts.append(pd.DataFrame(d))
 
     def draw(self, path: str, systems, log: str, many: bool, tag: str | None = None,
@@ -139,7 +146,7 @@ class _PlotKeeper:
             target = _named(path, log, many, s if len(systems) > 1 else None, tag)
             with replacing(target, "--plot") as tmp:
                 plot_test_quantities(df, s, tmp, t0=onset,
-                                     title=f"{s.upper()} - {os.path.basename(log)}")
+                                     title=f"{s.upper()}, replay of {os.path.basename(log)}")
             out.append(target)
         return out
 
