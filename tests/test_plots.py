@@ -35,7 +35,8 @@ def test_the_threshold_stays_readable_and_every_mark_is_labelled(verdicts):
         assert "onset" in texts and any(s.startswith("DTC f_em_R 60.0") for s in texts)
         assert any(s == "50.0 s" for s in texts)  # the first alarm of t1, at its time
         labels = [t.get_text() for t in fig.legends[0].get_texts()]
-        assert {"threshold (T = J)", "test invalid", "first alarm", "fault onset", "DTC confirmed"} <= set(labels)
+        assert {"threshold (T = J)", "test invalid", "first alarm", "fault onset",
+                "DTC confirmed"} <= set(labels)
         assert axes[0].get_title() == "DS1, fault f_em_R = -0.5, ftp75, seed 0"
     finally:
         plt.close(fig)
@@ -48,10 +49,11 @@ def test_formats(verdicts, tmp_path, suffix, magic):
 
 
 def test_replay_onset_is_marked(tmp_path, capsys):
+    from hybridiag.sim import simulate
+
     from hybridiag.can.codec import Codec
     from hybridiag.cli import main
     from hybridiag.formats.writers import write_frames
-    from hybridiag.sim import simulate
 
     df = simulate("ftp75", faults=["f_em_R@20"], seed=2, duration=40)
     log = tmp_path / "d.log"

@@ -12,9 +12,10 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from hybridiag.sim import Fault, simulate
+
 from hybridiag import Diagnoser, params
 from hybridiag.plots import plot_test_quantities, title_of
-from hybridiag.sim import Fault, simulate
 
 CASES = [("ds1", "f_em_R"), ("ds2", "f_pe"), ("ds3", "f_b_U_sens_a")]
 
