@@ -43,6 +43,9 @@ def _top_parser() -> argparse.ArgumentParser:
         description="Vehicle-level diagnosis for parallel-hybrid trucks.",
         epilog="Run 'hybridiag COMMAND --help' for the options of a command.",
     )
+    from . import __version__
+
+    p.add_argument("--version", action="version", version=f"hybridiag {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     for name, (_, help_) in COMMANDS.items():
         sub.add_parser(name, help=help_, add_help=False)
@@ -61,7 +64,10 @@ def main(argv: list[str] | None = None) -> int:
         if argv and not argv[0].startswith("-"):
             parser.print_usage(sys.stderr)
             return _error(f"unknown command '{argv[0]}' (choose from {', '.join(COMMANDS)})")
-        parser.parse_args(argv)  # handles -h / --help
+        try:
+            parser.parse_args(argv)  # handles -h / --help and --version
+        except SystemExit as e:
+            return int(e.code or 0)
         parser.print_help()
         return 2
     name = argv[0]

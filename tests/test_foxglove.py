@@ -245,3 +245,34 @@ def test_ros2_frames_decode_with_mcap_ros2_support(tmp_path, cmd):
         assert bytes(ros.data) == row["data"].tobytes()
         t = ros.header.stamp.sec + ros.header.stamp.nanosec * 1e-9
         assert abs(t - row["t"]) < 1e-6
+
+
+def test_shipped_layout_is_generated_and_opens_fields_that_exist(faulty_log, tmp_path):
+    """The layout in the package is the generator's output, and every Plot path names a
+    topic and field of a real results MCAP; the Log panel reads /diag/log."""
+    from mcap.reader import make_reader
+
+    from hybridiag import Diagnoser
+    from hybridiag.formats import foxglove_layout as fl
+
+    assert fl.shipped() == fl.text()
+    lay = json.loads(fl.shipped())
+    for s, n in fl.N_TESTS.items():
+        assert len(Diagnoser(s).tests) == n
+    out = tmp_path / "r.mcap"
+    assert main(["replay", str(faulty_log), "--system", "all", "--out", str(out), "-q"]) == 0
+    with open(out, "rb") as f:
+        summary = make_reader(f).get_summary()
+    fields = {ch.topic: set(json.loads(summary.schemas[ch.schema_id].data)["properties"])
+              for ch in summary.channels.values()}
+    plots = [c for k, c in lay["configById"].items() if k.startswith("Plot!")]
+    assert len(plots) == 3
+    for cfg in plots:
+        for p in cfg["paths"]:
+            topic, field = p["value"].rsplit(".", 1)
+            assert field in fields[topic], p["value"]
+    assert lay["configById"]["RosOut!diaglog"]["topicToRender"] in fields
+    # every panel the mosaic shows is configured, and every configured one is shown
+    def leaves(node):
+        return [node] if isinstance(node, str) else leaves(node["first"]) + leaves(node["second"])
+    assert sorted(leaves(lay["layout"])) == sorted(lay["configById"])
