@@ -227,3 +227,21 @@ def test_one_dtype_per_column_and_provenance_whichever_command_wrote_it(tmp_path
         assert meta["command"] == cmd and meta["systems"] == "ds2" and len(meta["dbc_sha256"]) == 64
         assert json.loads(meta["units"])["t"] == "s"
     assert json.loads(sr.metadata[b"hybridiag"])["source"] == str(log)
+
+
+@pytest.mark.parametrize("argv", [
+    ["sim", "--cycle", "ftp75", "--duration", "5", "--out", "{d}/x.blf", "--frames", "ros2"],
+    ["hil", "--duration", "5", "--log", "{d}/x.log", "--frames", "ros2", "-q"],
+    ["hil", "--duration", "5", "--frames", "ros2", "-q"],
+])
+def test_ros2_frames_need_an_mcap(tmp_path, capsys, argv):
+    rc, _, err = _cli(capsys, *[a.format(d=tmp_path) for a in argv])
+    _one_line_error(rc, err)
+    assert "--frames ros2" in err and list(tmp_path.iterdir()) == []
+
+
+def test_version(capsys):
+    import hybridiag
+
+    rc, out, err = _cli(capsys, "--version")
+    assert rc == 0 and out.strip() == f"hybridiag {hybridiag.__version__}"

@@ -10,7 +10,7 @@ import threading
 from ..errors import InputError
 from ..signals import SYSTEMS
 from ..validate import in_range
-from .options import add_bus_arguments, add_frames_argument, bus_config, check_paths
+from .options import add_bus_arguments, add_frames_argument, bus_config, check_frames, check_paths
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -36,6 +36,7 @@ def run(args: argparse.Namespace) -> int:
     for path, what in ((args.out, "--out"), (args.log, "--log")):
         if path is not None and not str(path).strip():
             raise InputError(f"{what} needs a file name")
+    check_frames(args.frames, args.log, "--log")
     check_paths(args.out, args.log)
     if args.timeout is not None:
         in_range(args.timeout, "--timeout", 0.0, 60.0, lo_open=True, unit="s")

@@ -11,6 +11,7 @@ from .options import (
     add_frames_argument,
     add_plant_arguments,
     bus_config,
+    check_frames,
     check_paths,
     check_realtime,
 )
@@ -34,6 +35,7 @@ def run(args: argparse.Namespace) -> int:
 
     check_realtime(args.realtime)
     inputs = [args.cycle] if str(args.cycle).lower().endswith(".csv") else []
+    check_frames(args.frames, args.log, "--log")
     check_paths(args.out, args.log, inputs)
     given = bus_config(args)
     interface, channel = given.pop("interface", None), given.pop("channel", None)

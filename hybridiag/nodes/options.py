@@ -77,6 +77,16 @@ def check_realtime(x: float) -> float:
     return in_range(x, "--realtime", 1.0 / REALTIME_MAX, REALTIME_MAX, zero_ok=True)
 
 
+def check_frames(frames: str, path: str | None, what: str) -> None:
+    """``--frames ros2`` says how CAN frames go into an MCAP: any other file is an error."""
+    import os
+
+    from ..errors import InputError
+
+    if frames == "ros2" and (path is None or os.path.splitext(str(path))[1].lower() != ".mcap"):
+        raise InputError(f"--frames ros2 needs {what} FILE.mcap (ROS 2 frames are an MCAP channel)")
+
+
 def check_paths(out: str | None, log: str | None, inputs=()) -> None:
     """Fail before the run, not after it, on an output we cannot write, on an output
     that is an input, and on --out and --log naming one file."""

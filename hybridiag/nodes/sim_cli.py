@@ -7,7 +7,7 @@ from pathlib import Path
 from hybridiag.errors import InputError
 from hybridiag.formats.registry import FIGURE_SUFFIXES, LOG_OUT_SUFFIXES, TABLE_SUFFIXES
 
-from .options import add_drive_arguments, add_frames_argument
+from .options import add_drive_arguments, add_frames_argument, check_frames
 
 
 def add_arguments(parser) -> None:
@@ -23,6 +23,7 @@ def add_arguments(parser) -> None:
 def run(args) -> int:
     from hybridiag.formats.outfile import check_outputs, replacing
 
+    check_frames(args.frames, args.out, "--out")
     cycle_file = [args.cycle] if str(args.cycle).lower().endswith(".csv") else []
     suffix = check_outputs({"--out": (args.out, TABLE_SUFFIXES + LOG_OUT_SUFFIXES),
                             "--plot": (args.plot, FIGURE_SUFFIXES)}, cycle_file)["--out"]
