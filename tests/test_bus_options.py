@@ -128,3 +128,17 @@ def test_node_alone_on_the_virtual_bus_is_warned(clean):
                         "-i", "virtual", "-c", "x"], env=_env(clean), capture_output=True, text=True,
                        timeout=120)
     assert "warning" in p.stderr  # given explicitly, still alone in its process
+
+
+def test_ecu_alone_on_the_virtual_bus_is_warned(clean):
+    import signal
+
+    p = subprocess.Popen([sys.executable, "-m", "hybridiag", "ecu", "--system", "ds1"], env=_env(clean),
+                         stderr=subprocess.PIPE, text=True)
+    try:
+        first, second = p.stderr.readline(), p.stderr.readline()
+    finally:
+        p.send_signal(signal.SIGTERM)
+        p.communicate(timeout=30)
+    assert "listening" in first
+    assert "warning: ecu is on the in-process virtual bus" in second

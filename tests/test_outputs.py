@@ -245,3 +245,11 @@ def test_version(capsys):
 
     rc, out, err = _cli(capsys, "--version")
     assert rc == 0 and out.strip() == f"hybridiag {hybridiag.__version__}"
+
+
+def test_replay_plot_where_no_file_can_be_made_fails_before_the_run(tmp_path, log_bytes, capsys):
+    log = tmp_path / "x.mcap"
+    log.write_bytes(log_bytes)
+    rc, out, err = _cli(capsys, "replay", log, "--plot", "/proc/hybridiag-test.png", "-q")
+    _one_line_error(rc, err)
+    assert out == ""  # refused before the replay, not after it
