@@ -191,7 +191,7 @@ def test_ecu_cli_runs_and_flushes_on_idle(tmp_path):
     res = {}
     th = threading.Thread(target=lambda: res.setdefault("rc", main(
         ["ecu", "--system", "ds3", "--interface", "virtual", "--channel", chan, "--out", str(out),
-         "--log", str(log), "--idle-stop", "0.5", "-q"])))
+         "--log", str(log), "--idle-stop", "3", "-q"])))  # idle counts from the start: > the sleep
     th.start()
     time.sleep(0.5)
     send_all(tx, frames_to_messages(frames))

@@ -173,20 +173,21 @@ def test_node_results_mcap_same_topics_and_loads(faulty_log, tmp_path, cmd):
         from hybridiag.formats.registry import read_all
         from hybridiag.nodes.ecu import EcuNode, EcuRunner
 
+        msgs = frames_to_messages(read_all(faulty_log)[:20000])
         bus = open_bus("virtual", "fox-ecu")
         tx = open_bus("virtual", "fox-ecu")
-        runner = EcuRunner(EcuNode("ds2"), bus, out_path=str(out), idle_stop=0.3)
+        runner = EcuRunner(EcuNode("ds2"), bus, out_path=str(out), idle_stop=2.0)
         import threading
 
         th = threading.Thread(target=runner.run)
         th.start()
-        send_all(tx, frames_to_messages(read_all(faulty_log)[:20000]))
+        send_all(tx, msgs)
         th.join(30)
         tx.shutdown()
         bus.shutdown()
         assert runner.error is None
     counts = _check_mcap(out)
-    assert set(counts) == {"/diag/ds2", "/diag/log"}
+    assert set(counts) == {"/diag/ds2", "/diag/log"} and counts["/diag/ds2"] > 100
 
 
 def test_sim_signals_mcap_loads(tmp_path):

@@ -253,3 +253,24 @@ def test_replay_plot_where_no_file_can_be_made_fails_before_the_run(tmp_path, lo
     rc, out, err = _cli(capsys, "replay", log, "--plot", "/proc/hybridiag-test.png", "-q")
     _one_line_error(rc, err)
     assert out == ""  # refused before the replay, not after it
+
+
+@pytest.mark.parametrize("suffix", [".parquet", ".csv", ".mcap"])
+def test_no_verdicts_is_still_a_whole_file(tmp_path, suffix):
+    """An ECU that saw no frame writes a valid, empty results file (not a 0-byte one)."""
+    import pandas as pd
+
+    from hybridiag.nodes.ecu import EcuNode, write_table
+
+    out = tmp_path / f"v{suffix}"
+    write_table(EcuNode("ds1").verdict_table(), str(out), system="ds1")
+    if suffix == ".parquet":
+        assert len(pd.read_parquet(out)) == 0
+    elif suffix == ".csv":
+        assert out.read_text().startswith('"t"')
+    else:
+        from mcap.reader import make_reader
+
+        with open(out, "rb") as f:
+            topics = {c.topic for c in make_reader(f).get_summary().channels.values()}
+        assert "/diag/ds1" in topics

@@ -193,9 +193,6 @@ def write_results(df: pd.DataFrame, path: str, systems, meta: dict | None = None
     """A whole verdict table at once (ecu, hil), through the same writer as replay."""
     w = ResultsWriter(path, systems, meta=meta, dbc=dbc)
     try:
-        if len(df):
-            w.write(inputs, df, 0.0)
-        elif w.suffix != ".mcap":
-            w.write(None, df)
+        w.write(inputs, df, 0.0)  # no rows still makes a whole file: its columns, no data
     finally:
         w.close()
