@@ -18,6 +18,7 @@ import pandas as pd
 from hybridiag.errors import HybridiagError, InputError
 from hybridiag.formats.registry import DEFAULT_CHUNK, FIGURE_SUFFIXES, check_output
 from hybridiag.formats.report import ReadReport
+from hybridiag.systems import SYSTEMS
 from hybridiag.validate import in_range
 
 from .pipeline import MAX_GAP_RANGE, MAX_GAP_S, ReplayInfo, stream, systems_of
@@ -31,7 +32,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("logs", nargs="+", metavar="LOG",
                    help="CAN logs: .log (candump -L), .asc, .blf, .trc, .csv (python-can), "
                         ".mcap; .gz looked through")
-    p.add_argument("--system", default="all", choices=["ds1", "ds2", "ds3", "all"],
+    p.add_argument("--system", default="all", choices=[*SYSTEMS, "all"],
                    help="diagnosis system(s) to run (default: all)")
     p.add_argument("--dbc", metavar="FILE", help="CAN matrix (default: the packaged hybridiag.dbc)")
     p.add_argument("--signal-map", metavar="FILE.toml",

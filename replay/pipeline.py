@@ -28,7 +28,8 @@ from hybridiag.can.sampler import DEFAULT_MAX_GAP
 from hybridiag.errors import InputError
 from hybridiag.formats.registry import DEFAULT_CHUNK, read_frames
 from hybridiag.formats.report import ReadReport
-from hybridiag.signals import DIAG_INPUTS, SYSTEMS
+from hybridiag.signals import DIAG_INPUTS
+from hybridiag.systems import SYSTEMS
 
 MAX_GAP_S = DEFAULT_MAX_GAP  # the sampler's rule, one value
 # a gap shorter than a few periods would restart on every sample; a longer one than

@@ -80,12 +80,12 @@ def test_bad_signal_maps_are_one_line(drive, capsys, tmp_path, text, msg):
 
 
 def test_needs_agree_with_the_thesis_tables():
-    """The C test table's needs (hd_test_needs) against thesis_tables.json, written apart:
-    the sensors each test uses are the same in both."""
-    from hybridiag.runtime import test_needs
+    """The declared needs the check uses (hybridiag.systems) against thesis_tables.json,
+    written apart: the sensors each test uses are the same in both."""
+    from hybridiag.systems import spec
 
     tables = json.loads((resources.files("hybridiag") / "data" / "thesis_tables.json").read_text())
     for system in ("ds1", "ds2", "ds3"):
-        needs = test_needs(system)
+        needs = {t.name: t.needs for t in spec(system).tests}
         for test, row in tables["systems"][system]["tests"].items():
             assert {s for s in needs[test] if s in SENSORS} == set(row["sensors"]), (system, test)

@@ -1,7 +1,8 @@
 """Does a CAN matrix carry what each diagnosis system needs? Checked before a replay.
 
-Each test of a system needs a set of input signals (the C test table, read through
-``hybridiag.runtime.test_needs``); a signal a DBC does not carry under the vocabulary's
+Each test of a system needs a set of input signals (its declaration in
+hybridiag/data/systems/<sys>.toml, from which the C test table is generated:
+``hybridiag.systems``); a signal a DBC does not carry under the vocabulary's
 name makes those tests invalid for the whole drive. Rather than run a system that
 cannot work, :func:`check_systems` refuses it with the list of what is missing and
 which tests need it. A DBC that names the signals otherwise is mapped onto the
@@ -76,12 +77,12 @@ class SystemCheck:
 
 def check(codec, systems) -> list[SystemCheck]:
     """What each system needs and whether the DBC's plant messages carry it."""
-    from ..runtime import test_needs
+    from ..systems import spec
 
     carried = {s.name for m in codec.plant_messages() for s in m.signals}
     out = []
     for system in systems:
-        needs = test_needs(system)
+        needs = {t.name: t.needs for t in spec(system).tests}
         needed = tuple(x for x in DIAG_INPUTS if any(x in v for v in needs.values()))
         missing = {x: tuple(t for t, v in needs.items() if x in v) for x in needed if x not in carried}
         out.append(SystemCheck(system, needed, missing))

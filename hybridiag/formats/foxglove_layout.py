@@ -15,11 +15,9 @@ from __future__ import annotations
 import json
 from importlib import resources
 
-from hybridiag.signals import SYSTEMS
-
 from .results_mcap import LOG_TOPIC
 
-N_TESTS = {"ds1": 4, "ds2": 4, "ds3": 6}  # Tables 4.3-4.5 (checked against the core in the test)
+N_TESTS = {"ds1": 4, "ds2": 4, "ds3": 6}  # Tables 4.3-4.5 (the test checks them against the registry)
 FILE = "foxglove_layout.json"
 
 
@@ -29,7 +27,7 @@ def plot_paths(system: str) -> list[str]:
 
 def layout() -> dict:
     config = {}
-    for s in SYSTEMS:
+    for s in N_TESTS:
         config[f"Plot!{s}"] = {
             "title": f"{s.upper()}: T/J per test (alarm above 1)",
             "paths": [{"value": p, "enabled": True, "timestampMethod": "receiveTime"}
