@@ -3,9 +3,6 @@ system that would run invalid is refused with the list; a signal map renames."""
 
 from __future__ import annotations
 
-import json
-from importlib import resources
-
 import pandas as pd
 import pytest
 
@@ -79,13 +76,11 @@ def test_bad_signal_maps_are_one_line(drive, capsys, tmp_path, text, msg):
     assert rc == 2 and msg in err and len(err.strip().splitlines()) == 1
 
 
-def test_needs_agree_with_the_thesis_tables():
-    """The declared needs the check uses (hybridiag.systems) against thesis_tables.json,
-    written apart: the sensors each test uses are the same in both."""
+def test_needs_agree_with_the_thesis_transcription():
+    """The needs the check uses (hybridiag.systems, from which the C table is generated)
+    against the thesis's sensors per test, transcribed apart in the same declaration."""
     from hybridiag.systems import spec
 
-    tables = json.loads((resources.files("hybridiag") / "data" / "thesis_tables.json").read_text())
     for system in ("ds1", "ds2", "ds3"):
-        needs = {t.name: t.needs for t in spec(system).tests}
-        for test, row in tables["systems"][system]["tests"].items():
-            assert {s for s in needs[test] if s in SENSORS} == set(row["sensors"]), (system, test)
+        for t in spec(system).tests:
+            assert {s for s in t.needs if s in SENSORS} == set(t.thesis["sensors"]), (system, t.name)
