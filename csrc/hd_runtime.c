@@ -19,16 +19,16 @@ int32_t hd_state_size(void) { return (int32_t)sizeof(hd_state); }
 static void reset_tests(hd_state *st)
 {
     (void)memset(st->test, 0, sizeof st->test);
-    hd_lag_drop(&st->Uf_ctrl);
-    hd_lag_drop(&st->Uf_sens);
-    hd_lag_drop(&st->w_gb_lp);
-    st->last_gear = -1;
-    st->engaged_n = -1;
+    hd_lag_drop(&st->front.Uf_ctrl);
+    hd_lag_drop(&st->front.Uf_sens);
+    hd_lag_drop(&st->front.w_gb_lp);
+    st->front.last_gear = -1;
+    st->front.engaged_n = -1;
     st->alone_fault = 0u;
     st->alone_n = 0;
-    st->in_prev_ok = 0u;  /* the spike rule starts afresh */
-    st->in_last_ok = 0u;
-    st->in_acc_prev = 0u;
+    st->front.in_prev_ok = 0u;  /* the spike rule starts afresh */
+    st->front.in_last_ok = 0u;
+    st->front.in_acc_prev = 0u;
 }
 
 int32_t hd_init(hd_state *st, const hd_calib *cal, int32_t system)
@@ -56,9 +56,9 @@ void hd_clear_dtc(hd_state *st)
     st->dtc = 0u;
     st->alone_fault = 0u;
     st->alone_n = 0;
-    st->in_prev_ok = 0u;  /* the spike rule starts afresh */
-    st->in_last_ok = 0u;
-    st->in_acc_prev = 0u;
+    st->front.in_prev_ok = 0u;  /* the spike rule starts afresh */
+    st->front.in_last_ok = 0u;
+    st->front.in_acc_prev = 0u;
 }
 
 /* A one-sample spike (hd_calib.h in_slew): v jumps by more than s from the previous
@@ -69,9 +69,9 @@ static bool spike(const hd_state *st, int32_t i, hd_real v, hd_real s)
 {
     const uint32_t bit = HD_BIT(i);
     bool is_spike = false;
-    if ((st->in_prev_ok & bit) != 0u && hd_fabs(v - st->in_prev[i]) > s) {
-        is_spike = (st->in_acc_prev & bit) != 0u || (st->in_last_ok & bit) == 0u ||
-                   hd_fabs(v - st->in_last[i]) > (hd_real)2 * s;
+    if ((st->front.in_prev_ok & bit) != 0u && hd_fabs(v - st->front.in_prev[i]) > s) {
+        is_spike = (st->front.in_acc_prev & bit) != 0u || (st->front.in_last_ok & bit) == 0u ||
+                   hd_fabs(v - st->front.in_last[i]) > (hd_real)2 * s;
     }
     return is_spike;
 }
@@ -96,19 +96,19 @@ static void load_inputs(hd_state *st, const hd_input *in, hd_ctx *c)
         }
         ok = in_range && !(cal->in_slew[i] > (hd_real)0 && spike(st, i, v[i], cal->in_slew[i]));
         if (in_range) {
-            st->in_prev[i] = v[i];
+            st->front.in_prev[i] = v[i];
             prev_ok |= bit;
         }
         if (ok) {
-            st->in_last[i] = v[i];
-            st->in_last_ok |= bit;
+            st->front.in_last[i] = v[i];
+            st->front.in_last_ok |= bit;
             acc |= bit;
         }
         c->x[i] = ok ? v[i] : (hd_real)0;
         c->avail |= ok ? bit : 0u;
     }
-    st->in_prev_ok = prev_ok;
-    st->in_acc_prev = acc;
+    st->front.in_prev_ok = prev_ok;
+    st->front.in_acc_prev = acc;
 }
 
 static bool avail(const hd_ctx *c, int32_t i) { return (c->avail & HD_BIT(i)) != 0u; }
@@ -134,21 +134,21 @@ static void front_end(hd_state *st, hd_ctx *c)
     /* clutch engaged = pedal >= 0.1 with a gear selected (what the ECU knows, 2.9) */
     engaged = avail(c, HD_IN_CLUTCH_PED) && c->x[HD_IN_CLUTCH_PED] >= cal->ped_engaged && c->gear >= 1;
     if (!engaged) {
-        st->engaged_n = -1;
-    } else if (st->engaged_n >= 0 && c->gear == st->last_gear) {
-        st->engaged_n = st->engaged_n < COUNT_CAP ? st->engaged_n + 1 : COUNT_CAP;
+        st->front.engaged_n = -1;
+    } else if (st->front.engaged_n >= 0 && c->gear == st->front.last_gear) {
+        st->front.engaged_n = st->front.engaged_n < COUNT_CAP ? st->front.engaged_n + 1 : COUNT_CAP;
     } else {
-        st->engaged_n = 0; /* the clutch closes (or the gear changed under it) now */
+        st->front.engaged_n = 0; /* the clutch closes (or the gear changed under it) now */
     }
-    st->last_gear = c->gear;
-    c->clutch_settled = engaged && st->engaged_n >= cal->settle_n; /* 3 s after closing (4.6.2) */
+    st->front.last_gear = c->gear;
+    c->clutch_settled = engaged && st->front.engaged_n >= cal->settle_n; /* 3 s after closing (4.6.2) */
 
-    c->Uf_ctrl_ok = st->Uf_ctrl.ready;
-    c->Uf_ctrl = st->Uf_ctrl.y;
-    c->Uf_sens_ok = st->Uf_sens.ready;
-    c->Uf_sens = st->Uf_sens.y;
-    c->w_lp_ok = st->w_gb_lp.ready;
-    c->w_gb_lp = st->w_gb_lp.y;
+    c->Uf_ctrl_ok = st->front.Uf_ctrl.ready;
+    c->Uf_ctrl = st->front.Uf_ctrl.y;
+    c->Uf_sens_ok = st->front.Uf_sens.ready;
+    c->Uf_sens = st->front.Uf_sens.y;
+    c->w_lp_ok = st->front.w_gb_lp.ready;
+    c->w_gb_lp = st->front.w_gb_lp.y;
     /* the truck quantities the tests share; every test that reads them needs a gear */
     if (c->gear >= 1) {
         c->w_em = hd_truck_w_em(cal, c->u_gb, c->x[HD_IN_W_GB_SENS]);    /* (4.6.1) */
@@ -161,9 +161,9 @@ static void front_end(hd_state *st, hd_ctx *c)
         c->T_em_ctrl = (hd_real)0;
         c->U_em_I = (hd_real)0;
     }
-    lag_feed(&st->Uf_ctrl, cal->a_em, cal->lag_settle_n, c, HD_IN_U_EM_CTRL);   /* (2.22), exact ZOH */
-    lag_feed(&st->Uf_sens, cal->a_em, cal->lag_settle_n, c, HD_IN_U_EM_SENS);
-    lag_feed(&st->w_gb_lp, cal->a_reinit, cal->lag_settle_n, c, HD_IN_W_GB_SENS); /* Fig 4.5 */
+    lag_feed(&st->front.Uf_ctrl, cal->a_em, cal->lag_settle_n, c, HD_IN_U_EM_CTRL);   /* (2.22), exact ZOH */
+    lag_feed(&st->front.Uf_sens, cal->a_em, cal->lag_settle_n, c, HD_IN_U_EM_SENS);
+    lag_feed(&st->front.w_gb_lp, cal->a_reinit, cal->lag_settle_n, c, HD_IN_W_GB_SENS); /* Fig 4.5 */
 }
 
 /* A state that went non-finite (absurd but finite inputs) is cleared; the test is then
@@ -184,42 +184,35 @@ static bool sane(hd_test_state *ts)
     return ok;
 }
 
-void hd_step(hd_state *st, const hd_input *in, hd_output *out)
+/* The tests of st's system on the sample described by c, the isolation and the DTCs. */
+static void run_tests(hd_state *st, const hd_ctx *c, hd_output *out)
 {
     const hd_calib *cal = st->cal;
     const hd_system *sys = st->sys;
     const hd_cusum_cfg *cfgs = cal->cusum[st->system - 1];
     uint32_t sig[HD_MAX_TESTS];
     uint32_t single;
-    hd_ctx c;
-    hd_memo memo;
     int32_t i;
 
     (void)memset(out, 0, sizeof *out);
-    memo.sin_ok = false;
-    memo.T_e_ok = false;
-    c.memo = &memo;
-    load_inputs(st, in, &c);
-    front_end(st, &c);
-
     for (i = 0; i < sys->n_tests; i++) {
         const hd_test_def *def = &sys->tests[i];
         hd_test_state *ts = &st->test[i];
         const bool first = !ts->was_valid;
-        bool valid = (def->needs & ~c.avail) == 0u;
+        bool valid = (def->needs & ~c->avail) == 0u;
         hd_real r = (hd_real)0;
         if ((def->flags & (HD_TF_GEAR | HD_TF_CLUTCH | HD_TF_MIN_GEAR)) != 0u) {
-            valid = valid && c.gear >= 1;
+            valid = valid && c->gear >= 1;
         }
         if ((def->flags & HD_TF_CLUTCH) != 0u) {
-            valid = valid && c.clutch_settled;
+            valid = valid && c->clutch_settled;
         }
         if ((def->flags & HD_TF_MIN_GEAR) != 0u) {
-            valid = valid && c.gear >= cal->ds1_t2_min_gear;
+            valid = valid && c->gear >= cal->ds1_t2_min_gear;
         }
-        valid = valid && def->residual(cal, &c, ts, first, &r);
+        valid = valid && def->residual(cal, c, ts, first, &r);
         if (def->track != NULL) {
-            def->track(cal, &c, ts); /* after the residual: it used the tracked value of k-1 */
+            def->track(cal, c, ts); /* after the residual: it used the tracked value of k-1 */
         }
         valid = sane(ts) && valid && hd_isfinite(r);
         if (!valid) {
@@ -256,6 +249,48 @@ void hd_step(hd_state *st, const hd_input *in, hd_output *out)
         st->dtc |= single;
     }
     out->dtc = st->dtc;
+}
+
+void hd_step(hd_state *st, const hd_input *in, hd_output *out)
+{
+    hd_ctx c;
+    hd_memo memo;
+    memo.sin_ok = false;
+    memo.T_e_ok = false;
+    c.memo = &memo;
+    load_inputs(st, in, &c);
+    front_end(st, &c);
+    run_tests(st, &c, out);
+}
+
+int32_t hd_step_all(hd_state *const st[], int32_t n, const hd_input *in, hd_output out[])
+{
+    int32_t i, rc = HD_OK;
+    if (st == NULL || in == NULL || out == NULL || n < 1 || n > HD_N_SYSTEMS) {
+        rc = HD_ERR_ARG;
+    } else {
+        for (i = 0; i < n; i++) {
+            if (st[i] == NULL || st[i]->sys == NULL || st[i]->cal != st[0]->cal) {
+                rc = HD_ERR_ARG;
+            }
+        }
+    }
+    if (rc == HD_OK) {
+        hd_ctx c;
+        hd_memo memo; /* sin(alpha), T_e: the same for every system at this sample */
+        memo.sin_ok = false;
+        memo.T_e_ok = false;
+        c.memo = &memo;
+        load_inputs(st[0], in, &c);
+        front_end(st[0], &c);
+        for (i = 0; i < n; i++) {
+            if (i > 0) {
+                st[i]->front = st[0]->front; /* as if it had computed its own front end */
+            }
+            run_tests(st[i], &c, &out[i]);
+        }
+    }
+    return rc;
 }
 
 int32_t hd_run(hd_state *st, const hd_input *in, hd_output *out, int32_t n)

@@ -53,21 +53,27 @@ typedef struct {
 
 struct hd_system; /* a system's test table (hd_system.h), opaque here */
 
-/* The whole state of one diagnosis system. Caller-owned; read-only for the caller. */
+/* The front end: what every system computes alike from the inputs and the calibration
+ * (input plausibility, the always-running lags, gear and clutch settling). Read-only. */
 typedef struct {
-    const hd_calib *cal;           /* calibration in use (not owned) */
-    const struct hd_system *sys;   /* test table of the system */
-    int32_t system;                /* HD_SYS_x */
     hd_lag Uf_ctrl;                /* U~_em from U_em_ctrl through tau_em (2.22) */
     hd_lag Uf_sens;                /* U~_em from U_em_sens through tau_em (2.22) */
     hd_lag w_gb_lp;                /* w_gb_sens through tau_reinit, for (4.8) */
     int32_t last_gear;             /* gear at the previous sample, -1 unknown */
+    int32_t engaged_n;             /* samples the clutch has been engaged in this gear, saturating */
     hd_real in_prev[HD_N_INPUTS];  /* each input at the previous sample (where in range) */
     hd_real in_last[HD_N_INPUTS];  /* each input's last accepted value */
     uint32_t in_prev_ok;           /* bit HD_IN_x: in_prev holds the previous sample */
     uint32_t in_last_ok;           /* bit HD_IN_x: in_last holds a value */
     uint32_t in_acc_prev;          /* bit HD_IN_x: the previous sample was accepted */
-    int32_t engaged_n;             /* samples the clutch has been engaged in this gear, saturating */
+} hd_front;
+
+/* The whole state of one diagnosis system. Caller-owned; read-only for the caller. */
+typedef struct {
+    const hd_calib *cal;           /* calibration in use (not owned) */
+    const struct hd_system *sys;   /* test table of the system */
+    int32_t system;                /* HD_SYS_x */
+    hd_front front;                /* the front end of its inputs */
     hd_test_state test[HD_MAX_TESTS];
     uint32_t dtc;                  /* confirmed faults */
     uint32_t alone_fault;          /* fault diagnosed alone at the previous sample, 0 none */
@@ -90,6 +96,16 @@ void hd_clear_dtc(hd_state *st);
 
 /* One sample. st must have been initialised by hd_init. Cannot fail. */
 void hd_step(hd_state *st, const hd_input *in, hd_output *out);
+
+/* One sample for several systems at once, as one 12.5 ms task runs them: the front end
+ * (input checks, lags, gear and clutch) is computed once, in st[0], and copied to the
+ * others, then each system runs its tests; out[i] is the verdict of st[i]. The outputs
+ * and states are bit for bit those of hd_step on each state in turn. Every st[i] must
+ * have been initialised (hd_init) with the same calibration and stepped in step with
+ * st[0] (the same samples, the same resets), n in 1 .. HD_N_SYSTEMS. Returns HD_OK, or
+ * HD_ERR_ARG (nothing is stepped) for NULL pointers, n out of range or calibrations
+ * that differ. Work: one front end plus each system's tests. */
+int32_t hd_step_all(hd_state *const st[], int32_t n, const hd_input *in, hd_output out[]);
 
 /* n samples: out[i] = verdict of in[i], state carried along. Returns n (>= 0), or
  * HD_ERR_ARG for NULL pointers or n < 0. Work is n times one step. */

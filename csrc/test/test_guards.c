@@ -26,7 +26,7 @@ static int finite_output(const hd_output *o)
 static int sane_state(const hd_state *st)
 {
     int i;
-    if (!isfinite(st->Uf_ctrl.y) || !isfinite(st->Uf_sens.y) || !isfinite(st->w_gb_lp.y)) {
+    if (!isfinite(st->front.Uf_ctrl.y) || !isfinite(st->front.Uf_sens.y) || !isfinite(st->front.w_gb_lp.y)) {
         return 0;
     }
     for (i = 0; i < HD_MAX_TESTS; i++) {

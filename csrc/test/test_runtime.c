@@ -112,5 +112,50 @@ int main(void)
         hd_step(&st, &in, &out);
     }
     CHECK(out.diag == ((1u << HD_F_PE) | (1u << HD_F_EM_U_SENS)) && out.dtc == 0u);
+    /* hd_step_all == hd_step on each system, bit for bit, with bad inputs, a reset and a
+     * DTC clear on the way; and its argument checks */
+    {
+        static hd_state one[HD_N_SYSTEMS], all[HD_N_SYSTEMS];
+        hd_state *ptr[HD_N_SYSTEMS];
+        hd_output o1, oa[HD_N_SYSTEMS];
+        hd_calib other = hd_calib_default;
+        int32_t s, differ = 0;
+        unsigned int sd = 9u;
+        for (s = 0; s < HD_N_SYSTEMS; s++) {
+            CHECK(hd_init(&one[s], &hd_calib_default, s + 1) == HD_OK);
+            CHECK(hd_init(&all[s], &hd_calib_default, s + 1) == HD_OK);
+            ptr[s] = &all[s];
+        }
+        for (k = 0; k < 80 * 60; k++) {
+            scenario(k, &sd, &in);
+            if (k % 97 == 0) {
+                in.valid &= ~(1u << (uint32_t)(k % HD_N_INPUTS));
+            }
+            if (k % 131 == 0) {
+                in.U_em_sens += (hd_real)500; /* a spike */
+            }
+            if (k == 2000) {
+                for (s = 0; s < HD_N_SYSTEMS; s++) {
+                    hd_reset(&one[s]);
+                    hd_reset(&all[s]);
+                }
+            }
+            CHECK(hd_step_all(ptr, HD_N_SYSTEMS, &in, oa) == HD_OK);
+            for (s = 0; s < HD_N_SYSTEMS; s++) {
+                hd_step(&one[s], &in, &o1);
+                differ += memcmp(&o1, &oa[s], sizeof o1) != 0;
+            }
+        }
+        CHECK(differ == 0);
+        for (s = 0; s < HD_N_SYSTEMS; s++) {
+            CHECK(memcmp(&one[s], &all[s], sizeof one[s]) == 0); /* the states too */
+        }
+        CHECK(hd_step_all(ptr, 0, &in, oa) == HD_ERR_ARG);
+        CHECK(hd_step_all(ptr, HD_N_SYSTEMS + 1, &in, oa) == HD_ERR_ARG);
+        CHECK(hd_step_all(NULL, 1, &in, oa) == HD_ERR_ARG);
+        other.debounce_n = 2;
+        CHECK(hd_init(&all[1], &other, 2) == HD_OK);
+        CHECK(hd_step_all(ptr, 2, &in, oa) == HD_ERR_ARG); /* calibrations differ */
+    }
     DONE("test_runtime");
 }

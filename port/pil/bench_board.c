@@ -1,6 +1,6 @@
 /* bench_board.c - the x86 benchmark's drive (csrc/test/bench_step.c, scenario.h) on the
  * board: Thumb-2 instructions per hd_step of each system, to set beside callgrind's x86
- * count of the same drive (bench/bench_core.py). SysTick under qemu -icount, as in
+ * count of the same drive (bench/bench_core.py), and of all of them through hd_step_all. SysTick under qemu -icount, as in
  * pil_runner.c. The scenario's sin/pow come from newlib here and from glibc on x86, so
  * the inputs may differ in their last bits; the paths through the core are the same.
  * usage: qemu ... -kernel bench_board.elf (prints one line per system and mode) */
@@ -49,6 +49,32 @@ int main(void)
             printf("bench %ld %s steps %d ticks %lu ticks_max %lu\n", (long)sys, invalid ? "invalid" : "drive",
                    STEPS, ticks, tmax);
         }
+    }
+    {
+        /* every system together through hd_step_all: one front end for all */
+        static hd_state st[HD_N_SYSTEMS];
+        hd_state *ptr[HD_N_SYSTEMS];
+        hd_output out[HD_N_SYSTEMS];
+        hd_input in;
+        unsigned int seed = 1u;
+        unsigned long ticks = 0u, tmax = 0u;
+        for (sys = 0; sys < HD_N_SYSTEMS; sys++) {
+            if (hd_init(&st[sys], &hd_calib_default, sys + 1) != HD_OK) {
+                return 2;
+            }
+            ptr[sys] = &st[sys];
+        }
+        for (k = 0; k < STEPS; k++) {
+            uint32_t d;
+            scenario(k, &seed, &in);
+            t0 = pil_clock_now();
+            (void)hd_step_all(ptr, HD_N_SYSTEMS, &in, out);
+            t1 = pil_clock_now();
+            d = pil_clock_ticks(t0, t1);
+            ticks += d;
+            tmax = d > tmax ? d : tmax;
+        }
+        printf("bench 0 together steps %d ticks %lu ticks_max %lu\n", STEPS, ticks, tmax);
     }
     return 0;
 }

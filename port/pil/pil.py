@@ -423,14 +423,18 @@ def cmd_check(a) -> int:
     print("Instructions per hd_step on csrc/test/bench_step.c's drive (9600 steps): Thumb-2 (qemu) "
           + ("beside x86 (callgrind)" if x86 else "(x86: valgrind not installed or --no-x86)"))
     tot_arm = tot_x86 = 0.0
-    for s in sorted(arm):
+    for s in sorted(k for k in arm if k != "ds0"):
         tot_arm += arm[s]["drive"]
         tot_x86 += x86.get(s, 0.0)
         tail = f"  x86 {x86[s]:6.0f}" if s in x86 else ""
         print(f"  {s:8} Thumb-2 {arm[s]['drive']:6.0f} (max {arm[s]['drive_max']:5.0f}, all inputs invalid "
               f"{arm[s]['invalid']:5.0f}){tail}")
-    print(f"  {'all':8} Thumb-2 {tot_arm:6.0f}" + (f"  x86 {tot_x86:6.0f}" if x86 else "")
-          + f"  goal <= {GOAL['insn']}")
+    print(f"  {'sum':8} Thumb-2 {tot_arm:6.0f}" + (f"  x86 {tot_x86:6.0f}" if x86 else "")
+          + "  (each system through its own hd_step)")
+    together = arm.get("ds0", {})
+    if together:
+        print(f"  {'all':8} Thumb-2 {together['together']:6.0f} (max {together['together_max']:5.0f})  "
+              f"through hd_step_all, one front end  goal <= {GOAL['insn']}")
     print(f"port-check: done in {time.time() - t0:.0f} s")
     return 0
 

@@ -228,20 +228,43 @@ static void put_output(const hd_output *o)
     put_u32(o->dtc);
 }
 
+/* The same systems in twin states, stepped together by hd_step_all (what one 12.5 ms
+ * task that runs every system calls): its cost is the "all" budget, and its outputs must
+ * be those of hd_step on each system, bit for bit. */
+static hd_state all_state[N_SYS];
+static hd_state *all_ptr[N_SYS];
+static unsigned long all_mismatch;
+
+__attribute__((noinline)) static void measured_all(const hd_input *in, hd_output *out)
+{
+    uint32_t t0, t1, stack = 0u;
+#if PIL_ON_TARGET
+    PAINT_BELOW_SP(lo, hi);
+#endif
+    t0 = pil_clock_now();
+    (void)hd_step_all(all_ptr, N_SYS, in, out);
+    t1 = pil_clock_now();
+#if PIL_ON_TARGET
+    stack = stack_used(lo, hi);
+#endif
+    account(&b_all, pil_clock_ticks(t0, t1), stack);
+}
+
 /* Step every system on one input; write their outputs. */
 static void step_all(const hd_input *in)
 {
-    hd_output out;
-    uint32_t ticks = 0u, stack_all = 0u;
+    hd_output out[N_SYS], together[N_SYS];
     int s;
     for (s = 0; s < N_SYS; s++) {
-        ticks += measured_step(&sys_state[s], in, &out, &b_step[s]);
-        put_output(&out);
+        (void)measured_step(&sys_state[s], in, &out[s], &b_step[s]);
+        put_output(&out[s]);
     }
+    measured_all(in, together);
     for (s = 0; s < N_SYS; s++) {
-        stack_all = b_step[s].stack_max > stack_all ? b_step[s].stack_max : stack_all;
+        if (memcmp(&out[s], &together[s], sizeof out[s]) != 0) {
+            all_mismatch++;
+        }
     }
-    account(&b_all, ticks, stack_all);
 }
 
 static void key_on(void)
@@ -250,6 +273,8 @@ static void key_on(void)
     put_tag('k');
     for (s = 0; s < N_SYS; s++) {
         put_i32(hd_init(&sys_state[s], &hd_calib_default, s + 1));
+        (void)hd_init(&all_state[s], &hd_calib_default, s + 1);
+        all_ptr[s] = &all_state[s];
     }
 }
 
@@ -347,11 +372,13 @@ static int record(counts *c)
     case 'R': /* restart of the generators and CUSUMs (hd_reset), DTCs kept */
         for (s = 0; s < N_SYS; s++) {
             hd_reset(&sys_state[s]);
+            hd_reset(&all_state[s]);
         }
         return 1;
     case 'C': /* DM11: clear the confirmed trouble codes */
         for (s = 0; s < N_SYS; s++) {
             hd_clear_dtc(&sys_state[s]);
+            hd_clear_dtc(&all_state[s]);
         }
         return 1;
     case 'M': /* sampler configuration, on the default CAN matrix */
@@ -466,6 +493,10 @@ static int run(const char *vectors, const char *outputs)
     }
     printf("pil records %lu steps %lu frames %lu samples %lu\n", (unsigned long)c.records, (unsigned long)c.steps,
            (unsigned long)c.frames, (unsigned long)c.samples);
+    if (all_mismatch != 0u) {
+        printf("pil: hd_step_all differs from hd_step in %lu outputs\n", all_mismatch);
+        return 4;
+    }
     if (PIL_ON_TARGET) {
         for (s = 0; s < N_SYS; s++) {
             print_budget("step", s + 1, &b_step[s]);
