@@ -95,8 +95,11 @@ def test_sparse_bursts_keep_memory_bounded(tmp_path, drive):
     path = tmp_path / "sparse.log"
     write_frames(f, path)
     argv = ["replay", str(path), "--system", "ds1", "--out", str(tmp_path / "r.parquet"), "-q"]
-    code = ("import resource, sys; from hybridiag.cli import main; "
-            f"rc = main({argv!r}); print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss); sys.exit(rc)")
+    # VmHWM is this process's own peak: ru_maxrss survives exec on Linux and would report
+    # the forking pytest worker's size (1.2 GiB late in a parallel suite)
+    code = ("import re, sys; from hybridiag.cli import main; "
+            f"rc = main({argv!r}); "
+            "print(re.search(r'VmHWM:\\s+(\\d+)', open('/proc/self/status').read()).group(1)); sys.exit(rc)")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
                        env=dict(os.environ, OPENBLAS_NUM_THREADS="1"))
     assert r.returncode == 0, r.stderr
