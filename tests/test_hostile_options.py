@@ -99,7 +99,8 @@ def test_sparse_bursts_keep_memory_bounded(tmp_path, drive):
     # forking test worker's peak across exec
     code = ("import sys; from hybridiag.cli import main; "
             f"rc = main({argv!r}); "
-            "print([l.split()[1] for l in open('/proc/self/status') if l.startswith('VmHWM')][0]); sys.exit(rc)")
+            "print([x.split()[1] for x in open('/proc/self/status') if x.startswith('VmHWM')][0]); "
+            "sys.exit(rc)")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
                        env=dict(os.environ, OPENBLAS_NUM_THREADS="1"))
     assert r.returncode == 0, r.stderr
