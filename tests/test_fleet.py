@@ -113,6 +113,14 @@ def test_local_cluster_listens_on_loopback_only(client):
     for a in addrs:
         assert a.startswith(f"tcp://{LOOPBACK}:"), a
     assert client.dashboard_link.startswith(f"http://{LOOPBACK}:"), client.dashboard_link
+    # every socket the cluster listens on, HTTP servers included, is on loopback
+    import psutil
+
+    pids = {os.getpid(), *client.run(os.getpid).values(), *client.run(os.getpid, nanny=True).values()}
+    assert len(pids) == 3  # this process (scheduler and nannies) and the 2 worker processes
+    listening = [c.laddr for pid in pids for c in psutil.Process(pid).net_connections(kind="inet")
+                 if c.status == psutil.CONN_LISTEN]
+    assert len(listening) >= 5 and {a.ip for a in listening} == {LOOPBACK}, listening
 
 
 def test_dataset_equals_serial_replay_log_for_log(first_run, entries):
@@ -257,6 +265,42 @@ def test_cli_on_the_scheduler_named_by_the_dask_convention(first_run, fleet_logs
     rc = main(["fleet", str(fleet_logs / "fleet.csv"), "--out", str(out), "-q", "--system", "ds2"])
     o, err = capsys.readouterr()
     assert rc == 2 and "holds results of --system ds1" in err and len(err.strip().splitlines()) == 1
+
+
+def test_an_unreachable_scheduler_is_one_line(fleet_logs, tmp_path, capsys):
+    rc = main(["fleet", str(fleet_logs / "V01"), "--out", str(tmp_path / "o"),
+               "--scheduler", "tcp://127.0.0.1:9", "--timeout", "0.5"])
+    _, err = capsys.readouterr()
+    assert rc == 2 and "cannot reach the Dask scheduler at tcp://127.0.0.1:9" in err, err
+    assert len(err.strip().splitlines()) == 1
+
+
+def die_on_b(entry, out, opt):
+    """A task that kills its worker on one log (as a segfault in a reader would)."""
+    if entry.path.endswith("b.mcap"):
+        os._exit(70)
+    from hybridiag.fleet.task import replay_log
+
+    return replay_log(entry, out, opt)
+
+
+def test_a_log_that_kills_its_worker_costs_that_log_only(fleet_logs, entries, tmp_path, monkeypatch):
+    import dask
+
+    import hybridiag.fleet.run as fleet_run
+
+    monkeypatch.setattr(fleet_run, "replay_log", die_on_b)
+    todo = good(entries)[:3]  # a.log, b.mcap, c.blf
+    # the scheduler gives up on a task after its first dead worker (Dask's default is 3);
+    # the other logs were not on that worker (connect sets worker-saturation 1.0)
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+        with connect(workers=1, dashboard=False) as c:
+            res = run_fleet(todo, str(tmp_path / "out"), OPT, c)
+    assert [r["log"] for r in res.failed] == [todo[1].path]
+    assert "KilledWorker" in res.failed[0]["error"]
+    for e in (todo[0], todo[2]):
+        assert len(read_results(tmp_path / "out", log=e.path)) == len(serial(e))
+    assert len(read_results(tmp_path / "out", log=todo[1].path)) == 0
 
 
 @pytest.mark.parametrize("argv, message", [

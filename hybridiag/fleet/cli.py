@@ -28,6 +28,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scheduler", metavar="tcp://HOST:PORT",
                    help="a running Dask scheduler (default: $DASK_SCHEDULER_ADDRESS, else a "
                         "local cluster on 127.0.0.1)")
+    p.add_argument("--timeout", type=float, default=10.0, metavar="S",
+                   help="how long to try reaching the scheduler (default 10 s)")
     p.add_argument("--workers", type=int, metavar="N",
                    help="worker processes of the local cluster (default: the cores)")
     p.add_argument("--no-dashboard", action="store_true", help="local cluster without the dashboard")
@@ -53,6 +55,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.workers is not None:
         count(args.workers, "--workers", 1, 1024)
+    in_range(args.timeout, "--timeout", 0.0, 3600.0, lo_open=True, unit="s")
     if args.chunk < 1000:
         raise InputError(f"--chunk must be >= 1000 frames, got {args.chunk}")
     in_range(args.max_gap, "--max-gap", MAX_GAP_RANGE[0], MAX_GAP_RANGE[1], unit="s")
@@ -65,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
                          f"{addr} has its own workers")
     Store(args.out).open(systems)  # a directory that cannot take this run fails before any work
     vehicles = len({e.vehicle for e in entries})
-    with connect(addr, args.workers, dashboard=not args.no_dashboard) as client:
+    with connect(addr, args.workers, dashboard=not args.no_dashboard, timeout=args.timeout) as client:
         n_workers = len(client.scheduler_info().get("workers", {}))
         where = f"scheduler {addr}" if addr else f"local cluster {client.scheduler.address}"
         print(f"fleet: {len(entries)} logs of {vehicles} vehicle(s) on {where}, "

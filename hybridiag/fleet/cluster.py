@@ -59,10 +59,19 @@ def connect(scheduler: str | None = None, workers: int | None = None, dashboard:
     n = workers or os.cpu_count() or 1
     if n < 1:
         raise InputError(f"--workers must be >= 1, got {n}")
-    cluster = distributed.LocalCluster(
-        n_workers=n, threads_per_worker=1, processes=True, host=LOOPBACK, protocol="tcp",
-        dashboard_address=f"{LOOPBACK}:0" if dashboard else None, silence_logs=logging.ERROR,
-    )
+    import dask
+
+    # worker-saturation 1.0: a worker holds only the task it runs, none queued behind it,
+    # so a worker that dies takes one log's attempt with it, not its neighbours' too
+    # (tasks here are whole logs: prefetching one buys nothing)
+    with dask.config.set({"distributed.scheduler.worker-saturation": 1.0}):
+        cluster = distributed.LocalCluster(
+            n_workers=n, threads_per_worker=1, processes=True, host=LOOPBACK, protocol="tcp",
+            # the scheduler's HTTP server (health, metrics; the dashboard when asked for)
+            # on a free loopback port: with no address it would take 8787
+            dashboard_address=f"{LOOPBACK}:0", scheduler_kwargs={"dashboard": dashboard},
+            silence_logs=logging.ERROR,
+        )
     try:
         client = distributed.Client(cluster)
         try:

@@ -67,7 +67,11 @@ def run_fleet(entries: list[LogEntry], out: str, opt: FleetOptions, client, *,
         try:
             rec = f.result()
         except Exception as ex:  # noqa: BLE001 - KilledWorker and whatever the engine raises
-            rec = error_record(e, f"{e.path}: {_engine_error(ex)}")
+            # the marker is the truth: a log that finished on disk before its worker died
+            # (its record lost with the worker's memory) is done
+            rec = store.load_marker(e.key)
+            if not is_current(rec, e, opt):
+                rec = error_record(e, f"{e.path}: {_engine_error(ex)}")
         records[e.key] = rec
         f.release()
         if bar is not None:
