@@ -35,7 +35,7 @@ test-c:
 	$(MAKE) -C csrc/test run
 
 test-py: $(EXT_STAMP)
-	$(BIN)/python -m pytest -q -n $(JOBS) -p no:cacheprovider
+	$(BIN)/python -m pytest -q -n $(JOBS) --dist loadgroup -p no:cacheprovider
 
 lint: $(STAMP)
 	$(BIN)/ruff check hybridiag sim replay tests bench tools

@@ -32,6 +32,9 @@ from hybridiag.fleet.task import FleetOptions
 from hybridiag.formats.writers import write_frames
 from hybridiag.signals import SYSTEMS
 
+# one xdist worker runs them all: the logs and the cluster are made once (make test: --dist loadgroup)
+pytestmark = pytest.mark.xdist_group("fleet")
+
 DAY1 = 1_800_000_000.0 - 1_800_000_000.0 % 86400 + 86400  # a midnight UTC (2027-01-16)
 OPT = FleetOptions(SYSTEMS, chunk=20_000, max_gap=60.0)   # small chunks: many per log
 
@@ -273,6 +276,15 @@ def test_an_unreachable_scheduler_is_one_line(fleet_logs, tmp_path, capsys):
     _, err = capsys.readouterr()
     assert rc == 2 and "cannot reach the Dask scheduler at tcp://127.0.0.1:9" in err, err
     assert len(err.strip().splitlines()) == 1
+
+
+def test_without_dask_the_command_says_what_to_install(fleet_logs, tmp_path, capsys, monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed -> ImportError
+    rc = main(["fleet", str(fleet_logs / "V01"), "--out", str(tmp_path / "o")])
+    _, err = capsys.readouterr()
+    assert rc == 2 and "pip install 'hybridiag[fleet]'" in err and len(err.strip().splitlines()) == 1
 
 
 def die_on_b(entry, out, opt):

@@ -73,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
         where = f"scheduler {addr}" if addr else f"local cluster {client.scheduler.address}"
         print(f"fleet: {len(entries)} logs of {vehicles} vehicle(s) on {where}, "
               f"{n_workers} worker(s)", file=sys.stderr)
-        if client.dashboard_link and not (not addr and args.no_dashboard):
+        if client.dashboard_link and (addr or not args.no_dashboard):
             print(f"fleet: dashboard {client.dashboard_link}", file=sys.stderr, flush=True)
         t_run = time.perf_counter()
         res = run_fleet(entries, args.out, opt, client, redo=args.redo, progress=not args.quiet)

@@ -24,8 +24,10 @@ def scheduler_address(given: str | None) -> str | None:
     env = os.environ.get("DASK_SCHEDULER_ADDRESS")
     if env:
         return env
-    import dask
-
+    try:
+        import dask
+    except ImportError:
+        return None  # connect() says what is missing
     return dask.config.get("scheduler-address", None) or None
 
 

@@ -111,8 +111,8 @@ class Store:
             json.dump(obj, f, indent=1, allow_nan=False)
         os.replace(tmp, path)
 
-    def retire(self, key: str, keep: set[str] = frozenset()) -> None:
-        """Remove a log's marker, then its result files (except ``keep``).
+    def retire(self, key: str) -> None:
+        """Remove a log's marker, then its result files.
 
         The marker goes first: without it the log counts as not done, whatever
         files a crash in between leaves (its next run replaces or removes them).
@@ -122,7 +122,7 @@ class Store:
         files = {os.path.join(self.root, p) for p in (old or {}).get("files", [])}
         pattern = os.path.join(glob.escape(self.root), "vehicle=*", "day=*", f"*-{key}.parquet")
         files |= set(glob.glob(pattern))
-        for p in files - keep:
+        for p in files:
             _remove(p)
 
 
