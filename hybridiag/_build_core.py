@@ -21,7 +21,9 @@ CSRC = ROOT / "csrc"
 
 # Public headers, in dependency order, whose declarations Python sees.
 PUBLIC_HEADERS = [
+    "hd_ids.h",
     "hd_types.h",
+    "hd_input.h",
     "hd_cusum.h",
     "hd_filter.h",
     "hd_calib.h",
@@ -69,19 +71,33 @@ def _cdef_text(header: Path, double: bool) -> str:
     return "\n".join(out)
 
 
-def _builder(module: str, double: bool) -> FFI:
+def _builder(module: str, double: bool, csrc: Path | None = None) -> FFI:
+    """The builder of `module` from the package's csrc/ (paths relative to the project,
+    as setup.py wants them) or from another directory `csrc` (absolute paths)."""
     ffi = FFI()
-    ffi.cdef("\n".join(_cdef_text(CSRC / h, double) for h in PUBLIC_HEADERS))
+    src = CSRC if csrc is None else Path(csrc).resolve()
+
+    def where(p: Path) -> str:
+        return str(p.relative_to(ROOT)) if csrc is None else str(p)
+
+    ffi.cdef("\n".join(_cdef_text(src / h, double) for h in PUBLIC_HEADERS))
     ffi.set_source(
         module,
         "\n".join(f'#include "{h}"' for h in PUBLIC_HEADERS),
-        sources=[str(p.relative_to(ROOT)) for p in sorted(CSRC.glob("*.c"))],
-        include_dirs=[str(CSRC.relative_to(ROOT))],
+        sources=[where(p) for p in sorted(src.glob("*.c"))],
+        include_dirs=[where(src)],
         define_macros=[("HD_REAL_DOUBLE", "1")] if double else [],
         extra_compile_args=CFLAGS,
         libraries=["m"],
     )
     return ffi
+
+
+def build(csrc: Path, out_dir: Path, module: str = "_hdcore_own", double: bool = False) -> Path:
+    """Compile the core in the directory `csrc` (a copy of csrc/ with a system of one's
+    own, docs/core.md "Adding a diagnosis system") into `out_dir`; returns the path of
+    the extension module, for hybridiag._core.load_core_file."""
+    return Path(_builder(module, double, csrc).compile(tmpdir=str(out_dir)))
 
 
 ffibuilder = _builder("hybridiag._hdcore", double=False)

@@ -28,6 +28,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "fleet": ("hybridiag.fleet.cli", "replay a fleet's logs on a Dask cluster into one dataset"),
     "campaign": ("hybridiag.campaign", "fault x system x cycle x seed evaluation"),
     "demo": ("hybridiag.demo", "the main job in one go, on the embedded default bus"),
+    "design": ("hybridiag.design", "structural analysis of a sensor set: MSOs, isolability, causality"),
 }
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ..signals import SYSTEMS
+from ..systems import SYSTEMS
 from .options import add_bus_arguments, add_plant_arguments, check_paths, check_realtime
 
 
