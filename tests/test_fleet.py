@@ -30,7 +30,7 @@ from hybridiag.fleet.run import run_fleet
 from hybridiag.fleet.summary import dtc_table, vehicle_table, write_all
 from hybridiag.fleet.task import FleetOptions
 from hybridiag.formats.writers import write_frames
-from hybridiag.signals import SYSTEMS
+from hybridiag.systems import SYSTEMS
 
 # one xdist worker runs them all: the logs and the cluster are made once (make test: --dist loadgroup)
 pytestmark = pytest.mark.xdist_group("fleet")

@@ -14,6 +14,7 @@ import time
 
 from hybridiag.errors import InputError
 from hybridiag.replay.pipeline import DEFAULT_CHUNK, MAX_GAP_RANGE, MAX_GAP_S
+from hybridiag.systems import SYSTEMS
 from hybridiag.validate import count, in_range
 
 
@@ -21,7 +22,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("logs", nargs="+", metavar="LOGS",
                    help="a directory (LOGS/<vehicle>/...), a quoted glob, a manifest CSV "
                         "(columns path, vehicle[, dbc][, start]) or log files")
-    p.add_argument("--system", default="all", choices=["ds1", "ds2", "ds3", "all"],
+    p.add_argument("--system", default="all", choices=[*SYSTEMS, "all"],
                    help="diagnosis system(s) to run (default: all)")
     p.add_argument("--out", required=True, metavar="DIR",
                    help="the Parquet dataset (vehicle=<id>/day=<date>/...) and _summary/")
