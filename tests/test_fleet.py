@@ -207,6 +207,11 @@ def test_a_bad_log_costs_that_log_only_and_a_rerun_skips_what_is_done(first_run,
     assert len(read_results(out, log=e.path)) == len(serial(e))
     assert sorted(glob.glob(str(out / "vehicle=*" / "day=*" / "*.parquet"))) == files
     assert os.listdir(out / "_tmp") == []
+    # --redo replays everything again, into the same files
+    fourth = run_fleet(entries, str(out), OPT, client, redo=True)
+    assert (fourth.skipped, fourth.replayed) == (0, 6)
+    assert sorted(glob.glob(str(out / "vehicle=*" / "day=*" / "*.parquet"))) == files
+    assert len(read_results(out)) == sum(len(serial(e)) for e in good(entries))
 
 
 def test_a_worker_killed_mid_task_still_gives_every_result_exactly_once(fleet_logs, entries, client,
