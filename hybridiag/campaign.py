@@ -155,8 +155,12 @@ def run_job(job: Job) -> list[dict]:
             from .plots import plot_test_quantities
 
             out = Path(job.plot_dir) / f"{system}_{job.cycle}_{job.fault}.png"
+            from .plots import title_of
+
+            size = float(p["faults"]["size"][job.fault]) if job.fault != "none" else None
             plot_test_quantities(v, system, out, fault=job.fault, t0=t0 if job.fault != "none" else None,
-                                 title=f"{system.upper()} on {job.cycle}, fault {job.fault}")
+                                 title=title_of(system, job.fault if job.fault != "none" else "", size,
+                                                job.cycle, job.seed, f"onset {t0:g} s" if size else None))
     return rows
 
 
@@ -266,15 +270,37 @@ def run(args: argparse.Namespace) -> int:
 
     check_output(out, TABLE_SUFFIXES, "--out")
     if args.plot:
-        Path(args.plot).mkdir(parents=True, exist_ok=True)
+        _plot_dir(args.plot)
     jobs = plan(systems, cycles, range(args.seed_base, args.seed_base + args.seeds), faults,
                 args.duration, args.plot)
     table = run_campaign(jobs, n_jobs=min(args.jobs, len(jobs)), progress=not args.quiet)
-    if out.suffix == ".csv":
-        table.to_csv(out, index=False)
-    else:
-        table.to_parquet(out, index=False)
+    from .formats.outfile import replacing
+
+    with replacing(out, "--out") as tmp:
+        if out.suffix == ".csv":
+            table.to_csv(tmp, index=False)
+        else:
+            table.to_parquet(tmp, index=False)
     with pd.option_context("display.width", 160, "display.max_rows", 200):
         print(summary(table).to_string(index=False))
     print(f"wrote {len(table)} rows to {out}")
     return 0
+
+
+def _plot_dir(path: str) -> None:
+    """The figures' folder: made if missing, but only inside a folder that exists (a typo
+    must not make a tree of folders), and checked writable before the campaign runs."""
+    from .formats.outfile import check_output
+
+    d = Path(path)
+    if d.exists() and not d.is_dir():
+        raise InputError(f"--plot {path} is not a directory")
+    if not d.exists():
+        parent = d.absolute().parent
+        if not parent.is_dir():
+            raise InputError(f"--plot {path}: directory {parent} does not exist")
+        try:
+            d.mkdir()
+        except OSError as e:
+            raise InputError(f"--plot {path}: cannot create it: {e.strerror or e}") from None
+    check_output(d / "probe.png", (".png",), "--plot")
