@@ -104,3 +104,16 @@ def test_system_declarations_have_the_derived_signatures(system):
         if "clutch" in spec.get("flags", ()):
             extra.add("clutch_ped")
         assert set(spec["needs"]) == reads | extra, (system, t)
+
+
+def test_ds2i_is_ds2_with_every_generator_in_integral_causality():
+    """The ICDS (5.4.1): DS2's MSOs and signatures; Tests 1-2 unchanged, Tests 3-4 on (5.11);
+    all four generators integral (or algebraic), loop-free, uniquely solvable. DS2's own
+    Tests 3-4 on (5.10) are mixed."""
+    ds2, ds2i = GEN["systems"]["ds2"]["tests"], GEN["systems"]["ds2i"]["tests"]
+    assert list(ds2i) == list(ds2)
+    for t in ds2:
+        assert ds2i[t]["equations"] == ds2[t]["equations"] and ds2i[t]["faults"] == ds2[t]["faults"]
+        assert ds2i[t]["generator"]["icds"], t
+    assert [ds2[t]["generator"]["causality"] for t in ("t3", "t4")] == ["mixed", "mixed"]
+    assert [ds2i[t]["generator"]["residual"] for t in ("t3", "t4")] == ["s_w_gb_sens"] * 2

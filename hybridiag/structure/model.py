@@ -56,11 +56,13 @@ SYSTEM_SENSORS: dict[str, tuple[str, ...]] = {
     "ds1": ("w_gb_sens", "I_b_sens", "I_em_sens", "U_em_sens", "T_em_sens"),
     "ds2": ("w_e_sens", "w_gb_sens", "I_b_sens", "I_em_sens", "U_em_sens"),
     "ds3": ("w_gb_sens", "U_b_sens_a", "U_b_sens_b"),
+    "ds2i": ("w_e_sens", "w_gb_sens", "I_b_sens", "I_em_sens", "U_em_sens"),  # ICDS (5.3)
 }
 SYSTEM_FAULTS: dict[str, tuple[str, ...]] = {
     "ds1": COMPONENT_FAULTS + ("f_em_U_sens",),
     "ds2": COMPONENT_FAULTS + ("f_em_U_sens",),
     "ds3": COMPONENT_FAULTS + ("f_b_U_sens_a", "f_b_U_sens_b", "f_gb_w_sens"),
+    "ds2i": COMPONENT_FAULTS + ("f_em_U_sens",),
 }
 
 

@@ -59,3 +59,7 @@ TESTS: dict[str, dict[str, tuple[tuple[str, ...], str]]] = {
 
 # The ICDS of 5.4.1: DS2 Tests 3 and 4 with (5.11) w_gb = w_gb,sens as residual equation.
 ICDS_RESIDUAL = "s_w_gb_sens"
+TESTS["ds2i"] = {
+    **{t: TESTS["ds2"][t] for t in ("t1", "t2")},
+    **{t: (TESTS["ds2"][t][0], ICDS_RESIDUAL) for t in ("t3", "t4")},
+}
