@@ -97,11 +97,12 @@ const hd_calib hd_calib_default = {
     800,
     /* .debounce_n: diagnosis.debounce / Ts */
     80,
-    /* .cusum: diagnosis.ds1..ds3 nu, J (unused slots: 0, 1) */
+    /* .cusum: diagnosis.ds1..ds2i nu, J (unused slots: 0, 1) */
     {
         {{(hd_real)0.7529, (hd_real)92.82}, {(hd_real)15.95, (hd_real)1276.0}, {(hd_real)4.226, (hd_real)338.1}, {(hd_real)164.0, (hd_real)13120.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}},
         {{(hd_real)0.7529, (hd_real)92.82}, {(hd_real)7.214, (hd_real)577.1}, {(hd_real)10.15, (hd_real)13700.0}, {(hd_real)10.14, (hd_real)13120.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}},
-        {{(hd_real)1.064, (hd_real)115.1}, {(hd_real)1.528, (hd_real)122.2}, {(hd_real)10.15, (hd_real)13920.0}, {(hd_real)6.738, (hd_real)80720.0}, {(hd_real)26.87, (hd_real)2592.0}, {(hd_real)201.5, (hd_real)16120.0}}},
+        {{(hd_real)1.064, (hd_real)115.1}, {(hd_real)1.528, (hd_real)122.2}, {(hd_real)10.15, (hd_real)13920.0}, {(hd_real)6.738, (hd_real)80720.0}, {(hd_real)26.87, (hd_real)2592.0}, {(hd_real)201.5, (hd_real)16120.0}},
+        {{(hd_real)0.7529, (hd_real)92.82}, {(hd_real)7.214, (hd_real)577.1}, {(hd_real)0.5343, (hd_real)469.6}, {(hd_real)0.5362, (hd_real)893.7}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}}},
 };
 
 const hd_calib *hd_calib_default_ptr(void) { return &hd_calib_default; }

@@ -102,4 +102,32 @@ static inline hd_real hd_gen_dyn_test(const hd_calib *cal, const hd_ctx *c, hd_t
     return r;
 }
 
+/* An integral-causality test (ICDS, 5.4.1): the same MSO as a dynamic test of (4.6), with
+ * (5.11) w_gb = w_gb,sens as the residual equation instead of (5.10). The wheel speed is
+ * integrated from (5.10), w_w' = T_net/(J_tot u_f^2 + m_v r_w^2), i.e. w_gb' = -b/a with a
+ * and b of (4.6), every speed-dependent term (drag, rolling, the EM's back-EMF) taken at
+ * the integrated speed; r = w_gb,sens - w_gb (5.11). Re-initialised by (5.14) from the
+ * lagged sensor, w_gb = w_lp, when first. The EM torque is affine in the speed,
+ * T_em = T_em0 + dT_em * w_gb (dT_em = 0 when T_em comes from sensors). No derivative of a
+ * measured signal is taken; a constant model or sensor error makes w_gb drift until
+ * the speed-dependent torques balance it (docs/structure.md). Forward Euler over Ts. */
+static inline hd_real hd_gen_icds_test(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts,
+                                       bool first, hd_real w_gb_sens, hd_real w_e, hd_real T_em0,
+                                       hd_real dT_em, hd_real w_lp)
+{
+    hd_truck_dyn_in d;
+    hd_real a, b, w, r;
+    if (first) {
+        ts->w_int = w_lp; /* (5.14) */
+    }
+    w = ts->w_int;
+    r = w_gb_sens - w; /* (5.11) */
+    hd_gen_dyn_in(cal, c, ts, first, w, w_e, &d);
+    d.T_em = T_em0 + dT_em * w;
+    hd_truck_ab(cal, &d, &a, &b);
+    ts->w_int = w - cal->Ts * b / a; /* (5.10), (5.13): a > 0 always (inertias, mass) */
+    hd_gen_fuel_advance(cal, c, ts, w_e);
+    return r;
+}
+
 #endif

@@ -85,6 +85,30 @@ static const hd_test_def ds3_tests[6] = {
      HD_BIT(HD_F_EM_KA) | HD_BIT(HD_F_EM_R) | HD_BIT(HD_F_PE) | HD_BIT(HD_F_B_SC) | HD_BIT(HD_F_B_U_SENS_B)},
 };
 
+/* Diagnosis system 2, integral causality (ICDS) (5.3-5.4 (5.9)-(5.14), Figs 5.2-5.4; Tests 1-2 and the MSOs of Tests 3-4 as 4.6.2, App. B.1) */
+static const hd_test_def ds2i_tests[4] = {
+    /* t1: r = U_em,ctrl - U_em,sens (DS2 Test 1) */
+    {hd_ds2i_t1, NULL,
+     HD_BIT(HD_IN_U_EM_CTRL) | HD_BIT(HD_IN_U_EM_SENS),
+     0u,
+     HD_BIT(HD_F_PE) | HD_BIT(HD_F_EM_U_SENS)},
+    /* t2: r = I_b,sens - I_em U~_em/(n U_oc - n R_b I_b,sens) (DS2 Test 2) */
+    {hd_ds2i_t2, NULL,
+     HD_BIT(HD_IN_GEAR) | HD_BIT(HD_IN_SOC_CTRL) | HD_BIT(HD_IN_W_GB_SENS) | HD_BIT(HD_IN_I_B_SENS) | HD_BIT(HD_IN_I_EM_SENS),
+     HD_TF_GEAR,
+     HD_BIT(HD_F_EM_R) | HD_BIT(HD_F_B_SC)},
+    /* t3: (5.11) r = w_gb,sens - w_gb, w_w from (5.10), T_em from U_em,ctrl, w_e = w_e,sens */
+    {hd_ds2i_t3, NULL,
+     HD_BIT(HD_IN_GEAR) | HD_BIT(HD_IN_CLUTCH_PED) | HD_BIT(HD_IN_U_EM_CTRL) | HD_BIT(HD_IN_ICE_CTRL) | HD_BIT(HD_IN_T_B_CTRL) | HD_BIT(HD_IN_ALPHA) | HD_BIT(HD_IN_M_F_R) | HD_BIT(HD_IN_W_GB_SENS) | HD_BIT(HD_IN_W_E_SENS),
+     HD_TF_CLUTCH | HD_TF_DYNAMIC,
+     HD_BIT(HD_F_EM_KA) | HD_BIT(HD_F_EM_R) | HD_BIT(HD_F_PE)},
+    /* t4: (5.11) r = w_gb,sens - w_gb, w_w from (5.10), T_em = k_a I_b U_b / U~_em,sens */
+    {hd_ds2i_t4, NULL,
+     HD_BIT(HD_IN_GEAR) | HD_BIT(HD_IN_CLUTCH_PED) | HD_BIT(HD_IN_ICE_CTRL) | HD_BIT(HD_IN_T_B_CTRL) | HD_BIT(HD_IN_ALPHA) | HD_BIT(HD_IN_SOC_CTRL) | HD_BIT(HD_IN_M_F_R) | HD_BIT(HD_IN_W_GB_SENS) | HD_BIT(HD_IN_W_E_SENS) | HD_BIT(HD_IN_I_B_SENS) | HD_BIT(HD_IN_U_EM_SENS),
+     HD_TF_CLUTCH | HD_TF_DYNAMIC,
+     HD_BIT(HD_F_EM_KA) | HD_BIT(HD_F_B_SC) | HD_BIT(HD_F_EM_U_SENS)},
+};
+
 const hd_system hd_systems[HD_N_SYSTEMS] = {
     {4, /* ds1 */
      HD_BIT(HD_F_EM_KA) | HD_BIT(HD_F_EM_R) | HD_BIT(HD_F_PE) | HD_BIT(HD_F_B_SC) | HD_BIT(HD_F_EM_U_SENS),
@@ -98,4 +122,8 @@ const hd_system hd_systems[HD_N_SYSTEMS] = {
      HD_BIT(HD_F_EM_KA) | HD_BIT(HD_F_EM_R) | HD_BIT(HD_F_PE) | HD_BIT(HD_F_B_SC) | HD_BIT(HD_F_B_U_SENS_A) | HD_BIT(HD_F_B_U_SENS_B) | HD_BIT(HD_F_GB_W_SENS),
      HD_BIT(HD_IN_W_GB_SENS) | HD_BIT(HD_IN_U_B_SENS_A) | HD_BIT(HD_IN_U_B_SENS_B),
      ds3_tests},
+    {4, /* ds2i */
+     HD_BIT(HD_F_EM_KA) | HD_BIT(HD_F_EM_R) | HD_BIT(HD_F_PE) | HD_BIT(HD_F_B_SC) | HD_BIT(HD_F_EM_U_SENS),
+     HD_BIT(HD_IN_W_E_SENS) | HD_BIT(HD_IN_W_GB_SENS) | HD_BIT(HD_IN_I_B_SENS) | HD_BIT(HD_IN_I_EM_SENS) | HD_BIT(HD_IN_U_EM_SENS),
+     ds2i_tests},
 };

@@ -47,6 +47,7 @@ typedef struct {
     hd_lag w_lp;      /* re-initialisation lag (4.8) of a test whose w_gb is computed (DS3 T6) */
     hd_real soc;      /* SoC integrated inside the generator, 0 .. 1 */
     hd_real m_f;      /* fuel used integrated inside the generator, kg */
+    hd_real w_int;    /* w_gb = u_f w_w, w_w integrated from (5.10) (ICDS, 5.4.1), rad/s */
     hd_cusum cusum;   /* CUSUM state (4.1)-(4.2) */
     bool was_valid;   /* the test was valid at the previous sample */
 } hd_test_state;

@@ -37,7 +37,7 @@ def _thesis_table(system: str) -> tuple[list[str], dict[str, tuple[list[str], li
     return decl["sensors"], {t: (v["faults"], v["thesis"]["sensors"]) for t, v in decl["tests"].items()}
 
 
-@pytest.mark.parametrize("system", ["ds1", "ds2", "ds3"])
+@pytest.mark.parametrize("system", ["ds1", "ds2", "ds3", "ds2i"])
 def test_generated_signatures_are_the_thesis_tables(system):
     gen = GEN["systems"][system]
     sensors, tab = _thesis_table(system)
@@ -48,7 +48,7 @@ def test_generated_signatures_are_the_thesis_tables(system):
         assert set(gen["tests"][t]["sensors"]) == set(t_sensors), (system, t)
 
 
-@pytest.mark.parametrize("system", ["ds1", "ds2", "ds3"])
+@pytest.mark.parametrize("system", ["ds1", "ds2", "ds3", "ds2i"])
 def test_generated_signatures_are_the_c_core_tables(system):
     from hybridiag.runtime import Diagnoser
 
@@ -83,7 +83,7 @@ def _declarations() -> dict[str, dict]:
 
 
 @pytest.mark.skipif(not SYSTEMS_DIR.is_dir(), reason="no system declarations (hybridiag/data/systems)")
-@pytest.mark.parametrize("system", ["ds1", "ds2", "ds3"])
+@pytest.mark.parametrize("system", ["ds1", "ds2", "ds3", "ds2i"])
 def test_system_declarations_have_the_derived_signatures(system):
     """The registry's declaration of each thesis system: its tests' faults are the derived
     ones; what a test needs is what its MSO reads, plus only the signals that start its

@@ -70,7 +70,13 @@ def _simulate(args):
 
 
 # Tests built on (4.7): their CUSUM waits cusum_holdoff seconds after becoming valid.
-DYNAMIC = {("ds2", "t3"), ("ds2", "t4"), ("ds3", "t3"), ("ds3", "t4"), ("ds3", "t5"), ("ds3", "t6")}
+def _dynamic() -> set[tuple[str, str]]:
+    from hybridiag.systems import all_specs
+
+    return {(s.name, t.name) for s in all_specs() for t in s.tests if "dynamic" in t.flags}
+
+
+DYNAMIC = _dynamic()
 
 
 def cusum_active(v: pd.DataFrame, system: str, test: str, holdoff_n: int) -> np.ndarray:
