@@ -38,8 +38,9 @@ def parse_seeds(text: str) -> list[int]:
 def drive(cycle: str, fault: str, seed: int, noise: str):
     import copy
 
-    from hybridiag import params
     from hybridiag.sim import Fault, simulate
+
+    from hybridiag import params
 
     p = copy.deepcopy(params.load())
     if noise == "ch5":
@@ -93,7 +94,8 @@ def main(argv=None) -> int:
                 df = drive(cycle, fault, seed, a.noise)
                 for s in systems:
                     v = Diagnoser(s).run(df)
-                    rows.append({"cycle": cycle, "seed": seed, "fault": fault, "system": s, **judge(v, s, fault)})
+                    rows.append({"cycle": cycle, "seed": seed, "fault": fault, "system": s,
+                                 **judge(v, s, fault)})
                     if fault == "f_em_U_sens":
                         drifts[s].append(drift(v, s, "t4"))
                 print(f"{cycle} seed {seed} {fault} done", file=sys.stderr, flush=True)
@@ -104,17 +106,19 @@ def main(argv=None) -> int:
     for s in systems:
         ds = d[d.system == s]
         free = ds[ds.fault == "none"]
-        print(f"\n{s}: false alarms in {int(free.false_alarm.sum() + ds[ds.fault != 'none'].false_alarm.sum())} "
-              f"of {len(ds)} drives (before the onset or fault-free)")
+        n_false = int(ds.false_alarm.sum())
+        print(f"\n{s}: false alarms in {n_false} of {len(ds)} drives (before the onset or fault-free)")
         for f in FAULTS[1:]:
             x = ds[ds.fault == f]
             print(f"  {f:<12} isolated at the end {int(x.isolated_end.sum())}/{len(x)}, ever "
-                  f"{int(x.isolated_ever.sum())}/{len(x)}; first detection median {x.detect_s.median():.0f} s; "
+                  f"{int(x.isolated_ever.sum())}/{len(x)}; "
+                  f"first detection median {x.detect_s.median():.0f} s; "
                   f"max Tn T3 {x.t3_Tn_post.max():.2f} T4 {x.t4_Tn_post.max():.2f}")
         print(f"  fault-free max Tn: T3 {free.t3_Tn_pre.max():.2f}, T4 {free.t4_Tn_pre.max():.2f}")
         if drifts[s]:
             m = np.nanmean(np.array([x[:min(map(len, drifts[s]))] for x in drifts[s]]), axis=0)
-            print("  f_em_U_sens: mean r of T4 per 200 s after the onset: " + ", ".join(f"{x:.3g}" for x in m))
+            print("  f_em_U_sens: mean r of T4 per 200 s after the onset: "
+                  + ", ".join(f"{x:.3g}" for x in m))
     return 0
 
 

@@ -7,9 +7,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hybridiag.sim import simulate
 
 from hybridiag.runtime import Diagnoser
-from hybridiag.sim import simulate
 
 
 def _run(fault=None):
