@@ -200,6 +200,7 @@ THESIS_OUTCOMES = {
     "ds1": "all 5 isolated within seconds (FTP75); highway only while the EM is used",
     "ds2": "all 5 isolated; T4 also reacts to f_pe after 870 s",
     "ds3": "5 of 7 isolated within 100 s; f_em_ka (T6 silent) and f_em_R (T4 silent) not",
+    "ds2i": "ICDS (5.4.2, FTP75, noise 0.01 on all sensors): all 5 isolated; the MCDS 4 of 5",
 }
 
 

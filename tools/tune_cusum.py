@@ -62,11 +62,13 @@ def _simulate(args):
 
     from hybridiag import params
 
-    cycle, fault, seed = args
+    cycle, fault, seed, noise_power = args
     p = params.load()
+    if noise_power is not None:  # one noise power on every sensor (5.4.2 uses 0.01)
+        p["sensors"]["noise_power"] = {k: noise_power for k in p["sensors"]["noise_power"]}
     t0 = float(p["faults"]["size"]["t_onset"])
     faults = [] if fault == "none" else [Fault(fault, float(p["faults"]["size"][fault]), t0)]
-    return (cycle, fault, seed), simulate(cycle, faults=faults, seed=seed, noise=True)
+    return (cycle, fault, seed), simulate(cycle, faults=faults, seed=seed, noise=True, params=p)
 
 
 # Tests built on (4.7): their CUSUM waits cusum_holdoff seconds after becoming valid.
@@ -195,7 +197,11 @@ def main(argv=None) -> int:
     ap.add_argument("--faulty-seeds", default="1000")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--write", action="store_true")
+    ap.add_argument("--noise-power", type=float, default=None,
+                    help="one noise power on every sensor (5.4.2: 0.01) instead of params.toml's")
     a = ap.parse_args(argv)
+    if a.write and a.noise_power is not None:
+        raise SystemExit("--write keeps the calibration of params.toml's noise: not with --noise-power")
     from hybridiag import params
     from hybridiag.runtime import Diagnoser
 
@@ -204,8 +210,8 @@ def main(argv=None) -> int:
     if set(seeds + fseeds) & set(range(10)):
         raise SystemExit("tuning seeds must not overlap the evaluation seeds 0-9")
     faults = sorted({f for s in systems for f in Diagnoser(s).faults})
-    work = [(c, "none", s) for c in CYCLES for s in seeds]
-    work += [(c, f, s) for c in CYCLES for f in faults for s in fseeds]
+    work = [(c, "none", s, a.noise_power) for c in CYCLES for s in seeds]
+    work += [(c, f, s, a.noise_power) for c in CYCLES for f in faults for s in fseeds]
     print(f"simulating {len(work)} tuning drives ...", flush=True)
     with ProcessPoolExecutor(a.jobs) as ex:
         drives = dict(ex.map(_simulate, work))
