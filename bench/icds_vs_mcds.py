@@ -10,7 +10,11 @@ test (T3, T4) the largest Tn before the onset (false-alarm margin) and after it;
 for the sensor offset f_em_U_sens, how the ICDS integrator drifts: the mean residual in
 successive 200 s windows after the onset.
 
+--cusum ds2i.t3=NU:J,... overrides a calibration (e.g. one tuned by
+tools/tune_cusum.py --noise-power 0.01).
+
 usage: python bench/icds_vs_mcds.py [--seeds 0-9] [--cycles ftp75] [--noise ch5|table4.2]
+                                    [--cusum SYS.TEST=NU:J,...]
 """
 
 from __future__ import annotations
@@ -82,7 +86,14 @@ def main(argv=None) -> int:
     ap.add_argument("--cycles", default="ftp75")
     ap.add_argument("--noise", choices=("ch5", "table4.2"), default="ch5")
     ap.add_argument("--systems", default="ds2,ds2i")
+    ap.add_argument("--cusum", default="", help="SYS.TEST=NU:J,... calibration overrides")
     a = ap.parse_args(argv)
+    over: dict[str, dict] = {}
+    for item in filter(None, a.cusum.split(",")):
+        key, val = item.split("=")
+        sys_, test = key.split(".")
+        nu, J = (float(x) for x in val.split(":"))
+        over.setdefault(sys_, {})[test] = {"nu": nu, "J": J}
     from hybridiag.runtime import Diagnoser
 
     systems = a.systems.split(",")
@@ -93,7 +104,7 @@ def main(argv=None) -> int:
             for fault in FAULTS:
                 df = drive(cycle, fault, seed, a.noise)
                 for s in systems:
-                    v = Diagnoser(s).run(df)
+                    v = Diagnoser(s, calib={"cusum": over[s]} if s in over else None).run(df)
                     rows.append({"cycle": cycle, "seed": seed, "fault": fault, "system": s,
                                  **judge(v, s, fault)})
                     if fault == "f_em_U_sens":

@@ -132,7 +132,7 @@ def tune_system(system: str, drives: dict, Ts: float, holdoff_n: int) -> dict[st
     labels = [f"q{q:g}" for q in QUANTILES] + [f"{k:g}x q{QUANTILES[-1]:g}" for k in STRETCH]
     for qi, q in enumerate(labels):
         nus = {t: max(cands[t][qi], 1e-6) for t in tests}
-        probe = {t: (nus[t], 1e30) for t in tests}
+        probe = {t: (nus[t], 1e12) for t in tests}  # the largest J hd_calib accepts: never reached
         Tmax = {t: 0.0 for t in tests}
         for df in free.values():
             v = tuned(system, probe).run(df)
