@@ -30,7 +30,7 @@ from hybridiag.fleet.run import run_fleet
 from hybridiag.fleet.summary import dtc_table, vehicle_table, write_all
 from hybridiag.fleet.task import FleetOptions
 from hybridiag.formats.writers import write_frames
-from hybridiag.signals import SYSTEMS
+from hybridiag.systems import SYSTEMS
 
 DAY1 = 1_800_000_000.0 - 1_800_000_000.0 % 86400 + 86400  # a midnight UTC (2027-01-16)
 OPT = FleetOptions(SYSTEMS, chunk=20_000, max_gap=60.0)   # small chunks: many per log

@@ -18,12 +18,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from hybridiag.systems import SYSTEMS
+
 ROOT = Path(__file__).resolve().parent.parent
 PIL = ROOT / "port" / "pil"
 CSRC = ROOT / "csrc"
 HOST_CFLAGS = ["-std=c99", "-O2", "-ffp-contract=off", "-fno-math-errno", "-Wall", "-Wextra", "-Wconversion",
                "-Werror"]
-N_SYS = 3
+N_SYS = len(SYSTEMS)  # every declared system runs side by side (pil_runner.c)
 STEP_BYTES = 4 * (3 * 6 + 5)
 
 
@@ -82,7 +84,7 @@ def _package_steps(ops) -> np.ndarray:
     diags, rows = None, []
     for op in ops:
         if op[0] == "K":
-            diags = [Diagnoser(s) for s in ("ds1", "ds2", "ds3")]
+            diags = [Diagnoser(s) for s in SYSTEMS]
         elif op[0] == "R":
             for d in diags:
                 d.reset()
