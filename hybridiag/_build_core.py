@@ -32,6 +32,7 @@ PUBLIC_HEADERS = [
     "hd_can.h",
     "hd_can_default.h",
     "hd_sampler.h",
+    "hd_node.h",
 ]
 
 # Deterministic floating point (DESIGN.md): no contraction, no fast-math.

@@ -163,5 +163,5 @@ def test_the_checker_finds_what_it_must():
          "hybridiag.can.codec": {"hybridiag.can.matrix"}, "hybridiag.can.matrix": {"hybridiag.can.codec"}}
     assert violations(g, "hybridiag.sim.plant") == ["hybridiag.replay.pipeline (replay)"]
     assert cycles(g) == [["hybridiag.can.codec", "hybridiag.can.matrix"]]
-    # and the real graph's edges are read: the ECU node does use the sampler
-    assert "hybridiag.can.sampler" in GRAPH["hybridiag.nodes.ecu"]
+    # and the real graph's edges are read: the ECU node does use the C node's face
+    assert "hybridiag.can.node" in GRAPH["hybridiag.nodes.ecu"]

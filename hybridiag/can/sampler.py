@@ -126,6 +126,15 @@ class Sampler:
         self._lib.hd_smp_flush(self._st, self._cfg, self._out)
         return self._table([self._take()])
 
+    def attach(self, state) -> None:
+        """Report on another ``hd_smp_state *`` from now on: the one inside the C node
+        (hybridiag.can.node), which feeds it itself; stale samples come by count_stale."""
+        self._st = state
+
+    def count_stale(self, stale_bits: np.ndarray, t: np.ndarray) -> None:
+        """Account stale samples (bit per input message, at sample times t)."""
+        self._count_stale(np.asarray(stale_bits, dtype=np.uint32), np.asarray(t, dtype=np.float64))
+
     @property
     def anchor(self) -> float | None:
         return float(self._st.anchor) if self._st.anchored else None

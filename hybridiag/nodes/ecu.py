@@ -1,20 +1,26 @@
 """The diagnosis ECU as a bus node.
 
-:class:`EcuNode` is the node without the bus: frames in, frames out. It samples the
-received frames (hybridiag.can.sampler), runs the C core on every completed sample
-(``Diagnoser.run``, state carried on), and answers with one frame set per sample
-(``HD_<SYS>_A/B``: Tn, alarm and valid of every test) and the DM1 of the confirmed
-faults (once a second and on change, BAM for more than one DTC). A DM11, or a Request
-for it, clears the DTCs between the samples it falls between.
+:class:`EcuNode` is the node without the bus: frames in, frames out. All of its
+per-sample work is the C core's real-time node (csrc/hd_node.h through
+:mod:`hybridiag.can.node`): the sampler, ``hd_step``, the verdict frames
+(``HD_<SYS>_A/B``: Tn, alarm and valid of every test, one set per sample) and the DM1
+of the confirmed faults (once a second and on change, BAM for more than one DTC). A
+DM11, or a Request for it, clears the DTCs between the samples it falls between.
+Python moves the frame arrays and, when asked, turns the kept verdict records into a
+table (``Diagnoser``'s columns) after the fact.
 
 Output frames are stamped on bus time: the closing frame's time + ``ECU_DELAY``, so the
 node's behaviour depends on the frames alone (the same in real time and as fast as
-possible). :class:`EcuRunner` puts a node on a python-can bus until stopped and writes
-the record of the bus (received + sent frames) and the verdict table.
+possible). A node given the wall clock (``now``, on the frames' clock) counts the
+verdicts it computed later than a period after their closing frame; see
+:class:`hybridiag.can.node.NodeStats` for what else it counts. :class:`EcuRunner` puts a
+node on a python-can bus until stopped and writes the record of the bus (received + sent
+frames) and the verdict table.
 """
 
 from __future__ import annotations
 
+import math
 import os
 import threading
 import time
@@ -24,30 +30,14 @@ import can
 import numpy as np
 import pandas as pd
 
-from ..can import dm1 as dm
 from ..can import frames as fr
-from ..can import j1939
 from ..can.bus import bus_kind, frames_to_messages, messages_to_frames, send_all
-from ..can.codec import STAGGER, Codec
+from ..can.codec import Codec
 from ..can.j1939 import SA_ECU
-from ..can.sampler import Sampler
+from ..can.node import DEFAULT_DEADLINE, ECU_DELAY, CoreNode, NodeStats
 from ..errors import InputError
 
-ECU_DELAY = 0.2e-3  # s of bus time between a sample's last frame and its verdict frames
-
-
-def _is_dm11(frames: np.ndarray, sa: int) -> np.ndarray:
-    """DM11 frames, or Requests for PGN 65235 sent to us or to everyone."""
-    ids = frames["id"].astype(np.int64)
-    ok = (frames["ext"] == 1) & ((frames["flags"] & (fr.FLAG_ERROR | fr.FLAG_REMOTE)) == 0)
-    pgn = j1939.pgn_of(ids)
-    ps = j1939.ps_of(ids)
-    direct = pgn == j1939.PGN_DM11
-    d = frames["data"].astype(np.int64)
-    req_pgn = d[:, 0] | d[:, 1] << 8 | d[:, 2] << 16
-    req = ((pgn == j1939.PGN_REQUEST) & ((ps == sa) | (ps == j1939.DA_GLOBAL))
-           & (req_pgn == j1939.PGN_DM11) & (frames["dlc"] >= 3))
-    return ok & (direct | req)
+__all__ = ["ECU_DELAY", "EcuNode", "EcuRunner", "EcuStats"]
 
 
 @dataclass
@@ -57,112 +47,74 @@ class EcuStats:
     dm1_sent: int = 0
     dm11_received: int = 0
     sent_per_message: dict[str, int] = field(default_factory=dict)
+    overruns: int = 0        # samples not computed (the queue between the C tasks was full)
+    late_verdicts: int = 0   # verdicts computed more than a period after their closing frame
+    gap_steps: int = 0       # all-invalid steps after an overrun or a time gap
 
 
 class EcuNode:
     """Frames in, frames out; see the module docstring."""
 
     def __init__(self, system: str, diagnoser=None, codec: Codec | None = None,
-                 sa: int = SA_ECU, timeout: float | None = None, keep_verdicts: bool = True):
+                 sa: int = SA_ECU, timeout: float | None = None, keep_verdicts: bool = True,
+                 deadline: float = DEFAULT_DEADLINE):
         if diagnoser is None:
             from .. import Diagnoser
 
             diagnoser = Diagnoser(system)
+        if diagnoser.precision != "float":
+            raise InputError("the ECU node runs the float core (hd_real = float)")
         self.system = system
         self.diag = diagnoser
         self.codec = codec or Codec.default()
-        self.sampler = Sampler(self.codec, timeout=timeout)
+        self.core = CoreNode(system, self.codec, sa=sa, timeout=timeout, calib=diagnoser._cal,
+                             deadline=deadline)
+        self.sampler = self.core.sampler
         self.sa = sa
-        self.out_msgs = self.codec.diag_messages(system)
-        if not self.out_msgs:
-            raise InputError(f"the DBC has no diagnosis frames for {system}")
-        self.dm1 = dm.Dm1Publisher(sa)
+        self.out_msgs = self.core.out_msgs
         self.keep_verdicts = keep_verdicts
-        self.verdicts: list[pd.DataFrame] = []
-        self.stats = EcuStats(sent_per_message={m.name: 0 for m in self.out_msgs})
-        self._dtc_col = f"dtc_{system}"
-        self._k = 0
-        self._last_faults: tuple[str, ...] = ()
+        self._records: list[np.ndarray] = []
         self.on_verdicts = None  # optional callback(verdict DataFrame)
 
     # ---- public -------------------------------------------------------------------------
-    def handle(self, frames: np.ndarray) -> np.ndarray:
-        """Take received frames; return the frames to send (time-ordered)."""
-        out = []
-        cuts = np.flatnonzero(_is_dm11(frames, self.sa)) if len(frames) else np.zeros(0, dtype=int)
-        start = 0
-        for c in cuts:
-            out.append(self._diagnose(self.sampler.feed(frames[start:c])))
-            self.diag.clear_dtc()
-            self.stats.dm11_received += 1
-            self._last_faults = ()
-            out.append(self._dm1_at(float(frames["t"][c]) + ECU_DELAY, ()))
-            start = c + 1
-        out.append(self._diagnose(self.sampler.feed(frames[start:])))
-        return self._merge(out)
+    def handle(self, frames: np.ndarray, now: float = math.nan) -> np.ndarray:
+        """Take received frames; return the frames to send (time-ordered).
+        now: the clock of the frames' timestamps when they are wall time (late verdicts
+        are counted), NaN on bus time."""
+        return self._publish(*self.core.run(frames, now))
 
-    def flush(self) -> np.ndarray:
+    def flush(self, now: float = math.nan) -> np.ndarray:
         """End of stream: diagnose the open sample."""
-        return self._merge([self._diagnose(self.sampler.flush())])
+        return self._publish(*self.core.flush(now))
+
+    @property
+    def stats(self) -> EcuStats:
+        c: NodeStats = self.core.stats
+        return EcuStats(samples=c.samples, frames_sent=c.frames_tx, dm1_sent=c.dm1_sent,
+                        dm11_received=c.dm11_received, sent_per_message=self.core.verdict_frames(),
+                        overruns=c.overruns, late_verdicts=c.late_verdicts, gap_steps=c.gap_steps)
 
     def verdict_table(self) -> pd.DataFrame:
-        if not self.verdicts:
+        recs = [r for r in self._records if len(r)]
+        if not recs:
             return pd.DataFrame(columns=["t"] + self.diag.columns())
-        return pd.concat(self.verdicts, ignore_index=True)
+        return self._table(np.concatenate(recs))
 
     # ---- internals ----------------------------------------------------------------------
-    def _merge(self, parts: list[np.ndarray]) -> np.ndarray:
-        parts = [p for p in parts if len(p)]
-        if not parts:
-            return fr.empty(0)
-        f = np.concatenate(parts)
-        f = f[np.argsort(f["t"], kind="stable")]
-        self.stats.frames_sent += len(f)
-        return f
+    def _table(self, v: np.ndarray) -> pd.DataFrame:
+        res = self.diag._unpack(self.core.unpack_outputs(v, self.diag._out_dtype))
+        res.insert(0, "t", self.core.field(v, "t", np.float64))
+        return res
 
-    def _dm1_at(self, t: float, faults: tuple[str, ...]) -> np.ndarray:
-        f = self.dm1.update(faults, t)
-        self.stats.dm1_sent = self.dm1.sent
-        return f
-
-    def _diagnose(self, smp: pd.DataFrame) -> np.ndarray:
-        n = len(smp)
-        if n == 0:
-            return fr.empty(0)
-        v = self.diag.run(smp)
-        t_out = smp["t_close"].to_numpy() + ECU_DELAY
-        if self.keep_verdicts:
-            self.verdicts.append(v)
-        if self.on_verdicts is not None:
-            self.on_verdicts(v)
-        self.stats.samples += n
-        vals = {}
-        for c in v.columns:
-            if c.startswith(("Tn_", "alarm_", "valid_")):
-                vals[c] = v[c].to_numpy(dtype=np.float64)
-        cnt = (self._k + np.arange(n)) & 0xF
-        self._k += n
-        out = []
-        for j, m in enumerate(self.out_msgs):
-            u = self.codec.pack(m, vals, n=n, counter=cnt)
-            out.append(self.codec.frames_of(m, u, t_out + j * STAGGER, sa=self.sa))
-            self.stats.sent_per_message[m.name] += n
-        # DM1: on change, once a second, and while a BAM is running; by bus time
-        dtc = v[self._dtc_col].to_numpy()
-        t_dm = t_out + len(self.out_msgs) * STAGGER
-        change = np.flatnonzero(dtc[1:] != dtc[:-1]) + 1
-        todo = set(change.tolist()) | {0}
-        period = self.dm1.period
-        last = self.dm1._last_t
-        for i in range(n):
-            busy = self.dm1.bam.busy
-            if i in todo or busy or t_dm[i] - last >= period - 1e-9:
-                faults = dm.faults_of(dtc[i])
-                f = self._dm1_at(float(t_dm[i]), faults)
-                last = self.dm1._last_t
-                if len(f):
-                    out.append(f)
-        return np.concatenate(out) if out else fr.empty(0)
+    def _publish(self, tx: np.ndarray, v: np.ndarray) -> np.ndarray:
+        if len(v):
+            if self.keep_verdicts:
+                self._records.append(v)
+            if self.on_verdicts is not None:
+                self.on_verdicts(self._table(v))
+        if len(tx) > 1:
+            tx = tx[np.argsort(tx["t"], kind="stable")]
+        return tx
 
 
 class EcuRunner:
@@ -217,7 +169,7 @@ class EcuRunner:
             self.received += len(frames)
             self._rx.append(frames)
             n0 = node.stats.samples
-            out = node.handle(frames)
+            out = node.handle(frames, math.nan if self._virtual else time.time())
             self._send(out)
             now = time.monotonic()
             self.verdict_wall.extend([now] * (node.stats.samples - n0))
