@@ -33,7 +33,7 @@ def _both(system, stream, chunk=997, poke=None):
     return a, b, np.concatenate(oa), np.concatenate(ob)
 
 
-@pytest.mark.parametrize("system,fault", [("ds1", "f_em_R=-0.5@10"), ("ds2", "f_b_sc=0.3@10"),
+@pytest.mark.parametrize("system,fault", [("ds1", "f_em_R=-0.5@10"), ("ds2", "f_b_sc=-0.3@10"),
                                           ("ds3", "f_em_U_sens=0.1@10")])
 def test_c_node_sends_what_the_python_node_sent(system, fault):
     a, b, oa, ob = _both(system, _frames(40.0, [fault]))
