@@ -27,6 +27,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="only the first S s of the cycle")
+    from .nodes.options import add_timing_arguments
+
+    add_timing_arguments(p)
     p.add_argument("--outdir", default=os.path.join("out", "demo"),
                    help="where the figure, log and verdicts go (default out/demo)")
 
@@ -71,6 +74,7 @@ class Timeline:
 def run(args: argparse.Namespace) -> int:
     from .can import dm1
     from .nodes.hil import run_hil
+    from .nodes.options import timing_options
     from .plots import plot_test_quantities
 
     try:
@@ -82,11 +86,12 @@ def run(args: argparse.Namespace) -> int:
     fig = os.path.join(args.outdir, f"tn_{args.system}.png")
     fault_name = args.fault.split("=")[0].split("@")[0]
     print(f"hybridiag demo: {args.cycle}, {args.system}, fault {args.fault}, seed {args.seed}, "
-          "virtual CAN bus, as fast as possible")
+          f"virtual CAN bus ({args.bus_timing} timing), as fast as possible")
     tl = Timeline(args.system)
     t0 = time.monotonic()
+    mode, kw = timing_options(args)
     r = run_hil(args.cycle, args.system, [args.fault], args.seed, args.duration, "virtual", None, 0.0,
-                log, out, on_verdicts=tl)
+                log, out, on_verdicts=tl, bus_timing=mode, timing=kw)
     wall = time.monotonic() - t0
     v = r.verdicts
     s = args.system

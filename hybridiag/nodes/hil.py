@@ -69,10 +69,11 @@ def run_hil(cycle: str = "ftp75", system: str = "ds1", faults=(), seed: int = 0,
             duration: float | None = None, interface: str | None = "virtual",
             channel: str | None = None, realtime: float = 0.0, log: str | None = None,
             out: str | None = None, on_verdicts=None, noise: bool = True,
-            window: int | None = None) -> HilResult:
+            window: int | None = None, bus_timing: str = "burst", timing: dict | None = None) -> HilResult:
     codec = Codec.default()
     wall0 = time.monotonic()
-    df, frames = simulate_frames(cycle, faults, seed, duration, noise=noise, codec=codec)
+    df, frames = simulate_frames(cycle, faults, seed, duration, noise=noise, codec=codec,
+                                 bus_timing=bus_timing, **(timing or {}))
     interface = interface or os.environ.get("CAN_INTERFACE") or "virtual"
     if interface == "virtual":
         channel = channel or f"hybridiag-hil-{uuid.uuid4().hex[:8]}"
@@ -98,10 +99,10 @@ def run_hil(cycle: str = "ftp75", system: str = "ds1", faults=(), seed: int = 0,
                 plant_bus.shutdown()
         else:
             plant_sent = _plant_process(cycle, faults, seed, duration, interface, channel, realtime, noise,
-                                        frames, codec)
+                                        frames, codec, bus_timing, timing or {})
         # let the ECU take the last frames, then stop it
         deadline = time.monotonic() + 10.0
-        n = len(frames) * frames.shape[1]
+        n = frames.size
         while runner.received < n and time.monotonic() < deadline and ecu_thread.is_alive():
             time.sleep(0.02)
         time.sleep(0.05)
@@ -118,9 +119,17 @@ def run_hil(cycle: str = "ftp75", system: str = "ds1", faults=(), seed: int = 0,
                      plant_stats.deadline_misses if plant_stats else 0)
 
 
-def _plant_process(cycle, faults, seed, duration, interface, channel, realtime, noise, frames, codec):
+def _plant_process(cycle, faults, seed, duration, interface, channel, realtime, noise, frames, codec,
+                   bus_timing="burst", timing=None):
     cmd = [sys.executable, "-m", "hybridiag", "plant", "--cycle", str(cycle), "--seed", str(seed),
-           "--interface", interface, "--realtime", str(realtime)]
+           "--interface", interface, "--realtime", str(realtime), "--bus-timing", bus_timing]
+    timing = timing or {}
+    if "jitter" in timing:
+        cmd += ["--bus-jitter", repr(timing["jitter"] * 1e3)]
+    if "loss" in timing:
+        cmd += ["--bus-loss", repr(timing["loss"])]
+    for name, t in (timing.get("stops") or {}).items():
+        cmd += ["--sender-stop", f"{name}@{t!r}"]
     if channel:
         cmd += ["--channel", channel]
     for f in faults:
@@ -132,5 +141,6 @@ def _plant_process(cycle, faults, seed, duration, interface, channel, realtime, 
     p = subprocess.run(cmd, capture_output=True, text=True)
     if p.returncode != 0:
         raise HybridiagError(f"plant process failed: {p.stderr.strip().splitlines()[-1:] or p.returncode}")
-    names = [codec.messages[i].name for i in codec.lookup(frames[0]["id"])]
-    return {n: len(frames) for n in names}
+    flat = frames.reshape(-1)
+    idx = codec.lookup(flat["id"], flat["ext"])
+    return {codec.messages[i].name: int(np.count_nonzero(idx == i)) for i in sorted(set(idx.tolist())) if i >= 0}

@@ -6,7 +6,8 @@ import argparse
 import sys
 
 from ..signals import SYSTEMS
-from .options import add_bus_arguments, add_plant_arguments, check_paths, check_realtime
+from .options import (add_bus_arguments, add_plant_arguments, add_timing_arguments, check_paths,
+                      check_realtime, timing_options)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -14,6 +15,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_plant_arguments(p)
     p.set_defaults(realtime=0.0)
     add_bus_arguments(p)
+    add_timing_arguments(p)
     p.add_argument("--log", default=None, metavar="FILE",
                    help="the ECU's record of the bus (.log .asc .blf .mcap)")
     p.add_argument("--out", default=None, metavar="FILE", help="verdicts: .parquet, .csv or .mcap")
@@ -25,8 +27,10 @@ def run(args: argparse.Namespace) -> int:
 
     check_realtime(args.realtime)
     check_paths(args.out, args.log)
+    mode, kw = timing_options(args)
     r = run_hil(args.cycle, args.system, args.fault, args.seed, args.duration, args.interface or "virtual",
-                args.channel, args.realtime, args.log, args.out, noise=not args.no_noise)
+                args.channel, args.realtime, args.log, args.out, noise=not args.no_noise,
+                bus_timing=mode, timing=kw)
     if not args.quiet:
         v = r.verdicts
         dtc = v[f"dtc_{args.system}"].iloc[-1] if len(v) else ""

@@ -37,6 +37,43 @@ def add_plant_arguments(p: argparse.ArgumentParser) -> None:
                    help="real-time factor (1 = real time, 0 = as fast as the bus carries without loss)")
 
 
+def add_timing_arguments(p: argparse.ArgumentParser) -> None:
+    """How the plant's ECUs put their frames on the bus (hybridiag.sim.bus_timing)."""
+    g = p.add_argument_group("bus timing")
+    g.add_argument("--bus-timing", choices=("real", "burst"), default="real",
+                   help="real: one sender per ECU with its own phase, drift and jitter (default); "
+                        "burst: every sample's frames together, half a period off the grid")
+    g.add_argument("--bus-jitter", type=float, default=None, metavar="MS",
+                   help="release jitter bound per frame, ms (default params.toml bus_timing.jitter)")
+    g.add_argument("--bus-loss", type=float, default=None, metavar="P",
+                   help="probability that a frame is lost (default 0)")
+    g.add_argument("--sender-stop", action="append", default=[], metavar="SENDER@T",
+                   help="an ECU that falls silent at T s (engine, tcu, bms, inverter, ems; repeatable)")
+
+
+def timing_options(args: argparse.Namespace) -> tuple[str, dict]:
+    """(bus timing mode, keyword options of hybridiag.sim.bus_timing.schedule) of the CLI."""
+    from ..errors import InputError
+
+    kw: dict = {}
+    if args.bus_jitter is not None:
+        kw["jitter"] = args.bus_jitter * 1e-3
+    if args.bus_loss is not None:
+        kw["loss"] = args.bus_loss
+    stops = {}
+    for s in args.sender_stop:
+        name, _, t = s.partition("@")
+        try:
+            stops[name] = float(t)
+        except ValueError:
+            raise InputError(f"--sender-stop {s!r}: expected SENDER@SECONDS") from None
+    if stops:
+        kw["stops"] = stops
+    if kw and args.bus_timing != "real":
+        raise InputError("--bus-jitter, --bus-loss and --sender-stop need --bus-timing real")
+    return args.bus_timing, kw
+
+
 # Pacing faster than this is "as fast as possible" by another name (and 1/x overflows)
 REALTIME_MAX = 1000.0
 

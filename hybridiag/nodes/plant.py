@@ -1,11 +1,16 @@
 """The truck simulator as a bus node.
 
 The plant does not depend on the ECU, so it simulates up front (``hybridiag.sim``),
-encodes every sample (hybridiag.can.codec) and then sends the frames of sample k at
-``t_k / realtime`` wall seconds after the start, or, with ``realtime = 0``, as fast as
-the bus carries them without loss: a bounded window of samples in flight, the plant
+encodes every sample (hybridiag.can.codec) and then sends each frame at its bus time
+``t / realtime`` wall seconds after the start, or, with ``realtime = 0``, as fast as the
+bus carries them without loss: a bounded window of samples in flight, the plant
 counting the ECU's verdict frames (one ``HD_<SYS>_A`` per sample) and never getting
 more than ``window`` samples ahead of them.
+
+Bus timing (``bus_timing``): ``"real"`` puts every ECU of the truck on its own clock
+(hybridiag.sim.bus_timing: phase, drift, jitter, loss, a sender that stops), the frames
+one time-ordered array; ``"burst"`` stamps the frames of sample k together, half a
+period off the grid, shaped (samples, messages).
 """
 
 from __future__ import annotations
@@ -20,22 +25,65 @@ import pandas as pd
 
 from ..can import j1939
 from ..can.bus import bus_kind, frames_to_messages, send_all
-from ..can.codec import Codec
+from ..can.codec import TS, Codec
 from ..errors import HybridiagError
+from ..params import load as load_params
 
+SEND_BIN = 1e-3              # s: frames of a time-ordered array go out in bins this wide
 DEFAULT_WINDOW = 256         # samples in flight at realtime = 0 (~2300 frames: far below 8 MiB of rcvbuf)
 VERDICT_TIMEOUT = 10.0       # s without a verdict frame before the plant gives up
 
 
 def simulate_frames(cycle: str, faults=(), seed: int = 0, duration: float | None = None,
-                    noise: bool = True, codec: Codec | None = None) -> tuple[pd.DataFrame, np.ndarray]:
-    """Plant table and its frames, shaped (samples, messages)."""
+                    noise: bool = True, codec: Codec | None = None, bus_timing: str = "burst",
+                    **timing) -> tuple[pd.DataFrame, np.ndarray]:
+    """Plant table and its frames: shaped (samples, messages) for ``"burst"``, one
+    time-ordered array for ``"real"`` (timing: jitter, drift_ppm, loss, stops)."""
     from ..sim import simulate
 
     df = simulate(cycle, faults=faults, seed=seed, noise=noise, duration=duration)
+    return df, encode_drive(df, seed, codec, bus_timing, **timing)
+
+
+def encode_drive(df: pd.DataFrame, seed: int = 0, codec: Codec | None = None,
+                 bus_timing: str = "burst", **timing) -> np.ndarray:
+    """The frames of a simulated drive with the given bus timing (see the module doc)."""
+    from ..sim import bus_timing as bt
+
     c = codec or Codec.default()
-    f = c.encode(df).reshape(len(df), -1)
-    return df, f
+    if bus_timing == "burst":
+        if timing:
+            raise HybridiagError(f"options {', '.join(timing)} need bus timing 'real'")
+        return c.encode(df).reshape(len(df), -1)
+    if bus_timing != "real":
+        raise HybridiagError(f"unknown bus timing {bus_timing!r} (choose from {', '.join(bt.MODES)})")
+    msgs = c.plant_messages()
+    sched = {m.name: m for m in bt.schedule(len(df), seed, messages=[m.name for m in msgs], **timing)}
+    t0 = float(df["t"].iloc[0]) if len(df) else 0.0
+    cols = {k: df[k].to_numpy(dtype=np.float64) for k in df.columns if k != "t"
+            and k in c.signal_message and pd.api.types.is_numeric_dtype(df[k])}
+    parts = []
+    from ..sim.sensors import MEASURES
+
+    Ts = TS
+    for m in msgs:
+        sc = sched[m.name]
+        vals = {k: v[sc.sample] for k, v in cols.items()}
+        # a sensor read at t_meas: the true value there (linear between plant samples),
+        # with the noise and fault of the sample it falls in
+        w = np.clip(sc.t_meas / Ts - sc.sample, 0.0, 1.0)
+        nxt = np.minimum(sc.sample + 1, len(df) - 1)
+        for k in vals:
+            true = MEASURES.get(k)
+            if true is not None and true in df.columns:
+                x = df[true].to_numpy(dtype=np.float64)
+                vals[k] = vals[k] + w * (x[nxt] - x[sc.sample])
+        u = c.pack(m, vals, n=len(sc.sample), counter=sc.counter & 0xF)
+        parts.append(c.frames_of(m, u, t0 + sc.t))
+    f = np.concatenate(parts) if parts else c.encode(df.iloc[:0]).reshape(-1)
+    f = f[np.argsort(f["t"], kind="stable")]
+    f["t"] = bt.serialise(f["t"], float(load_params()["bus_timing"]["frame_gap"]))
+    return f
 
 
 @dataclass
@@ -54,22 +102,38 @@ class PlantNode:
     def __init__(self, frames: np.ndarray, bus: can.BusABC, realtime: float = 1.0,
                  window: int | None = None, codec: Codec | None = None,
                  stop: threading.Event | None = None, on_sample=None):
-        if frames.ndim != 2:
-            raise ValueError("frames must be shaped (samples, messages)")
+        self.codec = codec or Codec.default()
+        if frames.ndim == 2:  # bursts: one row per sample
+            self._rows = [frames[k] for k in range(len(frames))]
+            self._row_k = np.arange(len(frames))
+            t_first = frames[:, 0]["t"]
+            self.Ts = float(t_first[1] - t_first[0]) if len(frames) > 1 else TS
+        elif frames.ndim == 1:  # one time-ordered array: sent in 1 ms bins
+            self.Ts = TS
+            t = frames["t"]
+            b = np.floor((t - (t[0] if len(t) else 0.0)) / SEND_BIN).astype(np.int64)
+            cuts = np.flatnonzero(np.diff(b)) + 1
+            self._rows = np.split(frames, cuts) if len(frames) else []
+            self._row_k = (np.floor((np.array([r["t"][0] for r in self._rows]) - (t[0] if len(t) else 0.0))
+                                    / self.Ts).astype(np.int64) if self._rows else np.zeros(0, np.int64))
+        else:
+            raise ValueError("frames must be shaped (samples, messages) or one time-ordered array")
+        self._slack = 0 if frames.ndim == 2 else 1  # the last window of async frames may stay open
         self.frames = frames
         self.bus = bus
         self.realtime = float(realtime)
         self.window = (DEFAULT_WINDOW if self.realtime == 0 else 0) if window is None else int(window)
-        self.codec = codec or Codec.default()
         self.stop = stop or threading.Event()
         self.on_sample = on_sample
-        names = [self.codec.messages[i].name for i in self.codec.lookup(frames[0]["id"])]
+        all_f = frames.reshape(-1)
+        idx = self.codec.lookup(all_f["id"], all_f["ext"])
+        names = [self.codec.messages[i].name for i in sorted(set(idx.tolist())) if i >= 0]
         self.stats = PlantStats(sent_per_message={n: 0 for n in names})
-        self._names = names
+        self._row_msgs = [self.codec.lookup(r["id"], r["ext"]) for r in self._rows]
         verdict_pgns = [m.pgn for m in self.codec.messages if m.name.endswith("_A") and m.sender == "HD_ECU"]
         self._verdict_pgns = set(verdict_pgns)
         self._virtual = bus_kind(bus) == "virtual"
-        self.send_times: list[float] = []   # wall time each sample went out (monotonic)
+        self.send_times: list[float] = []   # wall time each row (sample or bin) went out (monotonic)
 
     def _count_verdicts(self, timeout: float) -> int:
         n = 0
@@ -83,16 +147,18 @@ class PlantNode:
         return n
 
     def run(self) -> PlantStats:
-        n = len(self.frames)
-        t = self.frames[:, 0]["t"]
-        t0 = float(t[0]) if n else 0.0
+        rows, row_k = self._rows, self._row_k
+        n = len(rows)
+        t0 = float(rows[0]["t"][0]) if n else 0.0
         wall0 = time.monotonic()
-        Ts = float(t[1] - t[0]) if n > 1 else 0.0125
-        for k in range(n):
+        Ts = self.Ts
+        last_k = -1
+        for r in range(n):
             if self.stop.is_set():
                 break
+            k = int(row_k[r])
             if self.realtime > 0:
-                due = wall0 + (float(t[k]) - t0) / self.realtime
+                due = wall0 + (float(rows[r]["t"][0]) - t0) / self.realtime
                 delay = due - time.monotonic()
                 if delay > 0:
                     time.sleep(delay)
@@ -109,21 +175,24 @@ class PlantNode:
                             "(start 'hybridiag ecu', or pace with --realtime > 0)")
                     if self.stats.verdicts_seen:
                         waited = time.monotonic()
-            row = self.frames[k]
+            row = rows[r]
             if not self._virtual:
                 row = row.copy()
                 row["t"] = time.time()
             send_all(self.bus, frames_to_messages(row))
             self.send_times.append(time.monotonic())
-            self.stats.samples += 1
+            if k != last_k:
+                self.stats.samples += 1
+                last_k = k
             self.stats.frames_sent += len(row)
-            for name in self._names:
-                self.stats.sent_per_message[name] += 1
+            for i in self._row_msgs[r].tolist():
+                if i >= 0:
+                    self.stats.sent_per_message[self.codec.messages[i].name] += 1
             if self.on_sample is not None:
-                self.on_sample(k)
+                self.on_sample(r)
         if self.window:  # wait for the ECU to catch up with the last samples
             waited = time.monotonic()
-            while self.stats.verdicts_seen < self.stats.samples and not self.stop.is_set():
+            while self.stats.verdicts_seen < self.stats.samples - self._slack and not self.stop.is_set():
                 if self._count_verdicts(0.05) == 0 and time.monotonic() - waited > VERDICT_TIMEOUT:
                     break
         return self._done(wall0)

@@ -5,12 +5,13 @@ from __future__ import annotations
 import argparse
 import sys
 
-from .options import add_bus_arguments, add_plant_arguments, check_realtime
+from .options import add_bus_arguments, add_plant_arguments, add_timing_arguments, check_realtime, timing_options
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     add_plant_arguments(p)
     add_bus_arguments(p)
+    add_timing_arguments(p)
     p.add_argument("--window", type=int, default=None, metavar="N",
                    help="samples in flight ahead of the ECU's verdicts (default 256 at --realtime 0, "
                         "else 0 = no flow control)")
@@ -22,7 +23,9 @@ def run(args: argparse.Namespace) -> int:
     from .plant import PlantNode, simulate_frames
 
     check_realtime(args.realtime)
-    df, frames = simulate_frames(args.cycle, args.fault, args.seed, args.duration, noise=not args.no_noise)
+    mode, kw = timing_options(args)
+    df, frames = simulate_frames(args.cycle, args.fault, args.seed, args.duration, noise=not args.no_noise,
+                                 bus_timing=mode, **kw)
     bus = open_bus(args.interface, args.channel)
     try:
         st = PlantNode(frames, bus, realtime=args.realtime, window=args.window).run()

@@ -7,7 +7,7 @@ from pathlib import Path
 from hybridiag.errors import InputError
 from hybridiag.formats.registry import FIGURE_SUFFIXES, LOG_OUT_SUFFIXES, TABLE_SUFFIXES, check_output
 
-from .options import add_drive_arguments
+from .options import add_drive_arguments, add_timing_arguments, timing_options
 
 
 def add_arguments(parser) -> None:
@@ -17,6 +17,7 @@ def add_arguments(parser) -> None:
                              f"({' '.join(LOG_OUT_SUFFIXES)})")
     parser.add_argument("--plot", default=None, metavar="FIG.png",
                         help="also draw speed, torques and SoC (like Figs 3.5-3.6)")
+    add_timing_arguments(parser)
 
 
 def run(args) -> int:
@@ -37,9 +38,17 @@ def run(args) -> int:
     elif suffix == ".csv":
         df.to_csv(out, index=False)
     else:
-        from hybridiag.formats.writers import write_log
+        mode, kw = timing_options(args)
+        if mode == "burst":
+            from hybridiag.formats.writers import write_log
 
-        write_log(df, out)
+            write_log(df, out)
+        else:
+            from hybridiag.formats.writers import write_frames
+
+            from .plant import encode_drive
+
+            write_frames(encode_drive(df, args.seed, bus_timing=mode, **kw), str(out))
     if args.plot is not None:
         from hybridiag.sim.plot import plot_drive
 
