@@ -15,7 +15,8 @@ int32_t hd_smp_init(hd_smp_state *st, const hd_smp_config *cfg, const hd_can_mat
     }
     if (!(cfg->Ts > 1e-6 && cfg->Ts < 1e3) || !(cfg->timeout >= 0.0 && cfg->timeout < 1e6) ||
         !(cfg->max_gap >= cfg->Ts && cfg->max_gap <= cfg->Ts * HD_SMP_MAX_GAP_SAMPLES) || cfg->n_in < 1 ||
-        cfg->n_in > HD_SMP_MAX_IN || cfg->n_slot < 0 || cfg->n_slot > HD_SMP_MAX_SLOT) {
+        cfg->n_in > HD_SMP_MAX_IN || cfg->n_slot < 0 || cfg->n_slot > HD_SMP_MAX_SLOT ||
+        !(cfg->grace >= 0.0 && cfg->grace < cfg->Ts / 2.0)) {
         return HD_ERR_ARG;
     }
     memset(st, 0, sizeof *st);
@@ -191,6 +192,10 @@ int32_t hd_smp_feed(hd_smp_state *st, const hd_smp_config *cfg, const hd_can_mat
                 continue;
             }
             kn = (int64_t)floor(x);
+            if (kn == st->k_open + 1 && st->seen != 0u && ((st->seen >> j) & 1u) == 0u &&
+                t < (st->anchor + cfg->Ts / 2.0) + (double)st->k_open * cfg->Ts + cfg->grace) {
+                kn = st->k_open; /* within the grace after the open window: still its frame */
+            }
             k = kn > st->k_open ? kn : st->k_open;
             need = (k - st->k_open) + 1;
         }

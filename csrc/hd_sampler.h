@@ -9,7 +9,11 @@
  *   before the open one (it is then "late").
  * - A window closes when a frame of a later window arrives, or earlier, as soon as every
  *   input message has been received in it (close_early); a frame of that window that
- *   comes after it belongs to the next one. Closing emits one sample per window, empty
+ *   comes after it belongs to the next one.
+ * - Grace (grace > 0): a frame up to `grace` after the open window's end still belongs
+ *   to it when its message has not been received in it yet (and another has): a burst
+ *   spread by the bus, by the senders' jitter or by a logger's pacing stays one sample.
+ *   grace < Ts / 2, so a window's frames never reach the middle of the next one. Closing emits one sample per window, empty
  *   windows included: each holds the latest value of every input signal (ZOH).
  * - A signal is unavailable in a sample when its message's last frame is older than
  *   `timeout` when the sample is taken (the end of its window, or the frame that closed
@@ -42,6 +46,7 @@ typedef struct {
     int32_t close_early; /* 1: close a window as soon as every input message is in it */
     int32_t n_in;       /* input messages: those with mx.msg[].input = 0 .. n_in - 1 */
     int32_t n_slot;     /* input signals: mx.sig[].slot = 0 .. n_slot - 1 */
+    double grace;       /* s, 0 .. Ts / 2 (exclusive): see "Grace" above; 0 = none */
 } hd_smp_config;
 
 /* Counts since hd_smp_init; read-only for the caller. */

@@ -27,8 +27,8 @@ def _table(n=800, seed=3):
     return df
 
 
-def _run(frames, chunk=None):
-    s = Sampler()
+def _run(frames, chunk=None, **kw):
+    s = Sampler(**kw)
     if chunk is None:
         parts = [s.feed(frames)]
     else:
@@ -227,6 +227,29 @@ def test_a_stall_mid_burst_in_compressed_time_splits_the_burst_without_losing_a_
     i = 9 * 200 + 1                                   # ETC2 of sample 200
     lead = (i // 9) * (cd.TS - 0.002)                 # how far the stamps ran ahead of the grid
     g["t"][i:] += lead + 0.5 * cd.TS                  # the stall: stamps land in the next window
-    out, s = _run(g)
+    out, s = _run(g, grace=0.0)                       # (the grace below would keep it whole)
     assert s.stats.received == {m: 400 for m in s.stats.received}
     assert {k: v for k, v in s.stats.lost.items() if v} == {"ETC2": 1}
+
+
+def test_a_burst_spread_past_its_window_stays_one_sample_within_the_grace(data):
+    # canplayer on a slow guest: every frame of a burst a little later than the one before,
+    # the burst spread over up to 8 ms (stagger included), so a burst that starts
+    # mid-window ends after it. Within the grace
+    # (Ts / 4) the missing messages still belong to the open window: the samples are the
+    # plant's, as from the log itself; without it, they mix two samples.
+    df, f = data
+    g = f.copy().reshape(-1, 9)
+    d = np.cumsum(np.random.default_rng(3).uniform(0, 1.8e-3, g.shape), axis=1)
+    g["t"] = g["t"] + np.minimum(d, 8e-3 - 8 * cd.STAGGER)
+    g = g.reshape(-1)
+    g = g[np.argsort(g["t"], kind="stable")]
+    ref, _ = _run(f)
+    out, s = _run(g)
+    assert len(ref) <= len(out) <= len(ref) + 1      # the anchor moved with the first frame
+    cols = list(S.DIAG_INPUTS)
+    assert out[cols].iloc[:len(ref)].reset_index(drop=True).equals(ref[cols])
+    assert s.stats.late_frames == 0
+    mixed, s0 = _run(g, grace=0.0)
+    assert not mixed[cols].iloc[:len(ref)].reset_index(drop=True).equals(ref[cols])
+    assert s0.stats.late_frames > 100

@@ -24,7 +24,7 @@ from hybridiag.can.sampler import Sampler
 def _both(frames, rng, **kw):
     out = []
     for cls in (Sampler, Reference):
-        s = cls(**kw)
+        s = cls(**kw) if cls is Reference else cls(grace=0.0, **kw)  # the model has no grace
         cuts = np.sort(rng.choice(np.arange(1, len(frames)), size=min(50, len(frames) - 1), replace=False))
         parts = [s.feed(p) for p in np.split(frames, cuts)] + [s.flush()]
         out.append((pd.concat(parts, ignore_index=True), s.stats.as_dict()))

@@ -69,6 +69,7 @@ static void ds1_config(hd_node_config *cfg)
     cfg->smp.close_early = 1;
     cfg->smp.n_in = HD_CAN_DEFAULT_N_IN;
     cfg->smp.n_slot = HD_CAN_DEFAULT_N_SLOT;
+    cfg->smp.grace = 0.0125 / 4;
     for (i = 0; i < HD_N_INPUTS; ++i) cfg->slot_of_input[i] = (int8_t)i;
     cfg->n_out = 2;
     for (j = 0; j < 2; ++j) {

@@ -73,7 +73,7 @@ static int32_t burst(hd_can_frame *f, double t0, uint32_t cnt, uint64_t raw)
 
 int main(void)
 {
-    hd_smp_config cfg = {0.0125, 5 * 0.0125, 60.0, 1, HD_CAN_DEFAULT_N_IN, HD_CAN_DEFAULT_N_SLOT};
+    hd_smp_config cfg = {0.0125, 5 * 0.0125, 60.0, 1, HD_CAN_DEFAULT_N_IN, HD_CAN_DEFAULT_N_SLOT, 0.0};
     hd_smp_state st;
     hd_smp_out o;
     hd_can_frame f[64];

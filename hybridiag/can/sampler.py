@@ -33,6 +33,7 @@ from . import matrix
 
 DEFAULT_TIMEOUT_CYCLES = 5
 DEFAULT_MAX_GAP = 60.0  # s: a longer silence of the inputs (or a jump back) anchors the grid anew
+DEFAULT_GRACE = cd.TS / 4  # s after a window's end that its missing messages may still come in
 _MIN_CAP = 1 << 15      # samples the output buffers hold at least
 
 
@@ -68,7 +69,7 @@ class Sampler:
 
     def __init__(self, codec: cd.Codec | None = None, Ts: float = cd.TS,
                  timeout: float | None = None, close_early: bool = True,
-                 max_gap: float = DEFAULT_MAX_GAP):
+                 max_gap: float = DEFAULT_MAX_GAP, grace: float = DEFAULT_GRACE):
         from .._core import load_core
 
         self._ffi, self._lib = load_core("float")
@@ -89,7 +90,7 @@ class Sampler:
         self._cfg = ffi.new("hd_smp_config *", {
             "Ts": self.Ts, "timeout": self.timeout, "max_gap": self.max_gap,
             "close_early": 1 if close_early else 0, "n_in": len(self.inputs),
-            "n_slot": len(self.columns),
+            "n_slot": len(self.columns), "grace": float(grace),
         })
         self._st = ffi.new("hd_smp_state *")
         rc = self._lib.hd_smp_init(self._st, self._cfg, self._mx)
