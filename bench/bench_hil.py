@@ -41,6 +41,10 @@ def main(argv=None) -> int:
     print(f"  latency frames -> verdict [ms]: p50 {p50:.2f}  p99 {p99:.2f}  max {lat.max():.2f}")
     print(f"  deadline misses: verdict later than {period_ms:.1f} ms: {late} "
           f"({100 * late / max(n, 1):.2f} %), plant late by > 1 period: {r.deadline_misses}")
+    st = r.ecu_stats
+    print(f"  ECU thread CPU per sample (receive + C node + send): "
+          f"{1e3 * r.ecu_cpu_s / max(st.samples, 1):.3f} ms; node overruns {st.overruns}, "
+          f"late verdicts {st.late_verdicts}, alarms {int(r.verdicts.filter(like='alarm_').to_numpy().any(axis=1).sum())} samples")
     if a.fast_duration:
         f = run_hil(a.cycle, a.system, faults=["f_em_R=-0.5@30"], duration=a.fast_duration, realtime=0.0)
         k = len(f.verdicts)

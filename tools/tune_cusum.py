@@ -11,8 +11,10 @@
 As code, per test:
 1. Fault-free drives on the TUNING seeds (never the evaluation seeds 0..9 of the
    campaign): the distribution of |r| over the samples where the CUSUM updates gives
-   candidate offsets nu_q = quantile_q(|r|) for q in QUANTILES (every one has
-   E{s} < 0 by construction, since q > 0.5 and |r| >= 0).
+   candidate offsets nu_q = quantile_q(|r|) for q in QUANTILES. A quantile is not a
+   mean: 4.1.2's rule E{s} = E{|r|} - nu < 0 is checked as a mean per tuning drive, and
+   a candidate with E{|r|} >= nu on any fault-free tuning drive is rejected (else T
+   climbs on every long fault-free drive, only slower or faster).
 2. For each candidate, J(nu) = MARGIN x the largest T of the fault-free tuning drives
    (never below J_FLOOR_S seconds' worth of nu), so no fault-free tuning drive alarms.
 3. Faulty drives (every fault of the system at 400 s, tuning seeds): rank candidates
@@ -111,6 +113,7 @@ def tune_system(system: str, drives: dict, Ts: float, holdoff_n: int) -> dict[st
     # 1. candidate offsets from the fault-free residuals
     base = {k: Diagnoser(system).run(df) for k, df in free.items()}
     cands: dict[str, list[float]] = {}
+    means: dict[str, float] = {}  # the largest mean |r| of a fault-free tuning drive
     for test in tests:
         rs = [np.abs(v[f"r_{system}_{test}"].to_numpy())[cusum_active(v, system, test, holdoff_n)]
               for v in base.values()]
@@ -118,6 +121,8 @@ def tune_system(system: str, drives: dict, Ts: float, holdoff_n: int) -> dict[st
         r = r[np.isfinite(r)]
         qs = [float(np.quantile(r, q)) if r.size else 0.0 for q in QUANTILES]
         cands[test] = qs + [qs[-1] * k for k in STRETCH]
+        means[test] = max((float(np.mean(x[np.isfinite(x)])) for x in rs if np.isfinite(x).any()),
+                          default=0.0)
 
     # 2.-3. per candidate index: J from the fault-free drives, then the faulty drives
     scores: dict[str, list[tuple]] = {t: [] for t in tests}
@@ -147,15 +152,20 @@ def tune_system(system: str, drives: dict, Ts: float, holdoff_n: int) -> dict[st
                 elif math.isfinite(ta):
                     leak[t] += 1
         for t in tests:
+            if not nus[t] > means[t]:  # 4.1.2: E{s} = E{|r|} - nu < 0 on every tuning drive
+                continue
             mean = float(np.mean(delays[t])) if delays[t] else math.inf
             scores[t].append((miss[t], leak[t], mean, q, nus[t], Js[t], Tmax[t]))
 
     chosen = {}
     for t in tests:
+        if not scores[t]:
+            raise SystemExit(f"{system} {t}: no candidate nu exceeds the mean |r| {means[t]:.4g} "
+                             "of every fault-free tuning drive")
         best = min(scores[t], key=lambda s: (s[0], s[1], s[2]))
         miss, leak, mean, q, nu, J, Tmax = best
         chosen[t] = {"nu": nu, "J": J, "nu_from": q, "miss": miss, "leak": leak, "mean_delay": mean,
-                     "Tmax_free": Tmax}
+                     "Tmax_free": Tmax, "mean_abs_r_free": means[t]}
     return chosen
 
 

@@ -135,6 +135,7 @@ class EcuRunner:
         self.received = 0
         self.latencies: list[float] = []   # wall s from a batch's arrival to its verdicts sent
         self.verdict_wall: list[float] = []  # per sample: monotonic wall time its verdict went out
+        self.cpu_s = 0.0  # thread CPU time spent on the received frames: node + sending
         self.error: BaseException | None = None
         self._virtual = bus_kind(bus) == "virtual"
 
@@ -168,8 +169,10 @@ class EcuRunner:
             self.received += len(frames)
             self._rx.append(frames)
             n0 = node.stats.samples
+            c0 = time.thread_time()
             out = node.handle(frames, math.nan if self._virtual else time.time())
             self._send(out)
+            self.cpu_s += time.thread_time() - c0
             now = time.monotonic()
             self.verdict_wall.extend([now] * (node.stats.samples - n0))
             if len(out):

@@ -40,6 +40,8 @@ class HilResult:
     send_times: list[float]       # per plant sample: monotonic wall time it was sent
     verdict_times: list[float]    # per ECU sample: monotonic wall time its verdict was sent
     deadline_misses: int = 0      # plant samples sent more than a period late
+    ecu_cpu_s: float = 0.0        # CPU time of the ECU thread in handle + send (its thread clock)
+    ecu_stats: object = None      # EcuStats of the node (overruns, late verdicts, ...)
 
     @property
     def nothing_lost(self) -> bool:
@@ -116,7 +118,7 @@ def run_hil(cycle: str = "ftp75", system: str = "ds1", faults=(), seed: int = 0,
     return HilResult(df, node.verdict_table(), runner.record(), plant_stats, dict(st.received),
                      dict(plant_sent or {}), dict(st.lost), st.as_dict(), time.monotonic() - wall0,
                      runner.latencies, send_times, runner.verdict_wall,
-                     plant_stats.deadline_misses if plant_stats else 0)
+                     plant_stats.deadline_misses if plant_stats else 0, runner.cpu_s, node.stats)
 
 
 def _plant_process(cycle, faults, seed, duration, interface, channel, realtime, noise, frames, codec,
