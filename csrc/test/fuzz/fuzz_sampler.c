@@ -52,6 +52,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     int32_t n = 0, i, done, total_b = 0, cap_b;
     int64_t backs = 0;
     int32_t n_in = 0, n_slot = 0;
+    uint8_t how0;
     double t = 1000.0;
     const hd_can_matrix *mx = &hd_can_default;
 
@@ -64,7 +65,9 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     cfg.Ts = TS;
     cfg.timeout = TS * (double)(1 + fz_u8(&b) % 16u);
     cfg.max_gap = TS * (double)(1 + fz_u8(&b) % MAX_GAP_N);
-    cfg.close_early = (int32_t)(fz_u8(&b) & 1u);
+    how0 = fz_u8(&b);
+    cfg.close_early = (int32_t)(how0 & 1u);
+    cfg.grace = (how0 & 2u) != 0u ? TS / 4.0 : 0.0; /* the grace of a spread burst, or none */
     cfg.n_in = n_in;
     cfg.n_slot = n_slot;
     FZ_REQUIRE(hd_smp_init(&sa, &cfg, mx) == HD_OK && hd_smp_init(&sb, &cfg, mx) == HD_OK);
