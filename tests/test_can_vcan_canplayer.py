@@ -1,7 +1,7 @@
 """can-utils' canplayer -> vcan0 -> ``hybridiag ecu``, one drive per system (marked ``vcan``; slow).
 
 The round trip a new user tries first: ``hybridiag sim --out x.log`` writes a candump log
-of a 150 s FTP75 drive with a fault of the system at 60 s, canplayer plays it onto vcan0
+of a 100 s FTP75 drive with a fault of the system at 60 s (HD_CANPLAYER_S for longer), canplayer plays it onto vcan0
 in real time inside ``vcan-vm`` (an emulated CPU, slow like a telematics gateway: it
 spreads one burst over several ms) while ``hybridiag ecu`` listens. The host then checks
 that the node kept up (samples = 80 x duration within 0.1 %), raised no alarm before the
@@ -27,7 +27,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PY = sys.executable
 DRIVES = (("ds1", "f_em_R@60"), ("ds2", "f_b_sc@60"), ("ds3", "f_gb_w_sens@60"))
-DURATION = float(os.environ.get("HD_CANPLAYER_S", "150"))
+DURATION = float(os.environ.get("HD_CANPLAYER_S", "100"))  # the last DTC is confirmed at ~78 s
 ONSET = 60.0
 SEED = 11
 
@@ -105,6 +105,7 @@ def _run_guest():
     return d, p
 
 
+@pytest.mark.timeout(int(3 * DURATION + 600))
 def test_canplayer_drives_into_the_ecu_keep_up_and_end_as_offline_replay():
     import pandas as pd
 
