@@ -1,6 +1,6 @@
 /* The runtime: common validity rules, the test loop, isolation and trouble codes. */
 #include "hd_runtime.h"
-#include "hd_system.h"
+#include "hd_registry.h"
 #include "hd_isolation.h"
 #include "hd_truck.h"
 #include "hd_math.h"
@@ -11,19 +11,14 @@
 
 static const hd_system *system_table(int32_t system)
 {
-    switch (system) {
-    case HD_SYS_DS1: return &hd_ds1_system;
-    case HD_SYS_DS2: return &hd_ds2_system;
-    case HD_SYS_DS3: return &hd_ds3_system;
-    default: return NULL;
-    }
+    return (system >= 1 && system <= HD_N_SYSTEMS) ? &hd_systems[system - 1] : NULL;
 }
 
 int32_t hd_state_size(void) { return (int32_t)sizeof(hd_state); }
 
 static void reset_tests(hd_state *st)
 {
-    memset(st->test, 0, sizeof st->test);
+    (void)memset(st->test, 0, sizeof st->test);
     hd_lag_drop(&st->Uf_ctrl);
     hd_lag_drop(&st->Uf_sens);
     hd_lag_drop(&st->w_gb_lp);
@@ -40,7 +35,7 @@ int32_t hd_init(hd_state *st, const hd_calib *cal, int32_t system)
     if (st != NULL && cal != NULL && sys != NULL) {
         rc = hd_calib_check(cal);
         if (rc == HD_OK) {
-            memset(st, 0, sizeof *st);
+            (void)memset(st, 0, sizeof *st);
             st->cal = cal;
             st->sys = sys;
             st->system = system;
@@ -63,28 +58,27 @@ void hd_clear_dtc(hd_state *st)
 /* Inputs in index order, availability from the valid bits, finiteness and plausibility. */
 static void load_inputs(const hd_input *in, hd_ctx *c)
 {
-    const hd_real v[HD_N_INPUTS] = {
-        in->gear, in->clutch_ped, in->U_em_ctrl, in->T_em_req, in->ice_ctrl, in->T_b_ctrl,
-        in->alpha, in->soc_ctrl, in->m_f_r, in->w_gb_sens, in->w_e_sens, in->w_em_sens,
-        in->I_b_sens, in->I_em_sens, in->U_em_sens, in->T_em_sens, in->U_b_sens_a, in->U_b_sens_b,
-    };
+    hd_real v[HD_N_INPUTS];
     int32_t i;
+    hd_input_values(in, v);
     c->avail = 0u;
     for (i = 0; i < HD_N_INPUTS; i++) {
-        bool ok = ((in->valid >> i) & 1u) != 0u && hd_isfinite(v[i]) && hd_fabs(v[i]) < IN_ABS_MAX;
+        bool ok = (in->valid & HD_BIT(i)) != 0u && hd_isfinite(v[i]) && hd_fabs(v[i]) < IN_ABS_MAX;
         if (i == HD_IN_SOC_CTRL) {
             ok = ok && v[i] >= (hd_real)0 && v[i] <= (hd_real)1;
         } else if (i == HD_IN_M_F_R) {
             ok = ok && v[i] >= (hd_real)0;
         } else if (i == HD_IN_GEAR) {
             ok = ok && hd_truck_gear(v[i]) >= 0;
+        } else {
+            /* no further rule for the other inputs */
         }
         c->x[i] = ok ? v[i] : (hd_real)0;
         c->avail |= ok ? HD_BIT(i) : 0u;
     }
 }
 
-static bool avail(const hd_ctx *c, int32_t i) { return ((c->avail >> i) & 1u) != 0u; }
+static bool avail(const hd_ctx *c, int32_t i) { return (c->avail & HD_BIT(i)) != 0u; }
 
 static void lag_feed(hd_lag *f, hd_real a, const hd_ctx *c, int32_t i)
 {
@@ -154,7 +148,7 @@ void hd_step(hd_state *st, const hd_input *in, hd_output *out)
     hd_ctx c;
     int32_t i;
 
-    memset(out, 0, sizeof *out);
+    (void)memset(out, 0, sizeof *out);
     load_inputs(in, &c);
     front_end(st, &c);
 
@@ -202,7 +196,10 @@ void hd_step(hd_state *st, const hd_input *in, hd_output *out)
     if (single != 0u && single == st->alone_fault) {
         st->alone_n = st->alone_n < COUNT_CAP ? st->alone_n + 1 : COUNT_CAP;
     } else {
-        st->alone_n = single != 0u ? 1 : 0;
+        st->alone_n = 0;
+        if (single != 0u) {
+            st->alone_n = 1;
+        }
     }
     st->alone_fault = single;
     if (single != 0u && st->alone_n >= cal->debounce_n) {
@@ -235,5 +232,15 @@ int32_t hd_system_info(int32_t system, int32_t *n_tests, uint32_t *faults, uint3
     for (i = 0; i < HD_MAX_TESTS; i++) {
         signature[i] = i < sys->n_tests ? sys->tests[i].signature : 0u;
     }
+    return HD_OK;
+}
+
+int32_t hd_system_sensors(int32_t system, uint32_t *sensors)
+{
+    const hd_system *sys = system_table(system);
+    if (sys == NULL || sensors == NULL) {
+        return HD_ERR_ARG;
+    }
+    *sensors = sys->sensors;
     return HD_OK;
 }
