@@ -33,7 +33,7 @@ int32_t hd_node_init(hd_node *nd, const hd_node_config *cfg, const hd_can_matrix
     }
     if (cfg->n_out < 1 || cfg->n_out > HD_NODE_MAX_OUT || !(cfg->delay >= 0.0) ||
         !(cfg->stagger >= 0.0) || !(cfg->dm1_period > 0.0) || !(cfg->bam_gap > 0.0) ||
-        !(cfg->smp.max_gap <= (double)(HD_NODE_SMP_CAP - 3) * cfg->smp.Ts)) {
+        !(cfg->smp.max_gap <= ((double)HD_NODE_SMP_CAP - 3.0) * cfg->smp.Ts)) {
         return HD_ERR_ARG;
     }
     for (i = 0; i < HD_N_INPUTS; ++i) {
@@ -43,17 +43,17 @@ int32_t hd_node_init(hd_node *nd, const hd_node_config *cfg, const hd_can_matrix
     }
     for (j = 0; j < cfg->n_out; ++j) {
         const hd_node_out_msg *o = &cfg->out[j];
-        if (o->msg < 0 || o->msg >= mx->n_msg || mx->msg[o->msg].nsig > HD_NODE_MAX_OUT_SIG ||
-            mx->msg[o->msg].input >= 0 || mx->msg[o->msg].dlc != 8u) {
+        if (o->msg < 0 || o->msg >= mx->n_msg || (int32_t)mx->msg[o->msg].nsig > HD_NODE_MAX_OUT_SIG ||
+            mx->msg[o->msg].input >= 0 || (uint32_t)mx->msg[o->msg].dlc != 8u) {
             return HD_ERR_ARG;
         }
         for (i = 0; i < HD_NODE_MAX_OUT_SIG; ++i) {
-            if (o->role[i] > HD_NODE_SIG_VALID || o->test[i] >= HD_MAX_TESTS) {
+            if ((int32_t)o->role[i] > HD_NODE_SIG_VALID || (int32_t)o->test[i] >= HD_MAX_TESTS) {
                 return HD_ERR_ARG;
             }
         }
     }
-    memset(nd, 0, sizeof *nd);
+    (void)memset(nd, 0, sizeof *nd);
     rc = hd_smp_init(&nd->smp, &cfg->smp, mx);
     if (rc == HD_OK) {
         rc = hd_init(&nd->diag, cal, system);
@@ -68,7 +68,8 @@ int32_t hd_node_init(hd_node *nd, const hd_node_config *cfg, const hd_can_matrix
 static bool is_dm11(const hd_can_frame *f, uint32_t sa)
 {
     uint32_t pgn, ps;
-    if (f->ext != 1u || (f->flags & (HD_CAN_FLAG_ERROR | HD_CAN_FLAG_REMOTE)) != 0u) {
+    if ((uint32_t)f->ext != 1u ||
+        ((uint32_t)f->flags & ((uint32_t)HD_CAN_FLAG_ERROR | (uint32_t)HD_CAN_FLAG_REMOTE)) != 0u) {
         return false;
     }
     pgn = hd_can_pgn(f->id);
@@ -91,7 +92,7 @@ static hd_node_event *push(hd_node *nd)
     if (nd->q_len > nd->stats.queue_max) {
         nd->stats.queue_max = nd->q_len;
     }
-    memset(e, 0, sizeof *e);
+    (void)memset(e, 0, sizeof *e);
     return e;
 }
 
@@ -145,11 +146,11 @@ static void queue_samples(hd_node *nd, int32_t n)
         e->stale = nd->s_stale[s];
         for (i = 0; i < HD_N_INPUTS; ++i) {
             int32_t slot = cfg->slot_of_input[i];
-            if (slot >= 0 && ((nd->s_valid[s] >> slot) & 1u) != 0u) {
+            if (slot >= 0 && ((nd->s_valid[s] >> (uint32_t)slot) & 1u) != 0u) {
                 double x = val[slot];
                 if (x > -1e30 && x < 1e30) { /* finite, and castable to float */
                     set_input(&e->in, i, (hd_real)x);
-                    e->in.valid |= 1u << i;
+                    e->in.valid |= 1u << (uint32_t)i;
                 }
             }
         }
@@ -212,13 +213,14 @@ int32_t hd_node_pending(const hd_node *nd) { return nd != NULL ? nd->q_len : 0; 
 
 static void put_frame(hd_can_frame *tx, int32_t *n, double t, uint32_t id, const uint8_t *data)
 {
-    hd_can_frame *f = &tx[(*n)++];
-    memset(f, 0, sizeof *f);
+    hd_can_frame *f = &tx[*n];
+    *n += 1;
+    (void)memset(f, 0, sizeof *f);
     f->t = t;
     f->id = id;
     f->ext = 1u;
     f->dlc = 8u;
-    memcpy(f->data, data, 8);
+    (void)memcpy(f->data, data, 8);
 }
 
 /* x rounded half to even, for |x| < 2^52 (numpy's round, which the Python packer uses) */
@@ -253,11 +255,15 @@ static uint64_t field_mask(uint32_t length)
 static uint64_t checksum(uint64_t u, uint32_t pgn)
 {
     uint32_t s = (pgn & 0xFFu) + ((pgn >> 8) & 0xFFu) + ((pgn >> 16) & 0xFFu);
-    int32_t i;
-    for (i = 0; i < 15; ++i) {
-        s += (uint32_t)((u >> (4 * i)) & 0xFu);
+    uint32_t i;
+    uint64_t r;
+    for (i = 0u; i < 15u; ++i) {
+        const uint32_t sh = 4u * i;
+        const uint64_t nib = (u >> sh) & (uint64_t)0xFu;
+        s += (uint32_t)nib;
     }
-    return (uint64_t)(s & 0xFu);
+    r = (uint64_t)s & (uint64_t)0xFu;
+    return r;
 }
 
 static void pack_verdict(const hd_node *nd, const hd_node_out_msg *o, const hd_output *out,
@@ -265,8 +271,7 @@ static void pack_verdict(const hd_node *nd, const hd_node_out_msg *o, const hd_o
 {
     const hd_can_message *m = &nd->mx->msg[o->msg];
     uint64_t used = 0u, u;
-    uint32_t i;
-    int32_t b;
+    uint32_t i, b;
     for (i = 0; i < m->nsig; ++i) {
         const hd_can_signal *s = &nd->mx->sig[m->sig0 + i];
         used |= field_mask(s->length) << s->start;
@@ -284,21 +289,24 @@ static void pack_verdict(const hd_node *nd, const hd_node_out_msg *o, const hd_o
         uint64_t raw;
         switch (o->role[i]) {
         case HD_NODE_SIG_TN: raw = raw_of(s, (double)out->Tn[t]); break;
-        case HD_NODE_SIG_ALARM: raw = raw_of(s, (double)((out->alarm >> t) & 1u)); break;
-        case HD_NODE_SIG_VALID: raw = raw_of(s, (double)((out->valid >> t) & 1u)); break;
+        case HD_NODE_SIG_ALARM: raw = raw_of(s, ((out->alarm >> t) & 1u) != 0u ? 1.0 : 0.0); break;
+        case HD_NODE_SIG_VALID: raw = raw_of(s, ((out->valid >> t) & 1u) != 0u ? 1.0 : 0.0); break;
         default: raw = field_mask(s->length); break;
         }
         u |= (raw & field_mask(s->length)) << s->start;
     }
     if (m->cnt_start != HD_CAN_NO_FIELD) {
-        u |= (uint64_t)(counter & 0xFu) << m->cnt_start;
+        const uint64_t c4 = (uint64_t)counter & (uint64_t)0xFu;
+        u |= c4 << m->cnt_start;
     }
     if (m->crc_start != HD_CAN_NO_FIELD) {
         u &= ~((uint64_t)0xF << m->crc_start);
         u |= checksum(u, m->pgn) << m->crc_start;
     }
-    for (b = 0; b < 8; ++b) {
-        data[b] = (uint8_t)(u >> (8 * b));
+    for (b = 0u; b < 8u; ++b) {
+        const uint32_t sh = 8u * b;
+        const uint64_t byte = (u >> sh) & (uint64_t)0xFFu;
+        data[b] = (uint8_t)byte;
     }
 }
 
@@ -309,7 +317,7 @@ static int32_t dm1_payload(const hd_node *nd, uint32_t set, uint8_t *p)
     int32_t n = 2, i, ndtc = 0;
     p[1] = 0xFFu;
     for (i = 0; i < HD_N_FAULTS; ++i) {
-        if (((set >> i) & 1u) != 0u) {
+        if (((set >> (uint32_t)i) & 1u) != 0u) {
             uint32_t spn = cfg->spn[i];
             p[n] = (uint8_t)(spn & 0xFFu);
             p[n + 1] = (uint8_t)((spn >> 8) & 0xFFu);
@@ -321,14 +329,15 @@ static int32_t dm1_payload(const hd_node *nd, uint32_t set, uint8_t *p)
     }
     p[0] = ndtc > 0 ? (uint8_t)(1u << 2) : 0u; /* amber warning lamp while a DTC is active */
     if (ndtc == 0) {
-        memset(&p[2], 0, 4);
+        (void)memset(&p[2], 0, 4);
         n = 6;
     }
     return n;
 }
 
-static int32_t popcount(uint32_t x)
+static int32_t popcount(uint32_t bits)
 {
+    uint32_t x = bits;
     int32_t n = 0;
     while (x != 0u) {
         x &= x - 1u;
@@ -343,8 +352,9 @@ static void bam_poll(hd_node *nd, double t, hd_can_frame *tx, int32_t *n)
     hd_node_dm1 *d = &nd->dm1;
     while (d->bam_packets > 0 && t >= d->bam_t - TIME_EPS) {
         uint8_t data[8];
-        data[0] = (uint8_t)(d->bam_next + 1);
-        memcpy(&data[1], &d->bam[7 * d->bam_next], 7);
+        int32_t seq = d->bam_next + 1;
+        data[0] = (uint8_t)seq;
+        (void)memcpy(&data[1], &d->bam[7 * d->bam_next], 7);
         put_frame(tx, n, d->bam_t, j1939_id(7u, PGN_TPDT, nd->cfg->sa), data);
         d->bam_t += nd->cfg->bam_gap;
         d->bam_next += 1;
@@ -363,7 +373,7 @@ static void dm1_update(hd_node *nd, uint32_t set, double t, hd_can_frame *tx, in
     bam_poll(nd, t, tx, n);
     if (!d->have_last || set != d->last) {
         for (i = 0; i < HD_N_FAULTS; ++i) {
-            uint32_t bit = 1u << i;
+            uint32_t bit = 1u << (uint32_t)i;
             if ((set & bit) != 0u && (!d->have_last || (d->last & bit) == 0u) && d->occ[i] < 127u) {
                 d->occ[i] += 1u;
             }
@@ -375,27 +385,31 @@ static void dm1_update(hd_node *nd, uint32_t set, double t, hd_can_frame *tx, in
     } else if (!d->have_sent || t - d->last_t >= nd->cfg->dm1_period - TIME_EPS) {
         d->pending = true;
         d->pending_set = set;
+    } else {
+        /* unchanged and not due: nothing new to send */
     }
     if (d->pending && d->bam_packets == 0) {
         uint8_t p[HD_NODE_DM1_MAX + 7];
         int32_t len;
-        memset(p, 0xFF, sizeof p);
+        (void)memset(p, 0xFF, sizeof p);
         len = dm1_payload(nd, d->pending_set, p);
         if (popcount(d->pending_set) <= 1) {
             put_frame(tx, n, t, j1939_id(6u, PGN_DM1, nd->cfg->sa), p);
         } else {
             uint8_t cm[8];
+            const uint32_t ulen = (uint32_t)len;
+            const uint32_t pgn = PGN_DM1;
             int32_t packets = (len + 6) / 7;
             cm[0] = BAM_CONTROL;
-            cm[1] = (uint8_t)(len & 0xFF);
-            cm[2] = (uint8_t)((len >> 8) & 0xFF);
+            cm[1] = (uint8_t)(ulen & 0xFFu);
+            cm[2] = (uint8_t)((ulen >> 8) & 0xFFu);
             cm[3] = (uint8_t)packets;
             cm[4] = 0xFFu;
-            cm[5] = (uint8_t)(PGN_DM1 & 0xFFu);
-            cm[6] = (uint8_t)((PGN_DM1 >> 8) & 0xFFu);
-            cm[7] = (uint8_t)((PGN_DM1 >> 16) & 0xFFu);
+            cm[5] = (uint8_t)(pgn & 0xFFu);
+            cm[6] = (uint8_t)((pgn >> 8) & 0xFFu);
+            cm[7] = (uint8_t)((pgn >> 16) & 0xFFu);
             put_frame(tx, n, t, j1939_id(7u, PGN_TPCM, nd->cfg->sa), cm);
-            memcpy(d->bam, p, sizeof d->bam); /* padded with 0xFF past len */
+            (void)memcpy(d->bam, p, sizeof d->bam); /* padded with 0xFF past len */
             d->bam_packets = packets;
             d->bam_next = 0;
             d->bam_t = t + nd->cfg->bam_gap;
@@ -430,7 +444,7 @@ int32_t hd_node_task(hd_node *nd, double now, hd_can_frame *tx, int32_t cap, int
             }
             if (e->after_gap) {
                 hd_input none;
-                memset(&none, 0, sizeof none); /* valid = 0: every test invalid */
+                (void)memset(&none, 0, sizeof none); /* valid = 0: every test invalid */
                 hd_step(&nd->diag, &none, &out);
                 nd->stats.gap_steps += 1;
             }

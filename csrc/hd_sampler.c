@@ -202,7 +202,7 @@ int32_t hd_smp_feed(hd_smp_state *st, const hd_smp_config *cfg, const hd_can_mat
                 continue;
             }
             kn = (int64_t)floor(x);
-            if (kn == st->k_open + 1 && st->seen != 0u && ((st->seen >> j) & 1u) == 0u &&
+            if (kn == st->k_open + 1 && st->seen != 0u && ((st->seen >> (uint32_t)j) & 1u) == 0u &&
                 t < (st->anchor + cfg->Ts / 2.0) + (double)st->k_open * cfg->Ts + cfg->grace) {
                 kn = st->k_open; /* within the grace after the open window: still its frame */
             }
