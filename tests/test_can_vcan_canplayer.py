@@ -163,6 +163,8 @@ def test_canplayer_drives_into_the_ecu_keep_up_and_end_as_offline_replay():
             want = off[f"dtc_{system}"].iloc[-1]
             assert want == fault.split("@")[0]
             why = _faithful(info, live, off, len(read_all(d / f"{system}.log")))
+            print(f"{system} {fault}: {len(live)} samples, DTC {live[f'dtc_{system}'].iloc[-1]!r} "
+                  f"(offline {want!r}), {info['summary']}, {why or 'bus = log'}")
             if why:
                 unjudged.append(f"{system}: {why}")
                 continue
