@@ -193,7 +193,11 @@ def test_ecu_cli_runs_and_flushes_on_idle(tmp_path):
         ["ecu", "--system", "ds3", "--interface", "virtual", "--channel", chan, "--out", str(out),
          "--log", str(log), "--idle-stop", "0.5", "-q"])))
     th.start()
-    time.sleep(0.5)
+    import can.interfaces.virtual as virtual
+
+    deadline = time.monotonic() + 30   # send once the node listens (its start-up is slow under load)
+    while len(virtual.channels.get(chan, ())) < 2 and time.monotonic() < deadline:
+        time.sleep(0.02)
     send_all(tx, frames_to_messages(frames))
     th.join(30)
     tx.shutdown()
