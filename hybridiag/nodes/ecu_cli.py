@@ -10,7 +10,7 @@ import threading
 from ..errors import InputError
 from ..systems import SYSTEMS
 from ..validate import in_range
-from .options import add_bus_arguments, check_paths
+from .options import add_bus_arguments, add_frames_argument, bus_config, check_frames, check_paths
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -19,6 +19,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default=None, metavar="FILE", help="verdicts: .parquet, .csv or .mcap")
     p.add_argument("--log", default=None, metavar="FILE",
                    help="record of the bus as sampled: .log (candump), .asc, .blf, .trc, .mcap")
+    add_frames_argument(p)
     p.add_argument("--timeout", type=float, default=None, metavar="S",
                    help="a signal older than this is unavailable (default 5 x 12.5 ms)")
     p.add_argument("--idle-stop", type=float, default=None, metavar="S",
@@ -28,19 +29,22 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..can.bus import open_bus
+    from ..can.bus import open_bus, warn_if_alone
+    from ..formats.results import provenance
     from .ecu import EcuNode, EcuRunner
 
     for path, what in ((args.out, "--out"), (args.log, "--log")):
         if path is not None and not str(path).strip():
             raise InputError(f"{what} needs a file name")
+    check_frames(args.frames, args.log, "--log")
     check_paths(args.out, args.log)
     if args.timeout is not None:
         in_range(args.timeout, "--timeout", 0.0, 60.0, lo_open=True, unit="s")
     if args.idle_stop is not None:
         in_range(args.idle_stop, "--idle-stop", 0.0, 1e6, lo_open=True, unit="s")
+    given = bus_config(args)
     node = EcuNode(args.system, timeout=args.timeout)
-    bus = open_bus(args.interface, args.channel)
+    bus = open_bus(**given)
     stop = threading.Event()
 
     def _stop(signum, frame):  # noqa: ARG001
@@ -50,8 +54,11 @@ def run(args: argparse.Namespace) -> int:
     old = {s: signal.signal(s, _stop) for s in (signal.SIGINT, signal.SIGTERM)} if main_thread else {}
     runner = EcuRunner(node, bus, log_path=args.log, out_path=args.out, stop=stop,
                        idle_stop=args.idle_stop)
+    runner.ros2 = args.frames == "ros2"
+    runner.meta = provenance([args.system], source=f"bus {bus.channel_info}", dbc=None, command="ecu")
     if not args.quiet:
         print(f"hybridiag ecu: {args.system} listening on {bus.channel_info}", file=sys.stderr, flush=True)
+        warn_if_alone(bus, "ecu")
     try:
         runner.run()
     finally:
