@@ -252,7 +252,7 @@ static uint64_t field_mask(uint32_t length)
 }
 
 /* 4-bit checksum: nibbles 0..14 of the payload and the PGN's three bytes, mod 16 */
-static uint64_t checksum(uint64_t u, uint32_t pgn)
+static uint64_t verdict_checksum(uint64_t u, uint32_t pgn)
 {
     uint32_t s = (pgn & 0xFFu) + ((pgn >> 8) & 0xFFu) + ((pgn >> 16) & 0xFFu);
     uint32_t i;
@@ -301,7 +301,7 @@ static void pack_verdict(const hd_node *nd, const hd_node_out_msg *o, const hd_o
     }
     if (m->crc_start != HD_CAN_NO_FIELD) {
         u &= ~((uint64_t)0xF << m->crc_start);
-        u |= checksum(u, m->pgn) << m->crc_start;
+        u |= verdict_checksum(u, m->pgn) << m->crc_start;
     }
     for (b = 0u; b < 8u; ++b) {
         const uint32_t sh = 8u * b;
