@@ -39,6 +39,8 @@ class HilResult:
     send_times: list[float]       # per plant sample: monotonic wall time it was sent
     verdict_times: list[float]    # per ECU sample: monotonic wall time its verdict was sent
     deadline_misses: int = 0      # plant samples sent more than a period late
+    ecu_cpu_s: float = 0.0        # CPU time of the ECU thread in handle + send (its thread clock)
+    ecu_stats: object = None      # EcuStats of the node (overruns, late verdicts, ...)
 
     @property
     def nothing_lost(self) -> bool:
@@ -69,7 +71,8 @@ def run_hil(cycle: str = "ftp75", system: str = "ds1", faults=(), seed: int = 0,
             channel: str | None = None, realtime: float = 0.0, log: str | None = None,
             out: str | None = None, on_verdicts=None, noise: bool = True,
             window: int | None = None, bus: dict | None = None, ros2: bool = False,
-            meta: dict | None = None) -> HilResult:
+            meta: dict | None = None, bus_timing: str = "burst",
+            timing: dict | None = None) -> HilResult:
     """``interface``/``channel`` and ``bus`` (more python-can keys: bitrate, fd, ...) are
     what the user gave; python-can merges them with its environment and config file
     (hybridiag.can.bus.resolve_config), and with no interface anywhere the run is on an
@@ -84,7 +87,8 @@ def run_hil(cycle: str = "ftp75", system: str = "ds1", faults=(), seed: int = 0,
         if cfg.get("channel") is None:
             given["channel"] = f"hybridiag-hil-{uuid.uuid4().hex[:8]}"
     channel = given.get("channel", cfg.get("channel"))
-    df, frames = simulate_frames(cycle, faults, seed, duration, noise=noise, codec=codec)
+    df, frames = simulate_frames(cycle, faults, seed, duration, noise=noise, codec=codec,
+                                 bus_timing=bus_timing, **(timing or {}))
     node = EcuNode(system, codec=codec)
     node.on_verdicts = on_verdicts
     ecu_bus = open_bus(**given)
@@ -109,10 +113,10 @@ def run_hil(cycle: str = "ftp75", system: str = "ds1", faults=(), seed: int = 0,
                 plant_bus.shutdown()
         else:
             plant_sent = _plant_process(cycle, faults, seed, duration, given, realtime, noise,
-                                        frames, codec)
+                                        frames, codec, bus_timing, timing or {})
         # let the ECU take the last frames, then stop it
         deadline = time.monotonic() + 10.0
-        n = len(frames) * frames.shape[1]
+        n = frames.size
         while runner.received < n and time.monotonic() < deadline and ecu_thread.is_alive():
             time.sleep(0.02)
         time.sleep(0.05)
@@ -126,14 +130,22 @@ def run_hil(cycle: str = "ftp75", system: str = "ds1", faults=(), seed: int = 0,
     return HilResult(df, node.verdict_table(), runner.record(), plant_stats, dict(st.received),
                      dict(plant_sent or {}), dict(st.lost), st.as_dict(), time.monotonic() - wall0,
                      runner.latencies, send_times, runner.verdict_wall,
-                     plant_stats.deadline_misses if plant_stats else 0)
+                     plant_stats.deadline_misses if plant_stats else 0, runner.cpu_s, node.stats)
 
 
-def _plant_process(cycle, faults, seed, duration, given, realtime, noise, frames, codec):
+def _plant_process(cycle, faults, seed, duration, given, realtime, noise, frames, codec,
+                   bus_timing="burst", timing=None):
     """The plant as a second process, handed the same given bus options (it merges them
-    with the same environment and config file)."""
+    with the same environment and config file) and the same bus timing."""
     cmd = [sys.executable, "-m", "hybridiag", "plant", "--cycle", str(cycle), "--seed", str(seed),
-           "--realtime", str(realtime), "-q"]
+           "--realtime", str(realtime), "-q", "--bus-timing", bus_timing]
+    timing = timing or {}
+    if "jitter" in timing:
+        cmd += ["--bus-jitter", repr(timing["jitter"] * 1e3)]
+    if "loss" in timing:
+        cmd += ["--bus-loss", repr(timing["loss"])]
+    for name, t in (timing.get("stops") or {}).items():
+        cmd += ["--sender-stop", f"{name}@{t!r}"]
     for key, value in given.items():
         if key in ("interface", "channel", "bitrate"):
             cmd += [f"--{key}", str(value)]
@@ -150,5 +162,6 @@ def _plant_process(cycle, faults, seed, duration, given, realtime, noise, frames
     p = subprocess.run(cmd, capture_output=True, text=True)
     if p.returncode != 0:
         raise HybridiagError(f"plant process failed: {p.stderr.strip().splitlines()[-1:] or p.returncode}")
-    names = [codec.messages[i].name for i in codec.lookup(frames[0]["id"])]
-    return {n: len(frames) for n in names}
+    flat = frames.reshape(-1)
+    idx = codec.lookup(flat["id"], flat["ext"])
+    return {codec.messages[i].name: int(np.count_nonzero(idx == i)) for i in sorted(set(idx.tolist())) if i >= 0}

@@ -10,10 +10,12 @@ from .options import (
     add_bus_arguments,
     add_frames_argument,
     add_plant_arguments,
+    add_timing_arguments,
     bus_config,
     check_frames,
     check_paths,
     check_realtime,
+    timing_options,
 )
 
 
@@ -22,6 +24,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_plant_arguments(p)
     p.set_defaults(realtime=0.0)
     add_bus_arguments(p)
+    add_timing_arguments(p)
     p.add_argument("--log", default=None, metavar="FILE",
                    help="the ECU's record of the bus (.log .asc .blf .mcap)")
     add_frames_argument(p)
@@ -43,9 +46,10 @@ def run(args: argparse.Namespace) -> int:
     meta = provenance([args.system], source=f"hil {args.cycle}", dbc=None, command="hil",
                       extra={"cycle": args.cycle, "faults": faults, "seed": args.seed,
                              "noise": not args.no_noise})
+    mode, kw = timing_options(args)
     r = run_hil(args.cycle, args.system, args.fault, args.seed, args.duration, interface, channel,
                 args.realtime, args.log, args.out, noise=not args.no_noise, bus=given,
-                ros2=args.frames == "ros2", meta=meta)
+                ros2=args.frames == "ros2", meta=meta, bus_timing=mode, timing=kw)
     if not args.quiet:
         v = r.verdicts
         dtc = v[f"dtc_{args.system}"].iloc[-1] if len(v) else ""

@@ -7,7 +7,8 @@ from pathlib import Path
 from hybridiag.errors import InputError
 from hybridiag.formats.registry import FIGURE_SUFFIXES, LOG_OUT_SUFFIXES, TABLE_SUFFIXES
 
-from .options import add_drive_arguments, add_frames_argument, check_frames
+from .options import (add_drive_arguments, add_frames_argument, add_timing_arguments, check_frames,
+                      timing_options)
 
 
 def add_arguments(parser) -> None:
@@ -18,6 +19,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--plot", default=None, metavar="FIG.png",
                         help="also draw speed, torques and SoC (like Figs 3.5-3.6)")
     add_frames_argument(parser)
+    add_timing_arguments(parser)
 
 
 def run(args) -> int:
@@ -41,9 +43,18 @@ def run(args) -> int:
         elif suffix == ".csv":
             df.to_csv(out, index=False)
         else:
-            from hybridiag.formats.writers import write_log
+            mode, kw = timing_options(args)
+            if mode == "burst":
+                from hybridiag.formats.writers import write_log
 
-            write_log(df, out, ros2=args.frames == "ros2")
+                write_log(df, out, ros2=args.frames == "ros2")
+            else:
+                from hybridiag.formats.writers import write_frames
+
+                from .plant import encode_drive
+
+                write_frames(encode_drive(df, args.seed, bus_timing=mode, **kw), str(out),
+                             ros2=args.frames == "ros2")
     if args.plot is not None:
         from hybridiag.sim.plot import plot_drive
 
