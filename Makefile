@@ -4,7 +4,7 @@ VENV    := .venv
 BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 EXT_STAMP := $(VENV)/.ext-built
-CSRC    := $(wildcard csrc/*.c csrc/*.h)
+CSRC    := $(wildcard csrc/*.c csrc/*.h hybridiag/_ext/*.c hybridiag/_ext/*.h)
 # pytest workers: the suite is sized for 2 cores
 JOBS    ?= 2
 
@@ -20,7 +20,7 @@ $(STAMP): pyproject.toml setup.py
 
 # Rebuild the cffi extension in place when the C core changes (the editable install
 # points at this tree, so the in-place .so is what `import hybridiag` loads).
-$(EXT_STAMP): $(STAMP) $(CSRC) hybridiag/_build_core.py
+$(EXT_STAMP): $(STAMP) $(CSRC) hybridiag/_build_core.py hybridiag/_build_text.py
 	$(BIN)/python setup.py -q build_ext --inplace
 	touch $(EXT_STAMP)
 

@@ -2,4 +2,5 @@
 # setuptools integration (cffi_modules) is a setup() keyword.
 from setuptools import setup
 
-setup(cffi_modules=["hybridiag/_build_core.py:ffibuilder", "hybridiag/_build_core.py:ffibuilder_d"])
+setup(cffi_modules=["hybridiag/_build_core.py:ffibuilder", "hybridiag/_build_core.py:ffibuilder_d",
+                    "hybridiag/_build_text.py:ffibuilder"])

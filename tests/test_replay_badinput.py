@@ -43,8 +43,8 @@ def test_truncated_binary_keeps_the_good_part(tmp_path, fmt, keep):
     assert (got == frames[: got.size]).all(), "what was read before the damage is intact"
 
 
-@pytest.mark.parametrize("fmt", ["blf", "mcap"])
-def test_corrupted_middle_keeps_what_came_before(tmp_path, fmt):
+def test_corrupted_middle_keeps_what_came_before(tmp_path):
+    fmt = "mcap"
     frames = synthetic(60_000, special=False)
     path = tmp_path / f"x.{fmt}"
     write_frames(frames, path)
@@ -57,6 +57,81 @@ def test_corrupted_middle_keeps_what_came_before(tmp_path, fmt):
     assert report.error
     assert got.size < frames.size
     assert (got == frames[: got.size]).all()
+
+
+def _one_gap(got: np.ndarray, frames: np.ndarray) -> tuple[int, int]:
+    """(a, b) when ``got`` is frames[:a] followed by frames[b:]; fails otherwise."""
+    a = 0
+    while a < got.size and got[a] == frames[a]:
+        a += 1
+    b = frames.size - (got.size - a)
+    assert b >= a and (got[a:] == frames[b:]).all(), "frames after the damage are intact"
+    return a, b
+
+
+def test_corrupted_blf_container_is_skipped_and_reading_goes_on(tmp_path):
+    frames = synthetic(60_000, special=False)
+    path = tmp_path / "x.blf"
+    write_frames(frames, path)
+    b = bytearray(path.read_bytes())
+    mid = len(b) // 2
+    b[mid : mid + 64] = b"\xa5" * 64
+    path.write_bytes(bytes(b))
+    report = ReadReport(str(path))
+    got = read_all(path, report)
+    a, z = _one_gap(got, frames)
+    assert 0 < a < z < frames.size, "the damaged container is lost, nothing else"
+    assert z - a < 6000  # about one container (128 KiB of 48-byte objects) and its neighbour
+    assert report.skipped.get("damaged BLF containers (read on after them)") == 1
+    assert any("byte" in e for e in report.examples), "where the damage is"
+
+
+def _blf_object_offsets(path) -> list[int]:
+    """Offsets of the CAN objects in the first container's decompressed data."""
+    import zlib
+
+    from hybridiag.formats.blf import CONTAINER, FILE_HEADER, OBJ_BASE
+
+    raw = path.read_bytes()
+    hsize = FILE_HEADER.unpack_from(raw)[1]
+    _, _, _, size, _ = OBJ_BASE.unpack_from(raw, hsize)
+    body = raw[hsize + OBJ_BASE.size : hsize + size]
+    return zlib.decompress(body[CONTAINER.size :]), hsize, size
+
+
+@pytest.mark.parametrize("bad_size", [0x7FFFFFF0, 112, 8])
+def test_blf_inner_object_with_a_corrupted_size(tmp_path, bad_size):
+    """One CAN object's size field damaged (huge, too long by a bit, too small): the
+    objects it hides are lost and counted, the rest of the file is read, in linear time."""
+    import struct
+    import time
+    import zlib
+
+    from hybridiag.formats.blf import CONTAINER, OBJ_BASE
+
+    frames = synthetic(60_000, special=False)
+    path = tmp_path / "x.blf"
+    write_frames(frames, path)
+    data, hsize, size = _blf_object_offsets(path)
+    raw = bytearray(path.read_bytes())
+    obj = 10 * 48  # the 11th object of the first container (python-can: 48 bytes each)
+    assert data[obj : obj + 4] == b"LOBJ"
+    data = bytearray(data)
+    struct.pack_into("<L", data, obj + 8, bad_size)
+    body = raw[hsize + OBJ_BASE.size : hsize + OBJ_BASE.size + CONTAINER.size] + zlib.compress(bytes(data))
+    new = OBJ_BASE.pack(b"LOBJ", 16, 1, OBJ_BASE.size + len(body), 10) + body + b"\0" * ((OBJ_BASE.size + len(body)) % 4)
+    raw[hsize : hsize + size + size % 4] = new
+    path.write_bytes(bytes(raw))
+    report = ReadReport(str(path))
+    t = time.process_time()
+    got = read_all(path, report)
+    took = time.process_time() - t
+    a, z = _one_gap(got, frames)
+    assert a >= 10 and z - a <= 3, (a, z)
+    assert got.size >= frames.size - 3
+    assert report.skipped.get("damaged BLF regions (read on after them)", 0) >= 1
+    assert any("size" in e or "should start" in e for e in report.examples)
+    assert took < 5.0
 
 
 @pytest.mark.parametrize("fmt", ["blf", "mcap"])
@@ -110,3 +185,50 @@ def test_truncated_text_last_line_without_newline(tmp_path):
     report = ReadReport(str(path))
     got = read_all(path, report)
     assert got.size == 99 and report.skipped == {"unreadable lines": 1}
+
+
+@pytest.mark.parametrize("fmt", ["log", "asc", "csv", "blf"])
+@pytest.mark.parametrize("damage", ["truncated", "flipped"])
+def test_damaged_gzip_keeps_the_intact_part(tmp_path, fmt, damage):
+    """A .gz cut short or with flipped bytes: the frames before the damage are replayed
+    and the report says where it broke (python's gzip raises and loses them all)."""
+    import gzip
+
+    frames = synthetic(60_000, special=False)
+    plain = tmp_path / f"x.{fmt}"
+    write_frames(frames, plain)
+    raw = gzip.compress(plain.read_bytes(), compresslevel=6)
+    bad = bytearray(raw)
+    at = int(len(raw) * 0.6)
+    if damage == "truncated":
+        bad = bad[:at]
+    else:
+        bad[at : at + 16] = bytes(255 - x for x in bad[at : at + 16])
+    path = tmp_path / f"x.{fmt}.gz"
+    path.write_bytes(bytes(bad))
+    report = ReadReport(str(path))
+    got = read_all(path, report)
+    assert report.error and "gzip" in report.error and "compressed byte" in report.error
+    ref = read_all(plain)  # the same frames at the format's resolution
+    n = min(got.size, ref.size)
+    intact = int(np.argmin(got[:n] == ref[:n])) if not (got[:n] == ref[:n]).all() else n
+    # everything up to the damage (60 % of the compressed bytes) is delivered intact
+    assert intact > 0.5 * frames.size, intact
+    if damage == "truncated":
+        assert got.size <= ref.size and (got == ref[: got.size]).all()
+
+
+def test_gzip_reader_is_linear_and_exact_on_good_files(tmp_path):
+    import gzip
+
+    from hybridiag.formats.gzstream import GzipStream
+
+    rng = np.random.default_rng(3)
+    payload = rng.integers(0, 16, 3_000_000, dtype=np.uint8).tobytes()
+    two = gzip.compress(payload[:1_000_000]) + gzip.compress(payload[1_000_000:]) + b"\0" * 8
+    path = tmp_path / "x.gz"
+    path.write_bytes(two)
+    with GzipStream(open(path, "rb")) as f:
+        got = b"".join(iter(lambda: f.read(77_777), b""))
+        assert f.damage is None
+    assert got == payload

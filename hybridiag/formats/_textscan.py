@@ -13,11 +13,12 @@ float that ``float(text)`` gives, bit for bit.
 
 from __future__ import annotations
 
-import gzip
 from collections.abc import Iterator
 from typing import BinaryIO
 
 import numpy as np
+
+from .gzstream import GzipStream
 
 _HEX = np.full(256, 255, dtype=np.uint8)
 for _i, _c in enumerate(b"0123456789"):
@@ -35,28 +36,45 @@ BLOCK_BYTES = 8 << 20
 
 
 def open_binary(path: str) -> BinaryIO:
-    """The file as bytes, gunzipped on the fly when it is gzip (by magic, not suffix)."""
+    """The file as bytes, gunzipped on the fly when it is gzip (by magic, not suffix).
+
+    A damaged gzip file reads up to its damage; :func:`note_damage` then reports where."""
     f = open(path, "rb")  # noqa: SIM115 - returned to the caller, who closes it
     head = f.read(2)
     f.seek(0)
     if head == b"\x1f\x8b":
-        return gzip.GzipFile(fileobj=f, mode="rb")  # type: ignore[return-value]
+        return GzipStream(f)  # type: ignore[return-value]
     return f
 
 
-def blocks(f: BinaryIO, block_bytes: int = BLOCK_BYTES) -> Iterator[tuple[np.ndarray, int]]:
-    """Blocks of whole lines as uint8 arrays, with the number of lines before each block.
+def note_damage(f: BinaryIO, report) -> None:
+    """Record in ``report`` where a damaged ``.gz`` stopped (nothing for plain files)."""
+    damage = getattr(f, "damage", None)
+    if damage:  # the cause of whatever the format's reader saw at the end
+        report.error = damage
+
+
+def blocks(
+    f: BinaryIO, block_bytes: int = BLOCK_BYTES, report=None
+) -> Iterator[tuple[np.ndarray, int, int]]:
+    """Blocks of whole lines as uint8 arrays, with the number of lines before each block
+    and in it.
 
     Memory stays at about two blocks whatever the file size. A last line without a
-    newline is still delivered.
+    newline is still delivered, unless the stream broke off there (a damaged .gz): then
+    it is a half line, counted in ``report`` and not read.
     """
     carry = b""
     lines_before = 0
     while True:
         raw = f.read(block_bytes)
         if not raw:
-            if carry:
-                yield np.frombuffer(carry + b"\n", dtype=np.uint8), lines_before
+            if carry and getattr(f, "damage", None):
+                if report is not None:
+                    report.skip("half lines where the file breaks off", 1,
+                                f"line {lines_before + 1}: {carry[:60]!r} (cut off)")
+            elif carry:
+                yield np.frombuffer(carry + b"\n", dtype=np.uint8), lines_before, 1
             return
         data = carry + raw
         cut = data.rfind(b"\n")
@@ -64,9 +82,9 @@ def blocks(f: BinaryIO, block_bytes: int = BLOCK_BYTES) -> Iterator[tuple[np.nda
             carry = data
             continue
         carry = data[cut + 1 :]
-        buf = np.frombuffer(data, dtype=np.uint8, count=cut + 1)
-        yield buf, lines_before
-        lines_before += int(np.count_nonzero(buf == 10))
+        n_lines = data.count(b"\n", 0, cut + 1)
+        yield np.frombuffer(data, dtype=np.uint8, count=cut + 1), lines_before, n_lines
+        lines_before += n_lines
 
 
 def lines(buf: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

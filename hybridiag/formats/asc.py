@@ -1,7 +1,7 @@
 """Vector ASC logs (``.asc``): `` 0.012500 1  18FEF101x       Rx   d 8 00 11 ...``.
 
-Fast path for classic data frames in hex base, one numpy pass per field over a block
-of lines. Everything else that python-can's ASCReader reads (error frames, remote
+Fast path for classic data frames in hex base: a block of lines parsed in C (see
+_cparse; numpy when the extension is not built). Everything else that python-can's ASCReader reads (error frames, remote
 frames, CAN FD lines) goes through a per-line copy of its logic, so both readers give
 the same frames; timestamps are as python-can returns them (relative to the
 measurement start, ``relative_timestamp=True``). Logs in ``base dec`` go to python-can.
@@ -17,6 +17,7 @@ import numpy as np
 
 from hybridiag.can.frames import empty
 
+from . import _cparse
 from . import _textscan as ts
 from .common import message_row, python_can_reader, rows_to_frames
 from .report import ReadReport
@@ -38,6 +39,15 @@ class _OneLine:
 
         self._r = can.ASCReader(io.StringIO(""))
         self._regex = asc.ASC_MESSAGE_REGEX
+
+    def classify(self, text: str):
+        """A line the C parser did not take, for _cparse.merge: a frame row, or why not."""
+        if _HEADER.match(text.encode()) or "Start of measurement" in text:
+            return False
+        msg = self.parse(text)
+        if msg is not None:
+            return message_row(msg)
+        return "non-CAN events" if _NOT_CAN.match(text.strip()) else None
 
     def parse(self, line: str):
         line = line.strip()
@@ -68,11 +78,19 @@ def read(path: str, report: ReadReport) -> Iterator[np.ndarray]:
         return
     one = None
     with ts.open_binary(path) as f:
-        for buf, lines_before in ts.blocks(f):
+        for buf, lines_before, n_lines in ts.blocks(f, report=report):
+            if _cparse.lib is not None:
+                out, slow = _cparse.parse("asc", buf, n_lines)
+                if slow.size:
+                    one = one or _OneLine()
+                    out = _cparse.merge(buf, out, slow, one.classify, lines_before, report)
+                yield out
+                continue
             out, slow = _fast_block(buf)
             if slow.size:
                 out, one = _slow_rows(buf, slow, out, one, lines_before, report)
             yield out
+        ts.note_damage(f, report)
 
 
 def _fast_block(buf: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -47,6 +47,7 @@ class _Parser:
         self.start = start
         self.report = report
         self._pc = None
+        self.damaged = 0
 
     def objects(self, data: bytes) -> tuple[np.ndarray, int]:
         """Frames of the whole objects in ``data`` and the offset where the tail starts."""
@@ -78,26 +79,60 @@ class _Parser:
         return offs, tail
 
     def _walk(self, data: bytes):
+        """Offsets of the whole objects in ``data`` and where the incomplete tail starts.
+
+        Damage (no object where one should start, an impossible size) is counted, its
+        place noted, and the walk goes on at the next plausible object header after the
+        last good object's start: one bad size field costs the objects it hides, not
+        the rest of the file."""
         offs = []
         pos, n = 0, len(data)
+        last = -4  # start of the last object taken (resynchronise after it)
         while True:
             found = data.find(b"LOBJ", pos, pos + 8)
             if found < 0:
                 if pos + 8 > n:
                     break
-                raise _Corrupt(f"no BLF object where one should start (container byte {pos})")
+                pos = self._resync(data, last + 4, f"no BLF object where one should start "
+                                   f"(byte {pos} of a container's data)")
+                if pos < 0:
+                    pos = n
+                    break
+                continue
             if found + 16 > n:
                 pos = found
                 break
-            size = struct.unpack_from("<L", data, found + 8)[0]
-            if size < 16:
-                raise _Corrupt(f"BLF object of impossible size {size}")
+            hsize, size = struct.unpack_from("<H2xL", data, found + 4)
+            if not _plausible(hsize, size):
+                pos = self._resync(data, found + 4, f"BLF object of impossible size {size} "
+                                   f"(byte {found} of a container's data)")
+                if pos < 0:
+                    pos = n
+                    break
+                continue
             if found + size > n:
                 pos = found
                 break
             offs.append(found)
+            last = found
             pos = found + size
         return np.asarray(offs, dtype=np.int64), pos
+
+    def _resync(self, data: bytes, at: int, what: str) -> int:
+        """The next plausible object header at or after ``at`` (-1: none in ``data``)."""
+        self.damaged += 1
+        if self.damaged <= 3:
+            self.report.skip("damaged BLF regions (read on after them)", 1, f"{what}; read on")
+        else:
+            self.report.skip("damaged BLF regions (read on after them)", 1)
+        while True:
+            at = data.find(b"LOBJ", max(at, 0))
+            if at < 0 or at + 16 > len(data):
+                return -1 if at < 0 else at
+            hsize, size = struct.unpack_from("<H2xL", data, at + 4)
+            if _plausible(hsize, size):
+                return at
+            at += 4
 
     def _decode(self, data: bytes, arr: np.ndarray, offs: np.ndarray) -> np.ndarray:
         if offs.size == 0:
@@ -167,8 +202,15 @@ class _Parser:
             return []
 
 
-class _Corrupt(Exception):
-    pass
+# No real inner object is larger (CAN FD and Ethernet frames are well under 2 KiB;
+# python-can writes 128 KiB containers): a larger size is damage, and waiting for it
+# would copy the rest of the file into one growing tail.
+MAX_OBJECT = 1 << 20
+
+
+def _plausible(hsize: int, size: int) -> bool:
+    """An inner object header that could be real: header v1/v2 size and a sane length."""
+    return hsize in (32, 40) and hsize <= size <= MAX_OBJECT
 
 
 def systemtime_to_timestamp(st) -> float:
@@ -183,6 +225,54 @@ def systemtime_to_timestamp(st) -> float:
         return 0
 
 
+class _Source:
+    """The file's bytes with push-back, so that reading can resynchronise on damage."""
+
+    def __init__(self, f) -> None:
+        self.f = f
+        self.back = b""
+        self.pos = 0  # offset in the (decompressed) file
+
+    def read(self, n: int) -> bytes:
+        if self.back:
+            out, self.back = self.back[:n], self.back[n:]
+            if len(out) < n:
+                out += self.f.read(n - len(out))
+        else:
+            out = self.f.read(n)
+        self.pos += len(out)
+        return out
+
+    def unread(self, data: bytes) -> None:
+        self.back = data + self.back
+        self.pos -= len(data)
+
+    def next_container(self) -> bool:
+        """Skip to the next plausible LOG_CONTAINER header; False at the end of the file."""
+        keep = b""
+        while True:
+            chunk = self.read(1 << 20)
+            if not chunk:
+                return False
+            data = keep + chunk
+            at = 0
+            while True:
+                at = data.find(b"LOBJ", at)
+                if at < 0 or at + OBJ_BASE.size > len(data):
+                    break
+                _, _, _, size, otype = OBJ_BASE.unpack_from(data, at)
+                if otype == LOG_CONTAINER and OBJ_BASE.size + CONTAINER.size <= size <= MAX_CONTAINER:
+                    self.unread(data[at:])
+                    return True
+                at += 4
+            cut = max(len(data) - OBJ_BASE.size, at if at >= 0 else 0)
+            keep = data[cut:]
+
+
+# python-can writes containers of 128 KiB; Vector's loggers are of that order too
+MAX_CONTAINER = 64 << 20
+
+
 def read(path: str, report: ReadReport) -> Iterator[np.ndarray]:
     report.format = "blf"
     from . import _textscan
@@ -194,54 +284,77 @@ def read(path: str, report: ReadReport) -> Iterator[np.ndarray]:
         header = FILE_HEADER.unpack(head)
         start = systemtime_to_timestamp(header[14:22])
         f.read(max(0, header[1] - FILE_HEADER.size))
+        src = _Source(f)
+        src.pos = max(header[1], FILE_HEADER.size)
         parser = _Parser(start, report)
-        tail = b""
-        while True:
-            at = f.tell()
-            base = f.read(OBJ_BASE.size)
-            if not base:
+        yield from _containers(src, parser, report)
+        _textscan.note_damage(f, report)
+
+
+def _damaged(report: ReadReport, what: str) -> None:
+    report.skip("damaged BLF containers (read on after them)", 1, what)
+
+
+def _containers(src: _Source, parser: _Parser, report: ReadReport) -> Iterator[np.ndarray]:
+    """Frames of the LOG_CONTAINERs, in file order; a damaged container is counted and
+    skipped, and reading goes on at the next container header (found by its signature)."""
+    tail = b""
+    while True:
+        at = src.pos
+        base = src.read(OBJ_BASE.size)
+        if not base:
+            break
+        if len(base) < OBJ_BASE.size:
+            report.error = f"truncated BLF object header at byte {at}"
+            break
+        sig, _, _, size, otype = OBJ_BASE.unpack(base)
+        bad_size = size < OBJ_BASE.size or (otype == LOG_CONTAINER and size > MAX_CONTAINER)
+        if sig != b"LOBJ" or bad_size:
+            _damaged(report, f"no valid BLF object at byte {at}; read on at the next container")
+            src.unread(base[4:])
+            tail = b""  # an object continued across the damage is lost
+            if not src.next_container():
                 break
-            if len(base) < OBJ_BASE.size:
-                report.error = f"truncated BLF object header at byte {at}"
-                break
-            sig, _, _, size, otype = OBJ_BASE.unpack(base)
-            if sig != b"LOBJ" or size < OBJ_BASE.size:
-                report.error = f"corrupted BLF object at byte {at}"
-                break
-            body = f.read(size - OBJ_BASE.size)
-            truncated = len(body) < size - OBJ_BASE.size
-            f.read(size % 4)
-            if otype != LOG_CONTAINER:
-                report.skip(f"BLF objects of type {otype}", 1)
-                if truncated:
-                    report.error = f"truncated BLF file at byte {at}"
-                    break
-                continue
-            if len(body) < CONTAINER.size:
-                report.error = f"truncated BLF container at byte {at}"
-                break
-            method, _ = CONTAINER.unpack_from(body)
-            payload = body[CONTAINER.size :]
-            try:
-                if method == 0:
-                    data = payload
-                elif method == 2:
-                    # a truncated stream still gives what it holds
-                    data = zlib.decompressobj().decompress(payload)
-                else:
-                    report.skip(f"BLF containers with compression {method}", 1)
-                    continue
-            except zlib.error as e:
-                report.error = f"corrupted BLF container at byte {at} ({e})"
-                break
-            data = tail + data if tail else data
-            try:
-                frames, end = parser.objects(data)
-            except _Corrupt as e:
-                report.error = f"{e} (container at byte {at})"
-                break
-            tail = data[end:]
-            yield frames
+            continue
+        body = src.read(size - OBJ_BASE.size)
+        truncated = len(body) < size - OBJ_BASE.size
+        src.read(size % 4)
+        if otype != LOG_CONTAINER:
+            report.skip(f"BLF objects of type {otype}", 1)
             if truncated:
-                report.error = f"truncated BLF file (container at byte {at})"
+                report.error = f"truncated BLF file at byte {at}"
                 break
+            continue
+        if len(body) < CONTAINER.size:
+            report.error = f"truncated BLF container at byte {at}"
+            break
+        method, _ = CONTAINER.unpack_from(body)
+        payload = body[CONTAINER.size :]
+        if method == 0:
+            data = payload
+        elif method == 2:
+            d = zlib.decompressobj()
+            try:
+                # a truncated stream still gives what it holds
+                data = d.decompress(payload)
+            except zlib.error as e:
+                _damaged(report, f"corrupted BLF container at byte {at} ({e})")
+                tail = b""
+                continue
+            extra = d.unused_data
+            if len(extra) > 3 and not truncated:
+                # the container claims more bytes than its zlib stream: its size field is
+                # damaged and what follows are the next containers
+                _damaged(report, f"BLF container at byte {at} claims {size} bytes, holds "
+                                 f"{size - len(extra)}; read on after it")
+                src.unread(extra)
+        else:
+            report.skip(f"BLF containers with compression {method}", 1)
+            continue
+        data = tail + data if tail else data
+        frames, end = parser.objects(data)
+        tail = data[end:]
+        yield frames
+        if truncated:
+            report.error = f"truncated BLF file (container at byte {at})"
+            break

@@ -1,6 +1,7 @@
 """candump -L logs (``.log``): ``(1.000000) can0 18FEF100#0011223344556677 [R|T]``.
 
-Fast path: the lines of a block are parsed together with numpy (see _textscan).
+Fast path: the lines of a block are parsed together in C (see _cparse), or with numpy
+(see _textscan) when the extension is not built.
 Lines that the fast path does not take (remote frames ``123#R``, CAN FD ``##``) go
 through a per-line parser that follows python-can's CanutilsLogReader; anything else
 is counted as skipped with its line number.
@@ -14,6 +15,7 @@ import numpy as np
 
 from hybridiag.can.frames import FLAG_ERROR, FLAG_FD, FLAG_REMOTE, empty
 
+from . import _cparse
 from . import _textscan as ts
 from .report import ReadReport
 
@@ -75,11 +77,24 @@ def _slow_line(text: str) -> tuple | None:
     return t, raw & CAN_EFF_MASK, int(ext), flags, dlc, chan, payload[:8]
 
 
+def _one_line(text: str):
+    got = _slow_line(text)
+    if got is None:
+        return None
+    t, id_, ext, flags, dlc, chan, payload = got
+    return t, id_, ext, flags, dlc, chan, tuple(payload.ljust(8, b"\0"))
+
+
 def read(path: str, report: ReadReport) -> Iterator[np.ndarray]:
     report.format = "candump"
     with ts.open_binary(path) as f:
-        for buf, lines_before in ts.blocks(f):
-            yield _parse_block(buf, lines_before, report)
+        for buf, lines_before, n_lines in ts.blocks(f, report=report):
+            if _cparse.lib is not None:
+                out, slow = _cparse.parse("candump", buf, n_lines)
+                yield _cparse.merge(buf, out, slow, _one_line, lines_before, report)
+            else:
+                yield _parse_block(buf, lines_before, report)
+        ts.note_damage(f, report)
 
 
 def _regular(buf: np.ndarray, ls: np.ndarray, le: np.ndarray):

@@ -39,8 +39,9 @@ def read(path: str, report: ReadReport) -> Iterator[np.ndarray]:
             f"{path}: not a python-can CSV log (its first line is not '{HEADER.decode()}')"
         )
     with ts.open_binary(path) as f:
-        for buf, lines_before in ts.blocks(f):
+        for buf, lines_before, _ in ts.blocks(f, report=report):
             yield _block(buf, lines_before, report)
+        ts.note_damage(f, report)
 
 
 def _b64(buf, s, e):

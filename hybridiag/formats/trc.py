@@ -3,7 +3,8 @@
 The header (``;$FILEVERSION``, ``;$STARTTIME``, ``;$COLUMNS``) is read the way
 python-can's TRCReader reads it (the start time converted through the same datetime
 arithmetic); data lines are then parsed with numpy: time = offset_ms / 1000 + start,
-the same float operations python-can does. Versions 1.x go to python-can, and so do
+the same float operations python-can does, in C (see _cparse; numpy when the
+extension is not built). Versions 1.x go to python-can, and so do
 lines the fast path does not take (remote, FD, error, bus events), one by one.
 """
 
@@ -15,6 +16,7 @@ import numpy as np
 
 from hybridiag.can.frames import empty
 
+from . import _cparse
 from . import _textscan as ts
 from .common import message_row, python_can_reader, rows_to_frames
 from .report import ReadReport
@@ -81,9 +83,22 @@ def read(path: str, report: ReadReport) -> Iterator[np.ndarray]:
         return
     cols = hdr.columns
     start = float(hdr._start_time or 0.0)
+    c_cols = _cparse.trc_cols(cols, start) if _cparse.lib is not None else None
+
+    def one_line(text: str):
+        try:
+            msg = hdr._parse_line(text.strip())
+        except (ValueError, IndexError, KeyError):
+            msg = None
+        return None if msg is None else message_row(msg)
+
     with ts.open_binary(path) as f:
-        for buf, lines_before in ts.blocks(f):
-            yield _block(buf, cols, start, hdr, lines_before, report)
+        for buf, lines_before, n_lines in ts.blocks(f, report=report):
+            if c_cols is not None:
+                out, slow = _cparse.parse("trc", buf, n_lines, c_cols)
+                yield _cparse.merge(buf, out, slow, one_line, lines_before, report)
+            else:
+                yield _block(buf, cols, start, hdr, lines_before, report)
 
 
 def _block(buf, cols, start, hdr, lines_before, report) -> np.ndarray:

@@ -1,0 +1,296 @@
+/* Bulk parsers of text CAN logs; see hd_textlog.h. C99, no allocation. */
+#include "hd_textlog.h"
+
+#include <string.h>
+
+#define MAX_TOKENS 40
+#define FLAG_ERROR 1u
+#define CAN_ERR_FLAG 0x20000000u
+#define CAN_ERR_BUSERROR 0x00000080u
+#define CAN_EFF_MASK 0x1FFFFFFFu
+
+/* 10^k, exact in binary64 up to k = 22 */
+static const double POW10[23] = {
+    1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11,
+    1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18, 1e19, 1e20, 1e21, 1e22};
+
+static int hexval(uint8_t c)
+{
+    if (c >= '0' && c <= '9') return c - '0';
+    c = (uint8_t)(c | 0x20);
+    if (c >= 'a' && c <= 'f') return c - 'a' + 10;
+    return -1;
+}
+
+/* Unsigned decimal 'ddd[.ddd]' as mantissa / 10^k: for a mantissa below 2^53 and
+ * k <= 22 both are exact and the one division is correctly rounded, so this is the
+ * float Python's float() gives. need_dot: ASC's stamp must have one. 0 = not taken. */
+static int decimal(const uint8_t *p, const uint8_t *e, int need_dot, double *v)
+{
+    uint64_t m = 0;
+    int nd = 0, nf = -1;
+    for (; p < e; p++) {
+        uint8_t c = *p;
+        if (c >= '0' && c <= '9') {
+            if (nd >= 19) return 0;
+            m = m * 10u + (uint64_t)(c - '0');
+            nd++;
+            if (nf >= 0) nf++;
+        } else if (c == '.' && nf < 0) {
+            nf = 0;
+        } else {
+            return 0;
+        }
+    }
+    if (nd == 0 || m >= ((uint64_t)1 << 53) || nf > 22) return 0;
+    if (need_dot && (nf <= 0 || nd == nf)) return 0; /* '\d+\.\d+' */
+    *v = (double)m / POW10[nf < 0 ? 0 : nf];
+    return 1;
+}
+
+static int hex_u32(const uint8_t *p, const uint8_t *e, uint32_t *v)
+{
+    uint32_t x = 0;
+    if (e - p < 1 || e - p > 8) return 0;
+    for (; p < e; p++) {
+        int h = hexval(*p);
+        if (h < 0) return 0;
+        x = (x << 4) | (uint32_t)h;
+    }
+    *v = x;
+    return 1;
+}
+
+static int digits_u32(const uint8_t *p, const uint8_t *e, uint32_t max, uint32_t *v)
+{
+    uint32_t x = 0;
+    if (p >= e || e - p > 9) return 0;
+    for (; p < e; p++) {
+        if (*p < '0' || *p > '9') return 0;
+        x = x * 10u + (uint32_t)(*p - '0');
+    }
+    if (x > max) return 0;
+    *v = x;
+    return 1;
+}
+
+/* Channel index from a name's trailing digits ('can1' -> 1, 'x' -> 0), at most 255. */
+static uint8_t trailing_index(const uint8_t *p, const uint8_t *e)
+{
+    const uint8_t *q = e;
+    uint32_t x = 0;
+    while (q > p && q[-1] >= '0' && q[-1] <= '9') q--;
+    for (; q < e; q++) {
+        x = x * 10u + (uint32_t)(*q - '0');
+        if (x > 255u) x = 256u; /* saturate: min(int(digits), 255) */
+    }
+    return (uint8_t)(x > 255u ? 255u : x);
+}
+
+/* Tokens of one line (spaces and tabs apart; a trailing '\r' dropped). -1 when the
+ * line has any other control or non-ASCII byte (Python's split() treats some of
+ * them as white space: such lines go to the Python path). */
+static int tokens(const uint8_t *p, const uint8_t *e, const uint8_t **ts, const uint8_t **te)
+{
+    int n = 0;
+    if (e > p && e[-1] == '\r') e--;
+    while (p < e) {
+        while (p < e && (*p == ' ' || *p == '\t')) p++;
+        if (p == e) break;
+        if (n == MAX_TOKENS) return -1;
+        ts[n] = p;
+        while (p < e && *p != ' ' && *p != '\t') {
+            if (*p < 0x20 || *p >= 0x7f) return -1;
+            p++;
+        }
+        te[n++] = p;
+    }
+    return n;
+}
+
+static void clear(ht_frame *f)
+{
+    memset(f, 0, sizeof *f);
+}
+
+/* '(T) CH ID#DATA [R|T]' -> 1 frame, 0 not taken here, -1 blank. */
+static int candump_line(const uint8_t *p, const uint8_t *e, ht_frame *f)
+{
+    const uint8_t *ts[MAX_TOKENS], *te[MAX_TOKENS];
+    const uint8_t *h, *d;
+    uint32_t raw;
+    int n = tokens(p, e, ts, te), nb, j;
+    if (n == 0) return -1;
+    if (n == 4) { /* a direction: ' R' / ' T' exactly (python-can tests temp[-2:]) */
+        uint8_t c = (uint8_t)(*ts[3] | 0x20);
+        if (te[3] - ts[3] != 1 || (c != 'r' && c != 't') || ts[3][-1] != ' ') return 0;
+    } else if (n != 3) {
+        return 0;
+    }
+    if (te[0] - ts[0] < 3 || *ts[0] != '(' || te[0][-1] != ')') return 0;
+    clear(f);
+    if (!decimal(ts[0] + 1, te[0] - 1, 0, &f->t)) return 0;
+    h = memchr(ts[2], '#', (size_t)(te[2] - ts[2]));
+    if (h == NULL || !hex_u32(ts[2], h, &raw)) return 0;
+    d = h + 1;
+    nb = (int)(te[2] - d);
+    if (nb % 2 || nb > 16) return 0; /* also '##' (FD) and 'R' (remote): not hex */
+    for (j = 0; j < nb / 2; j++) {
+        int hi = hexval(d[2 * j]), lo = hexval(d[2 * j + 1]);
+        if (hi < 0 || lo < 0) return 0;
+        f->data[j] = (uint8_t)(hi << 4 | lo);
+    }
+    if ((raw & CAN_ERR_FLAG) && (raw & CAN_ERR_BUSERROR)) {
+        /* as python-can reads them: the error class bits are not a frame's id or data */
+        memset(f->data, 0, sizeof f->data);
+        f->ext = 1;
+        f->flags = FLAG_ERROR;
+        return 1;
+    }
+    f->id = raw & CAN_EFF_MASK;
+    f->ext = (uint8_t)(h - ts[2] > 3);
+    f->dlc = (uint8_t)(nb / 2);
+    f->channel = trailing_index(ts[1], te[1]);
+    return 1;
+}
+
+/* '<stamp> <ch> <id>[x] Rx|Tx d <dlc> <bytes>...' (hex base) -> 1, else 0 / -1 blank. */
+static int asc_line(const uint8_t *p, const uint8_t *e, ht_frame *f)
+{
+    const uint8_t *ts[MAX_TOKENS], *te[MAX_TOKENS];
+    const uint8_t *id_e;
+    uint32_t ch, id, dlc;
+    int n = tokens(p, e, ts, te), j;
+    if (n == 0) return -1;
+    if (n < 6) return 0;
+    clear(f);
+    if (!decimal(ts[0], te[0], 1, &f->t)) return 0;
+    f->t += 0.0; /* python-can: float(stamp) + start_time (0.0, relative) */
+    if (!digits_u32(ts[1], te[1], 256u, &ch) || ch < 1) return 0;
+    id_e = te[2];
+    if ((id_e[-1] | 0x20) == 'x') {
+        f->ext = 1;
+        id_e--;
+    }
+    if (!hex_u32(ts[2], id_e, &id)) return 0;
+    if (te[3] - ts[3] != 2 || !((ts[3][0] == 'R' || ts[3][0] == 'T') && ts[3][1] == 'x')) return 0;
+    if (te[4] - ts[4] != 1 || ts[4][0] != 'd') return 0;
+    if (te[5] - ts[5] != 1 || hexval(ts[5][0]) < 0) return 0;
+    dlc = (uint32_t)hexval(ts[5][0]);
+    if (dlc > 8 || n < 6 + (int)dlc) return 0;
+    for (j = 0; j < (int)dlc; j++) {
+        const uint8_t *b = ts[6 + j];
+        long len = te[6 + j] - b;
+        int hi, lo;
+        if (len == 1) {
+            hi = 0;
+            lo = hexval(b[0]);
+        } else if (len == 2) {
+            hi = hexval(b[0]);
+            lo = hexval(b[1]);
+        } else {
+            return 0;
+        }
+        if (hi < 0 || lo < 0) return 0;
+        f->data[j] = (uint8_t)(hi << 4 | lo);
+    }
+    f->id = id;
+    f->dlc = (uint8_t)dlc;
+    f->channel = (uint8_t)(ch - 1u);
+    return 1;
+}
+
+/* A TRC 2.x data line (type DT, data the last column, 2 hex digits a byte). */
+static int trc_line(const uint8_t *p, const uint8_t *e, const ht_trc_cols *c, ht_frame *f)
+{
+    const uint8_t *ts[MAX_TOKENS], *te[MAX_TOKENS];
+    uint32_t id, dlc, bus = 1;
+    double off;
+    int n = tokens(p, e, ts, te), j;
+    if (n == 0) return -1;
+    if (n < 0) return 0;
+    if (*ts[0] == ';') return -1; /* a comment */
+    if (n <= c->o || n <= c->t || n <= c->i || n <= c->l || n < c->d || (c->b >= 0 && n <= c->b))
+        return 0;
+    clear(f);
+    if (!decimal(ts[c->o], te[c->o], 0, &off)) return 0;
+    if (te[c->t] - ts[c->t] != 2 || ts[c->t][0] != 'D' || ts[c->t][1] != 'T') return 0;
+    if (!hex_u32(ts[c->i], te[c->i], &id)) return 0;
+    if (!digits_u32(ts[c->l], te[c->l], 8u, &dlc)) return 0;
+    if (c->b >= 0 && !digits_u32(ts[c->b], te[c->b], 255u, &bus)) return 0;
+    if (n != c->d + (int)dlc) return 0;
+    for (j = 0; j < (int)dlc; j++) {
+        const uint8_t *b = ts[c->d + j];
+        int hi, lo;
+        if (te[c->d + j] - b != 2) return 0;
+        hi = hexval(b[0]);
+        lo = hexval(b[1]);
+        if (hi < 0 || lo < 0) return 0;
+        f->data[j] = (uint8_t)(hi << 4 | lo);
+    }
+    f->t = off / 1000.0 + c->start; /* python-can: float(O) / 1000 + start */
+    f->id = id;
+    f->ext = (uint8_t)(te[c->i] - ts[c->i] > 4);
+    f->dlc = (uint8_t)dlc;
+    f->channel = (uint8_t)bus;
+    return 1;
+}
+
+typedef int (*line_fn)(const uint8_t *, const uint8_t *, const ht_trc_cols *, ht_frame *);
+
+static int candump_fn(const uint8_t *p, const uint8_t *e, const ht_trc_cols *c, ht_frame *f)
+{
+    (void)c;
+    return candump_line(p, e, f);
+}
+
+static int asc_fn(const uint8_t *p, const uint8_t *e, const ht_trc_cols *c, ht_frame *f)
+{
+    (void)c;
+    return asc_line(p, e, f);
+}
+
+static int trc_fn(const uint8_t *p, const uint8_t *e, const ht_trc_cols *c, ht_frame *f)
+{
+    return trc_line(p, e, c, f);
+}
+
+static int64_t run(const uint8_t *buf, int64_t n, line_fn fn, const ht_trc_cols *c,
+                   ht_frame *out, ht_slow *slow, int64_t *n_slow)
+{
+    int64_t pos = 0, line = 0, nf = 0, ns = 0;
+    while (pos < n) {
+        const uint8_t *nl = memchr(buf + pos, '\n', (size_t)(n - pos));
+        int64_t end = nl ? (int64_t)(nl - buf) : n;
+        int got = fn(buf + pos, buf + end, c, &out[nf]);
+        if (got > 0) {
+            nf++;
+        } else if (got == 0) {
+            slow[ns].line = line;
+            slow[ns].start = pos;
+            slow[ns].end = end;
+            slow[ns].at = nf;
+            ns++;
+        }
+        pos = end + 1;
+        line++;
+    }
+    *n_slow = ns;
+    return nf;
+}
+
+int64_t ht_candump(const uint8_t *buf, int64_t n, ht_frame *out, ht_slow *slow, int64_t *n_slow)
+{
+    return run(buf, n, candump_fn, NULL, out, slow, n_slow);
+}
+
+int64_t ht_asc(const uint8_t *buf, int64_t n, ht_frame *out, ht_slow *slow, int64_t *n_slow)
+{
+    return run(buf, n, asc_fn, NULL, out, slow, n_slow);
+}
+
+int64_t ht_trc(const uint8_t *buf, int64_t n, const ht_trc_cols *cols, ht_frame *out,
+               ht_slow *slow, int64_t *n_slow)
+{
+    return run(buf, n, trc_fn, cols, out, slow, n_slow);
+}

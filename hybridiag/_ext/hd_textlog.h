@@ -1,0 +1,47 @@
+/* Bulk parsers of text CAN logs (candump -L, Vector ASC, PEAK TRC 2.x) for replay.
+ *
+ * Host-side code of the Python package, not part of the ECU core (csrc/): it reads
+ * files, not buses. Each parser takes a block of whole lines and fills frame records
+ * for the lines of the common, machine-written shape; every other non-blank line is
+ * handed back by position so that Python can read it the way python-can does. A line
+ * is only taken here when its frame is exactly what python-can would make of it.
+ */
+#ifndef HD_TEXTLOG_H
+#define HD_TEXTLOG_H
+
+#include <stdint.h>
+
+/* One frame: hybridiag.can.frames.FRAME_DTYPE byte for byte (24 bytes, packed). */
+typedef struct {
+    double t;
+    uint32_t id;
+    uint8_t ext;
+    uint8_t flags;
+    uint8_t dlc;
+    uint8_t channel;
+    uint8_t data[8];
+} ht_frame;
+
+/* A line left to Python: (line index in the block, byte start, byte end, frames before it). */
+typedef struct {
+    int64_t line;
+    int64_t start;
+    int64_t end;
+    int64_t at;
+} ht_slow;
+
+/* The TRC 2.x column positions (token index, -1 when absent). */
+typedef struct {
+    int32_t o, t, i, l, d, b;
+    double start; /* python-can's start time, s */
+} ht_trc_cols;
+
+/* Each parser reads buf[0:n] (whole lines, n > 0 and buf[n-1] == '\n'), writes up to
+ * one frame per line to out and up to one entry per line to slow (both sized by the
+ * caller to the number of lines), sets *n_slow and returns the number of frames. */
+int64_t ht_candump(const uint8_t *buf, int64_t n, ht_frame *out, ht_slow *slow, int64_t *n_slow);
+int64_t ht_asc(const uint8_t *buf, int64_t n, ht_frame *out, ht_slow *slow, int64_t *n_slow);
+int64_t ht_trc(const uint8_t *buf, int64_t n, const ht_trc_cols *cols, ht_frame *out,
+               ht_slow *slow, int64_t *n_slow);
+
+#endif

@@ -1,0 +1,86 @@
+"""The C bulk parsers of text logs (hybridiag/_ext, cffi module ``hybridiag._hdtext``).
+
+A block of whole lines goes to C in one call; it returns the frames of the lines of the
+common shape (in file order) and the positions of the other non-blank lines, which the
+format module reads one by one the way python-can does and :func:`merge` puts back in
+file order. ``lib`` is None when the extension is not built; the numpy parsers of
+:mod:`._textscan` are used then.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from hybridiag.can.frames import FRAME_DTYPE, empty
+
+from . import _textscan as ts
+from .common import rows_to_frames
+from .report import ReadReport
+
+try:
+    from hybridiag._hdtext import ffi, lib
+except ImportError:  # pragma: no cover - a source tree without `make ext`
+    ffi = lib = None
+
+SLOW_DTYPE = np.dtype([("line", "<i8"), ("start", "<i8"), ("end", "<i8"), ("at", "<i8")])
+
+
+def parse(kind: str, buf: np.ndarray, n_lines: int, trc_cols=None) -> tuple[np.ndarray, np.ndarray]:
+    """(frames, slow lines) of one block; ``kind`` is 'candump', 'asc' or 'trc'."""
+    out = np.empty(max(n_lines, 1), dtype=FRAME_DTYPE)
+    slow = np.empty(max(n_lines, 1), dtype=SLOW_DTYPE)
+    n_slow = ffi.new("int64_t *")
+    b = ffi.from_buffer("uint8_t[]", buf)
+    o = ffi.cast("ht_frame *", ffi.from_buffer(out, require_writable=True))
+    s = ffi.cast("ht_slow *", ffi.from_buffer(slow, require_writable=True))
+    if kind == "candump":
+        n = lib.ht_candump(b, buf.size, o, s, n_slow)
+    elif kind == "asc":
+        n = lib.ht_asc(b, buf.size, o, s, n_slow)
+    else:
+        n = lib.ht_trc(b, buf.size, trc_cols, o, s, n_slow)
+    return out[:n], slow[: n_slow[0]]
+
+
+def trc_cols(columns: dict[str, int], start: float):
+    c = ffi.new("ht_trc_cols *")
+    c.o, c.t, c.i, c.l, c.d = (columns[k] for k in "OTILD")
+    c.b = columns.get("B", -1)
+    c.start = start
+    return c
+
+
+# what a per-line parser returns: a frame row, None (an unreadable line: counted and
+# quoted), a reason (counted under it) or False (not a frame and not an error: headers)
+LineResult = "tuple | str | bool | None"
+
+
+def merge(
+    buf: np.ndarray, out: np.ndarray, slow: np.ndarray, one_line: Callable[[str], object],
+    lines_before: int, report: ReadReport,
+) -> np.ndarray:
+    """The fast frames with the slow lines' frames put back in file order."""
+    if slow.size == 0:
+        return out
+    rows, at = [], []
+    for line, start, end, pos in slow.tolist():
+        text = ts.line_text(buf, start, end)
+        got = one_line(text)
+        if got is False:
+            continue
+        if got is None:
+            report.skip("unreadable lines", 1, f"line {lines_before + line + 1}: {text[:60]!r}")
+        elif isinstance(got, str):
+            report.skip(got, 1)
+        else:
+            rows.append(got)
+            at.append(pos)
+    if not rows:
+        return out
+    return np.insert(out, np.asarray(at, dtype=np.int64), rows_to_frames(rows)) if out.size \
+        else rows_to_frames(rows)
+
+
+__all__ = ["lib", "parse", "merge", "trc_cols", "empty"]
