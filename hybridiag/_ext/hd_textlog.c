@@ -113,6 +113,60 @@ static void clear(ht_frame *f)
     memset(f, 0, sizeof *f);
 }
 
+/* The usual candump -L line in one pass: '(digits.digits) name ID#HEX[ R|T]' with single
+ * spaces, nothing else. 1 = a data frame, 0 = let the general path decide. */
+static int candump_quick(const uint8_t *p, const uint8_t *e, ht_frame *f)
+{
+    uint64_t m = 0;
+    int nd = 0, nf = -1, j, nb;
+    const uint8_t *c0, *c1, *id0, *h;
+    uint32_t raw = 0;
+    if (e > p && e[-1] == '\r') e--;
+    if (e - p < 8 || *p != '(') return 0;
+    for (p++; p < e && *p != ')'; p++) {
+        if (*p >= '0' && *p <= '9') {
+            if (++nd > 17) return 0;
+            m = m * 10u + (uint64_t)(*p - '0');
+            if (nf >= 0) nf++;
+        } else if (*p == '.' && nf < 0) {
+            nf = 0;
+        } else {
+            return 0;
+        }
+    }
+    if (p + 2 >= e || p[1] != ' ' || nd == 0 || m >= ((uint64_t)1 << 53)) return 0;
+    c0 = p + 2;
+    for (p = c0; p < e && *p > ' ' && *p < 0x7f; p++) {}
+    c1 = p;
+    if (c1 == c0 || p >= e || *p != ' ') return 0;
+    id0 = ++p;
+    for (; p < e && *p != '#'; p++) {
+        int hv = hexval(*p);
+        if (hv < 0) return 0;
+        raw = (raw << 4) | (uint32_t)hv;
+    }
+    h = p;
+    if (h == e || h == id0 || h - id0 > 8) return 0;
+    clear(f);
+    for (p = h + 1, nb = 0; p + 1 < e && p[0] != ' '; p += 2, nb++) {
+        int hi = hexval(p[0]), lo = hexval(p[1]);
+        if (hi < 0 || lo < 0 || nb == 8) return 0;
+        f->data[nb] = (uint8_t)(hi << 4 | lo);
+    }
+    if (p < e) { /* ' R' / ' T' and the end, or not this path */
+        uint8_t d = (uint8_t)(p[1 < e - p ? 1 : 0] | 0x20);
+        if (e - p != 2 || p[0] != ' ' || (d != 'r' && d != 't')) return 0;
+    }
+    if ((raw & CAN_ERR_FLAG) && (raw & CAN_ERR_BUSERROR)) return 0;
+    f->t = (double)m / POW10[nf < 0 ? 0 : nf];
+    f->id = raw & CAN_EFF_MASK;
+    f->ext = (uint8_t)(h - id0 > 3);
+    f->dlc = (uint8_t)nb;
+    f->channel = trailing_index(c0, c1);
+    (void)j;
+    return 1;
+}
+
 /* '(T) CH ID#DATA [R|T]' -> 1 frame, 0 not taken here, -1 blank. */
 static int candump_line(const uint8_t *p, const uint8_t *e, ht_frame *f)
 {
@@ -241,7 +295,7 @@ typedef int (*line_fn)(const uint8_t *, const uint8_t *, const ht_trc_cols *, ht
 static int candump_fn(const uint8_t *p, const uint8_t *e, const ht_trc_cols *c, ht_frame *f)
 {
     (void)c;
-    return candump_line(p, e, f);
+    return candump_quick(p, e, f) ? 1 : candump_line(p, e, f);
 }
 
 static int asc_fn(const uint8_t *p, const uint8_t *e, const ht_trc_cols *c, ht_frame *f)
@@ -293,4 +347,143 @@ int64_t ht_trc(const uint8_t *buf, int64_t n, const ht_trc_cols *cols, ht_frame 
                ht_slow *slow, int64_t *n_slow)
 {
     return run(buf, n, trc_fn, cols, out, slow, n_slow);
+}
+
+/* ---- Vector BLF ---------------------------------------------------------------- */
+
+#define BLF_MAX_OBJECT (1 << 20) /* no real inner object is larger (see blf.py) */
+#define BLF_CAN_MESSAGE 1u
+#define BLF_CAN_MESSAGE2 86u
+#define BLF_CAN_ERROR_EXT 73u
+#define BLF_REMOTE 0x80u
+#define BLF_EXT 0x80000000u
+#define FLAG_REMOTE 2u
+
+static uint16_t u16(const uint8_t *p) { return (uint16_t)(p[0] | p[1] << 8); }
+
+static uint32_t u32(const uint8_t *p)
+{
+    return (uint32_t)p[0] | (uint32_t)p[1] << 8 | (uint32_t)p[2] << 16 | (uint32_t)p[3] << 24;
+}
+
+static uint64_t u64(const uint8_t *p) { return (uint64_t)u32(p) | (uint64_t)u32(p + 4) << 32; }
+
+static int is_lobj(const uint8_t *p) { return p[0] == 'L' && p[1] == 'O' && p[2] == 'B' && p[3] == 'J'; }
+
+static int plausible(const uint8_t *p)
+{
+    uint32_t hsize = u16(p + 4), size = u32(p + 8);
+    return (hsize == 32 || hsize == 40) && size >= hsize && size <= BLF_MAX_OBJECT;
+}
+
+/* a frame from the object at p (size bytes); 0 when it is not one decoded here */
+static int blf_frame(const uint8_t *p, uint32_t size, double start, ht_frame *f)
+{
+    uint32_t hsize = u16(p + 4), hver = u16(p + 6), type = u32(p + 12);
+    uint32_t ch_at, dlc_at, id_at, data_at, id, k;
+    const uint8_t *q = p + hsize;
+    uint64_t ticks;
+    if (hver != 1 && hver != 2) return 0;
+    if (type == BLF_CAN_MESSAGE || type == BLF_CAN_MESSAGE2) {
+        ch_at = 0, dlc_at = 3, id_at = 4, data_at = 8;
+    } else if (type == BLF_CAN_ERROR_EXT) {
+        ch_at = 0, dlc_at = 10, id_at = 16, data_at = 24;
+    } else {
+        return 0;
+    }
+    if (hsize + data_at + 8u > size) return 0;
+    clear(f);
+    ticks = u64(p + 24);
+    f->t = (u32(p + 16) == 1u ? (double)ticks / 1e5 : (double)ticks / 1e9) + start;
+    id = u32(q + id_at);
+    f->id = id & CAN_EFF_MASK;
+    f->ext = (uint8_t)((id & BLF_EXT) != 0);
+    f->dlc = q[dlc_at];
+    k = u16(q + ch_at);
+    f->channel = (uint8_t)(k == 0u ? 0u : (k - 1u > 255u ? 255u : k - 1u));
+    for (k = 0; k < 8u && k < f->dlc; k++) f->data[k] = q[data_at + k];
+    if (type == BLF_CAN_ERROR_EXT)
+        f->flags = FLAG_ERROR;
+    else
+        f->flags = (uint8_t)((q[2] & BLF_REMOTE) ? FLAG_REMOTE : 0u);
+    return 1;
+}
+
+static int64_t lobj_in(const uint8_t *data, int64_t from, int64_t to, int64_t n)
+{
+    int64_t i;
+    for (i = from; i < to && i + 4 <= n; i++)
+        if (is_lobj(data + i)) return i;
+    return -1;
+}
+
+/* the next plausible object header at or after from: its offset, or n */
+static int64_t blf_resync(const uint8_t *data, int64_t n, int64_t from)
+{
+    int64_t i = from < 0 ? 0 : from;
+    for (;;) {
+        const uint8_t *hit = i + 4 <= n ? memchr(data + i, 'L', (size_t)(n - i)) : NULL;
+        if (hit == NULL) return n;
+        i = (int64_t)(hit - data);
+        if (i + 4 > n) return n;
+        if (is_lobj(data + i)) {
+            if (i + 16 > n) return i; /* a header cut by the container's end: the tail */
+            if (plausible(data + i)) return i;
+        }
+        i++;
+    }
+}
+
+int64_t ht_blf_objects(const uint8_t *data, int64_t n, double start, ht_frame *out,
+                       ht_slow *other, int64_t *n_other, ht_slow *damage, int64_t max_damage,
+                       int64_t *n_damage, int64_t *tail)
+{
+    int64_t pos = 0, last = -4, nf = 0, no = 0, nd = 0;
+    for (;;) {
+        int64_t found = lobj_in(data, pos, pos + 8, n);
+        uint32_t size;
+        int kind = 0;
+        if (found < 0) {
+            if (pos + 8 > n) break; /* padding or a partial signature: the tail */
+            kind = 1;
+            found = pos;
+        } else if (found + 16 > n) {
+            pos = found;
+            break;
+        } else if (!plausible(data + found)) {
+            kind = 2;
+        }
+        if (kind) {
+            if (nd < max_damage) {
+                damage[nd].line = kind;
+                damage[nd].start = found;
+                damage[nd].end = kind == 2 ? (int64_t)u32(data + found + 8) : 0;
+                damage[nd].at = nf;
+            }
+            nd++;
+            pos = blf_resync(data, n, kind == 1 ? last + 4 : found + 4);
+            if (pos >= n) break;
+            continue;
+        }
+        size = u32(data + found + 8);
+        if (found + (int64_t)size > n) {
+            pos = found;
+            break;
+        }
+        if (blf_frame(data + found, size, start, &out[nf])) {
+            nf++;
+        } else {
+            other[no].line = (int64_t)u32(data + found + 12);
+            other[no].start = found;
+            other[no].end = found + (int64_t)size;
+            other[no].at = nf;
+            no++;
+        }
+        last = found;
+        pos = found + (int64_t)size;
+    }
+    *tail = pos < n ? pos : n;
+    *n_other = no;
+    *n_damage = nd;
+    return nf;
 }

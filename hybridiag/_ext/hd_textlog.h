@@ -44,4 +44,18 @@ int64_t ht_asc(const uint8_t *buf, int64_t n, ht_frame *out, ht_slow *slow, int6
 int64_t ht_trc(const uint8_t *buf, int64_t n, const ht_trc_cols *cols, ht_frame *out,
                ht_slow *slow, int64_t *n_slow);
 
+/* Vector BLF: the inner objects of one container's data (decompressed, with the tail of
+ * the previous container in front). CAN_MESSAGE (1), CAN_MESSAGE2 (86) and
+ * CAN_ERROR_EXT (73) with object header v1/v2 become frames (t = ticks / 1e5 or / 1e9
+ * + start, python-can's float); every other whole object goes to other[] (line = its
+ * type, start/end = its bytes, at = frames before it) for python-can's object parser.
+ * Damage (no object where one should start, an impossible size) is noted in damage[]
+ * (line = 1 no object / 2 bad size, start = offset, end = the size read, at = frames
+ * before) up to max_damage entries and counted in *n_damage; the walk goes on at the
+ * next plausible object header. out and other need n / 32 + 1 entries. *tail = offset
+ * of the incomplete object that continues in the next container (n when none). */
+int64_t ht_blf_objects(const uint8_t *data, int64_t n, double start, ht_frame *out,
+                       ht_slow *other, int64_t *n_other, ht_slow *damage, int64_t max_damage,
+                       int64_t *n_damage, int64_t *tail);
+
 #endif

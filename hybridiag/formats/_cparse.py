@@ -52,6 +52,24 @@ def trc_cols(columns: dict[str, int], start: float):
     return c
 
 
+def blf_objects(data: bytes, start: float):
+    """(frames, other objects, damage entries, damage count, tail offset) of one BLF
+    container's data; see ht_blf_objects in hybridiag/_ext/hd_textlog.h."""
+    cap = len(data) // 32 + 1
+    out = np.empty(cap, dtype=FRAME_DTYPE)
+    other = np.empty(cap, dtype=SLOW_DTYPE)
+    damage = np.empty(8, dtype=SLOW_DTYPE)
+    counts = ffi.new("int64_t[3]")
+    nf = lib.ht_blf_objects(
+        ffi.from_buffer("uint8_t[]", data), len(data), start,
+        ffi.cast("ht_frame *", ffi.from_buffer(out, require_writable=True)),
+        ffi.cast("ht_slow *", ffi.from_buffer(other, require_writable=True)), counts,
+        ffi.cast("ht_slow *", ffi.from_buffer(damage, require_writable=True)), damage.size,
+        counts + 1, counts + 2)
+    nd = int(counts[1])
+    return out[:nf], other[: counts[0]], damage[: min(nd, damage.size)], nd, int(counts[2])
+
+
 # what a per-line parser returns: a frame row, None (an unreadable line: counted and
 # quoted), a reason (counted under it) or False (not a frame and not an error: headers)
 LineResult = "tuple | str | bool | None"

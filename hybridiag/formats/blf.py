@@ -22,6 +22,7 @@ import numpy as np
 from hybridiag.can.frames import FLAG_ERROR, FLAG_REMOTE, empty
 from hybridiag.errors import InputError
 
+from . import _cparse
 from .common import message_row, rows_to_frames
 from .report import ReadReport
 
@@ -51,11 +52,44 @@ class _Parser:
 
     def objects(self, data: bytes) -> tuple[np.ndarray, int]:
         """Frames of the whole objects in ``data`` and the offset where the tail starts."""
+        if _cparse.lib is not None:
+            return self._objects_c(data)
         arr = np.frombuffer(data, dtype=np.uint8)
         offs, end = self._uniform(arr)
         if offs is None:
             offs, end = self._walk(data)
         return self._decode(data, arr, offs), end
+
+    def _objects_c(self, data: bytes) -> tuple[np.ndarray, int]:
+        """The same walk and decode in C (hybridiag/_ext), python-can for other types."""
+        out, other, damage, n_damage, end = _cparse.blf_objects(data, self.start)
+        for kind, at, size, _ in damage.tolist():
+            what = (f"BLF object of impossible size {size}" if kind == 2
+                    else "no BLF object where one should start")
+            self._note(f"{what} (byte {at} of a container's data)")
+        for _ in range(n_damage - damage.size):
+            self._note(None)
+        if other.size == 0:
+            return out, end
+        got, at = [], []
+        for otype, a, b, pos in other.tolist():
+            msgs = self._python_can(data[a:b])
+            if not msgs:
+                self.report.skip(f"BLF objects of type {otype}", 1)
+            for msg in msgs:
+                got.append(message_row(msg))
+                at.append(pos)
+        if got:
+            out = np.insert(out, np.asarray(at, dtype=np.int64), rows_to_frames(got))
+        return out, end
+
+    def _note(self, what: str | None) -> None:
+        self.damaged += 1
+        reason = "damaged BLF regions (read on after them)"
+        if what is not None and self.damaged <= 3:
+            self.report.skip(reason, 1, f"{what}; read on")
+        else:
+            self.report.skip(reason, 1)
 
     @staticmethod
     def _uniform(arr: np.ndarray):
@@ -120,11 +154,7 @@ class _Parser:
 
     def _resync(self, data: bytes, at: int, what: str) -> int:
         """The next plausible object header at or after ``at`` (-1: none in ``data``)."""
-        self.damaged += 1
-        if self.damaged <= 3:
-            self.report.skip("damaged BLF regions (read on after them)", 1, f"{what}; read on")
-        else:
-            self.report.skip("damaged BLF regions (read on after them)", 1)
+        self._note(what)
         while True:
             at = data.find(b"LOBJ", max(at, 0))
             if at < 0 or at + 16 > len(data):

@@ -85,19 +85,21 @@ def check_output(path: str | os.PathLike, allowed: tuple[str, ...], what: str) -
 
 
 def _rechunk(arrays: Iterator[np.ndarray], chunk: int) -> Iterator[np.ndarray]:
+    """Chunks of at most ``chunk`` frames: small arrays joined (one copy), large ones cut
+    into views (no copy). Chunks need not be full: the size is a memory bound."""
     pending: list[np.ndarray] = []
     n = 0
     for a in arrays:
         if a.size == 0:
             continue
+        if pending and n + a.size > chunk:
+            yield np.concatenate(pending) if len(pending) > 1 else pending[0]
+            pending, n = [], 0
+        while a.size > chunk:
+            yield a[:chunk]
+            a = a[chunk:]
         pending.append(a)
         n += a.size
-        while n >= chunk:
-            whole = np.concatenate(pending) if len(pending) > 1 else pending[0]
-            yield whole[:chunk]
-            rest = whole[chunk:]
-            pending = [rest] if rest.size else []
-            n = rest.size
     if n:
         yield np.concatenate(pending) if len(pending) > 1 else pending[0]
 
