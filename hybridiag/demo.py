@@ -10,13 +10,10 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 import time
 
-import numpy as np
-import pandas as pd
-
 from .errors import InputError
+from .replay.timeline import Timeline
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -29,43 +26,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="only the first S s of the cycle")
     p.add_argument("--outdir", default=os.path.join("out", "demo"),
                    help="where the figure, log and verdicts go (default out/demo)")
-
-
-class Timeline:
-    """Prints alarm and diagnosis changes of a verdict stream, one line each."""
-
-    def __init__(self, system: str, stream=sys.stdout):
-        self.system = system
-        self.stream = stream
-        self._prev: dict[str, object] = {}
-        self.lines = 0
-
-    def __call__(self, v: pd.DataFrame) -> None:
-        s = self.system
-        cols = [c for c in v.columns if c.startswith(f"alarm_{s}_")] + [f"diag_{s}", f"dtc_{s}"]
-        events = []
-        for order, c in enumerate(cols):
-            x = v[c].to_numpy()
-            prev = self._prev.get(c, False if c.startswith("alarm_") else "")
-            chg = np.flatnonzero(np.concatenate([[x[0] != prev], x[1:] != x[:-1]]))
-            events += [(int(i), order, c) for i in chg]
-            self._prev[c] = x[-1]
-        for i, _, c in sorted(events):
-            self._emit(float(v["t"].iloc[i]), c, v[c].iloc[i], v, i)
-
-    def _emit(self, t: float, col: str, val, v: pd.DataFrame, i: int) -> None:
-        s = self.system
-        if col.startswith("alarm_"):
-            test = col[len(f"alarm_{s}_"):]
-            tn = float(v[f"Tn_{s}_{test}"].iloc[i])
-            msg = f"test {test} {'ALARM' if val else 'clear'} (Tn = {tn:.2f})"
-        elif col.startswith("diag_"):
-            msg = (f"diagnosis: {val or '(no fault)'}" if val != "?"
-                   else "diagnosis: ? (no single fault explains the alarms)")
-        else:
-            msg = f"confirmed DTC: {val or '(none)'}"
-        print(f"  t = {t:8.2f} s  {msg}", file=self.stream, flush=True)
-        self.lines += 1
 
 
 def run(args: argparse.Namespace) -> int:

@@ -16,12 +16,13 @@ import numpy as np
 import pandas as pd
 
 from hybridiag.errors import HybridiagError, InputError
-from hybridiag.formats.registry import DEFAULT_CHUNK, FIGURE_SUFFIXES, check_output
+from hybridiag.formats.registry import DEFAULT_CHUNK, FIGURE_SUFFIXES, STDIN, check_output
 from hybridiag.formats.report import ReadReport
 
 from .pipeline import MAX_GAP_S, ReplayInfo, stream, systems_of
 from .sinks import Sink, check_out
 from .summary import Summary, row, text
+from .timeline import Timeline
 
 PLOT_BLOCK = 8  # samples per plotted point (max of Tn, min of validity): 10 Hz
 
@@ -29,7 +30,8 @@ PLOT_BLOCK = 8  # samples per plotted point (max of Tn, min of validity): 10 Hz
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("logs", nargs="+", metavar="LOG",
                    help="CAN logs: .log (candump -L), .asc, .blf, .trc, .csv (python-can), "
-                        ".mcap; .gz looked through")
+                        ".mcap, .mf4; .gz looked through; '-' reads a candump -L stream from "
+                        "standard input and prints the verdict timeline as it goes")
     p.add_argument("--system", default="all", choices=["ds1", "ds2", "ds3", "all"],
                    help="diagnosis system(s) to run (default: all)")
     p.add_argument("--dbc", metavar="FILE", help="CAN matrix (default: the packaged hybridiag.dbc)")
@@ -124,8 +126,14 @@ def _run_one(log: str, opt: Options, many: bool) -> tuple[str, dict]:
     summary = Summary(systems)
     sink = Sink(_named(opt.out, log, many), systems) if opt.out else None
     keeper = _PlotKeeper() if opt.plot else None
+    live = log == STDIN
+    timelines = [Timeline(s, label=f"{s}: " if len(systems) > 1 else "") for s in systems] \
+        if live else []
+    if live:
+        print(f"replaying standard input (candump -L), {', '.join(systems)}: the verdict "
+              "timeline as it happens", flush=True)
     bar = None
-    if opt.progress:
+    if opt.progress and not live:
         from tqdm import tqdm
 
         bar = tqdm(unit=" frames", unit_scale=True, desc=os.path.basename(log), leave=False,
@@ -136,6 +144,8 @@ def _run_one(log: str, opt: Options, many: bool) -> tuple[str, dict]:
             max_gap=opt.max_gap, info=info, progress=bar.update if bar is not None else None,
         ):
             summary.update(verdicts)
+            for tl in timelines:
+                tl(verdicts)
             if sink is not None:
                 sink.write(inputs, verdicts, info.t0_log or 0.0)
             if keeper is not None:
@@ -174,8 +184,10 @@ def run(args: argparse.Namespace) -> int:
         check_out(args.out)
     if args.plot:
         check_output(args.plot, FIGURE_SUFFIXES, "--plot")
+    if STDIN in args.logs and len(args.logs) > 1:
+        raise InputError("'-' (standard input) must be the only LOG")
     for log in args.logs:
-        if not os.path.isfile(log):
+        if log != STDIN and not os.path.isfile(log):
             raise InputError(f"{log}: no such file")
     many = len(args.logs) > 1
     opt = Options(args.system, args.dbc, args.start, args.end, args.out, args.plot,

@@ -1,4 +1,4 @@
-"""The C bulk parsers of text logs (hybridiag/_ext, cffi module ``hybridiag._hdtext``).
+"""The C bulk parsers of text logs (hybridiag/_ext, cffi module ``hybridiag.formats._hdtext``).
 
 A block of whole lines goes to C in one call; it returns the frames of the lines of the
 common shape (in file order) and the positions of the other non-blank lines, which the
@@ -20,7 +20,7 @@ from .common import rows_to_frames
 from .report import ReadReport
 
 try:
-    from hybridiag._hdtext import ffi, lib
+    from ._hdtext import ffi, lib
 except ImportError:  # pragma: no cover - a source tree without `make ext`
     ffi = lib = None
 

@@ -214,3 +214,57 @@ def _slow_path(buf, ls, le, rows, slow_mask, out, lines_before, report) -> np.nd
     # keep file order
     order = np.argsort(np.concatenate((rows, [r for r, _ in extra])), kind="stable")
     return np.concatenate((out, add))[order]
+
+
+STREAM_READ = 64 << 10   # bytes per read of a live stream
+STREAM_LINGER_S = 0.05   # gather what arrives within this before parsing a batch
+
+
+def read_stream(fd: int, report: ReadReport, linger: float = STREAM_LINGER_S) -> Iterator[np.ndarray]:
+    """candump -L lines from a pipe or terminal (file descriptor ``fd``) as they arrive:
+    each batch is what came within ``linger`` seconds (at most ~1 MB), so a live bus is
+    replayed with that delay, not when the stream ends. A last line without its newline
+    (the writer was stopped mid-line) is counted and quoted, not read."""
+    import os
+    import select
+
+    report.format = "candump (stream)"
+    carry = b""
+    lines_before = 0
+    eof = False
+    while not eof:
+        parts = [carry]
+        size = len(carry)
+        deadline = None
+        while size < (1 << 20):
+            if deadline is not None:
+                import time
+
+                left = deadline - time.monotonic()
+                if left <= 0 or not select.select([fd], [], [], left)[0]:
+                    break
+            raw = os.read(fd, STREAM_READ)
+            if not raw:
+                eof = True
+                break
+            parts.append(raw)
+            size += len(raw)
+            if deadline is None:
+                import time
+
+                deadline = time.monotonic() + linger
+        data = b"".join(parts)
+        cut = data.rfind(b"\n") + 1
+        carry = data[cut:]
+        if cut:
+            buf = np.frombuffer(data, dtype=np.uint8, count=cut)
+            n_lines = data.count(b"\n", 0, cut)
+            if _cparse.lib is not None:
+                out, slow = _cparse.parse("candump", buf, n_lines)
+                yield _cparse.merge(buf, out, slow, _one_line, lines_before, report)
+            else:
+                yield _parse_block(buf, lines_before, report)
+            lines_before += n_lines
+    if carry.strip():
+        text = carry.decode("utf-8", "replace")
+        report.skip("half-written last lines", 1, f"line {lines_before + 1}: {text[:60]!r} (no newline)")

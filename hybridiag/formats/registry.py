@@ -111,22 +111,42 @@ def read_frames(
 
     The format follows the suffix (``.log`` candump -L, ``.asc``, ``.blf``, ``.trc``,
     ``.csv`` python-can CSV, ``.mcap``; ``.gz`` looked through; anything else goes to
-    python-can's LogReader). Pass a :class:`ReadReport` to learn what was skipped.
+    python-can's LogReader; ``-`` is a candump -L stream on standard input). Pass a
+    :class:`ReadReport` to learn what was skipped.
     """
     path = os.fspath(path)
     if chunk < 1:
         raise InputError(f"chunk must be >= 1 frame, got {chunk}")
+    report = report if report is not None else ReadReport(path)
+    if path == STDIN:
+        yield from _stdin(chunk, report)
+        return
     if not os.path.exists(path):
         raise InputError(f"{path}: no such file")
     if os.path.isdir(path):
         raise InputError(f"{path}: is a directory, not a log")
     if os.path.getsize(path) == 0:
         raise InputError(f"{path}: empty file")
-    report = report if report is not None else ReadReport(path)
     reader = pick_reader(path)
     for a in _rechunk(reader(path, report), chunk):
         report.frames += a.size
         yield a
+
+
+STDIN = "-"  # a candump -L stream on standard input (`candump -L can0 | hybridiag replay -`)
+
+
+def _stdin(chunk: int, report: ReadReport) -> Iterator[np.ndarray]:
+    """The frames of standard input as they arrive: batches pass on at once (not
+    gathered into full chunks), so the verdicts follow the stream."""
+    import sys
+
+    from .candump import read_stream
+
+    for a in read_stream(sys.stdin.fileno(), report):
+        for i in range(0, a.size, chunk):
+            report.frames += min(chunk, a.size - i)
+            yield a[i : i + chunk]
 
 
 def read_all(path: str | os.PathLike, report: ReadReport | None = None) -> np.ndarray:

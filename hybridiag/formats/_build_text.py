@@ -1,4 +1,4 @@
-"""cffi build of the host-side bulk parsers (hybridiag/_ext/), module ``hybridiag._hdtext``.
+"""cffi build of the host-side bulk parsers (hybridiag/_ext/), module ``hybridiag.formats._hdtext``.
 
 Apart from the ECU core (hybridiag/_build_core.py, csrc/): this code reads log files
 for replay and never runs on an ECU. setup.py names ``ffibuilder`` in ``cffi_modules``.
@@ -11,7 +11,7 @@ from pathlib import Path
 
 from cffi import FFI
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 EXT = ROOT / "hybridiag" / "_ext"
 HEADERS = ["hd_textlog.h"]
 
@@ -27,7 +27,7 @@ def _cdef(header: Path) -> str:
 ffibuilder = FFI()
 ffibuilder.cdef("\n".join(_cdef(EXT / h) for h in HEADERS))
 ffibuilder.set_source(
-    "hybridiag._hdtext",
+    "hybridiag.formats._hdtext",
     "\n".join(f'#include "{h}"' for h in HEADERS),
     sources=[str(p.relative_to(ROOT)) for p in sorted(EXT.glob("*.c"))],
     include_dirs=[str(EXT.relative_to(ROOT))],
