@@ -487,3 +487,82 @@ int64_t ht_blf_objects(const uint8_t *data, int64_t n, double start, ht_frame *o
     *n_damage = nd;
     return nf;
 }
+
+/* ---- MCAP chunks ---------------------------------------------------------------- */
+
+#define MCAP_SCHEMA 0x03
+#define MCAP_CHANNEL 0x04
+#define MCAP_MESSAGE 0x05
+
+/* can_msgs/msg/Frame in little-endian CDR: encapsulation 00 01 00 00, header.stamp
+ * (int32 sec, uint32 nanosec), header.frame_id (uint32 length with the NUL, chars),
+ * padding to 4 (counted after the encapsulation), uint32 id, bool is_rtr,
+ * is_extended, is_error, uint8 dlc, uint8[8] data. */
+static int ros2_frame(const uint8_t *d, uint64_t len, ht_frame *f)
+{
+    uint64_t p;
+    int32_t sec;
+    if (len < 32 || d[0] != 0 || d[1] != 1) return 0;
+    p = 16u + (uint64_t)u32(d + 12);
+    p += (4u - ((p - 4u) & 3u)) & 3u;
+    if (p + 16u != len) return 0;
+    sec = (int32_t)u32(d + 4);
+    f->t = (double)sec + (double)u32(d + 8) / 1e9;
+    f->id = u32(d + p);
+    f->flags = (uint8_t)((d[p + 4] ? FLAG_REMOTE : 0u) | (d[p + 6] ? FLAG_ERROR : 0u));
+    f->ext = (uint8_t)(d[p + 5] != 0);
+    f->dlc = d[p + 7];
+    f->channel = 0;
+    memcpy(f->data, d + p + 8, 8);
+    return 1;
+}
+
+int64_t ht_mcap_chunk(const uint8_t *data, int64_t n, int64_t *pos, const uint8_t *kinds,
+                      ht_frame *out, int64_t *counts)
+{
+    int64_t at = *pos, nf = 0;
+    counts[3] = 0;
+    while (at < n) {
+        uint8_t op;
+        uint64_t len;
+        const uint8_t *c;
+        if (n - at < 9) {
+            counts[3] = -1;
+            break;
+        }
+        op = data[at];
+        len = u64(data + at + 1);
+        if (len > (uint64_t)(n - at - 9)) {
+            counts[3] = -1;
+            break;
+        }
+        if (op == MCAP_SCHEMA || op == MCAP_CHANNEL) {
+            counts[3] = op;
+            break;
+        }
+        c = data + at + 9;
+        if (op == MCAP_MESSAGE && len >= 22u) {
+            uint8_t kind = kinds[u16(c)];
+            const uint8_t *d = c + 22;
+            uint64_t dl = len - 22u;
+            if (kind == 1) {
+                if (dl % sizeof(ht_frame)) {
+                    counts[0]++;
+                } else {
+                    memcpy(&out[nf], d, (size_t)dl);
+                    nf += (int64_t)(dl / sizeof(ht_frame));
+                }
+            } else if (kind == 2) {
+                if (ros2_frame(d, dl, &out[nf]))
+                    nf++;
+                else
+                    counts[1]++;
+            } else if (kind == 3) {
+                counts[2]++;
+            }
+        }
+        at += 9 + (int64_t)len;
+    }
+    *pos = at;
+    return nf;
+}

@@ -58,4 +58,15 @@ int64_t ht_blf_objects(const uint8_t *data, int64_t n, double start, ht_frame *o
                        ht_slow *other, int64_t *n_other, ht_slow *damage, int64_t max_damage,
                        int64_t *n_damage, int64_t *tail);
 
+/* MCAP: the records of one decompressed chunk from *pos on. kinds[channel id]: 0 not
+ * CAN frames, 1 the batch channel (FRAME records), 2 ROS 2 can_msgs/msg/Frame (CDR), 3
+ * ROS 2 beside a batch channel (counted, not read). Stops at a Schema or Channel record
+ * (counts[3] = its opcode; Python reads it and calls again after it), at the end
+ * (counts[3] = 0) or at a record that overruns the chunk (counts[3] = -1); *pos is
+ * where it stopped. counts[0] batch messages of a wrong size, counts[1] undecodable
+ * ROS 2 messages, counts[2] ROS 2 messages beside the batch channel. out needs
+ * n / 24 + 1 entries. Returns the number of frames. */
+int64_t ht_mcap_chunk(const uint8_t *data, int64_t n, int64_t *pos, const uint8_t *kinds,
+                      ht_frame *out, int64_t *counts);
+
 #endif

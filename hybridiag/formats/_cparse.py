@@ -70,6 +70,18 @@ def blf_objects(data: bytes, start: float):
     return out[:nf], other[: counts[0]], damage[: min(nd, damage.size)], nd, int(counts[2])
 
 
+def mcap_chunk(data: bytes, pos: int, kinds: np.ndarray):
+    """(frames, new pos, counts[4]) of one decompressed MCAP chunk from ``pos``; see
+    ht_mcap_chunk in hybridiag/_ext/hd_textlog.h."""
+    out = np.empty(len(data) // 24 + 1, dtype=FRAME_DTYPE)
+    p = ffi.new("int64_t *", pos)
+    counts = ffi.new("int64_t[4]")
+    nf = lib.ht_mcap_chunk(
+        ffi.from_buffer("uint8_t[]", data), len(data), p, ffi.from_buffer("uint8_t[]", kinds),
+        ffi.cast("ht_frame *", ffi.from_buffer(out, require_writable=True)), counts)
+    return out[:nf], int(p[0]), [int(counts[i]) for i in range(4)]
+
+
 # what a per-line parser returns: a frame row, None (an unreadable line: counted and
 # quoted), a reason (counted under it) or False (not a frame and not an error: headers)
 LineResult = "tuple | str | bool | None"

@@ -4,7 +4,8 @@ Fast path for classic data frames in hex base: a block of lines parsed in C (see
 _cparse; numpy when the extension is not built). Everything else that python-can's
 ASCReader reads (error frames, remote frames, CAN FD lines) goes through a per-line
 copy of its logic, so both readers give the same frames; timestamps are as python-can
-returns them (relative to the measurement start, ``relative_timestamp=True``). Logs in ``base dec`` go to python-can.
+returns them (relative to the measurement start, ``relative_timestamp=True``). Logs in
+``base dec`` go to python-can.
 """
 
 from __future__ import annotations
