@@ -119,7 +119,8 @@ def test_blf_inner_object_with_a_corrupted_size(tmp_path, bad_size):
     data = bytearray(data)
     struct.pack_into("<L", data, obj + 8, bad_size)
     body = raw[hsize + OBJ_BASE.size : hsize + OBJ_BASE.size + CONTAINER.size] + zlib.compress(bytes(data))
-    new = OBJ_BASE.pack(b"LOBJ", 16, 1, OBJ_BASE.size + len(body), 10) + body + b"\0" * ((OBJ_BASE.size + len(body)) % 4)
+    total = OBJ_BASE.size + len(body)
+    new = OBJ_BASE.pack(b"LOBJ", 16, 1, total, 10) + body + b"\0" * (total % 4)
     raw[hsize : hsize + size + size % 4] = new
     path.write_bytes(bytes(raw))
     report = ReadReport(str(path))

@@ -18,7 +18,7 @@ from hybridiag.can.sampler import Sampler
 from hybridiag.formats.writers import write_frames
 from hybridiag.signals import DIAG_INPUTS, SYSTEMS
 
-FORMATS = ["log", "asc", "blf", "trc", "csv", "mcap", "ros2.mcap"]
+FORMATS = ["log", "asc", "blf", "trc", "csv", "mcap", "ros2.mcap", "mf4"]
 
 
 @pytest.fixture(scope="module")

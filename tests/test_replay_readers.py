@@ -176,3 +176,108 @@ def test_decimal_parser_is_float_bit_for_bit():
         elif k:  # accepted only when it is exactly float()
             assert g == float(text), text
     assert not ok[texts.index("1.2.3")] and not ok[texts.index("-1.5")]
+
+
+def test_ros2_mcap_of_the_official_writer_matches_its_decoder(tmp_path):
+    """An MCAP from mcap-ros2-support's writer (what a ROS 2 logger records), read by our
+    bulk decoder: the frames mcap-ros2-support's own decoder gives, field by field."""
+    pytest.importorskip("mcap_ros2", reason="mcap-ros2-support is in the dev extra")
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    from mcap_ros2.writer import Writer
+
+    from hybridiag.formats.mcap_schema import ROS2_SCHEMA, ROS2_SCHEMA_DATA, split_ns
+
+    frames = synthetic(5000)
+    frames["channel"] = 0
+    path = tmp_path / "ros2.mcap"
+    with open(path, "wb") as f:
+        w = Writer(f)
+        schema = w.register_msgdef(ROS2_SCHEMA, ROS2_SCHEMA_DATA.decode())
+        sec, nsec = split_ns(frames["t"])
+        for i, fr in enumerate(frames):
+            w.write_message("/from_can_bus", schema, {
+                "header": {"stamp": {"sec": int(sec[i]), "nanosec": int(nsec[i])},
+                           "frame_id": "can0" if i % 3 else "x"},  # two string lengths
+                "id": int(fr["id"]), "is_rtr": bool(fr["flags"] & FLAG_REMOTE),
+                "is_extended": bool(fr["ext"]), "is_error": bool(fr["flags"] & FLAG_ERROR),
+                "dlc": int(fr["dlc"]), "data": bytes(fr["data"])},
+                log_time=int(sec[i]) * 10**9 + int(nsec[i]))
+        w.finish()
+    ref = empty(frames.size)
+    with open(path, "rb") as f:
+        for i, (_, _, _, m) in enumerate(
+                make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages()):
+            ref[i]["t"] = m.header.stamp.sec + m.header.stamp.nanosec / 1e9
+            ref[i]["id"], ref[i]["ext"], ref[i]["dlc"] = m.id, m.is_extended, m.dlc
+            ref[i]["flags"] = (FLAG_REMOTE if m.is_rtr else 0) | (FLAG_ERROR if m.is_error else 0)
+            ref[i]["data"] = np.frombuffer(bytes(m.data), dtype=np.uint8)
+    report = ReadReport(str(path))
+    got = read_all(path, report)
+    assert report.n_skipped == 0 and report.error is None
+    assert frames_equal(got, ref)
+
+
+def _python_can_mf4(frames, path):
+    """An MF4 written by python-can's own MF4Writer (asammdf underneath)."""
+    from hybridiag.formats.writers import to_messages
+
+    with can.MF4Writer(str(path)) as w:
+        for msg in to_messages(frames):
+            w.on_message_received(msg)
+
+
+@pytest.mark.parametrize("writer", ["python-can", "hybridiag"])
+def test_mf4_matches_python_can_reader_bit_for_bit(tmp_path, writer):
+    pytest.importorskip("asammdf", reason="asammdf is in the mdf and dev extras")
+    frames = synthetic(4000)
+    path = tmp_path / "x.mf4"
+    if writer == "python-can":
+        _python_can_mf4(frames, path)
+    else:
+        write_frames(frames, path)
+    report = ReadReport(str(path))
+    ours = read_all(path, report)
+    ref = python_can_frames(path)
+    assert ours.size == ref.size == frames.size
+    assert frames_equal(ours, ref)
+    assert report.n_skipped == 0 and report.error is None
+    if writer == "hybridiag":  # our writer keeps the times exactly (whole-second start)
+        assert frames_equal(ours, frames)
+
+
+def test_mf4_of_asammdf_bus_logging_decodes_with_asammdf(tmp_path):
+    """Our MF4 is bus logging as asammdf understands it: its own DBC decode finds the
+    signals of the frames (the MF4 baseline of bench/bench_replay.py)."""
+    pytest.importorskip("asammdf")
+    from asammdf import MDF
+    from hybridiag.sim import simulate
+
+    from hybridiag.can.codec import Codec, dbc_path
+
+    df = simulate("ftp75", seed=1, noise=False, duration=5)
+    path = tmp_path / "d.mf4"
+    write_frames(Codec.default().encode(df), path)
+    with MDF(path) as mdf:
+        out = mdf.extract_bus_logging({"CAN": [(str(dbc_path()), 0)]})
+        names = {ch.name for g in out.groups for ch in g.channels}
+    assert {"w_gb_sens", "U_b_sens_a", "I_em_sens", "soc_ctrl", "gear"} <= names, sorted(names)
+
+
+def test_mf4_without_bus_logging_is_one_line(tmp_path):
+    pytest.importorskip("asammdf")
+    from asammdf import MDF, Signal
+
+    from hybridiag.errors import InputError
+
+    path = tmp_path / "signals.mf4"
+    with MDF(version="4.10") as mdf:
+        mdf.append(Signal(np.arange(10.0), np.arange(10.0), name="speed"))
+        mdf.save(path, overwrite=True)
+    with pytest.raises(InputError, match="no CAN frames|none of"):
+        from hybridiag.replay import replay
+
+        replay(path, "ds1")
+    report = ReadReport(str(path))
+    assert read_all(path, report).size == 0
+    assert "MDF channel groups without CAN bus logging" in report.skipped

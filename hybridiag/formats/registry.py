@@ -45,6 +45,7 @@ LOG_FORMATS: dict[str, LogFormat] = {f.suffix: f for f in (
     LogFormat(".trc", "PEAK TRC", "trc", True),
     LogFormat(".csv", "python-can CSV", "csv_log", True),
     LogFormat(".mcap", "MCAP", "mcap_frames", True),
+    LogFormat(".mf4", "ASAM MDF 4", "mf4", True),
 )}
 LOG_SUFFIXES: tuple[str, ...] = tuple(s for s, f in LOG_FORMATS.items() if f.writable)
 # a drive or a verdict table (a .csv output is a table, a .csv input a python-can log)

@@ -1,9 +1,10 @@
-"""Log writers: frame arrays (or a simulated drive) to candump, ASC, BLF, TRC, CSV, MCAP.
+"""Log writers: frame arrays (or a simulated drive) to candump, ASC, BLF, TRC, CSV, MCAP, MF4.
 
 ``write_frames(frames, path)`` takes FRAME_DTYPE arrays (one, or an iterable of
 chunks); ``write_log(df, path)`` encodes a simulated drive with the CAN codec first
 (``hybridiag sim --out FILE``). The format follows the suffix. candump and MCAP have
-own writers (fast); ASC, BLF, TRC and CSV go through python-can's writers, so a file is
+own writers (fast), and MF4 has python-can MF4Writer's layout written in bulk through
+asammdf; ASC, BLF, TRC and CSV go through python-can's writers, so a file is
 exactly what python-can writes (python-can's ASC and BLF writers store times relative
 to the first frame, TRC cannot hold remote or error frames).
 """
@@ -57,6 +58,10 @@ def write_frames(
             if signals is not None:
                 out.table("/signals", signals, title="hybridiag/Signals")
         return n
+    if suffix == ".mf4":
+        from .mf4 import write
+
+        return write(_chunks(frames), path)
     if suffix in (".asc", ".blf", ".trc", ".csv"):
         return _write_python_can(_chunks(frames), path)
     raise InputError(

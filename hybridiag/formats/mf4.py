@@ -1,0 +1,203 @@
+"""ASAM MDF 4 bus logging (``.mf4``): CAN frames read and written through asammdf.
+
+What loggers (Vector, CSS, Kvaser), asammdf and python-can's MF4Writer store: channel
+groups flagged as bus events with a CAN source, one per frame kind (``CAN_DataFrame``,
+``CAN_RemoteFrame``, ``CAN_ErrorFrame``), each a structure channel with ``.ID``,
+``.IDE``, ``.DLC``/``.DataLength``, ``.DataBytes``, ``.BusChannel``... Groups are picked
+and fields interpreted as python-can's MF4Reader does (times: the group's time channel
++ the header's start time; absent ``.IDE`` means extended, as python-can's Message
+defaults), but each group comes out of asammdf as whole arrays, decoded with numpy:
+no Python object per frame. Several groups are merged by time as python-can merges
+them. Needs the ``mdf`` extra (``pip install hybridiag[mdf]``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import numpy as np
+
+from hybridiag.can.frames import FLAG_ERROR, FLAG_FD, FLAG_REMOTE, empty
+from hybridiag.errors import InputError
+
+from .report import ReadReport
+
+RECORDS = 500_000  # records per asammdf call of a single group (the memory bound)
+KINDS = ("CAN_DataFrame", "CAN_RemoteFrame", "CAN_ErrorFrame")
+
+
+def _asammdf():
+    try:
+        import asammdf
+    except ImportError:
+        raise InputError("reading or writing .mf4 needs asammdf: pip install 'hybridiag[mdf]'") from None
+    return asammdf
+
+
+def _groups(mdf) -> list[tuple[int, str]]:
+    """(group index, frame kind) of the CAN bus-logging groups, as python-can picks them."""
+    from asammdf import Source
+    from asammdf.blocks.v4_constants import FLAG_CG_BUS_EVENT
+
+    out = []
+    for gi, group in enumerate(mdf.groups):
+        cg = group.channel_group
+        if not cg.flags & FLAG_CG_BUS_EVENT or cg.cycles_nr == 0:
+            continue
+        src = cg.acq_source
+        if src is None or not src.source_type & Source.SOURCE_BUS or src.bus_type != Source.BUS_TYPE_CAN:
+            continue
+        names = [ch.name for ch in group.channels]
+        for kind in KINDS:
+            if kind in names:
+                out.append((gi, kind))
+                break
+    return out
+
+
+def _frames(sig, kind: str, start: float) -> np.ndarray:
+    """One block of a group's records as frames (python-can's per-field rules)."""
+    s = sig.samples
+    names = s.dtype.names or ()
+    n = len(s)
+    out = empty(n)
+    out["t"] = sig.timestamps.astype(np.float64) + start
+
+    def col(field):
+        name = f"{kind}.{field}"
+        return s[name] if name in names else None
+
+    ide = col("IDE")
+    out["ext"] = 1 if ide is None else (ide != 0)
+    ch = col("BusChannel")
+    if ch is not None:
+        out["channel"] = np.clip(ch.astype(np.int64), 0, 255)
+    flags = np.zeros(n, dtype=np.uint8)
+    edl = col("EDL")
+    if edl is not None:
+        flags |= np.where(edl != 0, FLAG_FD, 0).astype(np.uint8)
+    ident = col("ID")
+    if ident is not None:
+        out["id"] = ident.astype(np.uint64) & 0x1FFFFFFF
+    if kind == "CAN_RemoteFrame":
+        out["dlc"] = np.minimum(col("DLC").astype(np.int64), 255)
+        out["flags"] = flags | FLAG_REMOTE
+        return out
+    length, data = col("DataLength"), col("DataBytes")
+    if kind == "CAN_ErrorFrame":
+        flags |= FLAG_ERROR
+        rtr = col("RTR")
+        if rtr is not None:
+            flags |= np.where(rtr != 0, FLAG_REMOTE, 0).astype(np.uint8)
+        if ident is None:
+            out["ext"] = 1 if ide is None else out["ext"]
+        if length is None or data is None:
+            out["flags"] = flags
+            return out
+    out["flags"] = flags
+    data = np.asarray(data, dtype=np.uint8).reshape(n, -1)
+    dlc = np.minimum(length.astype(np.int64), data.shape[1])
+    out["dlc"] = np.minimum(dlc, 255)
+    k = min(8, data.shape[1])
+    keep = np.arange(k)[None, :] < dlc[:, None]
+    out["data"][:, :k] = np.where(keep, data[:, :k], 0)
+    return out
+
+
+def read(path: str, report: ReadReport) -> Iterator[np.ndarray]:
+    asammdf = _asammdf()
+    report.format = "mf4"
+    try:
+        mdf = asammdf.MDF(path)
+    except Exception as e:  # noqa: BLE001 - asammdf raises many kinds on a bad file
+        raise InputError(f"{path}: not a readable MDF file ({type(e).__name__}: {e})") from None
+    try:
+        if not hasattr(mdf, "groups") or int(str(mdf.version)[0]) < 4:
+            raise InputError(f"{path}: MDF version {mdf.version}: bus logging needs MDF 4")
+        start = mdf.header.start_time.timestamp()
+        groups = _groups(mdf)
+        if not groups:
+            report.skip("MDF channel groups without CAN bus logging", len(mdf.groups))
+            return
+        if len(groups) == 1:
+            gi, kind = groups[0]
+            total = mdf.groups[gi].channel_group.cycles_nr
+            for off in range(0, total, RECORDS):
+                sig = mdf.get(kind, gi, record_offset=off, record_count=RECORDS, raw=False)
+                yield _frames(sig, kind, start)
+            return
+        # several groups: merged by time, earlier groups first among equal times (heapq)
+        parts = [_frames(mdf.get(kind, gi, raw=False), kind, start) for gi, kind in groups]
+        allf = np.concatenate(parts)
+        yield allf[np.argsort(allf["t"], kind="stable")]
+    finally:
+        mdf.close()
+
+
+def _dtypes():
+    """python-can MF4Writer's record layouts (its STD/ERR/RTR dtypes), one per group."""
+    from can.io import mf4
+
+    return (("CAN_DataFrame", mf4.STD_DTYPE), ("CAN_ErrorFrame", mf4.ERR_DTYPE),
+            ("CAN_RemoteFrame", mf4.RTR_DTYPE))
+
+
+def _records(a: np.ndarray, kind: str, dtype: np.dtype) -> np.ndarray:
+    """Frames as records of one group, field by field as python-can's MF4Writer fills them."""
+    rec = np.zeros(a.size, dtype=dtype)
+    rec[f"{kind}.BusChannel"] = a["channel"]
+    rec[f"{kind}.ID"] = a["id"]
+    rec[f"{kind}.IDE"] = a["ext"]
+    if kind == "CAN_RemoteFrame":
+        rec[f"{kind}.DLC"] = a["dlc"]
+        return rec
+    fd = (a["flags"] & FLAG_FD) != 0
+    n = np.where(kind == "CAN_ErrorFrame", 0, np.minimum(a["dlc"], 8))
+    rec[f"{kind}.DataLength"] = n
+    rec[f"{kind}.DataBytes"][:, :8] = np.where(np.arange(8)[None, :] < n[:, None], a["data"], 0)
+    rec[f"{kind}.DLC"] = n
+    rec[f"{kind}.EDL"] = fd
+    return rec
+
+
+def write(chunks, path: str) -> int:
+    """Frames to an MF4 with python-can MF4Writer's groups and records (CAN_DataFrame,
+    CAN_ErrorFrame, CAN_RemoteFrame, all rx), written in bulk through asammdf. The header's
+    start time is the first frame's whole second, so the stored relative times add back
+    to the frame times exactly."""
+    import datetime
+
+    _asammdf()
+    from asammdf import MDF, Signal
+    from asammdf.blocks.v4_blocks import SourceInformation
+    from asammdf.blocks.v4_constants import BUS_TYPE_CAN, SOURCE_BUS
+
+    mdf = MDF(version="4.10")
+    src = SourceInformation(source_type=SOURCE_BUS, bus_type=BUS_TYPE_CAN)
+    groups = _dtypes()
+    start = None
+    total = 0
+    try:
+        for a in chunks:
+            if a.size == 0:
+                continue
+            if start is None:
+                start = float(np.floor(a["t"][0]))
+                mdf.header.start_time = datetime.datetime.fromtimestamp(start, datetime.timezone.utc)
+                for kind, dtype in groups:
+                    mdf.append(Signal(name=kind, samples=np.array([], dtype=dtype),
+                                      timestamps=np.array([], dtype="<f8"), source=src))
+            err = (a["flags"] & FLAG_ERROR) != 0
+            rtr = ((a["flags"] & FLAG_REMOTE) != 0) & ~err
+            for gi, ((kind, dtype), rows) in enumerate(zip(groups, (~err & ~rtr, err, rtr))):
+                part = a[rows]
+                if part.size:
+                    t = part["t"] - start
+                    mdf.extend(gi, [(t, None), (_records(part, kind, dtype), None)])
+            total += a.size
+        if start is None:
+            raise InputError(f"{path}: no frames to write")
+        mdf.save(path, compression=2, overwrite=True)
+    finally:
+        mdf.close()
+    return total
