@@ -20,7 +20,7 @@ $(STAMP): pyproject.toml setup.py
 
 # Rebuild the cffi extension in place when the C core changes (the editable install
 # points at this tree, so the in-place .so is what `import hybridiag` loads).
-$(EXT_STAMP): $(STAMP) $(CSRC) hybridiag/_build_core.py hybridiag/_build_text.py
+$(EXT_STAMP): $(STAMP) $(CSRC) hybridiag/_build_core.py hybridiag/formats/_build_text.py
 	$(BIN)/python setup.py -q build_ext --inplace
 	touch $(EXT_STAMP)
 

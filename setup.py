@@ -3,4 +3,4 @@
 from setuptools import setup
 
 setup(cffi_modules=["hybridiag/_build_core.py:ffibuilder", "hybridiag/_build_core.py:ffibuilder_d",
-                    "hybridiag/_build_text.py:ffibuilder"])
+                    "hybridiag/formats/_build_text.py:ffibuilder"])
