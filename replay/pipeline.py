@@ -73,6 +73,7 @@ class ReplayInfo:
     time_jumps: list[tuple[float, float]] = field(default_factory=list)  # (t at, jump s)
     frames_outside: int = 0  # before --start / after --end
     reordered: int = 0       # frames out of time order, sorted back into place
+    frame_kinds: dict = field(default_factory=dict)  # CAN FD / remote / error frames read
 
     def as_dict(self) -> dict:
         import dataclasses
@@ -186,9 +187,13 @@ def stream(
     order = _Reorder(info)
     t_first: float | None = None
     t_prev: float | None = None
+    probe: np.ndarray | None = None  # the first frames, to say what did not match if none is used
     for frames in read_frames(path, chunk=chunk, report=report):
         if progress is not None:
             progress(frames.size)
+        _count_kinds(info, frames)
+        if probe is None or (probe.size < 20_000 and not info.segments):
+            probe = frames[:20_000] if probe is None else np.concatenate((probe, frames[:20_000]))
         t = frames["t"]
         bad = ~(np.abs(t) <= MAX_ABS_TIME_S)  # NaN, inf, or beyond any clock
         if bad.any():
@@ -238,7 +243,48 @@ def stream(
                 yield from _fed(seg, order.push(frames[lo:hi]))
     yield from _fed(seg, order.flush())
     yield from seg.close()
-    _check_usable(info, codec)
+    _check_usable(info, codec, probe)
+
+
+_KINDS = (("CAN FD", 4), ("remote", 2), ("error", 1))  # FLAG_FD, FLAG_REMOTE, FLAG_ERROR
+
+
+def _count_kinds(info: ReplayInfo, frames: np.ndarray) -> None:
+    f = frames["flags"]
+    if not f.any():
+        return
+    for name, bit in _KINDS:
+        n = int(np.count_nonzero(f & bit))
+        if n:
+            info.frame_kinds[name] = info.frame_kinds.get(name, 0) + n
+
+
+def _kinds_text(info: ReplayInfo) -> str:
+    k = info.frame_kinds
+    return ", ".join(f"{k[name]} {name}" for name, _ in _KINDS if k.get(name))
+
+
+def _mismatch(codec, probe: np.ndarray | None) -> str:
+    """Which messages of the DBC the log's frames fail, and how (from the first frames)."""
+    from hybridiag.can import codec as cd
+
+    if probe is None or probe.size == 0:
+        return ""
+    dec = codec.decode(probe)
+    parts = []
+    for i in np.unique(dec.msg[dec.msg >= 0]):
+        m = codec.messages[int(i)]
+        pos = dec.msg == i
+        n = int(pos.sum())
+        bad_dlc = pos & (dec.status == cd.BAD_DLC)
+        if bad_dlc.any():
+            seen = np.unique(probe["dlc"][bad_dlc])
+            parts.append(f"{m.name}: {int(bad_dlc.sum())} of {n} frames "
+                         f"{'/'.join(str(int(x)) for x in seen[:3])} bytes long, the DBC says {m.dlc}")
+        bad_crc = int((pos & (dec.status == cd.BAD_CRC)).sum())
+        if bad_crc:
+            parts.append(f"{m.name}: {bad_crc} of {n} frames fail its checksum")
+    return "; ".join(parts[:6]) + (f"; ... ({len(parts)} messages)" if len(parts) > 6 else "")
 
 
 # At most this many consecutive frames stamped away from the timeline, which then goes on
@@ -315,7 +361,7 @@ class _Reorder:
         return p if p is not None else empty(0)
 
 
-def _check_usable(info: ReplayInfo, codec) -> None:
+def _check_usable(info: ReplayInfo, codec, probe: np.ndarray | None = None) -> None:
     r, s = info.read, info.sampler
     where = f"{r.path}: "
     if r.frames == 0:
@@ -324,16 +370,24 @@ def _check_usable(info: ReplayInfo, codec) -> None:
     if not info.segments:
         if info.frames_outside and info.frames_outside >= r.frames:
             raise InputError(f"{where}no frames between --start and --end")
+        k = info.frame_kinds
+        not_data = k.get("remote", 0) + k.get("error", 0)
+        if not_data >= r.frames:
+            raise InputError(f"{where}no data frames to diagnose: all {r.frames} frames are "
+                             f"remote or error frames ({_kinds_text(info)})")
         known = s.get("frames_in", 0) - s.get("unknown_ids", 0) - s.get("error_frames", 0)
+        kinds = f", {_kinds_text(info)}" if k else ""
         if s.get("frames_used", 0) == 0 and known <= 0:
             raise InputError(
                 f"{where}none of the DBC's input messages in the log "
-                f"({r.frames} frames, {s.get('unknown_ids', 0)} with unknown ids)"
+                f"({r.frames} frames: {s.get('unknown_ids', 0)} with ids the DBC does not "
+                f"define{kinds})"
             )
+        detail = _mismatch(codec, probe)
         raise InputError(
             f"{where}the DBC does not match the log: of {known} frames with known ids, "
             f"{s.get('bad_dlc', 0)} have a wrong length and {s.get('bad_checksum', 0)} a "
-            f"wrong checksum"
+            f"wrong checksum{kinds}" + (f" ({detail})" if detail else "")
         )
 
 

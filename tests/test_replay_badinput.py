@@ -233,3 +233,41 @@ def test_gzip_reader_is_linear_and_exact_on_good_files(tmp_path):
         got = b"".join(iter(lambda: f.read(77_777), b""))
         assert f.damage is None
     assert got == payload
+
+
+def _drive_frames(n: int = 20_000) -> np.ndarray:
+    from hybridiag.sim import simulate
+
+    from hybridiag.can.codec import Codec
+
+    return Codec.default().encode(simulate("ftp75", seed=2, noise=False, duration=30))[:n]
+
+
+@pytest.mark.parametrize("flags, words", [(2, "all 20000 frames are remote"),
+                                          (1, "20000 error"), (3, "remote or error")])
+def test_log_of_only_remote_or_error_frames_says_so(tmp_path, flags, words):
+    from hybridiag.replay import replay
+
+    f = _drive_frames()
+    f["flags"] = flags
+    path = tmp_path / "x.mcap"
+    write_frames(f, path)
+    with pytest.raises(InputError, match=words) as e:
+        replay(path, "ds1")
+    assert "unknown ids" not in str(e.value)
+
+
+def test_dbc_mismatch_names_the_messages_and_what_failed(tmp_path):
+    from hybridiag.replay import replay
+
+    f = _drive_frames()
+    f["dlc"] = np.where(f["id"] & 0xFFFF00 == 0xF00400, 6, f["dlc"])  # EEC1 (PGN F004) cut short
+    f["flags"] = 4                                                       # and sent as CAN FD
+    f["dlc"] = np.where(f["dlc"] == 8, 12, f["dlc"])
+    path = tmp_path / "x.mcap"
+    write_frames(f, path)
+    with pytest.raises(InputError, match="the DBC does not match the log") as e:
+        replay(path, "ds1")
+    msg = str(e.value)
+    assert "EEC1: " in msg and "6 bytes long, the DBC says 8" in msg
+    assert "12 bytes long" in msg and "CAN FD" in msg
