@@ -1,18 +1,22 @@
-"""Benchmark of log replay (issue 5) — a benchmark, not a test: it takes minutes.
+"""Benchmark of log replay — a benchmark, not a test: it takes minutes.
 
 What it measures, all in this one run, on the 1.5 h highway drive (simulated once,
-noise on, seed 0; encoded with the CAN codec; written as candump, MCAP, BLF, ASC, TRC):
+noise on, seed 0; encoded with the CAN codec; written as candump, MCAP, ROS 2 MCAP,
+BLF, ASC, TRC and MF4):
 
-- the baseline: python-can's LogReader plus one cantools decode per frame, on every
-  format (what a script would do without hybridiag);
+- the baselines, what a script would do without hybridiag: python-can's LogReader plus
+  one cantools decode per frame (candump, BLF, ASC, TRC); for ROS 2 MCAP
+  mcap-ros2-support's decoder plus the same decode; for MF4 asammdf's own bus-logging
+  decode (``MDF.extract_bus_logging`` with the DBC);
 - ours: ``hybridiag replay LOG --system S --out results.parquet`` end to end;
 
 each as a subprocess, in CPU seconds of the whole process (user + system, imports
-included; from os.wait4 of that child). It prints the table, the ratios and the checks:
-MCAP >= 10x and candump >= 3x faster than the baseline on candump, never slower than
-the baseline on any format, a 1 h log from MCAP in <= 2 s, and a 10 h log (the drive
-repeated with shifted times) streamed with peak RSS under 1 GiB and verdicts identical
-to an unchunked in-memory run.
+included; from os.wait4 of that child). It prints the table with frames/s, the ratios
+and the checks: every format >= 10x faster than its own baseline, the project's MCAP
+>= 15x faster than the baseline on candump, a 1 h log from MCAP in <= 1 s, and a 10 h
+log (the drive repeated with shifted times) streamed with peak RSS under 1 GiB and
+verdicts identical to an unchunked in-memory run. Run it under ``nice`` on a quiet
+machine: CPU time still grows when other processes share the caches.
 
     .venv/bin/python bench/bench_replay.py [--work DIR] [--systems all,ds1] [--quick] [--strict]
 
@@ -33,6 +37,8 @@ import numpy as np
 
 PY = sys.executable
 GIB = 1 << 30
+# ros2.mcap: the drive as ROS 2 can_msgs/msg/Frame (one frame per message)
+FORMATS = ("log", "mcap", "ros2.mcap", "blf", "asc", "trc", "mf4")
 
 BASELINE = r"""
 import sys
@@ -47,6 +53,38 @@ for msg in can.LogReader(sys.argv[1]):
     if m is not None and not msg.is_error_frame and not msg.is_remote_frame:
         m.decode(msg.data)
         decoded += 1
+print(n, decoded)
+"""
+
+# ROS 2: mcap-ros2-support's decoder (what a ROS 2 user's script does) + the same decode
+BASELINE_ROS2 = r"""
+import sys
+import cantools
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from hybridiag.can.codec import dbc_path
+db = cantools.database.load_file(str(dbc_path()))
+by_id = {m.frame_id: m for m in db.messages}
+n = decoded = 0
+with open(sys.argv[1], "rb") as f:
+    for _, _, _, msg in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+        n += 1
+        m = by_id.get(msg.id)
+        if m is not None and not msg.is_error and not msg.is_rtr:
+            m.decode(bytes(msg.data)[: msg.dlc])
+            decoded += 1
+print(n, decoded)
+"""
+
+# MF4: asammdf's own bus-logging decode with the DBC (the signals of every frame)
+BASELINE_MF4 = r"""
+import sys
+from asammdf import MDF
+from hybridiag.can.codec import dbc_path
+with MDF(sys.argv[1]) as mdf:
+    n = sum(g.channel_group.cycles_nr for g in mdf.groups)
+    out = mdf.extract_bus_logging({"CAN": [(str(dbc_path()), 0)]})
+    decoded = sum(g.channel_group.cycles_nr for g in out.groups)
 print(n, decoded)
 """
 
@@ -89,7 +127,7 @@ def prepare(work: Path, quick: bool) -> tuple[np.ndarray, dict[str, Path]]:
     from hybridiag.formats.writers import write_frames
 
     tag = "quick" if quick else "full"
-    paths = {fmt: work / f"highway_{tag}.{fmt}" for fmt in ("log", "mcap", "blf", "asc", "trc")}
+    paths = {fmt: work / f"highway_{tag}.{fmt}" for fmt in FORMATS}
     frames_file = work / f"highway_{tag}.frames.npy"
     if frames_file.exists():
         frames = np.load(frames_file)
@@ -105,7 +143,7 @@ def prepare(work: Path, quick: bool) -> tuple[np.ndarray, dict[str, Path]]:
         if not p.exists():
             t = time.time()
             tmp = p.with_suffix(".part" + p.suffix)
-            write_frames(frames, tmp)
+            write_frames(frames, tmp, ros2=p.name.endswith(".ros2.mcap"))
             tmp.rename(p)
             print(f"wrote {p.name} ({p.stat().st_size / 1e6:.0f} MB) in {time.time() - t:.1f} s")
     return frames, paths
@@ -146,7 +184,9 @@ def main() -> int:
     base_py = work / "baseline.py"
     base_py.write_text(BASELINE)
     out = work / "results.parquet"
-    formats = ("log", "mcap", "blf", "asc", "trc")
+    formats = FORMATS
+    (work / "baseline_ros2.py").write_text(BASELINE_ROS2)
+    (work / "baseline_mf4.py").write_text(BASELINE_MF4)
 
     # inputs of the 1 h and 10 h runs, written before anything is timed
     one_h = work / f"highway_1h{'_quick' if args.quick else ''}.mcap"
@@ -165,8 +205,9 @@ def main() -> int:
     base: dict[str, float] = {}
     for fmt in formats:
         if fmt == "mcap":
-            continue  # python-can's LogReader does not read MCAP
-        cpu, _, txt = timed([PY, str(base_py), str(paths[fmt])])
+            continue  # nobody else reads the project's batch channel
+        script = {"ros2.mcap": "baseline_ros2.py", "mf4": "baseline_mf4.py"}.get(fmt, base_py.name)
+        cpu, _, txt = timed([PY, str(work / script), str(paths[fmt])])
         assert int(txt.split()[0]) == n, f"baseline read {txt} of {n} frames"
         base[fmt] = cpu
         print(f"  baseline {fmt}: {cpu:.2f} s", flush=True)
@@ -178,16 +219,20 @@ def main() -> int:
             print(f"  ours {system} {fmt}: {cpu:.2f} s", flush=True)
 
     print()
-    print(f"{hours:.2f} h highway, {n} frames; CPU s of the whole process (imports included);")
-    print("baseline = python-can LogReader + one cantools decode per frame; ours = "
+    load = os.getloadavg()
+    print(f"{hours:.2f} h highway, {n} frames; CPU s of the whole process (imports included); "
+          f"load average at the end {load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f} "
+          f"on {os.cpu_count()} CPUs")
+    print("baseline = python-can LogReader + one cantools decode per frame (ROS 2: "
+          "mcap-ros2-support's decoder + the same; MF4: asammdf's extract_bus_logging); ours = "
           "'hybridiag replay LOG --system S --out results.parquet'")
-    head = f"{'format':7} {'baseline s':>10} {'frames/s':>9}"
+    head = f"{'format':9} {'baseline s':>10} {'frames/s':>9}"
     for system in systems:
         head += f" | {system + ' s':>7} {'frames/s':>9} {'x same':>7} {'x candump':>9}"
     print(head)
     for fmt in formats:
         b = base.get(fmt)
-        line = f"{fmt:7} {'-' if b is None else f'{b:.2f}':>10} " \
+        line = f"{fmt:9} {'-' if b is None else f'{b:.2f}':>10} " \
                f"{'-' if b is None else f'{n / b:.3g}':>9}"
         for system in systems:
             c = ours_cpu[system, fmt]
@@ -198,18 +243,17 @@ def main() -> int:
     checks = []
     for system in systems:
         cpu_1h, _, _ = timed(ours(one_h, system, out))
-        mcap, log = ours_cpu[system, "mcap"], ours_cpu[system, "log"]
+        mcap = ours_cpu[system, "mcap"]
         tag = f"--system {system}:"
         checks += [
-            (f"{tag} MCAP >= 10x faster than the baseline on candump: {base['log'] / mcap:.1f}x",
-             base["log"] / mcap >= 10),
-            (f"{tag} candump >= 3x faster than the baseline on candump: {base['log'] / log:.1f}x",
-             base["log"] / log >= 3),
-            (f"{tag} never slower than the baseline on the same format: " + ", ".join(
-                f"{f} {base[f] / ours_cpu[system, f]:.1f}x" for f in base),
-             all(ours_cpu[system, f] < base[f] for f in base)),
-            (f"{tag} {hours_1h:.1f} h from MCAP in <= 2 s: {cpu_1h:.2f} s", cpu_1h <= 2.0),
+            (f"{tag} MCAP >= 15x faster than the baseline on candump: {base['log'] / mcap:.1f}x",
+             base["log"] / mcap >= 15),
         ]
+        for f in base:
+            x = base[f] / ours_cpu[system, f]
+            checks.append((f"{tag} {f} >= 10x faster than its baseline: {x:.1f}x", x >= 10))
+        checks.append(
+            (f"{tag} {hours_1h:.1f} h from MCAP in <= 1 s: {cpu_1h:.2f} s", cpu_1h <= 1.0))
 
     # 10 h, streamed by the CLI, against an unchunked in-memory run
     import pandas as pd
