@@ -281,3 +281,49 @@ def test_mf4_without_bus_logging_is_one_line(tmp_path):
     report = ReadReport(str(path))
     assert read_all(path, report).size == 0
     assert "MDF channel groups without CAN bus logging" in report.skipped
+
+
+@pytest.mark.parametrize("fmt", ["log", "asc"])
+def test_c_line_parser_takes_only_what_python_can_reads_the_same(tmp_path, fmt):
+    """Seeded mutations of real lines (characters changed, added, dropped; tabs, CR,
+    control and non-ASCII bytes): every line the C parser takes gives python-can's frame
+    for that line; the others go to python-can's own line logic."""
+    import io
+    import random
+
+    from hybridiag.formats import _cparse
+    from hybridiag.formats.asc import _OneLine
+
+    if _cparse.lib is None:
+        pytest.skip("the C extension is not built")
+    path = tmp_path / f"x.{fmt}"
+    write_frames(synthetic(300), path)
+    lines = [ln for ln in path.read_text().splitlines() if ln[:1] in " 0123456789("]
+    rng = random.Random(7)
+    alphabet = " \t#()xX.0123456789abcdefABCDEFRrTtdD;\r-+_\x0b\x1f" + "\u00e9"
+    one = _OneLine()
+    taken = 0
+    for _ in range(6000):
+        s = list(rng.choice(lines))
+        for _ in range(rng.randint(1, 3)):
+            i = rng.randrange(len(s) + 1)
+            op = rng.randrange(3)
+            if op == 0 and s:
+                s[min(i, len(s) - 1)] = rng.choice(alphabet)
+            elif op == 1:
+                s.insert(i, rng.choice(alphabet))
+            elif s:
+                del s[min(i, len(s) - 1)]
+        line = "".join(s)
+        buf = np.frombuffer((line + "\n").encode(), dtype=np.uint8)
+        out, _ = _cparse.parse("candump" if fmt == "log" else "asc", buf, 1)
+        if out.size == 0:
+            continue
+        taken += 1
+        if fmt == "log":
+            msgs = list(can.io.canutils.CanutilsLogReader(io.StringIO(line + "\n")))
+        else:
+            msgs = [one.parse(line)]
+        assert len(msgs) == 1 and msgs[0] is not None, repr(line)
+        assert frames_equal(out, rows_to_frames([message_row(msgs[0])])), repr(line)
+    assert taken > 500  # the mutations leave many lines valid: the check is not empty
