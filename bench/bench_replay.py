@@ -208,7 +208,8 @@ def main() -> int:
             continue  # nobody else reads the project's batch channel
         script = {"ros2.mcap": "baseline_ros2.py", "mf4": "baseline_mf4.py"}.get(fmt, base_py.name)
         cpu, _, txt = timed([PY, str(work / script), str(paths[fmt])])
-        assert int(txt.split()[0]) == n, f"baseline read {txt} of {n} frames"
+        last = txt.strip().splitlines()[-1]  # asammdf prints its own lines before ours
+        assert int(last.split()[0]) == n, f"baseline read {last} of {n} frames"
         base[fmt] = cpu
         print(f"  baseline {fmt}: {cpu:.2f} s", flush=True)
     ours_cpu: dict[tuple[str, str], float] = {}
