@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 
 from hybridiag.errors import HybridiagError, InputError
-from hybridiag.formats.registry import DEFAULT_CHUNK, FIGURE_SUFFIXES, check_output
+from hybridiag.formats.registry import DEFAULT_CHUNK, FIGURE_SUFFIXES, STDIN, check_output
 from hybridiag.formats.report import ReadReport
 from hybridiag.systems import SYSTEMS
 from hybridiag.validate import in_range
@@ -24,6 +24,7 @@ from hybridiag.validate import in_range
 from .pipeline import MAX_GAP_RANGE, MAX_GAP_S, ReplayInfo, stream, systems_of
 from .sinks import Sink, check_out
 from .summary import Summary, row, text
+from .timeline import Timeline
 
 PLOT_BLOCK = 8  # samples per plotted point (max of Tn, min of validity): 10 Hz
 
@@ -31,7 +32,8 @@ PLOT_BLOCK = 8  # samples per plotted point (max of Tn, min of validity): 10 Hz
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("logs", nargs="+", metavar="LOG",
                    help="CAN logs: .log (candump -L), .asc, .blf, .trc, .csv (python-can), "
-                        ".mcap; .gz looked through")
+                        ".mcap, .mf4; .gz looked through; '-' reads a candump -L stream from "
+                        "standard input and prints the verdict timeline as it goes")
     p.add_argument("--system", default="all", choices=[*SYSTEMS, "all"],
                    help="diagnosis system(s) to run (default: all)")
     p.add_argument("--dbc", metavar="FILE", help="CAN matrix (default: the packaged hybridiag.dbc)")
@@ -177,8 +179,14 @@ def _run_one(log: str, opt: Options, many: bool) -> tuple[str, dict]:
     tag = (opt.tags or {}).get(log)
     target = _named(opt.out, log, many, tag=tag) if opt.out is not None else None
     keeper = _PlotKeeper() if opt.plot else None
+    live = log == STDIN
+    timelines = [Timeline(s, label=f"{s}: " if len(systems) > 1 else "") for s in systems] \
+        if live else []
+    if live:
+        print(f"replaying standard input (candump -L), {', '.join(systems)}: the verdict "
+              "timeline as it happens", flush=True)
     bar = None
-    if opt.progress:
+    if opt.progress and not live:
         from tqdm import tqdm
 
         bar = tqdm(unit=" frames", unit_scale=True, desc=os.path.basename(log), leave=False,
@@ -201,6 +209,8 @@ def _run_one(log: str, opt: Options, many: bool) -> tuple[str, dict]:
                 signal_map=opt.signal_map,
             ):
                 summary.update(verdicts)
+                for tl in timelines:
+                    tl(verdicts)
                 if sink is not None:
                     sink.write(inputs, verdicts, info.t0_log or 0.0)
                 if keeper is not None:
@@ -251,8 +261,10 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--start must be >= 0 s, got {args.start}")
     if args.end is not None and args.start is not None and args.end <= args.start:
         raise InputError(f"--end ({args.end}) must be after --start ({args.start})")
+    if STDIN in args.logs and len(args.logs) > 1:
+        raise InputError("'-' (standard input) must be the only LOG")
     for log in args.logs:
-        if not os.path.isfile(log):
+        if log != STDIN and not os.path.isfile(log):
             raise InputError(f"{log}: no such file")
     many = len(args.logs) > 1
     tags = log_tags(list(args.logs))

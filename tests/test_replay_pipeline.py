@@ -19,7 +19,7 @@ from hybridiag.formats.writers import write_frames
 from hybridiag.signals import DIAG_INPUTS
 from hybridiag.systems import SYSTEMS
 
-FORMATS = ["log", "asc", "blf", "trc", "csv", "mcap", "ros2.mcap"]
+FORMATS = ["log", "asc", "blf", "trc", "csv", "mcap", "ros2.mcap", "mf4"]
 
 
 @pytest.fixture(scope="module")

@@ -1,6 +1,7 @@
 """candump -L logs (``.log``): ``(1.000000) can0 18FEF100#0011223344556677 [R|T]``.
 
-Fast path: the lines of a block are parsed together with numpy (see _textscan).
+Fast path: the lines of a block are parsed together in C (see _cparse), or with numpy
+(see _textscan) when the extension is not built.
 Lines that the fast path does not take (remote frames ``123#R``, CAN FD ``##``) go
 through a per-line parser that follows python-can's CanutilsLogReader; anything else
 is counted as skipped with its line number.
@@ -14,6 +15,7 @@ import numpy as np
 
 from hybridiag.can.frames import FLAG_ERROR, FLAG_FD, FLAG_REMOTE, empty
 
+from . import _cparse
 from . import _textscan as ts
 from .report import ReadReport
 
@@ -75,11 +77,24 @@ def _slow_line(text: str) -> tuple | None:
     return t, raw & CAN_EFF_MASK, int(ext), flags, dlc, chan, payload[:8]
 
 
+def _one_line(text: str):
+    got = _slow_line(text)
+    if got is None:
+        return None
+    t, id_, ext, flags, dlc, chan, payload = got
+    return t, id_, ext, flags, dlc, chan, tuple(payload.ljust(8, b"\0"))
+
+
 def read(path: str, report: ReadReport) -> Iterator[np.ndarray]:
     report.format = "candump"
     with ts.open_binary(path) as f:
-        for buf, lines_before in ts.blocks(f):
-            yield _parse_block(buf, lines_before, report)
+        for buf, lines_before, n_lines in ts.blocks(f, report=report):
+            if _cparse.lib is not None:
+                out, slow = _cparse.parse("candump", buf, n_lines)
+                yield _cparse.merge(buf, out, slow, _one_line, lines_before, report)
+            else:
+                yield _parse_block(buf, lines_before, report)
+        ts.note_damage(f, report)
 
 
 def _regular(buf: np.ndarray, ls: np.ndarray, le: np.ndarray):
@@ -199,3 +214,57 @@ def _slow_path(buf, ls, le, rows, slow_mask, out, lines_before, report) -> np.nd
     # keep file order
     order = np.argsort(np.concatenate((rows, [r for r, _ in extra])), kind="stable")
     return np.concatenate((out, add))[order]
+
+
+STREAM_READ = 64 << 10   # bytes per read of a live stream
+STREAM_LINGER_S = 0.05   # gather what arrives within this before parsing a batch
+
+
+def read_stream(fd: int, report: ReadReport, linger: float = STREAM_LINGER_S) -> Iterator[np.ndarray]:
+    """candump -L lines from a pipe or terminal (file descriptor ``fd``) as they arrive:
+    each batch is what came within ``linger`` seconds (at most ~1 MB), so a live bus is
+    replayed with that delay, not when the stream ends. A last line without its newline
+    (the writer was stopped mid-line) is counted and quoted, not read."""
+    import os
+    import select
+
+    report.format = "candump (stream)"
+    carry = b""
+    lines_before = 0
+    eof = False
+    while not eof:
+        parts = [carry]
+        size = len(carry)
+        deadline = None
+        while size < (1 << 20):
+            if deadline is not None:
+                import time
+
+                left = deadline - time.monotonic()
+                if left <= 0 or not select.select([fd], [], [], left)[0]:
+                    break
+            raw = os.read(fd, STREAM_READ)
+            if not raw:
+                eof = True
+                break
+            parts.append(raw)
+            size += len(raw)
+            if deadline is None:
+                import time
+
+                deadline = time.monotonic() + linger
+        data = b"".join(parts)
+        cut = data.rfind(b"\n") + 1
+        carry = data[cut:]
+        if cut:
+            buf = np.frombuffer(data, dtype=np.uint8, count=cut)
+            n_lines = data.count(b"\n", 0, cut)
+            if _cparse.lib is not None:
+                out, slow = _cparse.parse("candump", buf, n_lines)
+                yield _cparse.merge(buf, out, slow, _one_line, lines_before, report)
+            else:
+                yield _parse_block(buf, lines_before, report)
+            lines_before += n_lines
+    if carry.strip():
+        text = carry.decode("utf-8", "replace")
+        report.skip("half-written last lines", 1, f"line {lines_before + 1}: {text[:60]!r} (no newline)")
