@@ -7,10 +7,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from ecu_reference import ReferenceEcuNode
+
 from hybridiag.can import dm1, j1939
-from hybridiag.can.codec import TS, Codec
+from hybridiag.can.codec import Codec
 from hybridiag.nodes.ecu import EcuNode
 from hybridiag.nodes.plant import simulate_frames
 

@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hybridiag.sim import bus_timing as bt
+from hybridiag.sim import simulate
 
 from hybridiag.can.codec import TS, Codec
 from hybridiag.can.sampler import Sampler
 from hybridiag.errors import InputError
 from hybridiag.nodes.plant import encode_drive
-from hybridiag.sim import bus_timing as bt
-from hybridiag.sim import simulate
 
 
 def test_each_sender_has_its_phase_drift_and_jitter_within_the_bounds():

@@ -5,8 +5,14 @@ from __future__ import annotations
 import argparse
 import sys
 
-from .options import (add_bus_arguments, add_plant_arguments, add_timing_arguments, bus_config,
-                      check_realtime, timing_options)
+from .options import (
+    add_bus_arguments,
+    add_plant_arguments,
+    add_timing_arguments,
+    bus_config,
+    check_realtime,
+    timing_options,
+)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

@@ -7,8 +7,13 @@ from pathlib import Path
 from hybridiag.errors import InputError
 from hybridiag.formats.registry import FIGURE_SUFFIXES, LOG_OUT_SUFFIXES, TABLE_SUFFIXES
 
-from .options import (add_drive_arguments, add_frames_argument, add_timing_arguments, check_frames,
-                      timing_options)
+from .options import (
+    add_drive_arguments,
+    add_frames_argument,
+    add_timing_arguments,
+    check_frames,
+    timing_options,
+)
 
 
 def add_arguments(parser) -> None:
