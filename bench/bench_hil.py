@@ -44,7 +44,8 @@ def main(argv=None) -> int:
     st = r.ecu_stats
     print(f"  ECU thread CPU per sample (receive + C node + send): "
           f"{1e3 * r.ecu_cpu_s / max(st.samples, 1):.3f} ms; node overruns {st.overruns}, "
-          f"late verdicts {st.late_verdicts}, alarms {int(r.verdicts.filter(like='alarm_').to_numpy().any(axis=1).sum())} samples")
+          f"late verdicts {st.late_verdicts}, "
+          f"alarms {int(r.verdicts.filter(like='alarm_').to_numpy().any(axis=1).sum())} samples")
     if a.fast_duration:
         f = run_hil(a.cycle, a.system, faults=["f_em_R=-0.5@30"], duration=a.fast_duration, realtime=0.0)
         k = len(f.verdicts)

@@ -1,7 +1,8 @@
 """can-utils' canplayer -> vcan0 -> ``hybridiag ecu``, one drive per system (marked ``vcan``; slow).
 
 The round trip a new user tries first: ``hybridiag sim --out x.log`` writes a candump log
-of a 100 s FTP75 drive with a fault of the system at 60 s (HD_CANPLAYER_S for longer), canplayer plays it onto vcan0
+of a 100 s FTP75 drive with a fault of the system at 60 s (HD_CANPLAYER_S for longer),
+canplayer plays it onto vcan0
 in real time inside ``vcan-vm`` (an emulated CPU, slow like a telematics gateway: it
 spreads one burst over several ms) while ``hybridiag ecu`` listens. The host then checks
 that the node kept up (samples = 80 x duration within 0.1 %), raised no alarm before the
@@ -46,8 +47,9 @@ def guest(d: Path) -> int:
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     hb = [PY, "-m", "hybridiag"]
     for system, _fault in DRIVES:
-        ecu = subprocess.Popen(hb + ["ecu", "--system", system, "--interface", "socketcan", "--channel", "vcan0",
-                                     "--out", str(d / f"{system}.parquet"), "--log", str(d / f"{system}.rec.log"),
+        ecu = subprocess.Popen(hb + ["ecu", "--system", system, "--interface", "socketcan",
+                                     "--channel", "vcan0", "--out", str(d / f"{system}.parquet"),
+                                     "--log", str(d / f"{system}.rec.log"),
                                      "--idle-stop", "3"],
                                env=env, stderr=subprocess.PIPE, text=True)
         t0 = time.monotonic()
@@ -174,7 +176,8 @@ def test_canplayer_drives_into_the_ecu_keep_up_and_end_as_offline_replay():
             n_want = round(DURATION * 80) + 1
             assert abs(len(live) - n_bus) <= 0.001 * n_bus, (system, len(live), n_bus, info)
             if abs(len(live) - n_want) > 0.001 * n_want:
-                unjudged.append(f"{system}: canplayer stretched the drive to {len(live)} samples for {n_want}")
+                unjudged.append(f"{system}: canplayer stretched the drive to {len(live)} samples "
+                                f"for {n_want}")
             assert live[f"dtc_{system}"].iloc[-1] == want, (system, info)
     finally:
         shutil.rmtree(d, ignore_errors=True)

@@ -164,4 +164,5 @@ def _plant_process(cycle, faults, seed, duration, given, realtime, noise, frames
         raise HybridiagError(f"plant process failed: {p.stderr.strip().splitlines()[-1:] or p.returncode}")
     flat = frames.reshape(-1)
     idx = codec.lookup(flat["id"], flat["ext"])
-    return {codec.messages[i].name: int(np.count_nonzero(idx == i)) for i in sorted(set(idx.tolist())) if i >= 0}
+    return {codec.messages[i].name: int(np.count_nonzero(idx == i))
+            for i in sorted(set(idx.tolist())) if i >= 0}
