@@ -67,7 +67,8 @@ typedef float hd_real;
 #define HD_F_B_U_SENS_A 5
 #define HD_F_B_U_SENS_B 6
 #define HD_F_GB_W_SENS 7
-#define HD_N_FAULTS 8
+#define HD_F_EM_K 8 /* chapter 6, (6.2a) */
+#define HD_N_FAULTS 9
 
 /* Sizes. */
 #define HD_MAX_TESTS 6   /* tests per system (DS3 has 6) */

@@ -32,6 +32,8 @@ PUBLIC_HEADERS = [
     "hd_can.h",
     "hd_can_default.h",
     "hd_sampler.h",
+    "hd_ekf.h",
+    "hd_ds4_calib_default.h",
 ]
 
 # Deterministic floating point (DESIGN.md): no contraction, no fast-math.

@@ -36,6 +36,7 @@ DIAG_INPUTS: tuple[str, ...] = (
 FAULTS: tuple[str, ...] = (
     "f_em_ka", "f_em_R", "f_pe", "f_b_sc",
     "f_em_U_sens", "f_b_U_sens_a", "f_b_U_sens_b", "f_gb_w_sens",
+    "f_em_k",
 )
 
 SYSTEMS: tuple[str, ...] = ("ds1", "ds2", "ds3")

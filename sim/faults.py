@@ -19,7 +19,7 @@ SENSOR_FAULTS = {
     "f_b_U_sens_b": "U_b_sens_b",
     "f_gb_w_sens": "w_gb_sens",
 }
-PARAMETER_FAULTS = ("f_em_ka", "f_em_R", "f_pe", "f_b_sc")
+PARAMETER_FAULTS = ("f_em_ka", "f_em_R", "f_pe", "f_b_sc", "f_em_k")
 
 
 @dataclass(frozen=True)
@@ -72,7 +72,7 @@ def validate(f: Fault, params: dict) -> Fault:
         raise InputError(f"fault {f.name}: size and onset must be finite")
     if t0 < 0:
         raise InputError(f"fault {f.name}: onset {t0} s is negative")
-    if f.name in ("f_em_ka", "f_em_R") and size <= -1.0:
+    if f.name in ("f_em_ka", "f_em_R", "f_em_k") and size <= -1.0:
         raise InputError(f"fault {f.name}: size must be > -1 (the parameter is (1+f) times nominal)")
     if f.name == "f_b_sc":
         n = round((1.0 + size) * int(params["battery"]["n_cells"]))

@@ -6,13 +6,14 @@ A machine provides
 - ``controller()`` -> ``ctrl(T_em_req, w_em_sens) -> u_ctrl``: the local controller,
   nominal parameters, run once per 80 Hz sample; ``u_ctrl`` is published as ``U_em_ctrl``;
 - ``initial_state(T_em_req, w_em)``: the steady state that delivers T_em_req;
-- ``plant(f_em_ka, f_em_R, f_pe, dt)`` -> ``step(x, u_ctrl, w_em, U_b) -> (x_next, U_em,
+- ``plant(f_em_ka, f_em_R, f_pe, dt, f_em_k)`` -> ``step(x, u_ctrl, w_em, U_b, T_em_req) -> (x_next, U_em,
   I_em, T_em, P_el, P_cu, P_k)``: outputs at the current instant from the state x
   (sample convention of docs/model.md) and the state one step dt later; ``P_el`` is the
   electrical power taken from the DC link, ``P_cu`` and ``P_k`` the losses, with
   ``P_el = T_em w_em + P_cu + P_k``. ``U_b`` is the battery voltage of the previous
   step (the map-based machine's torque limits and losses depend on it, (3.1)-(3.2); the
-  DC machine ignores it). A new closure is built whenever a fault starts, so the hot
+  DC machine ignores it, and T_em_req, which the map machine takes as its input,
+  Fig 6.2). A new closure is built whenever a fault starts, so the hot
   loop never looks up an attribute.
 """
 
@@ -68,7 +69,9 @@ class DCMachine:
     def initial_state(self, T_em_req: float, w_em: float) -> float:
         return self.controller()(T_em_req, w_em)
 
-    def plant(self, f_em_ka: float, f_em_R: float, f_pe: float, dt: float):
+    def plant(self, f_em_ka: float, f_em_R: float, f_pe: float, dt: float, f_em_k: float = 0.0):
+        if f_em_k != 0.0:
+            raise ParameterError("f_em_k is a fault of the map machine (6.2a); the DC machine has f_em_ka (4.3a)")
         ka = (1.0 + f_em_ka) * self.ka  # (4.3a)
         R = (1.0 + f_em_R) * self.R  # (4.3b)
         pe = 1.0 + f_pe  # (4.3c) on the delivered voltage
@@ -76,7 +79,7 @@ class DCMachine:
         a = math.exp(-dt / self.tau)  # exact ZOH lag of (2.22)
         b = 1.0 - a
 
-        def step(x: float, u_ctrl: float, w_em: float, U_b: float):
+        def step(x: float, u_ctrl: float, w_em: float, U_b: float, T_req: float = 0.0):
             U = pe * u_ctrl
             I = (x - ki * w_em) / R  # (2.25)
             T = ka * I  # (2.23)
@@ -85,9 +88,39 @@ class DCMachine:
         return step
 
 
+MACHINES = {"dc": 1, "map": 3}  # --machine NAME -> params em.model
+
+
+def with_machine(p: dict, machine: str | None) -> dict:
+    """Parameters for the machine named ``dc`` (em.model 1, chapters 4-5) or ``map``
+    (em.model 3, chapter 6): a copy whose em.model, u_em and J_em are the chosen
+    machine's (the EMS and the drivetrain read them there). None or 'dc' with a
+    model-1 file returns p itself."""
+    if machine is None:
+        return p
+    if machine not in MACHINES:
+        raise ParameterError(f"unknown machine '{machine}' (valid: {', '.join(MACHINES)})")
+    model = MACHINES[machine]
+    if int(p["em"].get("model", 1)) == model:
+        return p
+    q = dict(p)
+    em = dict(p["em"])
+    em["model"] = model
+    if model == 3:
+        em["u_em"] = float(p["em_map"]["u_em"])
+        em["J_em"] = float(p["em_map"]["J_em"])
+    q["em"] = em
+    return q
+
+
 def make_machine(p: dict):
-    """The machine named by params em.model (1 = electricmotor_quasistatic2)."""
+    """The machine named by params em.model (1 = electricmotor_quasistatic2, 3 = map-based
+    PMSM of 3.5.2 with the fault model of 6.2)."""
     model = int(p["em"].get("model", 1))
     if model == 1:
         return DCMachine(p)
-    raise ParameterError(f"em.model = {model}: only 1 (electricmotor_quasistatic2) is implemented so far")
+    if model == 3:
+        from .pmsm import MapMachine
+
+        return MapMachine(p)
+    raise ParameterError(f"em.model = {model}: 1 (electricmotor_quasistatic2) or 3 (map-based PMSM)")

@@ -121,7 +121,7 @@ def run(vref, sin_a, fault_events, nz_we, nz_wem, nz_ib, p, substeps):
     g_r = g * r_w
 
     # --- faults: parameter values held in locals, rebuilt at each onset
-    f_now = {"f_em_ka": 0.0, "f_em_R": 0.0, "f_pe": 0.0, "f_b_sc": 0.0}
+    f_now = {"f_em_ka": 0.0, "f_em_R": 0.0, "f_pe": 0.0, "f_b_sc": 0.0, "f_em_k": 0.0}
     events = [e for e in fault_events if e[1] in f_now]
     ev_i = 0
     k_ev = events[0][0] if events else -1
@@ -184,7 +184,7 @@ def run(vref, sin_a, fault_events, nz_we, nz_wem, nz_ib, p, substeps):
                 f_now[events[ev_i][1]] = events[ev_i][2]
                 ev_i += 1
             k_ev = events[ev_i][0] if ev_i < len(events) else -1
-            em_step = machine.plant(f_now["f_em_ka"], f_now["f_em_R"], f_now["f_pe"], dt)
+            em_step = machine.plant(f_now["f_em_ka"], f_now["f_em_R"], f_now["f_pe"], dt, f_now["f_em_k"])
             n_c = int(round((1.0 + f_now["f_b_sc"]) * n_cells0))  # (4.3d)
         vr = vref[k]
         sa = sin_a[k]
@@ -290,6 +290,7 @@ def run(vref, sin_a, fault_events, nz_we, nz_wem, nz_ib, p, substeps):
         if ice < 0.0:
             ice = 0.0  # an injector cannot take fuel out
         Uc = em_ctrl(Temr, w_em_s)
+        Temr_k = Temr  # the request of this sample (the map machine's input, Fig 6.2)
         Ter = Ter_n
         Temr = Temr_n
 
@@ -304,7 +305,7 @@ def run(vref, sin_a, fault_events, nz_we, nz_wem, nz_ib, p, substeps):
         for j in range(N):
             # electric machine (2.22)-(2.26), battery root (docs/model.md)
             w_em = u_em * w_mj
-            x_n, U_em, I_em, T_em, P_el, P_cu, P_k = em_step(x_em, Uc, w_em, U_b)
+            x_n, U_em, I_em, T_em, P_el, P_cu, P_k = em_step(x_em, Uc, w_em, U_b, Temr_k)
             i = bisect_right(soc_x, soc) - 1
             if i < 0:
                 Uoc = soc_y[0]

@@ -6,12 +6,13 @@ import math
 
 import numpy as np
 
-from hybridiag.errors import InputError
+from hybridiag.errors import InputError, ParameterError
 from hybridiag.signals import CONTROL, SENSORS
 
 from . import plant
 from .cycle import load_cycle
 from .faults import SENSOR_FAULTS, as_faults
+from .machines import with_machine
 from .sensors import MEASURES, draw_noise
 
 TRUE_SIGNALS = (
@@ -33,20 +34,28 @@ def _params(params):
 
 
 def simulate(cycle, faults=(), seed=0, noise=True, duration=None, params=None, substeps=None,
-             with_ledger=False):
+             with_ledger=False, machine=None):
     """Simulate the truck on ``cycle`` ('ftp75' | 'highway' | CSV path | DataFrame).
 
     faults: Fault objects or strings 'f_em_R=-0.5@400' | 'f_em_R@400' | 'f_em_R'.
     duration: seconds from the start (None = the whole cycle). substeps: plant steps per
     80 Hz sample (None = params timing.sim_substeps). Returns a DataFrame at 80 Hz; its
     ``attrs["energy"]`` holds the energy ledger (J) of the run. ``with_ledger=True``
-    returns (DataFrame, ledger) instead.
+    returns (DataFrame, ledger) instead. machine: 'dc' (electricmotor_quasistatic2,
+    chapters 4-5) or 'map' (the map-based PMSM of chapter 6); None = params em.model.
     """
     import pandas as pd
 
-    p = _params(params)
+    try:
+        p = with_machine(_params(params), machine)
+    except ParameterError as e:
+        raise InputError(str(e)) from None
     cyc = load_cycle(cycle)
     flist = as_faults(faults, p)
+    wrong = "f_em_ka" if int(p["em"].get("model", 1)) == 3 else "f_em_k"
+    if any(f.name == wrong for f in flist):
+        raise InputError(f"fault {wrong} does not exist in the {'map' if wrong == 'f_em_ka' else 'dc'} "
+                         f"machine (f_em_ka: DC machine (4.3a), f_em_k: map machine (6.2a))")
     try:
         seed = int(seed)
     except (TypeError, ValueError):

@@ -39,7 +39,7 @@ SPN_BASE = 520192    # first manufacturer-specific SPN
 FMI_OUT_OF_CALIBRATION = 13
 FMI_CONDITION_EXISTS = 31
 
-ALL_FAULTS: tuple[str, ...] = S.FAULTS + ("f_em_k",)
+ALL_FAULTS: tuple[str, ...] = S.FAULTS
 FAULT_DTC: dict[str, tuple[int, int]] = {
     f: (SPN_BASE + i, FMI_OUT_OF_CALIBRATION if f.endswith("_sens") or "_sens_" in f
         else FMI_CONDITION_EXISTS)

@@ -1,0 +1,203 @@
+/* Chapter 6: map-based PMSM model (6.15)-(6.17) and the one-state EKFs (6.19)-(6.29). */
+#include "hd_ekf.h"
+#include "hd_math.h"
+
+/* Index i in 0..n-2 and fraction f in [0, 1] of x on a uniform grid, clamped. */
+static int32_t grid_cell(hd_real x, hd_real x0, hd_real dx, int32_t n, hd_real *f)
+{
+    const hd_real u = (x - x0) / dx;
+    hd_real fl;
+    if (!(u > (hd_real)0)) { /* also NaN: the caller guards, this keeps the index sane */
+        *f = (hd_real)0;
+        return 0;
+    }
+    if (u >= (hd_real)(n - 1)) {
+        *f = (hd_real)1;
+        return n - 2;
+    }
+    fl = hd_floor(u);
+    *f = u - fl;
+    return (int32_t)fl;
+}
+
+hd_real hd_pmsm_loss(const hd_pmsm_map *m, hd_real T, hd_real w, hd_real U_b)
+{
+    hd_real ft, fw, fu, acc[2];
+    const int32_t it = grid_cell(T, m->T0, m->dT, HD_PMSM_NT, &ft);
+    const int32_t iw = grid_cell(hd_fabs(w), m->w0, m->dw, HD_PMSM_NW, &fw);
+    const int32_t iu = grid_cell(U_b, m->U0, m->dU, HD_PMSM_NU, &fu);
+    int32_t q;
+    for (q = 0; q < 2; q++) { /* trilinear: two bilinear planes in (T, w), then U_b */
+        const hd_real *p = &m->P_loss[((iu + q) * HD_PMSM_NW + iw) * HD_PMSM_NT + it];
+        const hd_real a = p[0] + ft * (p[1] - p[0]);
+        const hd_real b = p[HD_PMSM_NT] + ft * (p[HD_PMSM_NT + 1] - p[HD_PMSM_NT]);
+        acc[q] = a + fw * (b - a);
+    }
+    return acc[0] + fu * (acc[1] - acc[0]);
+}
+
+static hd_real bilinear(const hd_real *tab, int32_t iw, hd_real fw, int32_t iu, hd_real fu)
+{
+    const hd_real *p0 = &tab[iu * HD_PMSM_NW + iw];
+    const hd_real *p1 = &tab[(iu + 1) * HD_PMSM_NW + iw];
+    const hd_real a = p0[0] + fw * (p0[1] - p0[0]);
+    const hd_real b = p1[0] + fw * (p1[1] - p1[0]);
+    return a + fu * (b - a);
+}
+
+void hd_pmsm_limits(const hd_pmsm_map *m, hd_real w, hd_real U_b, hd_real *T_min, hd_real *T_max)
+{
+    hd_real fw, fu;
+    const int32_t iw = grid_cell(hd_fabs(w), m->w0, m->dw, HD_PMSM_NW, &fw);
+    const int32_t iu = grid_cell(U_b, m->U0, m->dU, HD_PMSM_NU, &fu);
+    *T_min = bilinear(m->T_min, iw, fw, iu, fu);
+    *T_max = bilinear(m->T_max, iw, fw, iu, fu);
+}
+
+/* The machine's parameters when observer j's fault is x (the other two zero) (6.2). */
+typedef struct {
+    hd_real k, R, pe;
+} machine;
+
+static machine machine_of(const hd_ds4_calib *cal, int32_t j, hd_real x)
+{
+    machine e;
+    e.k = cal->k * ((hd_real)1 + (j == HD_DS4_OBS_K ? x : (hd_real)0));     /* (6.2a) */
+    e.R = cal->R_em * ((hd_real)1 + (j == HD_DS4_OBS_R ? x : (hd_real)0));  /* (6.2b) */
+    e.pe = (hd_real)1 + (j == HD_DS4_OBS_PE ? x : (hd_real)0);              /* (6.2c) */
+    return e;
+}
+
+/* T_lim of (6.4)-(6.6), (3.2) for machine e; lo/hi are the limits at this sample. */
+static hd_real torque_lim(const hd_ds4_calib *cal, const machine *e, const hd_ds4_meas *m,
+                          hd_real lo, hd_real hi)
+{
+    const hd_real k0 = cal->k, R0 = cal->R_em, w = m->w_em;
+    const hd_real U0 = (m->T_em_req / k0 + cal->c_f * w / k0) * R0 + k0 * w;        /* (6.6) */
+    const hd_real dT = e->k / e->R * (e->pe * U0 - e->k * w) - k0 / R0 * (U0 - k0 * w); /* (6.5) */
+    return hd_clamp(m->T_em_req + dT, lo, hi);                                       /* (3.2) */
+}
+
+/* P_em,e of (6.15) at delivered torque T for machine e (3.4)-(3.5), (6.8)-(6.9). */
+static hd_real power_el(const hd_ds4_calib *cal, const machine *e, const hd_ds4_meas *m, hd_real T)
+{
+    const hd_real s = T + cal->c_f * m->w_em;
+    const hd_real dP = (e->R / (e->k * e->k) - cal->R_em / (cal->k * cal->k)) * s * s; /* (6.9) */
+    return T * m->w_em + hd_pmsm_loss(&cal->map, T, m->w_em, m->U_b) + dP;
+}
+
+int32_t hd_ds4_calib_check(const hd_ds4_calib *cal)
+{
+    int32_t j, i;
+    bool ok = cal != NULL;
+    if (ok) {
+        ok = cal->k > (hd_real)0 && cal->R_em > (hd_real)0 && cal->c_f >= (hd_real)0 &&
+             cal->a_T >= (hd_real)0 && cal->a_T < (hd_real)1 && cal->eps > (hd_real)0 &&
+             cal->U_b_min > (hd_real)0 && cal->w_min >= (hd_real)0 && cal->a_r >= (hd_real)0 &&
+             cal->a_r < (hd_real)1 && cal->x_lim > (hd_real)0 && cal->x_lim < (hd_real)1 &&
+             cal->P_max > (hd_real)0 && cal->R_T > (hd_real)0 && cal->R_I > (hd_real)0 &&
+             cal->map.dT > (hd_real)0 && cal->map.dw > (hd_real)0 && cal->map.dU > (hd_real)0;
+        for (j = 0; ok && j < HD_DS4_N_TESTS; j++) {
+            ok = cal->P0[j] > (hd_real)0 && cal->P0[j] <= cal->P_max && cal->Q[j] >= (hd_real)0 &&
+                 cal->cusum[j].nu >= (hd_real)0 && cal->cusum[j].J > (hd_real)0;
+        }
+        for (i = 0; ok && i < HD_PMSM_NU * HD_PMSM_NW; i++) {
+            ok = hd_isfinite(cal->map.T_max[i]) && hd_isfinite(cal->map.T_min[i]) &&
+                 cal->map.T_min[i] <= cal->map.T_max[i];
+        }
+        for (i = 0; ok && i < HD_PMSM_NU * HD_PMSM_NW * HD_PMSM_NT; i++) {
+            ok = hd_isfinite(cal->map.P_loss[i]);
+        }
+    }
+    return ok ? HD_OK : HD_ERR_CALIB;
+}
+
+void hd_ekf_reset(const hd_ds4_calib *cal, int32_t j, hd_ekf *e)
+{
+    e->x = (hd_real)0;
+    e->P = cal->P0[j];
+    e->s = (hd_real)0;
+    e->ds = (hd_real)0;
+    e->rf = (hd_real)0;
+    e->live = false;
+}
+
+void hd_ekf_pause(hd_ekf *e) { e->live = false; }
+
+hd_real hd_ekf_step(const hd_ds4_calib *cal, int32_t j, hd_ekf *e, const hd_ds4_meas *m)
+{
+    const hd_real h = (hd_real)0.5 * cal->eps;
+    const machine mc = machine_of(cal, j, e->x);
+    const machine mp = machine_of(cal, j, e->x + h);
+    const machine mm = machine_of(cal, j, e->x - h);
+    hd_real lo, hi, dTl, H1, H2, S11, S12, S22, det, K1, K2, e1, e2, x_new, r, P;
+    hd_pmsm_limits(&cal->map, m->w_em, m->U_b, &lo, &hi);
+    dTl = (torque_lim(cal, &mp, m, lo, hi) - torque_lim(cal, &mm, m, lo, hi)) / cal->eps; /* (6.26) */
+    if (!e->live) { /* (re)start: the lag state from the measured torque */
+        e->s = m->T_em;
+        e->ds = dTl;
+        e->live = true;
+    }
+    /* y^ = h(x1, G(x1, u), u) (6.17) with the lagged torque; H = dh/dx1 (6.24)-(6.26) */
+    e1 = m->T_em - e->s;
+    e2 = m->I_b - power_el(cal, &mc, m, e->s) / m->U_b;
+    H1 = e->ds;
+    H2 = (power_el(cal, &mp, m, e->s + h * e->ds) - power_el(cal, &mm, m, e->s - h * e->ds)) /
+         (cal->eps * m->U_b);
+    /* K = P H^T (H P H^T + R)^-1 (6.22, with the inverse), 2x2 inverse in closed form;
+     * det = P (H1^2 R_I + H2^2 R_T) + R_T R_I > 0 */
+    S11 = H1 * H1 * e->P + cal->R_T;
+    S12 = H1 * H2 * e->P;
+    S22 = H2 * H2 * e->P + cal->R_I;
+    det = S11 * S22 - S12 * S12;
+    K1 = e->P * (H1 * S22 - H2 * S12) / det;
+    K2 = e->P * (H2 * S11 - H1 * S12) / det;
+    /* x1 = x1 + K (y - y^) (6.21); r = the change of the estimate (6.29) */
+    x_new = hd_clamp(e->x + K1 * e1 + K2 * e2, -cal->x_lim, cal->x_lim);
+    if (!hd_isfinite(x_new)) {
+        x_new = e->x; /* unreachable with finite inputs; keeps the state sane */
+    }
+    r = x_new - e->x;
+    e->x = x_new;
+    e->rf = cal->a_r * e->rf + ((hd_real)1 - cal->a_r) * r;
+    /* P = (1 - K H) P (6.23), then P = P + Q (6.28); x1 kept (6.27) */
+    P = ((hd_real)1 - K1 * H1 - K2 * H2) * e->P + cal->Q[j];
+    e->P = hd_clamp(hd_isfinite(P) ? P : cal->P_max, (hd_real)1e-12, cal->P_max);
+    /* the lag (3.3) of T_lim at the updated estimate, and its sensitivity */
+    {
+        const machine mn = machine_of(cal, j, e->x);
+        const machine mnp = machine_of(cal, j, e->x + h);
+        const machine mnm = machine_of(cal, j, e->x - h);
+        const hd_real Tl = torque_lim(cal, &mn, m, lo, hi);
+        dTl = (torque_lim(cal, &mnp, m, lo, hi) - torque_lim(cal, &mnm, m, lo, hi)) / cal->eps;
+        e->s = cal->a_T * e->s + ((hd_real)1 - cal->a_T) * Tl;
+        e->ds = cal->a_T * e->ds + ((hd_real)1 - cal->a_T) * dTl;
+    }
+    return r;
+}
+
+int32_t hd_ds4_observers_run(const hd_ds4_calib *cal, hd_ekf *ekf, const hd_ds4_meas *m,
+                             const uint8_t *valid, hd_real *r, hd_real *x, int32_t n)
+{
+    int32_t i, j;
+    if (cal == NULL || ekf == NULL || m == NULL || valid == NULL || r == NULL || x == NULL || n < 0) {
+        return HD_ERR_ARG;
+    }
+    for (i = 0; i < n; i++) {
+        const hd_ds4_meas *mi = &m[i];
+        const bool ok = valid[i] != 0u && hd_isfinite(mi->T_em_req) && hd_isfinite(mi->w_em) &&
+                        hd_isfinite(mi->U_b) && hd_isfinite(mi->T_em) && hd_isfinite(mi->I_b) &&
+                        mi->U_b >= cal->U_b_min && hd_fabs(mi->w_em) >= cal->w_min;
+        for (j = 0; j < HD_DS4_N_TESTS; j++) {
+            if (ok) {
+                (void)hd_ekf_step(cal, j, &ekf[j], mi);
+                r[3 * i + j] = ekf[j].rf;
+            } else {
+                hd_ekf_pause(&ekf[j]);
+                r[3 * i + j] = (hd_real)0;
+            }
+            x[3 * i + j] = ekf[j].x;
+        }
+    }
+    return n;
+}
