@@ -1,0 +1,201 @@
+#!/usr/bin/env python3
+"""Tune Diagnosis system 4 (chapter 6) by the procedure of 4.1.2, on tuning seeds only.
+
+1. Drives on the TUNING seeds (>= 100; the campaign's seeds 0-9 are evaluation seeds),
+   both built-in cycles, fault-free and with each chapter 6 fault (-3 %, -3 %, -1 %) at
+   400 s, simulated once with the map machine (cached under out/ds4_tune/).
+2. For each candidate observer setting (process noise Q per observer, lag tau_r of the
+   residual) the C observers run over every drive (hybridiag.observers).
+3. Per test: nu = the QUANTILE of the fault-free lagged |r| (so E{s} < 0 fault-free),
+   J = MARGIN x the largest fault-free CUSUM T of the tuning drives.
+4. Candidates are ranked by (missed signature alarms, non-signature alarms at the end of
+   the drive, mean detection time) on the faulty tuning drives.
+
+    python tools/tune_ds4.py [--seeds 100-104] [--write]
+
+--write puts the chosen Q, tau_r, nu and J into hybridiag/data/params.toml and
+regenerates the C calibration (tools/gen_ds4_calib.py).
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import math
+import re
+import subprocess
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+PARAMS = ROOT / "hybridiag" / "data" / "params.toml"
+CACHE = ROOT / "out" / "ds4_tune"
+CYCLES = ("ftp75", "highway")
+FAULTS = {"f_em_k": -0.03, "f_em_R": -0.03, "f_pe": -0.01}  # 6.6
+SIGNATURE = {  # Table 6.1: tests (0-based) that react to each fault
+    "f_em_k": (1, 2), "f_em_R": (0, 2), "f_pe": (0, 1),
+}
+T0 = 400.0
+QUANTILES = (0.99, 0.999)
+MARGIN = 2.0
+Q_GRID = (1e-10, 3e-10, 1e-9)
+TAU_GRID = (1.0, 2.0, 5.0)
+DEBOUNCE = 2400  # samples a single fault must be diagnosed alone to become a DTC: diagnosis.ds4.debounce (30 s)
+COLS = ["t", "T_em_req", "w_em_sens", "U_b_sens_a", "T_em_sens", "I_b_sens"]
+
+
+def parse_seeds(text: str) -> list[int]:
+    if "-" in text:
+        a, b = text.split("-")
+        return list(range(int(a), int(b) + 1))
+    return [int(x) for x in text.split(",")]
+
+
+def _sim(job):
+    cycle, seed, fault = job
+    path = CACHE / f"{cycle}_{seed}_{fault or 'none'}.parquet"
+    if not path.exists():
+        from hybridiag.sim.simulate import simulate
+
+        faults = [f"{fault}={FAULTS[fault]}@{T0}"] if fault else []
+        d = simulate(cycle, faults=faults, seed=seed, machine="map")
+        d[COLS].to_parquet(path)
+    return job, path
+
+
+def _cusum_1(a: np.ndarray) -> np.ndarray:
+    """Page's T = max(0, T + a) in closed form: T_n = S_n - min(0, min_{m<=n} S_m)."""
+    S = np.cumsum(a)
+    return S - np.minimum.accumulate(np.minimum(S, 0.0))
+
+
+def first_dtc(alarms: np.ndarray):
+    """The first fault confirmed by Table 6.1 isolation and the debounce, or None."""
+    names = list(FAULTS)
+    cand = np.ones((len(alarms), 3), dtype=bool)
+    for f_i, f in enumerate(names):
+        for j in range(3):
+            if j not in SIGNATURE[f]:
+                cand[:, f_i] &= ~alarms[:, j]  # an alarmed test outside f's signature rules f out
+    cand &= alarms.any(axis=1)[:, None]
+    alone = cand.sum(axis=1) == 1
+    who = np.argmax(cand, axis=1)
+    run = 0
+    for i in range(len(alarms)):
+        run = run + 1 if alone[i] and (i > 0 and alone[i - 1] and who[i] == who[i - 1]) else (1 if alone[i] else 0)
+        if run >= DEBOUNCE:
+            return names[who[i]]
+    return None
+
+
+def calib(Q: tuple, tau_r: float, base_lib):
+    from hybridiag._core import load_core
+
+    ffi, lib = load_core("float")
+    c = ffi.new("hd_ds4_calib *")
+    ffi.memmove(c, lib.hd_ds4_calib_default_ptr(), ffi.sizeof("hd_ds4_calib"))
+    for j in range(3):
+        c.Q[j] = Q[j]
+    c.a_r = math.exp(-0.0125 / tau_r) if tau_r > 0 else 0.0
+    return c
+
+
+def evaluate(drives: dict, Q: tuple, tau_r: float, quantile: float):
+    from hybridiag.observers import run_observers
+
+    c = calib(Q, tau_r, None)
+    res = {key: run_observers(df, calib=c) for key, df in drives.items()}
+    ff = [r for (cy, s, f), (r, x) in res.items() if f is None]
+    allff = np.concatenate(ff)
+    nu = np.quantile(np.abs(allff), quantile, axis=0)
+    Tmax = np.zeros(3)
+    for r in ff:
+        for j in range(3):
+            Tmax[j] = max(Tmax[j], _cusum_1(np.abs(r[:, j]) - nu[j]).max())
+    J = MARGIN * np.maximum(Tmax, nu * 80.0)  # at least 1 s worth of nu
+    missed = wrong = wrong_dtc = 0
+    det, est_err = [], []
+    for (cy, s, f), (r, x) in res.items():
+        if f is None:
+            continue
+        k0 = int(round(T0 / 0.0125))
+        alarms = np.column_stack([_cusum_1(np.abs(r[:, j]) - nu[j]) > J[j] for j in range(3)])
+        dtc = first_dtc(alarms)
+        wrong_dtc += int(dtc != f)
+        for j in range(3):
+            alarm = alarms[:, j]
+            if j in SIGNATURE[f]:
+                hit = np.flatnonzero(alarm[k0:])
+                if len(hit) == 0:
+                    missed += 1
+                else:
+                    det.append(hit[0] * 0.0125)
+            else:
+                wrong += int(alarm[-80 * 60:].any())  # still alarmed in the last minute
+        jf = list(FAULTS).index(f)
+        est_err.append(abs(x[-1, jf] - FAULTS[f]) / abs(FAULTS[f]))
+    return {"Q": Q, "tau_r": tau_r, "q": quantile, "nu": nu, "J": J, "missed": missed,
+            "wrong": wrong, "wrong_dtc": wrong_dtc, "det_mean": float(np.mean(det)) if det else math.inf,
+            "est_err_max": float(np.max(est_err))}
+
+
+def write(best: dict, seeds: list[int]) -> None:
+    text = PARAMS.read_text()
+    tag = f"tuned by tools/tune_ds4.py (4.1.2 procedure, seeds {seeds[0]}-{seeds[-1]}, both cycles)"
+
+    def sub(key, value, unit, origin):
+        nonlocal text
+        pat = re.compile(rf"^{key} = \{{.*\}}$", re.M)
+        if not pat.search(text[text.index("[diagnosis.ds4]"):]):
+            raise SystemExit(f"tune_ds4: {key} not found in [diagnosis.ds4]")
+        start = text.index("[diagnosis.ds4]")
+        head, tail = text[:start], text[start:]
+        tail = pat.sub(f'{key} = {{ {value}, unit = "{unit}", origin = "{origin}" }}', tail, count=1)
+        text = head + tail
+
+    sub("Q", f"value = [{', '.join(f'{q:.3g}' for q in best['Q'])}]", "1/sample", tag)
+    sub("tau_r", f"value = {best['tau_r']}", "s",
+        "departure: lag on r (6.29) before the CUSUM (docs/ch6.md); " + tag)
+    for j in range(3):
+        sub(f"t{j + 1}", f"nu = {best['nu'][j]:.4g}, J = {best['J'][j]:.4g}", "-",
+            f"{tag}: nu = q{best['q']} of fault-free lagged |r|, J = {MARGIN:g} x max fault-free T")
+    PARAMS.write_text(text)
+    subprocess.run([sys.executable, str(ROOT / "tools" / "gen_ds4_calib.py")], check=True)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", default="100-104")
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--write", action="store_true")
+    a = ap.parse_args(argv)
+    seeds = parse_seeds(a.seeds)
+    if min(seeds) < 100:
+        raise SystemExit("tune_ds4: tuning seeds start at 100 (0-9 are evaluation seeds)")
+    CACHE.mkdir(parents=True, exist_ok=True)
+    jobs = [(c, s, f) for c in CYCLES for s in seeds for f in (None, *FAULTS)]
+    with ProcessPoolExecutor(a.jobs) as ex:
+        paths = dict(ex.map(_sim, jobs))
+    drives = {k: pd.read_parquet(p) for k, p in paths.items()}
+    rows = []
+    for Q, tau, q in itertools.product(Q_GRID, TAU_GRID, QUANTILES):
+        e = evaluate(drives, (Q, Q, Q), tau, q)
+        rows.append(e)
+        print(f"Q {Q:.0e} tau_r {tau:4.1f} q {q}: missed {e['missed']:2d} wrong {e['wrong']:2d} "
+              f"wrong DTC {e['wrong_dtc']:2d} "
+              f"det {e['det_mean']:6.1f} s  est err max {100 * e['est_err_max']:.1f} %", flush=True)
+    best = min(rows, key=lambda e: (e["missed"] + e["wrong"] + e["wrong_dtc"], e["est_err_max"] > 0.05,
+                                    e["det_mean"]))
+    print(f"best: Q {best['Q'][0]:.0e} tau_r {best['tau_r']} q {best['q']} nu {best['nu']} J {best['J']}")
+    if a.write:
+        write(best, seeds)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
