@@ -16,10 +16,11 @@ import numpy as np
 import pandas as pd
 
 from hybridiag.errors import HybridiagError, InputError
+from hybridiag.formats.registry import DEFAULT_CHUNK, FIGURE_SUFFIXES, check_output
+from hybridiag.formats.report import ReadReport
+from hybridiag.validate import in_range
 
-from .pipeline import MAX_GAP_S, ReplayInfo, stream, systems_of
-from .readers import DEFAULT_CHUNK
-from .report import ReadReport
+from .pipeline import MAX_GAP_RANGE, MAX_GAP_S, ReplayInfo, stream, systems_of
 from .sinks import Sink, check_out
 from .summary import Summary, row, text
 
@@ -164,16 +165,15 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--jobs must be >= 1, got {args.jobs}")
     if args.chunk < 1000:
         raise InputError(f"--chunk must be >= 1000 frames, got {args.chunk}")
-    if args.max_gap <= 0:
-        raise InputError(f"--max-gap must be > 0 s, got {args.max_gap}")
+    in_range(args.max_gap, "--max-gap", MAX_GAP_RANGE[0], MAX_GAP_RANGE[1], unit="s")
     if args.start is not None and args.start < 0:
         raise InputError(f"--start must be >= 0 s, got {args.start}")
     if args.end is not None and args.start is not None and args.end <= args.start:
         raise InputError(f"--end ({args.end}) must be after --start ({args.start})")
     if args.out:
         check_out(args.out)
-    if args.plot and not args.plot.lower().endswith((".png", ".svg", ".pdf")):
-        raise InputError(f"--plot {args.plot}: give a .png, .svg or .pdf file")
+    if args.plot:
+        check_output(args.plot, FIGURE_SUFFIXES, "--plot")
     for log in args.logs:
         if not os.path.isfile(log):
             raise InputError(f"{log}: no such file")
