@@ -33,6 +33,8 @@ const hd_ds4_calib hd_ds4_calib_default = {
     (hd_real)1.0,
     /* .cusum: diagnosis.ds4.t1..t3 nu, J */
     {{(hd_real)1e-05, (hd_real)0.001}, {(hd_real)1e-05, (hd_real)0.001}, {(hd_real)1e-05, (hd_real)0.001}},
+    /* .debounce_n: diagnosis.ds4.debounce / Ts */
+    2400,
     /* .map: em_map.map_file (pmsm_map.json) */
     {
         (hd_real)-240.0,

@@ -101,6 +101,7 @@ int32_t hd_ds4_calib_check(const hd_ds4_calib *cal)
             ok = cal->P0[j] > (hd_real)0 && cal->P0[j] <= cal->P_max && cal->Q[j] >= (hd_real)0 &&
                  cal->cusum[j].nu >= (hd_real)0 && cal->cusum[j].J > (hd_real)0;
         }
+        ok = ok && cal->debounce_n >= 1;
         for (i = 0; ok && i < HD_PMSM_NU * HD_PMSM_NW; i++) {
             ok = hd_isfinite(cal->map.T_max[i]) && hd_isfinite(cal->map.T_min[i]) &&
                  cal->map.T_min[i] <= cal->map.T_max[i];

@@ -83,6 +83,7 @@ typedef struct {
     hd_real R_T;      /* variance of T_em,sens, Nm^2, > 0 */
     hd_real R_I;      /* variance of I_b,sens (incl. what U_b,sens noise adds to P/U_b), A^2, > 0 */
     hd_cusum_cfg cusum[HD_DS4_N_TESTS]; /* nu, J of Tests 1-3 on r (6.29), unit of the fault */
+    int32_t debounce_n; /* samples a fault must be diagnosed alone to become a DTC, >= 1 */
     hd_pmsm_map map;
 } hd_ds4_calib;
 

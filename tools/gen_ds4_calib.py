@@ -80,6 +80,7 @@ def render_c(p: dict) -> str:
         (_lit(dg["R_I"]), "R_I", "diagnosis.ds4.R_I"),
         ("{" + ", ".join(f"{{{_lit(t['nu'])}, {_lit(t['J'])}}}" for t in tests) + "}", "cusum",
          "diagnosis.ds4.t1..t3 nu, J"),
+        (str(max(1, int(round(dg["debounce"] / Ts)))), "debounce_n", "diagnosis.ds4.debounce / Ts"),
         ("{\n        " + ",\n        ".join([
             _lit(m["T0"]), _lit(m["dT"]), _lit(m["w0"]), _lit(m["dw"]), _lit(m["U0"]), _lit(m["dU"]),
             _arr(flat3), _arr(flat2(m["T_max"])), _arr(flat2(m["T_min"]))]) + "}",
