@@ -34,6 +34,7 @@ PUBLIC_HEADERS = [
     "hd_sampler.h",
     "hd_ekf.h",
     "hd_ds4_calib_default.h",
+    "hd_ds4.h",
 ]
 
 # Deterministic floating point (DESIGN.md): no contraction, no fast-math.

@@ -11,7 +11,7 @@
 4. Candidates are ranked by (missed signature alarms, non-signature alarms at the end of
    the drive, mean detection time) on the faulty tuning drives.
 
-    python tools/tune_ds4.py [--seeds 100-104] [--write]
+    python tools/tune_ds4.py [--seeds 100-102] [--write]
 
 --write puts the chosen Q, tau_r, nu and J into hybridiag/data/params.toml and
 regenerates the C calibration (tools/gen_ds4_calib.py).
@@ -36,6 +36,10 @@ sys.path.insert(0, str(ROOT))
 PARAMS = ROOT / "hybridiag" / "data" / "params.toml"
 CACHE = ROOT / "out" / "ds4_tune"
 CYCLES = ("ftp75", "highway")
+# the highway drive is cut to its first 2400 s for tuning: 2 cores shared by many jobs
+# make the full 5400 s drive ~1 min of simulation each; 2000 s after the onset is
+# still 5x the longest wrong single-fault diagnosis seen
+DURATION = {"ftp75": None, "highway": 2400.0}
 FAULTS = {"f_em_k": -0.03, "f_em_R": -0.03, "f_pe": -0.01}  # 6.6
 SIGNATURE = {  # Table 6.1: tests (0-based) that react to each fault
     "f_em_k": (1, 2), "f_em_R": (0, 2), "f_pe": (0, 1),
@@ -58,12 +62,13 @@ def parse_seeds(text: str) -> list[int]:
 
 def _sim(job):
     cycle, seed, fault = job
-    path = CACHE / f"{cycle}_{seed}_{fault or 'none'}.parquet"
+    dur = DURATION[cycle]
+    path = CACHE / f"{cycle}{'' if dur is None else f'_{dur:g}s'}_{seed}_{fault or 'none'}.parquet"
     if not path.exists():
         from hybridiag.sim.simulate import simulate
 
         faults = [f"{fault}={FAULTS[fault]}@{T0}"] if fault else []
-        d = simulate(cycle, faults=faults, seed=seed, machine="map")
+        d = simulate(cycle, faults=faults, seed=seed, machine="map", duration=dur)
         d[COLS].to_parquet(path)
     return job, path
 
@@ -170,7 +175,7 @@ def write(best: dict, seeds: list[int]) -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", default="100-104")
+    ap.add_argument("--seeds", default="100-102")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--write", action="store_true")
     a = ap.parse_args(argv)
