@@ -80,13 +80,13 @@ def main(argv=None) -> int:
             for c in a.cycles.split(",") for s in _seeds(a.seeds) for f in (None, *FAULTS)]
     t = time.perf_counter()
     rows = []
+    a.out.parent.mkdir(parents=True, exist_ok=True)
     with ProcessPoolExecutor(a.jobs) as ex:
         for row in ex.map(run_one, jobs):
             rows.append(row)
             print(row, flush=True)
+            pd.DataFrame(rows).to_csv(a.out, index=False)  # partial results survive
     df = pd.DataFrame(rows)
-    a.out.parent.mkdir(parents=True, exist_ok=True)
-    df.to_csv(a.out, index=False)
     print(f"\n{len(df)} runs in {time.perf_counter() - t:.0f} s wall -> {a.out}\n")
     faulty = df[df.fault != "none"]
     ff = df[df.fault == "none"]

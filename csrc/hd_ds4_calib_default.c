@@ -18,13 +18,13 @@ const hd_ds4_calib hd_ds4_calib_default = {
     /* .w_min: diagnosis.ds4.w_min */
     (hd_real)50.0,
     /* .a_r: exp(-Ts / diagnosis.ds4.tau_r), 0 when tau_r = 0 */
-    (hd_real)0.9937694906233947,
+    (hd_real)0.9875778004938814,
     /* .x_lim: diagnosis.ds4.x_lim */
     (hd_real)0.5,
     /* .P0: diagnosis.ds4.P0 */
     {(hd_real)1e-06, (hd_real)1e-06, (hd_real)1e-06},
     /* .Q: diagnosis.ds4.Q */
-    {(hd_real)1e-10, (hd_real)1e-10, (hd_real)1e-10},
+    {(hd_real)3e-10, (hd_real)3e-10, (hd_real)3e-10},
     /* .P_max: diagnosis.ds4.P_max */
     (hd_real)0.01,
     /* .R_T: diagnosis.ds4.R_T */
@@ -32,7 +32,7 @@ const hd_ds4_calib hd_ds4_calib_default = {
     /* .R_I: diagnosis.ds4.R_I */
     (hd_real)1.0,
     /* .cusum: diagnosis.ds4.t1..t3 nu, J */
-    {{(hd_real)1e-05, (hd_real)0.001}, {(hd_real)1e-05, (hd_real)0.001}, {(hd_real)1e-05, (hd_real)0.001}},
+    {{(hd_real)2.461e-06, (hd_real)0.0007893}, {(hd_real)4.725e-06, (hd_real)0.005799}, {(hd_real)2.39e-06, (hd_real)0.0006516}},
     /* .debounce_n: diagnosis.ds4.debounce / Ts */
     2400,
     /* .map: em_map.map_file (pmsm_map.json) */
