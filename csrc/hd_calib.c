@@ -26,6 +26,10 @@ int32_t hd_calib_check(const hd_calib *cal)
               in(cal->U_em_min, 1e-3, 1e4) &&
               cal->ds1_t2_min_gear >= 1 && cal->ds1_t2_min_gear <= HD_N_GEARS && cal->settle_n >= 0 &&
               cal->holdoff_n >= 0 && cal->debounce_n >= 1;
+    for (i = 0; i < HD_N_SYSTEMS; i++) {
+        ok = ok && cal->debounce_sys_n[i] >= 1;
+    }
+    ok = ok && (cal->ds4 == NULL || hd_ds4_calib_check(cal->ds4) == HD_OK);
     for (i = 0; i < HD_UOC_N; i++) {
         ok = ok && in(cal->U_oc_soc[i], 0.0, 1.0) && in(cal->U_oc[i], 0.0, 100.0);
         if (i > 0) {

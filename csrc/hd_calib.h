@@ -11,6 +11,7 @@
 #define HD_CALIB_H
 #include "hd_types.h"
 #include "hd_cusum.h"
+#include "hd_ekf.h"
 
 typedef struct {
     hd_real Ts;          /* sample time, s, > 0 (0.0125) */
@@ -72,6 +73,12 @@ typedef struct {
     int32_t debounce_n;  /* samples a fault must be diagnosed alone to become a DTC, >= 1 */
     /* CUSUM nu and J per system (index HD_SYS_x - 1) and test (Tables 4.3, 4.5, 4.7) */
     hd_cusum_cfg cusum[HD_N_SYSTEMS][HD_MAX_TESTS];
+    /* samples a fault must be diagnosed alone to become a DTC, per system (index
+     * HD_SYS_x - 1), >= 1: debounce_n unless params gives diagnosis.debounce_<sys> */
+    int32_t debounce_sys_n[HD_N_SYSTEMS];
+    /* chapter 6: map and observers of DS4 (hd_ekf.h), not owned; NULL makes DS4's tests
+     * invalid */
+    const hd_ds4_calib *ds4;
 } hd_calib;
 
 /* 0 if every field is in its range, else HD_ERR_CALIB. Bounded work. Every hd_real field

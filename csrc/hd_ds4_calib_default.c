@@ -11,30 +11,26 @@ const hd_ds4_calib hd_ds4_calib_default = {
     (hd_real)0.0029,
     /* .a_T: exp(-Ts / em_map.tau_em) */
     (hd_real)0.7788007830714049,
-    /* .eps: diagnosis.ds4.eps */
+    /* .eps: observers.eps */
     (hd_real)0.001,
-    /* .U_b_min: diagnosis.ds4.U_b_min */
+    /* .U_b_min: observers.U_b_min */
     (hd_real)100.0,
-    /* .w_min: diagnosis.ds4.w_min */
+    /* .w_min: observers.w_min */
     (hd_real)50.0,
-    /* .a_r: exp(-Ts / diagnosis.ds4.tau_r), 0 when tau_r = 0 */
+    /* .a_r: exp(-Ts / observers.tau_r), 0 when tau_r = 0 */
     (hd_real)0.9875778004938814,
-    /* .x_lim: diagnosis.ds4.x_lim */
+    /* .x_lim: observers.x_lim */
     (hd_real)0.5,
-    /* .P0: diagnosis.ds4.P0 */
+    /* .P0: observers.P0 */
     {(hd_real)1e-06, (hd_real)1e-06, (hd_real)1e-06},
-    /* .Q: diagnosis.ds4.Q */
+    /* .Q: observers.Q */
     {(hd_real)3e-10, (hd_real)3e-10, (hd_real)3e-10},
-    /* .P_max: diagnosis.ds4.P_max */
+    /* .P_max: observers.P_max */
     (hd_real)0.01,
-    /* .R_T: diagnosis.ds4.R_T */
+    /* .R_T: observers.R_T */
     (hd_real)0.8,
-    /* .R_I: diagnosis.ds4.R_I */
+    /* .R_I: observers.R_I */
     (hd_real)1.0,
-    /* .cusum: diagnosis.ds4.t1..t3 nu, J */
-    {{(hd_real)2.461e-06, (hd_real)0.0007893}, {(hd_real)4.725e-06, (hd_real)0.005799}, {(hd_real)2.39e-06, (hd_real)0.0006516}},
-    /* .debounce_n: diagnosis.ds4.debounce / Ts */
-    2400,
     /* .map: em_map.map_file (pmsm_map.json) */
     {
         (hd_real)-240.0,

@@ -98,10 +98,8 @@ int32_t hd_ds4_calib_check(const hd_ds4_calib *cal)
              cal->P_max > (hd_real)0 && cal->R_T > (hd_real)0 && cal->R_I > (hd_real)0 &&
              cal->map.dT > (hd_real)0 && cal->map.dw > (hd_real)0 && cal->map.dU > (hd_real)0;
         for (j = 0; ok && j < HD_DS4_N_TESTS; j++) {
-            ok = cal->P0[j] > (hd_real)0 && cal->P0[j] <= cal->P_max && cal->Q[j] >= (hd_real)0 &&
-                 cal->cusum[j].nu >= (hd_real)0 && cal->cusum[j].J > (hd_real)0;
+            ok = cal->P0[j] > (hd_real)0 && cal->P0[j] <= cal->P_max && cal->Q[j] >= (hd_real)0;
         }
-        ok = ok && cal->debounce_n >= 1;
         for (i = 0; ok && i < HD_PMSM_NU * HD_PMSM_NW; i++) {
             ok = hd_isfinite(cal->map.T_max[i]) && hd_isfinite(cal->map.T_min[i]) &&
                  cal->map.T_min[i] <= cal->map.T_max[i];

@@ -18,7 +18,8 @@
  * (6.21) with K = P H^T (H P H^T + R)^-1 ((6.22) with the inverse, THESIS_MAP), P =
  * (1 - K H) P (6.23), H by the central difference (6.26) with step eps; time update
  * x1 = x1 (6.27), P = P + Q (6.28). The residual of test j is the change of the
- * estimate r = K (y - y^) (6.29); CUSUM (4.1)-(4.2) and Table 6.1 do the rest.
+ * estimate r = K (y - y^) (6.29); CUSUM (4.1)-(4.2) and Table 6.1 do the rest
+ * (csrc/hd_ds4.c, the tests of Diagnosis system 4, run by hd_runtime.c).
  *
  * Departure: r passes a first-order lag a_r = exp(-Ts/tau_r) before the CUSUM, rf =
  * a_r rf + (1 - a_r) r (a_r = 0 is the thesis's r). The observer that matches the
@@ -43,7 +44,6 @@
 #ifndef HD_EKF_H
 #define HD_EKF_H
 #include "hd_types.h"
-#include "hd_cusum.h"
 
 #define HD_PMSM_NT 25 /* torque breakpoints of the loss map */
 #define HD_PMSM_NW 20 /* speed breakpoints */
@@ -66,7 +66,8 @@ typedef struct {
     hd_real T_min[HD_PMSM_NU * HD_PMSM_NW];  /* Nm, [iU][iw], generator limit, <= 0 */
 } hd_pmsm_map;
 
-/* Calibration of Diagnosis system 4. Const, may live in flash. */
+/* Calibration of the observers of Diagnosis system 4 (their CUSUM nu, J and the DTC
+ * debounce are the runtime's, hd_calib.h). Const, may live in flash. */
 typedef struct {
     hd_real k;        /* nominal k of (3.13)/(6.2a), Nm/A, > 0 */
     hd_real R_em;     /* nominal R_em of (6.2b), ohm, > 0 */
@@ -82,8 +83,6 @@ typedef struct {
     hd_real P_max;    /* P is kept <= P_max, > 0 */
     hd_real R_T;      /* variance of T_em,sens, Nm^2, > 0 */
     hd_real R_I;      /* variance of I_b,sens (incl. what U_b,sens noise adds to P/U_b), A^2, > 0 */
-    hd_cusum_cfg cusum[HD_DS4_N_TESTS]; /* nu, J of Tests 1-3 on r (6.29), unit of the fault */
-    int32_t debounce_n; /* samples a fault must be diagnosed alone to become a DTC, >= 1 */
     hd_pmsm_map map;
 } hd_ds4_calib;
 

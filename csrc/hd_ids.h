@@ -8,7 +8,8 @@
 #define HD_SYS_DS1 1 /* Diagnosis system 1, 4.5.1, 4.6.1, Tables 4.3-4.4 */
 #define HD_SYS_DS2 2 /* Diagnosis system 2, 4.5.2, 4.6.2, Appendix B.1, Tables 4.5-4.6 */
 #define HD_SYS_DS3 3 /* Diagnosis system 3, 4.5.3, 4.6.3, Appendix B.2-B.5, Tables 4.7-4.8 */
-#define HD_N_SYSTEMS 3
+#define HD_SYS_DS4 4 /* Diagnosis system 4, 6.4-6.5, (6.19)-(6.29), Table 6.1 */
+#define HD_N_SYSTEMS 4
 #define HD_MAX_TESTS 6 /* tests of the largest system */
 
 /* Inputs: index of each field of hd_input (hd_input.h), = hybridiag.signals.DIAG_INPUTS.

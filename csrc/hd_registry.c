@@ -85,6 +85,25 @@ static const hd_test_def ds3_tests[6] = {
      HD_BIT(HD_F_EM_KA) | HD_BIT(HD_F_EM_R) | HD_BIT(HD_F_PE) | HD_BIT(HD_F_B_SC) | HD_BIT(HD_F_B_U_SENS_B)},
 };
 
+/* Diagnosis system 4 (6.4-6.5, (6.19)-(6.29), Table 6.1) */
+static const hd_test_def ds4_tests[3] = {
+    /* t1: r = 100 (f^_em,k,t|t - f^_em,k,t|t-1) of O_em,k (6.29), lagged */
+    {hd_ds4_t1, NULL,
+     HD_BIT(HD_IN_T_EM_REQ) | HD_BIT(HD_IN_W_EM_SENS) | HD_BIT(HD_IN_I_B_SENS) | HD_BIT(HD_IN_T_EM_SENS) | HD_BIT(HD_IN_U_B_SENS_A),
+     0u,
+     HD_BIT(HD_F_EM_R) | HD_BIT(HD_F_PE)},
+    /* t2: r = 100 (f^_em,R,t|t - f^_em,R,t|t-1) of O_em,R (6.29), lagged */
+    {hd_ds4_t2, NULL,
+     HD_BIT(HD_IN_T_EM_REQ) | HD_BIT(HD_IN_W_EM_SENS) | HD_BIT(HD_IN_I_B_SENS) | HD_BIT(HD_IN_T_EM_SENS) | HD_BIT(HD_IN_U_B_SENS_A),
+     0u,
+     HD_BIT(HD_F_PE) | HD_BIT(HD_F_EM_K)},
+    /* t3: r = 100 (f^_pe,t|t - f^_pe,t|t-1) of O_pe (6.29), lagged */
+    {hd_ds4_t3, NULL,
+     HD_BIT(HD_IN_T_EM_REQ) | HD_BIT(HD_IN_W_EM_SENS) | HD_BIT(HD_IN_I_B_SENS) | HD_BIT(HD_IN_T_EM_SENS) | HD_BIT(HD_IN_U_B_SENS_A),
+     0u,
+     HD_BIT(HD_F_EM_R) | HD_BIT(HD_F_EM_K)},
+};
+
 const hd_system hd_systems[HD_N_SYSTEMS] = {
     {4, /* ds1 */
      HD_BIT(HD_F_EM_KA) | HD_BIT(HD_F_EM_R) | HD_BIT(HD_F_PE) | HD_BIT(HD_F_B_SC) | HD_BIT(HD_F_EM_U_SENS),
@@ -98,4 +117,8 @@ const hd_system hd_systems[HD_N_SYSTEMS] = {
      HD_BIT(HD_F_EM_KA) | HD_BIT(HD_F_EM_R) | HD_BIT(HD_F_PE) | HD_BIT(HD_F_B_SC) | HD_BIT(HD_F_B_U_SENS_A) | HD_BIT(HD_F_B_U_SENS_B) | HD_BIT(HD_F_GB_W_SENS),
      HD_BIT(HD_IN_W_GB_SENS) | HD_BIT(HD_IN_U_B_SENS_A) | HD_BIT(HD_IN_U_B_SENS_B),
      ds3_tests},
+    {3, /* ds4 */
+     HD_BIT(HD_F_EM_R) | HD_BIT(HD_F_PE) | HD_BIT(HD_F_EM_K),
+     HD_BIT(HD_IN_W_EM_SENS) | HD_BIT(HD_IN_U_B_SENS_A) | HD_BIT(HD_IN_T_EM_SENS) | HD_BIT(HD_IN_I_B_SENS),
+     ds4_tests},
 };

@@ -28,6 +28,11 @@ bool hd_ds3_t5(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool fir
 bool hd_ds3_t6(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r);
 void hd_ds3_t6_track(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts);
 
+/* ds4: Diagnosis system 4 (6.4-6.5, (6.19)-(6.29), Table 6.1), csrc/hd_ds4.c */
+bool hd_ds4_t1(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r);
+bool hd_ds4_t2(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r);
+bool hd_ds4_t3(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r);
+
 /* The test tables, index HD_SYS_x - 1. */
 extern const hd_system hd_systems[HD_N_SYSTEMS];
 

@@ -184,6 +184,7 @@ void hd_step(hd_state *st, const hd_input *in, hd_output *out)
         sig[i] = def->signature;
         out->r[i] = r;
         out->T[i] = ts->cusum.T;
+        out->est[i] = ts->ekf.x;
         out->Tn[i] = hd_cusum_norm(&ts->cusum, &cfgs[i]); /* (4.12) */
         out->valid |= valid ? HD_BIT(i) : 0u;
         out->alarm |= out->Tn[i] > (hd_real)1 ? HD_BIT(i) : 0u;
@@ -191,7 +192,7 @@ void hd_step(hd_state *st, const hd_input *in, hd_output *out)
 
     out->diag = hd_isolate(sig, sys->n_tests, sys->faults, out->alarm, &out->diag_status);
 
-    /* a fault is confirmed once diagnosed alone for debounce_n samples; latched */
+    /* a fault is confirmed once diagnosed alone for the system's debounce; latched */
     single = (out->diag_status == HD_DIAG_CANDIDATES && (out->diag & (out->diag - 1u)) == 0u) ? out->diag : 0u;
     if (single != 0u && single == st->alone_fault) {
         st->alone_n = st->alone_n < COUNT_CAP ? st->alone_n + 1 : COUNT_CAP;
@@ -202,7 +203,7 @@ void hd_step(hd_state *st, const hd_input *in, hd_output *out)
         }
     }
     st->alone_fault = single;
-    if (single != 0u && st->alone_n >= cal->debounce_n) {
+    if (single != 0u && st->alone_n >= cal->debounce_sys_n[st->system - 1]) {
         st->dtc |= single;
     }
     out->dtc = st->dtc;

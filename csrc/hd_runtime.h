@@ -24,6 +24,7 @@
 #include "hd_filter.h"
 #include "hd_calib.h"
 #include "hd_input.h"
+#include "hd_ekf.h"
 
 /* One 80 Hz sample: hd_input, generated from the one list of inputs (hd_input.h). */
 
@@ -39,6 +40,8 @@ typedef struct {
     uint32_t diag;            /* single-fault candidates, fault bits HD_F_x */
     int32_t diag_status;      /* HD_DIAG_NONE, HD_DIAG_CANDIDATES, HD_DIAG_UNEXPLAINED */
     uint32_t dtc;             /* confirmed faults, latched until hd_clear_dtc / hd_init */
+    hd_real est[HD_MAX_TESTS]; /* estimate of the test's fault where its generator has an
+                                  observer (DS4, hd_ekf.h), -; 0 otherwise */
 } hd_output;
 
 /* Per-test state of a residual generator; read-only for the caller. */
@@ -48,6 +51,7 @@ typedef struct {
     hd_real soc;      /* SoC integrated inside the generator, 0 .. 1 */
     hd_real m_f;      /* fuel used integrated inside the generator, kg */
     hd_cusum cusum;   /* CUSUM state (4.1)-(4.2) */
+    hd_ekf ekf;       /* the observer of a DS4 test (hd_ekf.h); unused by DS1-DS3 */
     bool was_valid;   /* the test was valid at the previous sample */
 } hd_test_state;
 

@@ -26,17 +26,16 @@ PUBLIC_HEADERS = [
     "hd_input.h",
     "hd_cusum.h",
     "hd_filter.h",
+    "hd_ekf.h",
     "hd_calib.h",
     "hd_calib_default.h",
+    "hd_ds4_calib_default.h",
     "hd_isolation.h",
     "hd_runtime.h",
     "hd_version.h",
     "hd_can.h",
     "hd_can_default.h",
     "hd_sampler.h",
-    "hd_ekf.h",
-    "hd_ds4_calib_default.h",
-    "hd_ds4.h",
 ]
 
 # Deterministic floating point (DESIGN.md): no contraction, no fast-math.

@@ -45,59 +45,10 @@ def run_observers(df, precision: str = "float", calib=None) -> tuple[np.ndarray,
     return r.astype(np.float64), x.astype(np.float64)
 
 
-def diagnose_ds4(df, precision: str = "float") -> "pd.DataFrame":
-    """Diagnosis system 4 (csrc/hd_ds4.h) over a table: per test r_/T_/Tn_/valid_/alarm_
-    and est_ds4_tN (the estimate of the test's fault: t1 f_em_k, t2 f_em_R, t3 f_pe),
-    diag_ds4 and dtc_ds4 (fault names joined by '|', '?' unexplained)."""
-    import pandas as pd
+def diagnose_ds4(df, precision: str = "float"):
+    """Diagnosis system 4 over a table through the runtime (hybridiag.Diagnoser('ds4')):
+    per test r_/T_/Tn_/valid_/alarm_ and est_ds4_tN (the estimate of the test's fault:
+    t1 f_em_k, t2 f_em_R, t3 f_pe), diag_ds4 and dtc_ds4."""
+    from .runtime import Diagnoser
 
-    from .signals import DIAG_INPUTS, FAULTS
-
-    ffi, lib = load_core(precision)
-    n = len(df)
-    real = np.float64 if ffi.sizeof("hd_real") == 8 else np.float32
-    in_dt = np.dtype({"names": list(DIAG_INPUTS) + ["valid"],
-                      "formats": [real] * len(DIAG_INPUTS) + [np.uint32],
-                      "offsets": [ffi.offsetof("hd_input", f) for f in (*DIAG_INPUTS, "valid")],
-                      "itemsize": ffi.sizeof("hd_input")})
-    inp = np.zeros(n, dtype=in_dt)
-    valid = np.zeros(n, dtype=np.uint32)
-    for i, name in enumerate(DIAG_INPUTS):
-        if name in df:
-            v = np.asarray(df[name], dtype=np.float64)
-            ok = np.isfinite(v)
-            inp[name] = np.where(ok, v, 0.0)
-            valid |= ok.astype(np.uint32) << np.uint32(i)
-    inp["valid"] = valid
-    out_fields = [("r", (real, 3)), ("est", (real, 3)), ("T", (real, 3)), ("Tn", (real, 3)),
-                  ("valid", np.uint32), ("alarm", np.uint32), ("diag", np.uint32),
-                  ("diag_status", np.int32), ("dtc", np.uint32)]
-    out_dt = np.dtype({"names": [f for f, _ in out_fields], "formats": [t for _, t in out_fields],
-                       "offsets": [ffi.offsetof("hd_ds4_output", f) for f, _ in out_fields],
-                       "itemsize": ffi.sizeof("hd_ds4_output")})
-    out = np.zeros(n, dtype=out_dt)
-    st = ffi.new("hd_ds4_state *")
-    if lib.hd_ds4_init(st, lib.hd_ds4_calib_default_ptr()) != 0:
-        raise InputError("the DS4 calibration is out of its ranges (hd_ekf.h)")
-    if n:
-        lib.hd_ds4_run(st, ffi.from_buffer("hd_input[]", inp), ffi.from_buffer("hd_ds4_output[]", out), n)
-
-    def names(mask, status=None):
-        res = []
-        for m, s in zip(mask, status if status is not None else np.where(mask != 0, 1, 0)):
-            res.append("" if s == 0 else "?" if s == 2 else "|".join(
-                FAULTS[j] for j in range(len(FAULTS)) if (int(m) >> j) & 1))
-        return res
-
-    data = {}
-    if "t" in df:
-        data["t"] = np.asarray(df["t"])
-    for q in ("r", "T", "Tn", "est"):
-        for i in range(3):
-            data[f"{q}_ds4_t{i + 1}"] = out[q][:, i].astype(np.float64)
-    for q in ("valid", "alarm"):
-        for i in range(3):
-            data[f"{q}_ds4_t{i + 1}"] = ((out[q] >> np.uint32(i)) & 1).astype(bool)
-    data["diag_ds4"] = names(out["diag"], out["diag_status"])
-    data["dtc_ds4"] = names(out["dtc"])
-    return pd.DataFrame(data, index=df.index)
+    return Diagnoser("ds4", precision).run(df)

@@ -41,6 +41,16 @@ def core_systems(lib) -> dict[str, int]:
 
 
 
+def _has_estimates(system: str) -> bool:
+    """The declaration says its tests report estimates (hybridiag/data/systems/*.toml)."""
+    from . import systems
+
+    try:
+        return bool(systems.spec(system).estimates)
+    except InputError:  # a system compiled from declarations outside the package
+        return False
+
+
 class Diagnoser:
     """One diagnosis system (``'ds1'``, ``'ds2'``, ``'ds3'``: hybridiag.systems.SYSTEMS)
     running in the C core.
@@ -93,6 +103,8 @@ class Diagnoser:
         self.required: tuple[str, ...] = ("gear",) + tuple(
             x for i, x in enumerate(DIAG_INPUTS) if x != "gear" and (sensors[0] >> i) & 1)
         self._diag_none, self._diag_unexplained = int(lib.HD_DIAG_NONE), int(lib.HD_DIAG_UNEXPLAINED)
+        # systems whose tests estimate their fault (DS4's observers) add est_<sys>_<t>
+        self.estimates = _has_estimates(system)
 
         real = np.float64 if ffi.sizeof("hd_real") == 8 else np.float32
         self._real = real
@@ -106,6 +118,7 @@ class Diagnoser:
         out_fields = [
             ("r", (real, m)), ("T", (real, m)), ("Tn", (real, m)), ("valid", np.uint32),
             ("alarm", np.uint32), ("diag", np.uint32), ("diag_status", np.int32), ("dtc", np.uint32),
+            ("est", (real, m)),
         ]
         self._out_dtype = np.dtype({
             "names": [f for f, _ in out_fields],
@@ -134,7 +147,7 @@ class Diagnoser:
         """Output columns of :meth:`run` (without ``t``)."""
         s = self.system
         cols = []
-        for q in ("r", "T", "Tn", "valid", "alarm"):
+        for q in ("r", "T", "Tn", "valid", "alarm") + (("est",) if self.estimates else ()):
             cols += [f"{q}_{s}_{t}" for t in self.tests]
         return cols + [f"diag_{s}", f"dtc_{s}"]
 
@@ -276,9 +289,12 @@ class Diagnoser:
         parts = [
             pd.DataFrame(reals.T, columns=names[:3 * m], copy=False),
             pd.DataFrame(flags.T, columns=names[3 * m:], copy=False),
-            pd.DataFrame({f"diag_{s}": self._names_column(out["diag"], out["diag_status"]),
-                          f"dtc_{s}": self._names_column(out["dtc"], None)}),
         ]
+        if self.estimates:
+            parts.append(pd.DataFrame(out["est"][:, :m].astype(np.float64),
+                                      columns=[f"est_{s}_{t}" for t in self.tests], copy=False))
+        parts.append(pd.DataFrame({f"diag_{s}": self._names_column(out["diag"], out["diag_status"]),
+                                   f"dtc_{s}": self._names_column(out["dtc"], None)}))
         return pd.concat(parts, axis=1)
 
     def _unpack_arrays(self, out: np.ndarray) -> dict[str, np.ndarray]:
@@ -292,6 +308,9 @@ class Diagnoser:
             bits = out[q]
             for i, t in enumerate(self.tests):
                 data[f"{q}_{s}_{t}"] = ((bits >> np.uint32(i)) & np.uint32(1)).astype(bool)
+        if self.estimates:
+            for i, t in enumerate(self.tests):
+                data[f"est_{s}_{t}"] = out["est"][:, i].astype(np.float64)
         data[f"diag_{s}"] = self._masks_to_names(out["diag"], out["diag_status"])
         data[f"dtc_{s}"] = self._masks_to_names(out["dtc"], None)
         return data

@@ -56,6 +56,8 @@ class SystemSpec:
     can_pgn: int                 # first PGN of its test-quantity frames
     tests: tuple[TestSpec, ...]
     path: Path
+    machine: str = "dc"          # the electric machine its model is: "dc" (ch. 4-5) or "map" (ch. 6)
+    estimates: bool = False      # its tests report an estimate of their fault (est_<sys>_<t>)
 
     @property
     def test_names(self) -> tuple[str, ...]:
@@ -111,7 +113,8 @@ def load_file(path: Path) -> SystemSpec:
         d = tomllib.loads(Path(path).read_text())
     except (OSError, tomllib.TOMLDecodeError) as e:
         raise InputError(f"{where}: {e}") from None
-    unknown = set(d) - {"name", "id", "title", "source", "sensors", "faults", "can_pgn", "tests"}
+    unknown = set(d) - {"name", "id", "title", "source", "sensors", "faults", "can_pgn", "tests",
+                        "machine", "estimates"}
     if unknown:
         raise InputError(f"{where}: unknown key(s) {', '.join(sorted(unknown))}")
     name = d.get("name")
@@ -131,7 +134,14 @@ def load_file(path: Path) -> SystemSpec:
         raise InputError(f"{where}: tests must be t1, t2, .. in order")
     if len(tests) > 32:
         raise InputError(f"{where}: at most 32 tests (one bit each)")
+    machine = d.get("machine", "dc")
+    if machine not in ("dc", "map"):
+        raise InputError(f"{where}: machine must be 'dc' or 'map'")
+    estimates = d.get("estimates", False)
+    if not isinstance(estimates, bool):
+        raise InputError(f"{where}: estimates must be true or false")
     spec = SystemSpec(
+        machine=machine, estimates=estimates,
         name=name, id=sid, title=str(d.get("title", name)), source=str(d.get("source", "")),
         sensors=_names(d.get("sensors"), DIAG_INPUTS, "sensors", where),
         faults=faults, can_pgn=pgn,

@@ -49,7 +49,7 @@ def test_map_is_physical_and_eq3_fits_it_only_roughly():
     Tmax = np.array(m["T_max"][iu])
     assert (L >= 0).all()
     # 33 kW class: the motor limit is T w <= 33 kW, and the peak power is near it
-    assert (Tmax * w <= 33000.0 + 1.0).all() and (Tmax * w).max() > 30000.0
+    assert (Tmax * w <= 33000.0 + 5.0).all() and (Tmax * w).max() > 30000.0  # +5 W: 0.01 Nm rounding
     # the maximum torque line moves down with the battery voltage at high speed (3.5.2)
     assert m["T_max"][0][-1] < m["T_max"][-1][-1] - 5.0
     # an efficiency island: the best point is inside the map, not on its edge

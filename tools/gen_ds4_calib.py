@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """Generate csrc/hd_ds4_calib_default.c/.h (the calibration of Diagnosis system 4,
-chapter 6) from hybridiag/data/params.toml ([em_map], [diagnosis.ds4]) and the PMSM
+chapter 6) from hybridiag/data/params.toml ([em_map], [observers]) and the PMSM
 map hybridiag/data/pmsm_map.json: the same numbers the simulator reads.
 
 a_T = exp(-Ts/tau_em) is computed here so the step needs no exp. Deterministic; a
@@ -54,33 +54,29 @@ def _arr(xs, per_line=10) -> str:
 
 
 def render_c(p: dict) -> str:
-    em, dg = p["em_map"], p["diagnosis"]["ds4"]
+    em, dg = p["em_map"], p["observers"]
     m = load_map(str(em["map_file"]))
     if (m["nT"], m["nw"], m["nU"]) != (NT, NW, NU):
         raise SystemExit(f"gen_ds4_calib: the map's grid must be {NT} x {NW} x {NU} (hd_ekf.h)")
     Ts = float(p["timing"]["Ts"])
     flat3 = [v for plane in m["P_loss"] for row in plane for v in row]
     flat2 = lambda t: [v for row in t for v in row]  # noqa: E731
-    tests = [dg[f"t{i + 1}"] for i in range(3)]
     fields = [
         (_lit(em["k"]), "k", "em_map.k"),
         (_lit(em["R_em"]), "R_em", "em_map.R_em"),
         (_lit(em["c_f"]), "c_f", "em_map.c_f"),
         (_lit(math.exp(-Ts / em["tau_em"])), "a_T", "exp(-Ts / em_map.tau_em)"),
-        (_lit(dg["eps"]), "eps", "diagnosis.ds4.eps"),
-        (_lit(dg["U_b_min"]), "U_b_min", "diagnosis.ds4.U_b_min"),
-        (_lit(dg["w_min"]), "w_min", "diagnosis.ds4.w_min"),
+        (_lit(dg["eps"]), "eps", "observers.eps"),
+        (_lit(dg["U_b_min"]), "U_b_min", "observers.U_b_min"),
+        (_lit(dg["w_min"]), "w_min", "observers.w_min"),
         (_lit(math.exp(-Ts / dg["tau_r"]) if dg["tau_r"] > 0 else 0.0), "a_r",
-         "exp(-Ts / diagnosis.ds4.tau_r), 0 when tau_r = 0"),
-        (_lit(dg["x_lim"]), "x_lim", "diagnosis.ds4.x_lim"),
-        ("{" + ", ".join(_lit(x) for x in dg["P0"]) + "}", "P0", "diagnosis.ds4.P0"),
-        ("{" + ", ".join(_lit(x) for x in dg["Q"]) + "}", "Q", "diagnosis.ds4.Q"),
-        (_lit(dg["P_max"]), "P_max", "diagnosis.ds4.P_max"),
-        (_lit(dg["R_T"]), "R_T", "diagnosis.ds4.R_T"),
-        (_lit(dg["R_I"]), "R_I", "diagnosis.ds4.R_I"),
-        ("{" + ", ".join(f"{{{_lit(t['nu'])}, {_lit(t['J'])}}}" for t in tests) + "}", "cusum",
-         "diagnosis.ds4.t1..t3 nu, J"),
-        (str(max(1, int(round(dg["debounce"] / Ts)))), "debounce_n", "diagnosis.ds4.debounce / Ts"),
+         "exp(-Ts / observers.tau_r), 0 when tau_r = 0"),
+        (_lit(dg["x_lim"]), "x_lim", "observers.x_lim"),
+        ("{" + ", ".join(_lit(x) for x in dg["P0"]) + "}", "P0", "observers.P0"),
+        ("{" + ", ".join(_lit(x) for x in dg["Q"]) + "}", "Q", "observers.Q"),
+        (_lit(dg["P_max"]), "P_max", "observers.P_max"),
+        (_lit(dg["R_T"]), "R_T", "observers.R_T"),
+        (_lit(dg["R_I"]), "R_I", "observers.R_I"),
         ("{\n        " + ",\n        ".join([
             _lit(m["T0"]), _lit(m["dT"]), _lit(m["w0"]), _lit(m["dw"]), _lit(m["U0"]), _lit(m["dU"]),
             _arr(flat3), _arr(flat2(m["T_max"])), _arr(flat2(m["T_min"]))]) + "}",

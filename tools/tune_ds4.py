@@ -13,8 +13,9 @@
 
     python tools/tune_ds4.py [--seeds 100-102] [--write]
 
---write puts the chosen Q, tau_r, nu and J into hybridiag/data/params.toml and
-regenerates the C calibration (tools/gen_ds4_calib.py).
+--write puts the chosen Q, tau_r ([observers]), nu and J ([diagnosis.ds4], in % as the
+C residual is 100 x the change of the estimate) into hybridiag/data/params.toml and
+regenerates the C calibration (tools/gen_ds4_calib.py, tools/gen_calib.py).
 """
 
 from __future__ import annotations
@@ -153,12 +154,12 @@ def write(best: dict, seeds: list[int]) -> None:
     text = PARAMS.read_text()
     tag = f"tuned by tools/tune_ds4.py (4.1.2 procedure, seeds {seeds[0]}-{seeds[-1]}, both cycles)"
 
-    def sub(key, value, unit, origin):
+    def sub(key, value, unit, origin, section="[observers]"):
         nonlocal text
         pat = re.compile(rf"^{key} = \{{.*\}}$", re.M)
-        if not pat.search(text[text.index("[diagnosis.ds4]"):]):
-            raise SystemExit(f"tune_ds4: {key} not found in [diagnosis.ds4]")
-        start = text.index("[diagnosis.ds4]")
+        if not pat.search(text[text.index(section):]):
+            raise SystemExit(f"tune_ds4: {key} not found in {section}")
+        start = text.index(section)
         head, tail = text[:start], text[start:]
         tail = pat.sub(f'{key} = {{ {value}, unit = "{unit}", origin = "{origin}" }}', tail, count=1)
         text = head + tail
@@ -167,10 +168,13 @@ def write(best: dict, seeds: list[int]) -> None:
     sub("tau_r", f"value = {best['tau_r']}", "s",
         "departure: lag on r (6.29) before the CUSUM (docs/ch6.md); " + tag)
     for j in range(3):
-        sub(f"t{j + 1}", f"nu = {best['nu'][j]:.4g}, J = {best['J'][j]:.4g}", "-",
-            f"{tag}: nu = q{best['q']} of fault-free lagged |r|, J = {MARGIN:g} x max fault-free T")
+        # the C residual is 100 x the change of the estimate (% of the parameter)
+        sub(f"t{j + 1}", f"nu = {100 * best['nu'][j]:.4g}, J = {100 * best['J'][j]:.4g}", "%",
+            f"{tag}: nu = q{best['q']} of fault-free lagged |r|, J = {MARGIN:g} x max fault-free T; "
+            "r in % of the parameter", section="[diagnosis.ds4]")
     PARAMS.write_text(text)
     subprocess.run([sys.executable, str(ROOT / "tools" / "gen_ds4_calib.py")], check=True)
+    subprocess.run([sys.executable, str(ROOT / "tools" / "gen_calib.py")], check=True)
 
 
 def main(argv=None) -> int:

@@ -1,7 +1,8 @@
-/* Chapter 6 observers (hd_ekf.c) and Diagnosis system 4 (hd_ds4.c) on a synthetic
+/* Chapter 6 observers (hd_ekf.c) and Diagnosis system 4 (hd_ds4.c through the runtime) on a synthetic
  * machine that is the model itself: map lookups, convergence of the matching observer
  * to the true fault, Table 6.1, guards. */
-#include "hd_ds4.h"
+#include "hd_runtime.h"
+#include "hd_calib_default.h"
 #include "hd_ds4_calib_default.h"
 #include "hd_check.h"
 #include <string.h>
@@ -85,17 +86,17 @@ static void test_map(const hd_ds4_calib *cal)
 /* Fault j of size f from t = 100 s: observer j converges to f, the others move. */
 static void test_converges(const hd_ds4_calib *cal, int32_t j, double f)
 {
-    hd_ds4_state st;
-    hd_ds4_output out;
+    hd_state st;
+    hd_output out;
     hd_input in;
     plant p = {0.0, 7u};
     double T_req, w, moved[HD_DS4_N_TESTS] = {0, 0, 0};
     int32_t k, i;
-    CHECK(hd_ds4_init(&st, cal) == HD_OK);
+    CHECK(hd_init(&st, &hd_calib_default, HD_SYS_DS4) == HD_OK);
     for (k = 0; k < 80 * 700; k++) {
         op(k, &T_req, &w);
         plant_sample(cal, &p, j, k >= 80 * 100 ? f : 0.0, T_req, w, 256.0, &in);
-        hd_ds4_step(&st, &in, &out);
+        hd_step(&st, &in, &out);
         CHECK(out.valid == 7u);
         if (k == 80 * 100 - 1) {
             for (i = 0; i < HD_DS4_N_TESTS; i++) {
@@ -119,8 +120,11 @@ static void test_converges(const hd_ds4_calib *cal, int32_t j, double f)
 
 static void test_table(void)
 {
-    uint32_t sig[HD_DS4_N_TESTS];
-    hd_ds4_signatures(sig);
+    uint32_t sig[HD_MAX_TESTS], faults;
+    int32_t n;
+    CHECK(hd_system_info(HD_SYS_DS4, &n, &faults, sig) == HD_OK);
+    CHECK(n == 3);
+    CHECK(faults == ((1u << HD_F_EM_K) | (1u << HD_F_EM_R) | (1u << HD_F_PE)));
     CHECK(sig[0] == ((1u << HD_F_EM_R) | (1u << HD_F_PE)));
     CHECK(sig[1] == ((1u << HD_F_EM_K) | (1u << HD_F_PE)));
     CHECK(sig[2] == ((1u << HD_F_EM_K) | (1u << HD_F_EM_R)));
@@ -128,23 +132,30 @@ static void test_table(void)
 
 static void test_guards(const hd_ds4_calib *cal)
 {
-    hd_ds4_state st;
-    hd_ds4_output out;
+    hd_state st;
+    hd_output out;
     hd_input in;
     plant p = {0.0, 3u};
     int32_t k, i;
     const hd_real bad[4] = {(hd_real)NAN, (hd_real)INFINITY, (hd_real)1e9, (hd_real)0};
-    CHECK(hd_ds4_init(NULL, cal) == HD_ERR_ARG);
-    CHECK(hd_ds4_init(&st, NULL) == HD_ERR_ARG);
     {
-        hd_ds4_calib c2 = *cal;
+        static hd_ds4_calib c2; /* test-only: too big for a small stack */
+        hd_calib cc = hd_calib_default;
+        c2 = *cal;
         c2.R_T = (hd_real)0;
-        CHECK(hd_ds4_init(&st, &c2) == HD_ERR_CALIB);
+        CHECK(hd_ds4_calib_check(&c2) == HD_ERR_CALIB);
+        cc.ds4 = &c2;
+        CHECK(hd_init(&st, &cc, HD_SYS_DS4) == HD_ERR_CALIB);
         c2 = *cal;
         c2.map.P_loss[17] = (hd_real)NAN;
-        CHECK(hd_ds4_init(&st, &c2) == HD_ERR_CALIB);
+        CHECK(hd_init(&st, &cc, HD_SYS_DS4) == HD_ERR_CALIB);
+        cc.ds4 = NULL; /* no map: DS4's tests are invalid, never alarm */
+        CHECK(hd_init(&st, &cc, HD_SYS_DS4) == HD_OK);
+        plant_sample(cal, &p, 0, 0.0, 50.0, 300.0, 256.0, &in);
+        hd_step(&st, &in, &out);
+        CHECK(out.valid == 0u);
     }
-    CHECK(hd_ds4_init(&st, cal) == HD_OK);
+    CHECK(hd_init(&st, &hd_calib_default, HD_SYS_DS4) == HD_OK);
     for (k = 0; k < 4000; k++) {
         plant_sample(cal, &p, 0, 0.0, 50.0, 300.0, 256.0, &in);
         if (k % 7 == 3) {
@@ -159,7 +170,7 @@ static void test_guards(const hd_ds4_calib *cal)
         if (k % 17 == 8) {
             in.valid &= ~(1u << HD_IN_T_EM_SENS);
         }
-        hd_ds4_step(&st, &in, &out);
+        hd_step(&st, &in, &out);
         for (i = 0; i < HD_DS4_N_TESTS; i++) {
             CHECK(isfinite((double)out.r[i]) && isfinite((double)out.est[i]) &&
                   isfinite((double)out.Tn[i]));
@@ -170,14 +181,21 @@ static void test_guards(const hd_ds4_calib *cal)
     }
     CHECK(out.alarm == 0u && out.dtc == 0u);
     CHECK(fabs((double)out.est[0]) < 1e-3);
-    CHECK(hd_ds4_run(&st, NULL, &out, 1) == HD_ERR_ARG);
-    CHECK(hd_ds4_run(&st, &in, &out, -1) == HD_ERR_ARG);
+    {
+        hd_ekf e[3];
+        hd_ds4_meas m;
+        uint8_t v = 1u;
+        hd_real r[3], x[3];
+        CHECK(hd_ds4_observers_run(cal, NULL, &m, &v, r, x, 1) == HD_ERR_ARG);
+        CHECK(hd_ds4_observers_run(cal, e, &m, &v, r, x, -1) == HD_ERR_ARG);
+    }
 }
 
 int main(void)
 {
     const hd_ds4_calib *cal = &hd_ds4_calib_default;
     CHECK(hd_ds4_calib_check(cal) == HD_OK);
+    CHECK(hd_calib_default.ds4 == cal);
     test_map(cal);
     test_table();
     test_converges(cal, HD_DS4_OBS_K, -0.03);
