@@ -46,6 +46,7 @@ class Job:
     systems: tuple[str, ...]
     duration: float | None = None
     plot_dir: str | None = None
+    machine: str = "dc"  # the simulator's machine: the systems' declared one (ds4: map)
 
 
 def system_faults(system: str) -> tuple[str, ...]:
@@ -60,21 +61,27 @@ MAX_SEEDS = 10_000
 def plan(systems: Sequence[str], cycles: Sequence[str], seeds: Iterable[int],
          faults: Sequence[str] | None = None, duration: float | None = None,
          plot_dir: str | None = None) -> list[Job]:
-    """The jobs of a campaign, one per (cycle, fault, seed)."""
-    per_fault: dict[str, list[str]] = {"none": list(systems)}
+    """The jobs of a campaign, one per (cycle, fault, seed, machine): a system is
+    simulated with the machine its declaration names (ds4: the map machine)."""
+    from .systems import spec
+
+    per_fault: dict[tuple[str, str], list[str]] = {}
     for s in systems:
+        m = spec(s).machine
+        per_fault.setdefault(("none", m), []).append(s)
         for f in system_faults(s):
             if faults is None or f in faults:
-                per_fault.setdefault(f, []).append(s)
+                per_fault.setdefault((f, m), []).append(s)
     if faults is not None:
-        unknown = [f for f in faults if f != "none" and f not in per_fault]
+        known = {f for f, _ in per_fault}
+        unknown = [f for f in faults if f != "none" and f not in known]
         if unknown:
             raise InputError(f"fault(s) {', '.join(unknown)} not monitored by {', '.join(systems)}")
-        per_fault = {f: v for f, v in per_fault.items() if f in faults or f == "none"}
+        per_fault = {k: v for k, v in per_fault.items() if k[0] in faults or k[0] == "none"}
     seeds = list(seeds)
     return [
-        Job(c, f, seed, tuple(sy), duration, plot_dir if seed == seeds[0] else None)
-        for c in cycles for f, sy in per_fault.items() for seed in seeds
+        Job(c, f, seed, tuple(sy), duration, plot_dir if seed == seeds[0] else None, m)
+        for c in cycles for (f, m), sy in per_fault.items() for seed in seeds
     ]
 
 
@@ -140,8 +147,11 @@ def run_job(job: Job) -> list[dict]:
 
     p = _params.load()
     t0 = float(p["faults"]["size"]["t_onset"])
-    faults = [] if job.fault == "none" else [Fault(job.fault, float(p["faults"]["size"][job.fault]), t0)]
-    df = simulate(job.cycle, faults=faults, seed=job.seed, noise=True, duration=job.duration)
+    # chapter 6 sizes on the map machine (6.6), Table 4.1 on the DC machine
+    sizes = p["faults"]["size_map"] if job.machine == "map" else p["faults"]["size"]
+    faults = [] if job.fault == "none" else [Fault(job.fault, float(sizes[job.fault]), t0)]
+    df = simulate(job.cycle, faults=faults, seed=job.seed, noise=True, duration=job.duration,
+                  machine=job.machine)
     rows = []
     for system in job.systems:
         d = Diagnoser(system)

@@ -69,10 +69,13 @@ def run_hil(cycle: str = "ftp75", system: str = "ds1", faults=(), seed: int = 0,
             duration: float | None = None, interface: str | None = "virtual",
             channel: str | None = None, realtime: float = 0.0, log: str | None = None,
             out: str | None = None, on_verdicts=None, noise: bool = True,
-            window: int | None = None) -> HilResult:
+            window: int | None = None, machine: str | None = None) -> HilResult:
+    from ..systems import spec
+
     codec = Codec.default()
     wall0 = time.monotonic()
-    df, frames = simulate_frames(cycle, faults, seed, duration, noise=noise, codec=codec)
+    machine = machine or spec(system).machine  # ds4's model is the map machine
+    df, frames = simulate_frames(cycle, faults, seed, duration, noise=noise, codec=codec, machine=machine)
     interface = interface or os.environ.get("CAN_INTERFACE") or "virtual"
     if interface == "virtual":
         channel = channel or f"hybridiag-hil-{uuid.uuid4().hex[:8]}"
@@ -98,7 +101,7 @@ def run_hil(cycle: str = "ftp75", system: str = "ds1", faults=(), seed: int = 0,
                 plant_bus.shutdown()
         else:
             plant_sent = _plant_process(cycle, faults, seed, duration, interface, channel, realtime, noise,
-                                        frames, codec)
+                                        frames, codec, machine)
         # let the ECU take the last frames, then stop it
         deadline = time.monotonic() + 10.0
         n = len(frames) * frames.shape[1]
@@ -118,9 +121,10 @@ def run_hil(cycle: str = "ftp75", system: str = "ds1", faults=(), seed: int = 0,
                      plant_stats.deadline_misses if plant_stats else 0)
 
 
-def _plant_process(cycle, faults, seed, duration, interface, channel, realtime, noise, frames, codec):
+def _plant_process(cycle, faults, seed, duration, interface, channel, realtime, noise, frames, codec,
+                   machine="dc"):
     cmd = [sys.executable, "-m", "hybridiag", "plant", "--cycle", str(cycle), "--seed", str(seed),
-           "--interface", interface, "--realtime", str(realtime)]
+           "--interface", interface, "--realtime", str(realtime), "--machine", machine]
     if channel:
         cmd += ["--channel", channel]
     for f in faults:

@@ -26,7 +26,8 @@ def run(args: argparse.Namespace) -> int:
     check_realtime(args.realtime)
     check_paths(args.out, args.log)
     r = run_hil(args.cycle, args.system, args.fault, args.seed, args.duration, args.interface or "virtual",
-                args.channel, args.realtime, args.log, args.out, noise=not args.no_noise)
+                args.channel, args.realtime, args.log, args.out, noise=not args.no_noise,
+                machine=args.machine)
     if not args.quiet:
         v = r.verdicts
         dtc = v[f"dtc_{args.system}"].iloc[-1] if len(v) else ""

@@ -28,6 +28,9 @@ def add_drive_arguments(p: argparse.ArgumentParser, cycle_required: bool = False
     p.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
     p.add_argument("--duration", type=float, default=None, metavar="S", help="simulate only the first S s")
     p.add_argument("--no-noise", action="store_true", help="noise-free sensors")
+    p.add_argument("--machine", choices=("dc", "map"), default=None,
+                   help="electric machine: dc (electricmotor_quasistatic2, chapters 4-5) or map "
+                        "(the map-based PMSM of chapter 6); default dc, for hil the system's own")
 
 
 def add_plant_arguments(p: argparse.ArgumentParser) -> None:

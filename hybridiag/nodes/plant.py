@@ -28,11 +28,12 @@ VERDICT_TIMEOUT = 10.0       # s without a verdict frame before the plant gives 
 
 
 def simulate_frames(cycle: str, faults=(), seed: int = 0, duration: float | None = None,
-                    noise: bool = True, codec: Codec | None = None) -> tuple[pd.DataFrame, np.ndarray]:
-    """Plant table and its frames, shaped (samples, messages)."""
+                    noise: bool = True, codec: Codec | None = None,
+                    machine: str | None = None) -> tuple[pd.DataFrame, np.ndarray]:
+    """Plant table and its frames, shaped (samples, messages); machine 'dc' | 'map'."""
     from ..sim import simulate
 
-    df = simulate(cycle, faults=faults, seed=seed, noise=noise, duration=duration)
+    df = simulate(cycle, faults=faults, seed=seed, noise=noise, duration=duration, machine=machine)
     c = codec or Codec.default()
     f = c.encode(df).reshape(len(df), -1)
     return df, f

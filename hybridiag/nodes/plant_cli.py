@@ -22,7 +22,8 @@ def run(args: argparse.Namespace) -> int:
     from .plant import PlantNode, simulate_frames
 
     check_realtime(args.realtime)
-    df, frames = simulate_frames(args.cycle, args.fault, args.seed, args.duration, noise=not args.no_noise)
+    df, frames = simulate_frames(args.cycle, args.fault, args.seed, args.duration, noise=not args.no_noise,
+                                 machine=args.machine)
     bus = open_bus(args.interface, args.channel)
     try:
         st = PlantNode(frames, bus, realtime=args.realtime, window=args.window).run()

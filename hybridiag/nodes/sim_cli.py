@@ -28,7 +28,7 @@ def run(args) -> int:
 
     from hybridiag.sim import simulate
 
-    df = simulate(args.cycle, faults=args.fault, seed=args.seed, noise=not args.no_noise,
+    df = simulate(args.cycle, faults=args.fault, seed=args.seed, noise=not args.no_noise, machine=args.machine,
                   duration=args.duration)
     out = Path(args.out)
     if suffix == ".parquet":
