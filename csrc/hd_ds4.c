@@ -32,6 +32,7 @@ static bool observe(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, boo
     if (first) {
         hd_ekf_pause(&ts->ekf); /* the lag state restarts from T_em,sens */
     }
+    hd_pmsm_limits(&d->map, m.w_em, m.U_b, &m.T_min, &m.T_max);
     (void)hd_ekf_step(d, j, &ts->ekf, &m);
     *r = (hd_real)100 * ts->ekf.rf;
     return true;

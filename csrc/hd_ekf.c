@@ -27,10 +27,12 @@ hd_real hd_pmsm_loss(const hd_pmsm_map *m, hd_real T, hd_real w, hd_real U_b)
     const int32_t iw = grid_cell(hd_fabs(w), m->w0, m->dw, HD_PMSM_NW, &fw);
     const int32_t iu = grid_cell(U_b, m->U0, m->dU, HD_PMSM_NU, &fu);
     int32_t q;
+    const hd_real *p;
+    hd_real a, b;
     for (q = 0; q < 2; q++) { /* trilinear: two bilinear planes in (T, w), then U_b */
-        const hd_real *p = &m->P_loss[((iu + q) * HD_PMSM_NW + iw) * HD_PMSM_NT + it];
-        const hd_real a = p[0] + ft * (p[1] - p[0]);
-        const hd_real b = p[HD_PMSM_NT] + ft * (p[HD_PMSM_NT + 1] - p[HD_PMSM_NT]);
+        p = &m->P_loss[((iu + q) * HD_PMSM_NW + iw) * HD_PMSM_NT + it];
+        a = p[0] + ft * (p[1] - p[0]);
+        b = p[HD_PMSM_NT] + ft * (p[HD_PMSM_NT + 1] - p[HD_PMSM_NT]);
         acc[q] = a + fw * (b - a);
     }
     return acc[0] + fu * (acc[1] - acc[0]);
@@ -59,23 +61,19 @@ typedef struct {
     hd_real k, R, pe;
 } machine;
 
-static machine machine_of(const hd_ds4_calib *cal, int32_t j, hd_real x)
+static void machine_of(const hd_ds4_calib *cal, int32_t j, hd_real x, machine *e)
 {
-    machine e;
-    e.k = cal->k * ((hd_real)1 + (j == HD_DS4_OBS_K ? x : (hd_real)0));     /* (6.2a) */
-    e.R = cal->R_em * ((hd_real)1 + (j == HD_DS4_OBS_R ? x : (hd_real)0));  /* (6.2b) */
-    e.pe = (hd_real)1 + (j == HD_DS4_OBS_PE ? x : (hd_real)0);              /* (6.2c) */
-    return e;
+    e->k = cal->k * ((hd_real)1 + (j == HD_DS4_OBS_K ? x : (hd_real)0));     /* (6.2a) */
+    e->R = cal->R_em * ((hd_real)1 + (j == HD_DS4_OBS_R ? x : (hd_real)0));  /* (6.2b) */
+    e->pe = (hd_real)1 + (j == HD_DS4_OBS_PE ? x : (hd_real)0);              /* (6.2c) */
 }
 
-/* T_lim of (6.4)-(6.6), (3.2) for machine e; lo/hi are the limits at this sample. */
-static hd_real torque_lim(const hd_ds4_calib *cal, const machine *e, const hd_ds4_meas *m,
-                          hd_real lo, hd_real hi)
+/* T_lim of (6.4)-(6.6), (3.2) for machine e: U0 = U_ctrl (6.6) and
+ * c = T_req - k0/R0 (U_ctrl - k0 w) are the same for every e at this sample. Few
+ * arguments on purpose: all of them fit in registers, so the step's stack stays static. */
+static hd_real torque_lim(const machine *e, hd_real U0, hd_real w, hd_real c, hd_real lo, hd_real hi)
 {
-    const hd_real k0 = cal->k, R0 = cal->R_em, w = m->w_em;
-    const hd_real U0 = (m->T_em_req / k0 + cal->c_f * w / k0) * R0 + k0 * w;        /* (6.6) */
-    const hd_real dT = e->k / e->R * (e->pe * U0 - e->k * w) - k0 / R0 * (U0 - k0 * w); /* (6.5) */
-    return hd_clamp(m->T_em_req + dT, lo, hi);                                       /* (3.2) */
+    return hd_clamp(c + e->k / e->R * (e->pe * U0 - e->k * w), lo, hi); /* (6.5), (3.2) */
 }
 
 /* P_em,e of (6.15) at delivered torque T for machine e (3.4)-(3.5), (6.8)-(6.9). */
@@ -126,12 +124,16 @@ void hd_ekf_pause(hd_ekf *e) { e->live = false; }
 hd_real hd_ekf_step(const hd_ds4_calib *cal, int32_t j, hd_ekf *e, const hd_ds4_meas *m)
 {
     const hd_real h = (hd_real)0.5 * cal->eps;
-    const machine mc = machine_of(cal, j, e->x);
-    const machine mp = machine_of(cal, j, e->x + h);
-    const machine mm = machine_of(cal, j, e->x - h);
-    hd_real lo, hi, dTl, H1, H2, S11, S12, S22, det, K1, K2, e1, e2, x_new, r, P;
-    hd_pmsm_limits(&cal->map, m->w_em, m->U_b, &lo, &hi);
-    dTl = (torque_lim(cal, &mp, m, lo, hi) - torque_lim(cal, &mm, m, lo, hi)) / cal->eps; /* (6.26) */
+    const hd_real k0 = cal->k, R0 = cal->R_em, w = m->w_em;
+    const hd_real U0 = (m->T_em_req / k0 + cal->c_f * w / k0) * R0 + k0 * w;        /* (6.6) */
+    const hd_real c = m->T_em_req - k0 / R0 * (U0 - k0 * w);                       /* (6.5) */
+    const hd_real lo = m->T_min, hi = m->T_max;
+    machine mc, mp, mm;
+    hd_real dTl, H1, H2, S11, S12, S22, det, K1, K2, e1, e2, x_new, r, P, Tl;
+    machine_of(cal, j, e->x, &mc);
+    machine_of(cal, j, e->x + h, &mp);
+    machine_of(cal, j, e->x - h, &mm);
+    dTl = (torque_lim(&mp, U0, w, c, lo, hi) - torque_lim(&mm, U0, w, c, lo, hi)) / cal->eps; /* (6.26) */
     if (!e->live) { /* (re)start: the lag state from the measured torque */
         e->s = m->T_em;
         e->ds = dTl;
@@ -163,15 +165,13 @@ hd_real hd_ekf_step(const hd_ds4_calib *cal, int32_t j, hd_ekf *e, const hd_ds4_
     P = ((hd_real)1 - K1 * H1 - K2 * H2) * e->P + cal->Q[j];
     e->P = hd_clamp(hd_isfinite(P) ? P : cal->P_max, (hd_real)1e-12, cal->P_max);
     /* the lag (3.3) of T_lim at the updated estimate, and its sensitivity */
-    {
-        const machine mn = machine_of(cal, j, e->x);
-        const machine mnp = machine_of(cal, j, e->x + h);
-        const machine mnm = machine_of(cal, j, e->x - h);
-        const hd_real Tl = torque_lim(cal, &mn, m, lo, hi);
-        dTl = (torque_lim(cal, &mnp, m, lo, hi) - torque_lim(cal, &mnm, m, lo, hi)) / cal->eps;
-        e->s = cal->a_T * e->s + ((hd_real)1 - cal->a_T) * Tl;
-        e->ds = cal->a_T * e->ds + ((hd_real)1 - cal->a_T) * dTl;
-    }
+    machine_of(cal, j, e->x, &mc);
+    machine_of(cal, j, e->x + h, &mp);
+    machine_of(cal, j, e->x - h, &mm);
+    Tl = torque_lim(&mc, U0, w, c, lo, hi);
+    dTl = (torque_lim(&mp, U0, w, c, lo, hi) - torque_lim(&mm, U0, w, c, lo, hi)) / cal->eps;
+    e->s = cal->a_T * e->s + ((hd_real)1 - cal->a_T) * Tl;
+    e->ds = cal->a_T * e->ds + ((hd_real)1 - cal->a_T) * dTl;
     return r;
 }
 
@@ -183,10 +183,14 @@ int32_t hd_ds4_observers_run(const hd_ds4_calib *cal, hd_ekf *ekf, const hd_ds4_
         return HD_ERR_ARG;
     }
     for (i = 0; i < n; i++) {
-        const hd_ds4_meas *mi = &m[i];
+        hd_ds4_meas mi_l = m[i];
+        const hd_ds4_meas *mi = &mi_l;
         const bool ok = valid[i] != 0u && hd_isfinite(mi->T_em_req) && hd_isfinite(mi->w_em) &&
                         hd_isfinite(mi->U_b) && hd_isfinite(mi->T_em) && hd_isfinite(mi->I_b) &&
                         mi->U_b >= cal->U_b_min && hd_fabs(mi->w_em) >= cal->w_min;
+        if (ok) {
+            hd_pmsm_limits(&cal->map, mi_l.w_em, mi_l.U_b, &mi_l.T_min, &mi_l.T_max);
+        }
         for (j = 0; j < HD_DS4_N_TESTS; j++) {
             if (ok) {
                 (void)hd_ekf_step(cal, j, &ekf[j], mi);

@@ -103,6 +103,8 @@ typedef struct {
     hd_real U_b;      /* battery voltage, V (U_b_sens_a) */
     hd_real T_em;     /* T_em_sens, Nm */
     hd_real I_b;      /* I_b_sens, A */
+    hd_real T_min;    /* the torque limits (3.2) at (w_em, U_b): hd_pmsm_limits, Nm */
+    hd_real T_max;
 } hd_ds4_meas;
 
 /* 0 if cal is in its documented ranges, else HD_ERR_CALIB. Bounded work. */
@@ -122,7 +124,8 @@ void hd_ekf_pause(hd_ekf *e);
 /* One sample of observer j: measurement update (6.21)-(6.26), residual r (6.29) and
  * its lag rf, time update (6.27)-(6.28) and the torque lag state for the next sample.
  * m must be finite with U_b >= cal->U_b_min (the caller's validity rule). Returns r
- * (rf is in e->rf). Cannot fail. */
+ * (rf is in e->rf). m->T_min/T_max must hold hd_pmsm_limits of this sample (looked
+ * up once for the three observers). Cannot fail. */
 hd_real hd_ekf_step(const hd_ds4_calib *cal, int32_t j, hd_ekf *e, const hd_ds4_meas *m);
 
 /* The three observers over n samples: sample i is valid if valid[i] != 0, its

@@ -16,7 +16,8 @@ from .errors import InputError
 
 
 def _fields(ffi) -> list[str]:
-    return [name for name, _ in ffi.typeof("hd_calib").fields]
+    """The numeric fields (the pointer to DS4's map and observers is not one)."""
+    return [name for name, f in ffi.typeof("hd_calib").fields if f.type.kind != "pointer"]
 
 
 def as_dict(ffi, cal) -> dict[str, Any]:

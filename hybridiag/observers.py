@@ -28,7 +28,8 @@ def run_observers(df, precision: str = "float", calib=None) -> tuple[np.ndarray,
     valid = np.all(np.isfinite(cols), axis=1).astype(np.uint8)
     cols = np.where(np.isfinite(cols), cols, 0.0)
     dt = np.float64 if precision == "double" else np.float32
-    meas = np.ascontiguousarray(cols.astype(dt))
+    # hd_ds4_meas: the five signals, then T_min, T_max (filled by the core)
+    meas = np.ascontiguousarray(np.column_stack([cols, np.zeros((n, 2))]).astype(dt))
     r = np.zeros((n, 3), dtype=dt)
     x = np.zeros((n, 3), dtype=dt)
     cal = calib if calib is not None else lib.hd_ds4_calib_default_ptr()
