@@ -70,7 +70,7 @@ def _drive(n: int = 800, fault_on: str | None = None, at: int = 400) -> pd.DataF
 
 def test_the_new_system_is_compiled_in(tiny):
     ffi, lib = tiny["core"]
-    assert core_systems(lib) == {"ds1": 1, "ds2": 2, "ds3": 3, "tiny": 4}
+    assert core_systems(lib) == {"ds1": 1, "ds2": 2, "ds3": 3, "ds4": 4, "tiny": 5}
     d = Diagnoser("tiny", core=tiny["core"])
     assert d.tests == ["t1", "t2"]
     assert d.faults == ["f_b_sc", "f_b_U_sens_a", "f_b_U_sens_b"]
@@ -80,7 +80,7 @@ def test_the_new_system_is_compiled_in(tiny):
     }
     assert set(d.required) == {"gear", "I_b_sens", "U_b_sens_a", "U_b_sens_b"}
     cal = lib.hd_calib_default_ptr()
-    assert (cal.cusum[3][0].nu, cal.cusum[3][0].J) == (NU, J)
+    assert (cal.cusum[4][0].nu, cal.cusum[4][0].J) == (NU, J)
     with pytest.raises(Exception, match="needs input column"):
         d.run(_drive().drop(columns=["I_b_sens"]))
 
