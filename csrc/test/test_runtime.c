@@ -30,7 +30,7 @@ int main(void)
     CHECK(hd_init(NULL, &hd_calib_default, HD_SYS_DS1) == HD_ERR_ARG);
     CHECK(hd_init(&st, NULL, HD_SYS_DS1) == HD_ERR_ARG);
     CHECK(hd_init(&st, &hd_calib_default, 0) == HD_ERR_ARG);
-    CHECK(hd_init(&st, &hd_calib_default, 4) == HD_ERR_ARG);
+    CHECK(hd_init(&st, &hd_calib_default, HD_N_SYSTEMS + 1) == HD_ERR_ARG);
     bad = hd_calib_default;
     bad.R_em = 0;
     CHECK(hd_init(&st, &bad, HD_SYS_DS1) == HD_ERR_CALIB);
