@@ -9,7 +9,8 @@
 #define HD_SYS_DS2 2 /* Diagnosis system 2, 4.5.2, 4.6.2, Appendix B.1, Tables 4.5-4.6 */
 #define HD_SYS_DS3 3 /* Diagnosis system 3, 4.5.3, 4.6.3, Appendix B.2-B.5, Tables 4.7-4.8 */
 #define HD_SYS_DS2I 4 /* Diagnosis system 2, integral causality (ICDS), 5.3-5.4 (5.9)-(5.14), Figs 5.2-5.4 */
-#define HD_N_SYSTEMS 4
+#define HD_SYS_DS4 5 /* Diagnosis system 4, 6.4-6.5, (6.19)-(6.29), Table 6.1 */
+#define HD_N_SYSTEMS 5
 #define HD_MAX_TESTS 6 /* tests of the largest system */
 
 /* Inputs: index of each field of hd_input (hd_input.h), = hybridiag.signals.DIAG_INPUTS.
@@ -44,6 +45,7 @@
 #define HD_F_B_U_SENS_A 5
 #define HD_F_B_U_SENS_B 6
 #define HD_F_GB_W_SENS 7
-#define HD_N_FAULTS 8
+#define HD_F_EM_K 8
+#define HD_N_FAULTS 9
 
 #endif

@@ -19,7 +19,7 @@ SENSOR_FAULTS = {
     "f_b_U_sens_b": "U_b_sens_b",
     "f_gb_w_sens": "w_gb_sens",
 }
-PARAMETER_FAULTS = ("f_em_ka", "f_em_R", "f_pe", "f_b_sc")
+PARAMETER_FAULTS = ("f_em_ka", "f_em_R", "f_pe", "f_b_sc", "f_em_k")
 
 
 @dataclass(frozen=True)

@@ -72,7 +72,7 @@ def run_hil(cycle: str = "ftp75", system: str = "ds1", faults=(), seed: int = 0,
             out: str | None = None, on_verdicts=None, noise: bool = True,
             window: int | None = None, bus: dict | None = None, ros2: bool = False,
             meta: dict | None = None, bus_timing: str = "burst",
-            timing: dict | None = None) -> HilResult:
+            timing: dict | None = None, machine: str | None = None) -> HilResult:
     """``interface``/``channel`` and ``bus`` (more python-can keys: bitrate, fd, ...) are
     what the user gave; python-can merges them with its environment and config file
     (hybridiag.can.bus.resolve_config), and with no interface anywhere the run is on an
@@ -87,8 +87,11 @@ def run_hil(cycle: str = "ftp75", system: str = "ds1", faults=(), seed: int = 0,
         if cfg.get("channel") is None:
             given["channel"] = f"hybridiag-hil-{uuid.uuid4().hex[:8]}"
     channel = given.get("channel", cfg.get("channel"))
+    from ..systems import spec
+
+    machine = machine or spec(system).machine  # ds4's model is the map machine
     df, frames = simulate_frames(cycle, faults, seed, duration, noise=noise, codec=codec,
-                                 bus_timing=bus_timing, **(timing or {}))
+                                 bus_timing=bus_timing, machine=machine, **(timing or {}))
     node = EcuNode(system, codec=codec)
     node.on_verdicts = on_verdicts
     ecu_bus = open_bus(**given)
@@ -113,7 +116,7 @@ def run_hil(cycle: str = "ftp75", system: str = "ds1", faults=(), seed: int = 0,
                 plant_bus.shutdown()
         else:
             plant_sent = _plant_process(cycle, faults, seed, duration, given, realtime, noise,
-                                        frames, codec, bus_timing, timing or {})
+                                        frames, codec, bus_timing, timing or {}, machine)
         # let the ECU take the last frames, then stop it
         deadline = time.monotonic() + 10.0
         n = frames.size
@@ -134,10 +137,11 @@ def run_hil(cycle: str = "ftp75", system: str = "ds1", faults=(), seed: int = 0,
 
 
 def _plant_process(cycle, faults, seed, duration, given, realtime, noise, frames, codec,
-                   bus_timing="burst", timing=None):
+                   bus_timing="burst", timing=None, machine="dc"):
     """The plant as a second process, handed the same given bus options (it merges them
     with the same environment and config file) and the same bus timing."""
     cmd = [sys.executable, "-m", "hybridiag", "plant", "--cycle", str(cycle), "--seed", str(seed),
+           "--machine", machine,
            "--realtime", str(realtime), "-q", "--bus-timing", bus_timing]
     timing = timing or {}
     if "jitter" in timing:

@@ -49,7 +49,8 @@ def run(args: argparse.Namespace) -> int:
     mode, kw = timing_options(args)
     r = run_hil(args.cycle, args.system, args.fault, args.seed, args.duration, interface, channel,
                 args.realtime, args.log, args.out, noise=not args.no_noise, bus=given,
-                ros2=args.frames == "ros2", meta=meta, bus_timing=mode, timing=kw)
+                ros2=args.frames == "ros2", meta=meta, bus_timing=mode, timing=kw,
+                machine=args.machine)
     if not args.quiet:
         v = r.verdicts
         dtc = v[f"dtc_{args.system}"].iloc[-1] if len(v) else ""

@@ -36,12 +36,13 @@ VERDICT_TIMEOUT = 10.0       # s without a verdict frame before the plant gives 
 
 def simulate_frames(cycle: str, faults=(), seed: int = 0, duration: float | None = None,
                     noise: bool = True, codec: Codec | None = None, bus_timing: str = "burst",
-                    **timing) -> tuple[pd.DataFrame, np.ndarray]:
+                    machine: str | None = None, **timing) -> tuple[pd.DataFrame, np.ndarray]:
     """Plant table and its frames: shaped (samples, messages) for ``"burst"``, one
-    time-ordered array for ``"real"`` (timing: jitter, drift_ppm, loss, stops)."""
+    time-ordered array for ``"real"`` (timing: jitter, drift_ppm, loss, stops);
+    machine 'dc' | 'map'."""
     from ..sim import simulate
 
-    df = simulate(cycle, faults=faults, seed=seed, noise=noise, duration=duration)
+    df = simulate(cycle, faults=faults, seed=seed, noise=noise, duration=duration, machine=machine)
     return df, encode_drive(df, seed, codec, bus_timing, **timing)
 
 

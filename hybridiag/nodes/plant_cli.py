@@ -32,7 +32,7 @@ def run(args: argparse.Namespace) -> int:
     check_realtime(args.realtime)
     mode, kw = timing_options(args)
     df, frames = simulate_frames(args.cycle, args.fault, args.seed, args.duration, noise=not args.no_noise,
-                                 bus_timing=mode, **kw)
+                                 bus_timing=mode, machine=args.machine, **kw)
     bus = open_bus(**bus_config(args))
     if not args.quiet:
         warn_if_alone(bus, "plant")
