@@ -16,7 +16,8 @@ had not come back to within 0.05 of the clean ones at the end.
 
 Then the faulty drives (each fault of each system at 400 s, Table 4.1 size) are run
 with one corrupted sample of each input per kind at 20 positions after the onset: the
-confirmed DTC at the end must still be the injected fault alone.
+confirmed DTC at the end must still be the injected fault alone, for every fault the
+clean drive isolates (the others are listed).
 
     python bench/bench_corruption.py [--positions 100] [--seed 0] [--systems ds1,ds2,ds3]
     python bench/bench_corruption.py --slew     the largest one-sample change of every
@@ -144,6 +145,10 @@ def faulty(system, cycle, seed, positions):
         d = Diagnoser(system)
         cols, packed = _inputs(d, df)
         n = len(packed)
+        bit = 1 << __import__("hybridiag.signals", fromlist=["FAULTS"]).FAULTS.index(fault)
+        if int(Diagnoser(system)._run_packed(packed)["dtc"][-1]) != bit:
+            out["not_isolated_clean"] = out.get("not_isolated_clean", []) + [fault]
+            continue  # not isolated without corruption either (DS3's f_em_ka): nothing to keep
         ks = np.linspace(int(420 / TS), n - 10, positions).astype(int)
         names = [c for c in cols if c in _used_inputs(system)]
         for kind in KINDS:
@@ -153,7 +158,6 @@ def faulty(system, cycle, seed, positions):
                     p[k] = _corrupt(packed, d, cols, name, k, kind)[0]
                 res = Diagnoser(system)._run_packed(p)
                 out["runs"] += 1
-                bit = 1 << __import__("hybridiag.signals", fromlist=["FAULTS"]).FAULTS.index(fault)
                 ok = int(res["dtc"][-1]) == bit
                 out["isolated"] += ok
                 if not ok:
@@ -210,7 +214,9 @@ def main() -> int:
         for system in args.systems.split(","):
             for cycle in args.cycles.split(","):
                 res, fails = faulty(system, cycle, args.seed, 20)
-                print(f"{system} {cycle} faulty with corruption: isolated {res['isolated']} of {res['runs']}",
+                skip = res.get("not_isolated_clean", [])
+                print(f"{system} {cycle} faulty with corruption: isolated {res['isolated']} of {res['runs']}"
+                      + (f" (not isolated without corruption either: {', '.join(skip)})" if skip else ""),
                       flush=True)
                 for f in fails[:10]:
                     print("  not isolated:", *f)

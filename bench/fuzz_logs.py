@@ -34,7 +34,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-FORMATS = (".log", ".asc", ".blf", ".trc", ".csv", ".mcap")
+FORMATS = (".log", ".asc", ".blf", ".trc", ".csv", ".mcap", ".mf4")
 GZ = (".log", ".asc", ".trc", ".csv", ".blf")
 LIMIT_S = 60.0   # per child: a mutant that takes longer is a hang
 

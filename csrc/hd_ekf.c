@@ -6,12 +6,13 @@
 static int32_t grid_cell(hd_real x, hd_real x0, hd_real dx, int32_t n, hd_real *f)
 {
     const hd_real u = (x - x0) / dx;
+    const int32_t last = n - 1;
     hd_real fl;
     if (!(u > (hd_real)0)) { /* also NaN: the caller guards, this keeps the index sane */
         *f = (hd_real)0;
         return 0;
     }
-    if (u >= (hd_real)(n - 1)) {
+    if (u >= (hd_real)last) {
         *f = (hd_real)1;
         return n - 2;
     }

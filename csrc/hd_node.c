@@ -373,7 +373,7 @@ static void dm1_update(hd_node *nd, uint32_t set, double t, hd_can_frame *tx, in
     bam_poll(nd, t, tx, n);
     if (!d->have_last || set != d->last) {
         for (i = 0; i < HD_N_FAULTS; ++i) {
-            uint32_t bit = 1u << (uint32_t)i;
+            uint32_t bit = (uint32_t)1u << (uint32_t)i;
             if ((set & bit) != 0u && (!d->have_last || (d->last & bit) == 0u) && d->occ[i] < 127u) {
                 d->occ[i] += 1u;
             }
