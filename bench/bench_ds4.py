@@ -37,8 +37,9 @@ def _seeds(text: str) -> list[int]:
 
 def run_one(job) -> dict:
     cycle, seed, fault, duration = job
-    from hybridiag.observers import diagnose_ds4
     from hybridiag.sim.simulate import simulate
+
+    from hybridiag.observers import diagnose_ds4
 
     faults = [f"{fault}={FAULTS[fault]}@{T0}"] if fault else []
     d = simulate(cycle, faults=faults, seed=seed, machine="map", duration=duration)
@@ -51,7 +52,7 @@ def run_one(job) -> dict:
         row["false_alarm"] = bool(alarms.any())
         row["first_alarm_s"] = float(t[np.argmax(alarms.any(axis=1))]) if alarms.any() else np.nan
         row["dtc"] = dtc[-1]
-        for f, c in EST_COL.items():
+        for _f, c in EST_COL.items():
             row[f"max_abs_{c}"] = float(np.abs(o[c]).max())
         return row
     hit = np.flatnonzero(dtc != "")

@@ -2,19 +2,18 @@
 (csrc/hd_ekf.c, hd_ds4.c) through Python."""
 
 import importlib.util
-import json
 import math
 from pathlib import Path
 
 import numpy as np
 import pytest
+from hybridiag.sim import simulate
+from hybridiag.sim.machines import make_machine, with_machine
+from hybridiag.sim.pmsm import PMSMMap, load_map
 
 from hybridiag.errors import InputError
 from hybridiag.observers import diagnose_ds4, run_observers
 from hybridiag.params import load
-from hybridiag.sim import simulate
-from hybridiag.sim.machines import make_machine, with_machine
-from hybridiag.sim.pmsm import PMSMMap, load_map
 
 ROOT = Path(__file__).resolve().parent.parent
 P = load()

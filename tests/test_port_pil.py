@@ -122,10 +122,15 @@ def test_vectors_drive_every_path(step_run):
     w, _, out = step_run
     o = _runner_steps(out, w.ops)
     valid, alarm, dtc = o[:, :, 18], o[:, :, 19], o[:, :, 22]
+    from hybridiag.systems import all_specs
+
+    # the vectors drive the DC machine: a system of the map machine (ds4) sees no fault of
+    # its own there, so only its alarms and invalid spans are required
+    dc = {sp.id - 1 for sp in all_specs() if sp.machine == "dc"}
     for s in range(N_SYS):
-        assert alarm[:, s].any(), f"ds{s + 1}: no alarm"
-        assert dtc[:, s].any(), f"ds{s + 1}: no confirmed DTC"
-        assert (valid[:, s] == 0).any(), f"ds{s + 1}: never invalid"
+        assert alarm[:, s].any(), f"system {s + 1}: no alarm"
+        assert s not in dc or dtc[:, s].any(), f"system {s + 1}: no confirmed DTC"
+        assert (valid[:, s] == 0).any(), f"system {s + 1}: never invalid"
     kinds = [op[0] for op in w.ops]
     assert kinds.count("C") == 1 and kinds.count("R") == 1
     k_dm11 = sum(len(op[1]) for op in w.ops[: kinds.index("C")] if op[0] == "S")

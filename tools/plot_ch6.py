@@ -29,11 +29,11 @@ def main(argv=None) -> int:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from hybridiag.sim import simulate
+    from hybridiag.sim.pmsm import load_map
 
     from hybridiag.observers import diagnose_ds4
     from hybridiag.params import load
-    from hybridiag.sim import simulate
-    from hybridiag.sim.pmsm import load_map
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seed", type=int, default=0)

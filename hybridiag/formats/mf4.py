@@ -123,11 +123,18 @@ def read(path: str, report: ReadReport) -> Iterator[np.ndarray]:
             gi, kind = groups[0]
             total = mdf.groups[gi].channel_group.cycles_nr
             for off in range(0, total, RECORDS):
-                sig = mdf.get(kind, gi, record_offset=off, record_count=RECORDS, raw=False)
+                try:
+                    sig = mdf.get(kind, gi, record_offset=off, record_count=RECORDS, raw=False)
+                except Exception as e:  # noqa: BLE001 - a damaged data block: keep what came before
+                    report.error = f"damaged data from record {off} on ({type(e).__name__}: {e})"
+                    return
                 yield _frames(sig, kind, start)
             return
         # several groups: merged by time, earlier groups first among equal times (heapq)
-        parts = [_frames(mdf.get(kind, gi, raw=False), kind, start) for gi, kind in groups]
+        try:
+            parts = [_frames(mdf.get(kind, gi, raw=False), kind, start) for gi, kind in groups]
+        except Exception as e:  # noqa: BLE001 - a damaged data block
+            raise InputError(f"{path}: damaged MDF data ({type(e).__name__}: {e})") from None
         allf = np.concatenate(parts)
         yield allf[np.argsort(allf["t"], kind="stable")]
     finally:

@@ -39,8 +39,8 @@ def run(args) -> int:
 
     from hybridiag.sim import simulate
 
-    df = simulate(args.cycle, faults=args.fault, seed=args.seed, noise=not args.no_noise, machine=args.machine,
-                  duration=args.duration)
+    df = simulate(args.cycle, faults=args.fault, seed=args.seed, noise=not args.no_noise,
+                  machine=args.machine, duration=args.duration)
     with replacing(args.out, "--out") as out:
         if suffix == ".parquet":
             df.attrs = {}  # the ledger is a run summary, not table metadata
