@@ -163,6 +163,8 @@ def check_hil_over_vcan0_in_two_processes_isolates_and_equals_its_replay(vcan_ru
     live = _parquet(files["hil.parquet"], tmp_path)
     frames, replayed = _verdicts_of_log(files["hil.log"], tmp_path)
     assert len(live) > CYCLE_S * 80 * 0.95
+    # a results file holds r/T/Tn as float32, which is exact for the float core's values
+    replayed = replayed.astype(live.dtypes.to_dict())
     pd.testing.assert_frame_equal(live.reset_index(drop=True), replayed.reset_index(drop=True))
     assert live[f"dtc_{SYSTEM}"].iloc[-1] == "f_em_U_sens"
     tl = dm1.dm1_timeline(frames)
