@@ -32,6 +32,8 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         if ((size_t)at + len > sizeof cal) len = (uint8_t)(sizeof cal - at);
         fz_take(&b, (uint8_t *)&cal + at, len);
     }
+    /* the pointer to DS4's observer tables is an address, not a calibration value: keep it */
+    cal.ds4 = hd_calib_default.ds4;
     if (hd_calib_check(&cal) != HD_OK) {
         FZ_REQUIRE(hd_init(&st, &cal, HD_SYS_DS1) == HD_ERR_CALIB);
         return 0;
