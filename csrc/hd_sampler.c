@@ -21,7 +21,10 @@ int32_t hd_smp_init(hd_smp_state *st, const hd_smp_config *cfg, const hd_can_mat
     if (!(cfg->Ts > 1e-6 && cfg->Ts < 1e3) || !(cfg->timeout >= 0.0 && cfg->timeout < 1e6) ||
         !(cfg->max_gap >= cfg->Ts && cfg->max_gap <= cfg->Ts * HD_SMP_MAX_GAP_SAMPLES) || cfg->n_in < 1 ||
         cfg->n_in > HD_SMP_MAX_IN || cfg->n_slot < 0 || cfg->n_slot > HD_SMP_MAX_SLOT ||
-        !(cfg->grace >= 0.0 && cfg->grace < cfg->Ts / 2.0)) {
+        !(cfg->grace >= 0.0 && cfg->grace < cfg->Ts / 2.0) || (cfg->align != 0 && cfg->align != 1) ||
+        !(cfg->align_tol >= 0.0 && cfg->align_tol <= cfg->Ts) ||
+        !(cfg->align_lag >= 0.0 && cfg->align_lag <= cfg->timeout) ||
+        (cfg->n_slot < HD_SMP_MAX_SLOT && (cfg->hold >> (uint32_t)cfg->n_slot) != 0u)) {
         return HD_ERR_ARG;
     }
     (void)memset(st, 0, sizeof *st);
@@ -62,6 +65,47 @@ int32_t hd_smp_init(hd_smp_state *st, const hd_smp_config *cfg, const hd_can_mat
     return HD_OK;
 }
 
+/* The values of a sample taken at instant b, into v[0 .. n_slot-1] ("Alignment" in
+ * hd_sampler.h): every message that is not stale at the common instant tau. */
+static void align(const hd_smp_state *st, const hd_smp_config *cfg, double b, uint32_t stale, double *v)
+{
+    int32_t j, s;
+    double tau = 0.0;
+    bool any = false;
+    for (j = 0; j < cfg->n_in; ++j) {
+        if (!has_bit(stale, j) && (!any || st->t_last[j] < tau)) {
+            tau = st->t_last[j];
+            any = true;
+        }
+    }
+    if (!any) {
+        return;
+    }
+    if (tau < b - cfg->align_lag) {
+        tau = b - cfg->align_lag;
+    }
+    for (j = 0; j < cfg->n_in; ++j) {
+        double tp = st->t_prev[j], tl = st->t_last[j], w;
+        if (has_bit(stale, j) || !st->have_prev[j] || !(tl - tau > cfg->align_tol) || !(tp < tl)) {
+            continue; /* as it is: the latest values */
+        }
+        w = tau > tp ? (tau - tp) / (tl - tp) : 0.0; /* <= 1: tau < tl */
+        if (!(w >= 0.0 && w <= 1.0)) {
+            continue; /* times so far apart that the difference overflows */
+        }
+        for (s = 0; s < cfg->n_slot; ++s) {
+            if (!has_bit(st->slots_of[j], s) || !has_bit(st->value_ok & st->prev_ok, s)) {
+                continue;
+            }
+            if (has_bit(cfg->hold, s)) {
+                v[s] = st->value_prev[s]; /* a state that steps: the value in effect at tau */
+            } else {
+                v[s] = st->value_prev[s] + w * (st->value[s] - st->value_prev[s]);
+            }
+        }
+    }
+}
+
 /* Emit window ks as a sample. window: the input messages received in it; with count,
  * the messages without counter missing from a window that had frames are lost. */
 static void emit(hd_smp_state *st, const hd_smp_config *cfg, hd_smp_out *out, int64_t ks,
@@ -89,8 +133,11 @@ static void emit(hd_smp_state *st, const hd_smp_config *cfg, hd_smp_out *out, in
     out->t[i] = (st->anchor - cfg->Ts / 2.0) + (double)ks * cfg->Ts;
     out->t_close[i] = t_close;
     if (cfg->n_slot > 0) {
-        (void)memcpy(&out->value[(size_t)i * (size_t)cfg->n_slot], st->value,
-               (size_t)cfg->n_slot * sizeof(double));
+        double *v = &out->value[(size_t)i * (size_t)cfg->n_slot];
+        (void)memcpy(v, st->value, (size_t)cfg->n_slot * sizeof(double));
+        if (cfg->align != 0) {
+            align(st, cfg, b, stale, v);
+        }
     }
     out->valid[i] = valid;
     out->stale[i] = stale;
@@ -123,6 +170,7 @@ static void restart(hd_smp_state *st)
     st->k_open = 0;
     st->seen = 0;
     (void)memset(st->have_msg, 0, sizeof st->have_msg);
+    (void)memset(st->have_prev, 0, sizeof st->have_prev);
 }
 
 /* x / 16 rounded half to even, for integers (numpy's round of the unwrapping step) */
@@ -246,6 +294,8 @@ int32_t hd_smp_feed(hd_smp_state *st, const hd_smp_config *cfg, const hd_can_mat
             }
             st->last_cnt[j] = cnt;
         }
+        st->have_prev[j] = st->have_msg[j];
+        st->t_prev[j] = st->t_last[j];
         st->have_msg[j] = true;
         st->last_k[j] = k;
         st->t_last[j] = t;
@@ -258,6 +308,8 @@ int32_t hd_smp_feed(hd_smp_state *st, const hd_smp_config *cfg, const hd_can_mat
             }
             if (s->slot >= 0) {
                 uint32_t bit = bit_of(s->slot);
+                st->value_prev[s->slot] = st->value[s->slot];
+                st->prev_ok = (st->prev_ok & ~bit) | (st->value_ok & bit);
                 if (ok) {
                     st->value[s->slot] = v;
                     st->value_ok |= bit;

@@ -13,8 +13,30 @@
  * - Grace (grace > 0): a frame up to `grace` after the open window's end still belongs
  *   to it when its message has not been received in it yet (and another has): a burst
  *   spread by the bus, by the senders' jitter or by a logger's pacing stays one sample.
- *   grace < Ts / 2, so a window's frames never reach the middle of the next one. Closing emits one sample per window, empty
- *   windows included: each holds the latest value of every input signal (ZOH).
+ *   grace < Ts / 2, so a window's frames never reach the middle of the next one.
+ * - Closing emits one sample per window, empty windows included. Without alignment
+ *   (align = 0) it holds the latest value of every input signal (ZOH).
+ * - Alignment (align = 1): the ECUs of a truck send from their own clocks, so the
+ *   latest frames of two messages may have been read up to a period apart, and a
+ *   residual that compares them sees what the signal did in between. A sample is then
+ *   taken at one instant for all messages, the common instant
+ *       tau = max(min_j t_last[j], b - align_lag)
+ *   over the messages j that are not stale, b the sample instant (below): the newest
+ *   time every such message has passed, never more than align_lag before b (a lost
+ *   frame or a sender that stops holds tau back at most that long). Message j is
+ *   taken at tau from its last two frames (t_prev, v_prev), (t_last, v_last):
+ *       w = (tau - t_prev) / (t_last - t_prev), clamped to [0, 1],
+ *       v = v_prev + w (v_last - v_prev)                       (linear interpolation)
+ *   or, for the slots of cfg.hold (states that step: gear, pedal), v = v_prev while
+ *   tau < t_last, the value in effect at tau. v = v_last as without alignment when
+ *   t_last - tau <= align_tol (frames that close together are one instant: a burst
+ *   that the bus serialised), when the message has no previous frame since the grid
+ *   was anchored, when the two frames are not in time order, or when either value is
+ *   not available. So a log whose frames of one sample are stamped within align_tol
+ *   of each other gives the samples it gave without alignment, bit for bit. A frame's
+ *   time is when it was received, not when its sender read the sensors: release
+ *   jitter and bus queueing shift it, so tau carries that error (a few ms), where the
+ *   latest value carried up to a period.
  * - A signal is unavailable in a sample when its message's last frame is older than
  *   `timeout` when the sample is taken (the end of its window, or the frame that closed
  *   it if that came earlier), or when it carried not-available/error.
@@ -26,7 +48,9 @@
  *
  * Both closing rules look at the frame sequence only, so the same frames give the same
  * samples whether they come in one call, in chunks, or frame by frame. Work per frame
- * is bounded: one lookup, one decode, and at most max_gap / Ts + 2 samples emitted.
+ * is bounded: one lookup, one decode, and at most max_gap / Ts + 2 samples emitted,
+ * each n_in + n_slot steps (alignment: two passes over the messages, one
+ * interpolation per slot: + - * / only).
  */
 #ifndef HD_SAMPLER_H
 #define HD_SAMPLER_H
@@ -47,6 +71,10 @@ typedef struct {
     int32_t n_in;       /* input messages: those with mx.msg[].input = 0 .. n_in - 1 */
     int32_t n_slot;     /* input signals: mx.sig[].slot = 0 .. n_slot - 1 */
     double grace;       /* s, 0 .. Ts / 2 (exclusive): see "Grace" above; 0 = none */
+    int32_t align;      /* 1: take every sample at the common instant (see "Alignment"); 0: latest values */
+    double align_tol;   /* s, 0 .. Ts: a message whose last frame is this close after tau is taken as it is */
+    double align_lag;   /* s, 0 .. timeout: tau is never earlier than the sample instant minus this */
+    uint32_t hold;      /* bit per slot: a state that steps, held (not interpolated) at tau */
 } hd_smp_config;
 
 /* Counts since hd_smp_init; read-only for the caller. */
@@ -76,8 +104,12 @@ typedef struct {
     double last_used_t;     /* time of the last input frame */
     double value[HD_SMP_MAX_SLOT]; /* held values */
     uint32_t value_ok;      /* bit per slot: the held value is available */
+    double value_prev[HD_SMP_MAX_SLOT]; /* values of the frame before (alignment) */
+    uint32_t prev_ok;       /* bit per slot: value_prev is available */
     double t_last[HD_SMP_MAX_IN];  /* time of each input message's last frame */
+    double t_prev[HD_SMP_MAX_IN];  /* time of the frame before it */
     bool have_msg[HD_SMP_MAX_IN];  /* since the last restart */
+    bool have_prev[HD_SMP_MAX_IN]; /* two frames since the last restart */
     int64_t last_k[HD_SMP_MAX_IN]; /* window of its last frame */
     int32_t last_cnt[HD_SMP_MAX_IN];
     uint32_t slots_of[HD_SMP_MAX_IN]; /* from the matrix at init: slots of each input message */
@@ -92,7 +124,7 @@ typedef struct {
     int64_t *k;           /* window index since the anchor */
     double *t;            /* sample time t_k, log time */
     double *t_close;      /* when it was closed: the frame that closed it */
-    double *value;        /* [i * n_slot + slot]: held value (meaningless where not valid) */
+    double *value;        /* [i * n_slot + slot]: value at the sample (meaningless where not valid) */
     uint32_t *valid;      /* bit per slot: available */
     uint32_t *stale;      /* bit per input message: its last frame too old */
     uint32_t *window;     /* bit per input message: received in this window */

@@ -18,6 +18,13 @@ CONTROL: tuple[str, ...] = (
     "gear", "clutch_ped", "U_em_ctrl", "T_em_req", "T_e_req", "ice_ctrl", "T_b_ctrl",
 )
 
+# Controls that step (an integer gear, a pedal pressed or released at a shift): a sampler
+# that takes every message at one common instant holds these at the value in effect then
+# instead of interpolating between two frames (csrc/hd_sampler.h "Alignment"). The other
+# controls are the EMS's requests, filtered (3.18) and updated every period: samples of a
+# continuous trajectory, interpolated like the sensors.
+STEPPED: tuple[str, ...] = ("gear", "clutch_ped")
+
 # Known signals a truck's bus carries besides sensors and controls.
 KNOWN: tuple[str, ...] = ("alpha", "soc_ctrl", "m_f_r")
 

@@ -30,7 +30,8 @@ class Sampler:
 
     def __init__(self, codec: cd.Codec | None = None, Ts: float = cd.TS,
                  timeout: float | None = None, close_early: bool = True,
-                 max_gap: float = DEFAULT_MAX_GAP):
+                 max_gap: float = DEFAULT_MAX_GAP, align: bool = True,
+                 align_tol: float | None = None, align_lag: float = 2 * cd.TS):
         self.codec = codec or cd.Codec.default()
         self.max_gap = float(max_gap)
         self.Ts = float(Ts)
@@ -48,8 +49,13 @@ class Sampler:
         self.anchor: float | None = None
         self.k_open = 0
         self.seen = 0                                    # bitmask of inputs seen in the open window
+        self.align = align
+        self.align_tol = len(self.inputs) * cd.STAGGER if align_tol is None else float(align_tol)
+        self.align_lag = min(float(align_lag), self.timeout)
         self.last_v = {c: np.nan for c in signals}
         self.last_t = {c: -np.inf for c in signals}
+        self.prev_v = {c: np.nan for c in signals}     # the frame before the last (alignment)
+        self.prev_t = {c: -np.inf for c in signals}
         self.last_cnt: dict[int, int] = {}
         self.last_msg_k: dict[int, int] = {}
         self.last_frame_t = -np.inf
@@ -91,6 +97,7 @@ class Sampler:
         self.k_open = 0
         self.seen = 0
         self.last_t = {c: -np.inf for c in self.last_t}
+        self.prev_t = {c: -np.inf for c in self.prev_t}
         self.last_cnt.clear()
         self.last_msg_k.clear()
         return out
@@ -271,28 +278,44 @@ class Sampler:
         # closed it (when frames come faster than the grid, e.g. an as-fast-as-possible run
         # on SocketCAN, whose kernel stamps are wall time)
         b = np.minimum(self.anchor + self.Ts / 2 + ks * self.Ts, t_close) if n else np.zeros(0)
-        cols: dict[str, np.ndarray] = {}
+        # per message and sample: its last two frames (time, values), the carried ones
+        # (from earlier chunks) in front of this chunk's
+        msg: list[tuple] = []
         for m in self.inputs:
             got = per_msg.get(m.index)
             first = m.signals[0].name  # a message's signals arrive, and go stale, together
-            if got is not None:
-                kf, tf, vals = got
-                i = np.searchsorted(kf, ks, side="right") - 1 if n else np.zeros(0, dtype=np.int64)
-                have = i >= 0
-                i0 = np.maximum(i, 0)
-                tl = np.where(have, tf[i0], self.last_t[first]) if n else np.zeros(0)
-            else:
-                tl = np.full(n, self.last_t[first])
+            kf, tf, vals = got if got is not None else (np.zeros(0, np.int64), np.zeros(0), {})
+            T = np.concatenate([[self.prev_t[first], self.last_t[first]], tf])
+            V = {s.name: np.concatenate([[self.prev_v[s.name], self.last_v[s.name]],
+                                         vals.get(s.name, np.zeros(0))]) for s in m.signals}
+            e = (np.searchsorted(kf, ks, side="right") - 1) + 2 if n else np.zeros(0, np.int64)
+            tl, tp = T[e], T[e - 1]
             stale = (b - tl) > self.timeout + 1e-9 if n else np.zeros(0, dtype=bool)
+            msg.append((m, tl, tp, {c: (v[e], v[e - 1]) for c, v in V.items()}, stale))
+            for c, v in V.items():
+                self.last_v[c], self.prev_v[c] = float(v[-1]), float(v[-2])
+                self.last_t[c], self.prev_t[c] = float(T[-1]), float(T[-2])
+        # the common instant (csrc/hd_sampler.h "Alignment")
+        fresh_t = [np.where(st, np.inf, tl) for _, tl, _, _, st in msg]
+        tau = np.min(fresh_t, axis=0) if n else np.zeros(0)
+        any_fresh = np.isfinite(tau)
+        tau = np.where(tau < b - self.align_lag, b - self.align_lag, tau)
+        cols: dict[str, np.ndarray] = {}
+        for m, tl, tp, vals, stale in msg:
+            use = (any_fresh & ~stale & np.isfinite(tp) & (tl - tau > self.align_tol) & (tp < tl)
+                   if self.align and n else np.zeros(n, dtype=bool))
+            with np.errstate(invalid="ignore", divide="ignore"):
+                w = np.where(tau > tp, (tau - tp) / (tl - tp), 0.0)
+            use &= (w >= 0.0) & (w <= 1.0)
             for s in m.signals:
                 c = s.name
-                if got is not None:
-                    vf = vals[c]
-                    v = np.where(have, vf[i0], self.last_v[c]) if n else np.zeros(0)
-                    self.last_v[c] = float(vf[-1])
-                    self.last_t[c] = float(tf[-1])
+                vl, vp = vals[c]
+                v = vl.copy()
+                ok = use & ~np.isnan(vl) & ~np.isnan(vp)
+                if c in S.STEPPED:
+                    v[ok] = vp[ok]
                 else:
-                    v = np.full(n, self.last_v[c])
+                    v[ok] = vp[ok] + w[ok] * (vl[ok] - vp[ok])
                 if n:
                     v[stale] = np.nan
                     self._count_stale(c, stale, data["t"])

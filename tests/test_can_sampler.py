@@ -244,12 +244,13 @@ def test_a_burst_spread_past_its_window_stays_one_sample_within_the_grace(data):
     g["t"] = g["t"] + np.minimum(d, 8e-3 - 8 * cd.STAGGER)
     g = g.reshape(-1)
     g = g[np.argsort(g["t"], kind="stable")]
-    ref, _ = _run(f)
-    out, s = _run(g)
+    # (the windows only: alignment would take the spread frames as read when received)
+    ref, _ = _run(f, align=False)
+    out, s = _run(g, align=False)
     assert len(ref) <= len(out) <= len(ref) + 1      # the anchor moved with the first frame
     cols = list(S.DIAG_INPUTS)
     assert out[cols].iloc[:len(ref)].reset_index(drop=True).equals(ref[cols])
     assert s.stats.late_frames == 0
-    mixed, s0 = _run(g, grace=0.0)
+    mixed, s0 = _run(g, grace=0.0, align=False)
     assert not mixed[cols].iloc[:len(ref)].reset_index(drop=True).equals(ref[cols])
     assert s0.stats.late_frames > 100

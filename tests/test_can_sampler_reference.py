@@ -58,6 +58,11 @@ def _perturb(f, mode, rng):
         f = f[np.argsort(f["t"], kind="stable")]
         bad = rng.choice(len(f), 200, replace=False)
         f["data"][bad, rng.integers(0, 8, 200)] ^= np.uint8(0x10)   # checksum failures
+    elif mode == "senders":                              # each message on its own clock
+        m = c.lookup(f["id"], f["ext"])
+        phase = rng.uniform(0, cd.TS, m.max() + 1)
+        f["t"] += phase[m] + rng.uniform(0, 3e-3, n)
+        f = f[np.argsort(f["t"], kind="stable")]
     elif mode == "duplicates":
         dup = f[rng.choice(n, n // 100, replace=False)].copy()
         dup["t"] += rng.uniform(0, 1e-3, len(dup))
@@ -75,7 +80,7 @@ def frames():
 
 
 @pytest.mark.parametrize("mode", ["clean", "drops", "jitter", "compressed", "pauses", "garbage",
-                                  "duplicates"])
+                                  "duplicates", "senders"])
 @pytest.mark.parametrize("close_early", [True, False])
 def test_c_sampler_equals_the_reference_model(frames, mode, close_early):
     rng = np.random.default_rng(zlib.crc32(f"{mode} {close_early}".encode()))
@@ -84,6 +89,17 @@ def test_c_sampler_equals_the_reference_model(frames, mode, close_early):
     assert len(a) > (10 if mode == "compressed" and not close_early else 1000)  # no grid: few windows
     pd.testing.assert_frame_equal(a, b, check_exact=True)
     assert sa == sb
+
+
+@pytest.mark.parametrize("mode", ["senders", "drops"])
+def test_c_sampler_equals_the_reference_without_alignment(frames, mode):
+    rng = np.random.default_rng(zlib.crc32(f"zoh {mode}".encode()))
+    f = _perturb(frames, mode, rng)
+    (a, sa), (b, sb) = _both(f, rng, align=False)
+    pd.testing.assert_frame_equal(a, b, check_exact=True)
+    assert sa == sb
+    (c, _), _ = _both(f, rng)
+    assert not c.equals(a)                           # alignment changed the samples
 
 
 def test_c_sampler_equals_the_reference_across_a_restart(frames):

@@ -1,6 +1,7 @@
 /* Pure-C tests of hd_can and hd_sampler on the generated default matrix: what an ECU
  * team gets when it lifts csrc/ without Python. */
 #include <string.h>
+#include <math.h>
 #include "hd_check.h"
 #include "hd_can_default.h"
 #include "hd_sampler.h"
@@ -71,9 +72,116 @@ static int32_t burst(hd_can_frame *f, double t0, uint32_t cnt, uint64_t raw)
     return HD_CAN_DEFAULT_N_IN;
 }
 
+/* raw value at the sample of slot s (its signal's scale and offset undone) */
+static double raw_of_slot(int32_t s, double v)
+{
+    int32_t i;
+    for (i = 0; i < hd_can_default.n_sig; ++i) {
+        if (hd_can_default.sig[i].slot == s) {
+            return (v - hd_can_default.sig[i].offset) / hd_can_default.sig[i].scale;
+        }
+    }
+    return -1.0;
+}
+
+static int32_t slot_of(int32_t input, int32_t k)
+{
+    const hd_can_message *m = &hd_can_default.msg[inputs[input]];
+    return hd_can_default.sig[m->sig0 + (uint32_t)k].slot;
+}
+
+/* Alignment (hd_sampler.h): bursts stamped within align_tol give the samples of the
+ * unaligned sampler bit for bit; senders on their own phases, each sending raw values
+ * that grow linearly in time, give samples in which every interpolated signal has the
+ * raw value of one common instant, and the stepped slot the value of the frame before. */
+static void test_alignment(const hd_smp_config *base)
+{
+    static double v0[CAP * HD_CAN_DEFAULT_N_SLOT];
+    hd_smp_config a = *base, z = *base;
+    hd_smp_state sa, sz;
+    hd_smp_out o;
+    hd_can_frame f[HD_CAN_DEFAULT_N_IN];
+    int32_t k, j, n0, s, gear = slot_of(1, 0);
+    a.align = 1;
+    a.align_tol = HD_CAN_DEFAULT_N_IN * 3e-4; /* one burst serialised */
+    a.align_lag = 2 * a.Ts;
+    a.hold = 1u << (uint32_t)gear;
+    CHECK(hd_smp_init(&sa, &a, &hd_can_default) == HD_OK);
+    CHECK(hd_smp_init(&sz, &z, &hd_can_default) == HD_OK);
+    {
+        hd_smp_config bad = a;
+        bad.align_lag = 2.0 * a.timeout;
+        CHECK(hd_smp_init(&sa, &bad, &hd_can_default) == HD_ERR_ARG);
+        bad = a;
+        bad.hold = 1u << (uint32_t)HD_CAN_DEFAULT_N_SLOT;
+        CHECK(hd_smp_init(&sa, &bad, &hd_can_default) == HD_ERR_ARG);
+        bad = a;
+        bad.align = 2;
+        CHECK(hd_smp_init(&sa, &bad, &hd_can_default) == HD_ERR_ARG);
+        CHECK(hd_smp_init(&sa, &a, &hd_can_default) == HD_OK);
+    }
+    /* bursts with values changing every sample */
+    o = out_with(CAP);
+    for (k = 0; k < 40; ++k) {
+        n0 = burst(f, 0.00625 + k * 0.0125, (uint32_t)k, (uint64_t)(100 + 3 * k));
+        CHECK(hd_smp_feed(&sz, &z, &hd_can_default, f, n0, &o) == n0);
+    }
+    CHECK(o.n == 40);
+    memcpy(v0, val_, sizeof(double) * (size_t)(o.n * HD_CAN_DEFAULT_N_SLOT));
+    o = out_with(CAP);
+    for (k = 0; k < 40; ++k) {
+        n0 = burst(f, 0.00625 + k * 0.0125, (uint32_t)k, (uint64_t)(100 + 3 * k));
+        CHECK(hd_smp_feed(&sa, &a, &hd_can_default, f, n0, &o) == n0);
+    }
+    CHECK(o.n == 40 && memcmp(v0, val_, sizeof(double) * (size_t)(o.n * HD_CAN_DEFAULT_N_SLOT)) == 0);
+
+    /* senders Ts / 10 apart: message j's k-th frame at k Ts + j Ts / 10 with raw value
+     * 100 + 10 k + j, i.e. raw = 100 + 10 t / Ts for every message; the unaligned
+     * sampler on the same frames as the contrast */
+    a.align_tol = 1e-3; /* below the senders' spacing */
+    CHECK(hd_smp_init(&sa, &a, &hd_can_default) == HD_OK);
+    CHECK(hd_smp_init(&sz, &z, &hd_can_default) == HD_OK);
+    o = out_with(CAP);
+    for (k = 0; k < 12; ++k) {
+        for (j = 0; j < HD_CAN_DEFAULT_N_IN; ++j) {
+            f[j] = frame_of(inputs[j], k * 0.0125 + j * 0.00125, (uint64_t)(100 + 10 * k + j), (uint32_t)k);
+        }
+        CHECK(hd_smp_feed(&sz, &z, &hd_can_default, f, HD_CAN_DEFAULT_N_IN, &o) == HD_CAN_DEFAULT_N_IN);
+    }
+    n0 = o.n;
+    memcpy(v0, val_, sizeof(double) * (size_t)(o.n * HD_CAN_DEFAULT_N_SLOT));
+    o = out_with(CAP);
+    for (k = 0; k < 12; ++k) {
+        for (j = 0; j < HD_CAN_DEFAULT_N_IN; ++j) {
+            f[j] = frame_of(inputs[j], k * 0.0125 + j * 0.00125, (uint64_t)(100 + 10 * k + j), (uint32_t)k);
+        }
+        CHECK(hd_smp_feed(&sa, &a, &hd_can_default, f, HD_CAN_DEFAULT_N_IN, &o) == HD_CAN_DEFAULT_N_IN);
+    }
+    CHECK(o.n >= 10 && o.n == n0);
+    for (k = 3; k < o.n; ++k) {
+        const double *v = &val_[(size_t)k * HD_CAN_DEFAULT_N_SLOT];
+        double r0 = -1.0, lo = 1e9, hi = -1e9, tau;
+        for (s = 0; s < HD_CAN_DEFAULT_N_SLOT; ++s) {
+            double r = raw_of_slot(s, v[s]), rz = raw_of_slot(s, v0[(size_t)k * HD_CAN_DEFAULT_N_SLOT + (size_t)s]);
+            if (s == gear) {
+                continue;
+            }
+            if (r0 < 0.0) r0 = r;
+            CHECK_NEAR(r, r0, 1e-6); /* one instant for every message */
+            lo = rz < lo ? rz : lo;
+            hi = rz > hi ? rz : hi;
+        }
+        CHECK(hi - lo >= 5.0); /* the latest values: up to a period apart */
+        tau = (r0 - 100.0) / 10.0 * 0.0125; /* the common instant */
+        CHECK(tau <= o.t_close[k] + 1e-12 && tau >= o.t_close[k] - a.align_lag - 1e-12);
+        /* gear (ETC2, input 1, at k Ts + Ts / 10): the frame in effect at tau */
+        CHECK_NEAR(raw_of_slot(gear, v[gear]), 100.0 + 10.0 * floor((tau - 0.00125) / 0.0125 + 1e-9) + 1.0, 1e-6);
+    }
+}
+
 int main(void)
 {
-    hd_smp_config cfg = {0.0125, 5 * 0.0125, 60.0, 1, HD_CAN_DEFAULT_N_IN, HD_CAN_DEFAULT_N_SLOT, 0.0};
+    hd_smp_config cfg = {0.0125, 5 * 0.0125, 60.0, 1, HD_CAN_DEFAULT_N_IN, HD_CAN_DEFAULT_N_SLOT, 0.0, 0, 0.0, 0.0, 0u};
     hd_smp_state st;
     hd_smp_out o;
     hd_can_frame f[64];
@@ -167,5 +275,6 @@ int main(void)
     CHECK(hd_smp_feed(&st, &cfg, &hd_can_default, f, n, &o) == n);
     CHECK(o.n == 1 && st.stats.restarts == 1 && o.k[0] == 0);
     CHECK(hd_smp_flush(&st, &cfg, &o) == 0);
+    test_alignment(&cfg);
     DONE("test_sampler");
 }

@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
+from ..signals import STEPPED
 from . import codec as cd
 from . import frames as fr
 from . import matrix
@@ -34,6 +35,7 @@ from . import matrix
 DEFAULT_TIMEOUT_CYCLES = 5
 DEFAULT_MAX_GAP = 60.0  # s: a longer silence of the inputs (or a jump back) anchors the grid anew
 DEFAULT_GRACE = cd.TS / 4  # s after a window's end that its missing messages may still come in
+DEFAULT_ALIGN_LAG = 2 * cd.TS  # s: the common instant is never older than this before the sample
 _MIN_CAP = 1 << 15      # samples the output buffers hold at least
 
 
@@ -69,7 +71,9 @@ class Sampler:
 
     def __init__(self, codec: cd.Codec | None = None, Ts: float = cd.TS,
                  timeout: float | None = None, close_early: bool = True,
-                 max_gap: float = DEFAULT_MAX_GAP, grace: float = DEFAULT_GRACE):
+                 max_gap: float = DEFAULT_MAX_GAP, grace: float = DEFAULT_GRACE,
+                 align: bool = True, align_tol: float | None = None,
+                 align_lag: float = DEFAULT_ALIGN_LAG):
         from .._core import load_core
 
         self._ffi, self._lib = load_core("float")
@@ -91,6 +95,12 @@ class Sampler:
             "Ts": self.Ts, "timeout": self.timeout, "max_gap": self.max_gap,
             "close_early": 1 if close_early else 0, "n_in": len(self.inputs),
             "n_slot": len(self.columns), "grace": float(grace),
+            "align": 1 if align else 0,
+            # frames this close after the common instant are one instant: by default the
+            # time the bus takes to serialise one frame of every input message
+            "align_tol": float(len(self.inputs) * cd.STAGGER if align_tol is None else align_tol),
+            "align_lag": min(float(align_lag), self.timeout),
+            "hold": sum(1 << i for i, c in enumerate(self.columns) if c in STEPPED),
         })
         self._st = ffi.new("hd_smp_state *")
         rc = self._lib.hd_smp_init(self._st, self._cfg, self._mx)

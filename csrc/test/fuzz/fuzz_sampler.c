@@ -70,6 +70,10 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     cfg.grace = (how0 & 2u) != 0u ? TS / 4.0 : 0.0; /* the grace of a spread burst, or none */
     cfg.n_in = n_in;
     cfg.n_slot = n_slot;
+    cfg.align = (int32_t)((how0 >> 2) & 1u); /* every sample at the common instant, or the latest values */
+    cfg.align_tol = (how0 & 8u) != 0u ? (double)n_in * 3e-4 : 0.0;
+    cfg.align_lag = cfg.timeout < 2.0 * TS ? cfg.timeout : 2.0 * TS;
+    cfg.hold = (how0 & 16u) != 0u ? 1u : 0u;
     FZ_REQUIRE(hd_smp_init(&sa, &cfg, mx) == HD_OK && hd_smp_init(&sb, &cfg, mx) == HD_OK);
 
     while (n < MAX_FRAMES && b.n > 0) {
