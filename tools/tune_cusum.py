@@ -23,7 +23,11 @@ As code, per test:
 The residuals do not depend on nu and J, so the drives are simulated and diagnosed
 once; each candidate is one more pass of the C core with that calibration.
 
-    python tools/tune_cusum.py [--systems ds1,ds2,ds3] [--seeds 1000-1009] [--write]
+    python tools/tune_cusum.py [--systems ds1,ds2,ds3] [--seeds 1000-1009] [--bus-timing real] [--write]
+
+--bus-timing real|burst tunes on what the ECU samples from the bus (the plant's frames
+with that timing through the C sampler), not on the plant's own samples: with real
+timing the senders' skew is part of every fault-free residual.
 
 --write puts the chosen values into hybridiag/data/params.toml (with their origin) and
 regenerates the C calibration; docs/tuning.md records a run.
@@ -64,13 +68,32 @@ def _simulate(args):
 
     from hybridiag import params
 
-    cycle, fault, seed, noise_power = args
+    cycle, fault, seed, noise_power, bus_timing = args
     p = params.load()
     if noise_power is not None:  # one noise power on every sensor (5.4.2 uses 0.01)
         p["sensors"]["noise_power"] = {k: noise_power for k in p["sensors"]["noise_power"]}
     t0 = float(p["faults"]["size"]["t_onset"])
     faults = [] if fault == "none" else [Fault(fault, float(p["faults"]["size"][fault]), t0)]
-    return (cycle, fault, seed), simulate(cycle, faults=faults, seed=seed, noise=True, params=p)
+    df = simulate(cycle, faults=faults, seed=seed, noise=True, params=p)
+    return (cycle, fault, seed), through_bus(df, seed, bus_timing)
+
+
+def through_bus(df: pd.DataFrame, seed: int, bus_timing: str | None) -> pd.DataFrame:
+    """The drive as the ECU samples it: its frames with the given bus timing (senders on
+    their own clocks from ``seed`` for 'real') through the C sampler; None: the plant's
+    own samples, no bus."""
+    if bus_timing is None:
+        return df
+    from hybridiag.can.sampler import Sampler
+    from hybridiag.nodes.plant import encode_drive
+
+    s = Sampler()
+    f = encode_drive(df, seed, bus_timing=bus_timing).reshape(-1)
+    tab = pd.concat([s.feed(f), s.flush()], ignore_index=True)
+    # sample k of the grid is the plant's sample k (the grid is anchored at the first frame)
+    k = np.rint((tab["t"].to_numpy() - float(s.t_of(0))) / float(s.Ts))
+    tab["t"] = float(df["t"].iloc[0]) + k * float(s.Ts)
+    return tab
 
 
 # Tests built on (4.7): their CUSUM waits cusum_holdoff seconds after becoming valid.
@@ -181,11 +204,12 @@ def _fmt(x: float) -> str:
     return f"{x:.4g}"
 
 
-def write_params(results: dict[str, dict[str, dict]], seeds: list[int]) -> None:
+def write_params(results: dict[str, dict[str, dict]], seeds: list[int], bus: str | None = None) -> None:
     text = PARAMS.read_text()
+    via = f", through the bus with {bus} timing" if bus else ""
     for system, tests in results.items():
         for test, c in tests.items():
-            origin = (f"retuned 4.1.2 (tools/tune_cusum.py, seeds {seeds[0]}-{seeds[-1]}, both cycles): "
+            origin = (f"retuned 4.1.2 (tools/tune_cusum.py, seeds {seeds[0]}-{seeds[-1]}, both cycles{via}): "
                       f"nu = {c['nu_from']} of fault-free |r|, J = {MARGIN:g} x max fault-free T")
             pat = re.compile(rf"(\[diagnosis\.{system}\][^\[]*?^){test} = \{{[^\n]*\}}", re.M | re.S)
             unit = re.search(rf"\[diagnosis\.{system}\][^\[]*?^{test} = \{{[^\n]*unit = \"([^\"]*)\"",
@@ -207,6 +231,10 @@ def main(argv=None) -> int:
     ap.add_argument("--faulty-seeds", default="1000")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--write", action="store_true")
+    ap.add_argument("--bus-timing", choices=("real", "burst", "none"), default="none",
+                    help="tune on residuals of drives that went through the CAN bus with this timing "
+                         "(nodes.plant.encode_drive + the C sampler), as the ECU sees them; none: the "
+                         "plant's samples (default)")
     ap.add_argument("--noise-power", type=float, default=None,
                     help="one noise power on every sensor (5.4.2: 0.01) instead of params.toml's")
     a = ap.parse_args(argv)
@@ -220,8 +248,9 @@ def main(argv=None) -> int:
     if set(seeds + fseeds) & set(range(10)):
         raise SystemExit("tuning seeds must not overlap the evaluation seeds 0-9")
     faults = sorted({f for s in systems for f in Diagnoser(s).faults})
-    work = [(c, "none", s, a.noise_power) for c in CYCLES for s in seeds]
-    work += [(c, f, s, a.noise_power) for c in CYCLES for f in faults for s in fseeds]
+    bus = None if a.bus_timing == "none" else a.bus_timing
+    work = [(c, "none", s, a.noise_power, bus) for c in CYCLES for s in seeds]
+    work += [(c, f, s, a.noise_power, bus) for c in CYCLES for f in faults for s in fseeds]
     print(f"simulating {len(work)} tuning drives ...", flush=True)
     with ProcessPoolExecutor(a.jobs) as ex:
         drives = dict(ex.map(_simulate, work))
@@ -234,7 +263,7 @@ def main(argv=None) -> int:
         rows = [{"test": t, **c} for t, c in results[system].items()]
         print(f"\n{system}:\n" + pd.DataFrame(rows).to_string(index=False), flush=True)
     if a.write:
-        write_params(results, seeds)
+        write_params(results, seeds, bus)
         print(f"\nwrote {PARAMS.relative_to(ROOT)} and regenerated the calibration")
     return 0
 
