@@ -73,10 +73,10 @@ def add_plant_arguments(p: argparse.ArgumentParser) -> None:
 def add_timing_arguments(p: argparse.ArgumentParser) -> None:
     """How the plant's ECUs put their frames on the bus (hybridiag.sim.bus_timing)."""
     g = p.add_argument_group("bus timing")
-    g.add_argument("--bus-timing", choices=("real", "burst"), default="burst",
-                   help="burst: every sample's frames together, half a period off the grid (default); "
-                        "real: one sender per ECU with its own phase, drift and jitter (DS1/DS2 "
-                        "raise false alarms under it on long drives: docs/can.md)")
+    g.add_argument("--bus-timing", choices=("real", "burst"), default="real",
+                   help="real: one sender per ECU of the truck with its own phase, clock drift and "
+                        "jitter (default); burst: every sample's frames together, half a period off "
+                        "the grid")
     g.add_argument("--bus-jitter", type=float, default=None, metavar="MS",
                    help="release jitter bound per frame, ms (default params.toml bus_timing.jitter)")
     g.add_argument("--bus-loss", type=float, default=None, metavar="P",
