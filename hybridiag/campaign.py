@@ -47,6 +47,7 @@ class Job:
     duration: float | None = None
     plot_dir: str | None = None
     machine: str = "dc"  # the simulator's machine: the systems' declared one (ds4: map)
+    bus_timing: str | None = None  # None: the plant's samples; real/burst: frames through the C sampler
 
 
 def system_faults(system: str) -> tuple[str, ...]:
@@ -60,7 +61,7 @@ MAX_SEEDS = 10_000
 
 def plan(systems: Sequence[str], cycles: Sequence[str], seeds: Iterable[int],
          faults: Sequence[str] | None = None, duration: float | None = None,
-         plot_dir: str | None = None) -> list[Job]:
+         plot_dir: str | None = None, bus_timing: str | None = None) -> list[Job]:
     """The jobs of a campaign, one per (cycle, fault, seed, machine): a system is
     simulated with the machine its declaration names (ds4: the map machine)."""
     from .systems import spec
@@ -80,7 +81,7 @@ def plan(systems: Sequence[str], cycles: Sequence[str], seeds: Iterable[int],
         per_fault = {k: v for k, v in per_fault.items() if k[0] in faults or k[0] == "none"}
     seeds = list(seeds)
     return [
-        Job(c, f, seed, tuple(sy), duration, plot_dir if seed == seeds[0] else None, m)
+        Job(c, f, seed, tuple(sy), duration, plot_dir if seed == seeds[0] else None, m, bus_timing)
         for c in cycles for (f, m), sy in per_fault.items() for seed in seeds
     ]
 
@@ -152,6 +153,10 @@ def run_job(job: Job) -> list[dict]:
     faults = [] if job.fault == "none" else [Fault(job.fault, float(sizes[job.fault]), t0)]
     df = simulate(job.cycle, faults=faults, seed=job.seed, noise=True, duration=job.duration,
                   machine=job.machine)
+    if job.bus_timing is not None:  # as the ECU node samples it: frames, bus timing, C sampler
+        from .nodes.plant import sample_drive
+
+        df = sample_drive(df, job.seed, job.bus_timing)
     rows = []
     for system in job.systems:
         d = Diagnoser(system)
@@ -258,6 +263,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--duration", type=float, default=None, help="simulate only the first S seconds")
     p.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="parallel processes")
     p.add_argument("--plot", metavar="DIR", default=None, help="thesis-style figures of seed 0")
+    p.add_argument("--bus-timing", choices=("none", "burst", "real"), default="none",
+                   help="none: diagnose the plant's samples (default); burst/real: its CAN frames with "
+                        "that timing through the C sampler, as the ECU node sees them")
     p.add_argument("--out", required=True, help="results table, .csv or .parquet")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -283,7 +291,8 @@ def run(args: argparse.Namespace) -> int:
     if args.plot:
         _plot_dir(args.plot)
     jobs = plan(systems, cycles, range(args.seed_base, args.seed_base + args.seeds), faults,
-                args.duration, args.plot)
+                args.duration, args.plot,
+                None if getattr(args, "bus_timing", "none") == "none" else args.bus_timing)
     table = run_campaign(jobs, n_jobs=min(args.jobs, len(jobs)), progress=not args.quiet)
     from .formats.outfile import replacing
 

@@ -34,3 +34,17 @@ def test_bad_options_are_one_line_errors(tmp_path, capsys):
         assert main(args) == 2, extra
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and err[0].startswith("hybridiag: error:"), (extra, err)
+
+
+def test_a_campaign_through_the_bus_with_real_timing_isolates_and_raises_no_false_alarm(tmp_path):
+    # the drives go as CAN frames, each ECU on its own clock, through the C sampler
+    out = tmp_path / "c.csv"
+    rc = main(["campaign", "--cycle", "ftp75", "--systems", "ds1,ds2", "--faults", "f_em_U_sens",
+               "--duration", "460", "--seeds", "1", "--seed-base", "301", "--jobs", "1", "--quiet",
+               "--bus-timing", "real", "--out", str(out)])
+    assert rc == 0
+    t = pd.read_csv(out, keep_default_na=False)
+    assert (t[t.fault == "none"].false_alarms == 0).all()
+    assert (t[t.fault == "none"].diagnosis == "").all()
+    row = t[(t.fault == "f_em_U_sens") & (t.system == "ds1")].iloc[0]
+    assert row.isolated and 0 <= float(row.t_isolate) < 60

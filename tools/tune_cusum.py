@@ -79,21 +79,13 @@ def _simulate(args):
 
 
 def through_bus(df: pd.DataFrame, seed: int, bus_timing: str | None) -> pd.DataFrame:
-    """The drive as the ECU samples it: its frames with the given bus timing (senders on
-    their own clocks from ``seed`` for 'real') through the C sampler; None: the plant's
-    own samples, no bus."""
+    """The drive as the ECU samples it from the bus with the given timing (senders on
+    their own clocks from ``seed`` for 'real'); None: the plant's own samples, no bus."""
     if bus_timing is None:
         return df
-    from hybridiag.can.sampler import Sampler
-    from hybridiag.nodes.plant import encode_drive
+    from hybridiag.nodes.plant import sample_drive
 
-    s = Sampler()
-    f = encode_drive(df, seed, bus_timing=bus_timing).reshape(-1)
-    tab = pd.concat([s.feed(f), s.flush()], ignore_index=True)
-    # sample k of the grid is the plant's sample k (the grid is anchored at the first frame)
-    k = np.rint((tab["t"].to_numpy() - float(s.t_of(0))) / float(s.Ts))
-    tab["t"] = float(df["t"].iloc[0]) + k * float(s.Ts)
-    return tab
+    return sample_drive(df, seed, bus_timing)
 
 
 # Tests built on (4.7): their CUSUM waits cusum_holdoff seconds after becoming valid.

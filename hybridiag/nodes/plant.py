@@ -87,6 +87,22 @@ def encode_drive(df: pd.DataFrame, seed: int = 0, codec: Codec | None = None,
     return f
 
 
+def sample_drive(df: pd.DataFrame, seed: int = 0, bus_timing: str = "real", **timing) -> pd.DataFrame:
+    """A simulated drive as the ECU node samples it from the bus: its frames with the given
+    timing (senders' clocks from ``seed``) through the C sampler, one row per sample with
+    the plant's time ``t`` (the grid is anchored at the first frame, so sample k is plant
+    sample k) and the sampled inputs (NaN where unavailable)."""
+    from ..can.sampler import Sampler
+
+    s = Sampler()
+    f = encode_drive(df, seed, bus_timing=bus_timing, **timing).reshape(-1)
+    tab = pd.concat([s.feed(f), s.flush()], ignore_index=True)
+    if len(tab):
+        k = np.rint((tab["t"].to_numpy() - float(s.t_of(0))) / float(s.Ts))
+        tab["t"] = (float(df["t"].iloc[0]) if len(df) else 0.0) + k * float(s.Ts)
+    return tab
+
+
 @dataclass
 class PlantStats:
     samples: int = 0
