@@ -31,7 +31,6 @@ from . import params as _params
 from .errors import InputError
 from .systems import SYSTEMS
 
-CYCLES = ("ftp75", "highway")
 COLUMNS = [
     "system", "fault", "cycle", "seed", "detected", "t_detect", "isolated", "t_isolate",
     "diagnosis", "false_alarms", "spurious_tests",
@@ -250,7 +249,9 @@ def _csv_list(text: str, allowed: Sequence[str], what: str) -> list[str]:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--cycle", default="ftp75", help="ftp75, highway, or both comma-separated")
+    p.add_argument("--cycle", default="ftp75",
+                   help="built-in cycles, comma-separated: ftp75, highway (the tuning cycles), "
+                        "longhaul, wltc (held out)")
     p.add_argument("--systems", default="ds1,ds2,ds3", help="comma-separated systems")
     p.add_argument("--faults", default=None, help="limit to these faults (comma-separated)")
     p.add_argument("--seeds", type=int, default=1, help="evaluation seeds 0..N-1 (default 1)")
@@ -264,8 +265,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from .signals import FAULTS
+    from .sim.cycle import BUILTIN
 
-    cycles = _csv_list(args.cycle, CYCLES, "cycle")
+    cycles = _csv_list(args.cycle, tuple(BUILTIN), "cycle")
     systems = _csv_list(args.systems, SYSTEMS, "system")
     faults = _csv_list(args.faults, ("none",) + FAULTS, "fault") if args.faults else None
     from .validate import count, in_range

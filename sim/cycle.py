@@ -1,4 +1,4 @@
-"""Driving cycles: 'ftp75', 'highway', any CSV of time, speed and optional grade.
+"""Driving cycles: the built-in ones (BUILTIN), any CSV of time, speed and optional grade.
 
 A cycle is a DataFrame with columns ``time_s`` (s, strictly increasing),
 ``speed_mps`` (m/s, >= 0) and ``grade`` (rise over run, a fraction; 0 when absent).
@@ -13,7 +13,11 @@ import numpy as np
 from hybridiag.errors import InputError
 
 CYCLES_DIR = Path(__file__).resolve().parent / "cycles"
-BUILTIN = {"ftp75": "ftp75.csv", "highway": "highway_hills.csv"}
+# ftp75 and highway are the tuning cycles (tools/tune_cusum.py); longhaul and wltc are
+# held out: no offset, threshold or design choice was made on them (cycles/README.md)
+BUILTIN = {"ftp75": "ftp75.csv", "highway": "highway_hills.csv",
+           "longhaul": "longhaul.csv", "wltc": "wltc.csv"}
+TUNING = ("ftp75", "highway")
 
 # accepted header spellings -> canonical column
 _ALIASES = {
@@ -66,7 +70,7 @@ def _from_frame(df, where: str):
 
 
 def load_cycle(spec):
-    """The cycle named by ``spec``: 'ftp75', 'highway', a CSV path, or a DataFrame.
+    """The cycle named by ``spec``: a BUILTIN name, a CSV path, or a DataFrame.
 
     Raises InputError naming the problem for a missing file, a missing column, a
     non-numeric value, a non-increasing time, a negative speed or an empty file.
@@ -76,7 +80,7 @@ def load_cycle(spec):
     if isinstance(spec, pd.DataFrame):
         return _from_frame(spec, "(DataFrame)")
     if not isinstance(spec, (str, Path)):
-        raise InputError("cycle must be 'ftp75', 'highway', a CSV path or a DataFrame, "
+        raise InputError(f"cycle must be one of {', '.join(BUILTIN)}, a CSV path or a DataFrame, "
                          f"not {type(spec).__name__}")
     name = str(spec)
     if name in BUILTIN:

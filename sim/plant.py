@@ -21,6 +21,7 @@ Plant details where the thesis is silent (docs/sim.md lists them all):
 from __future__ import annotations
 
 import math
+from array import array
 from bisect import bisect_right
 
 from .ems import make_ems
@@ -160,9 +161,11 @@ def run(vref, sin_a, fault_events, nz_we, nz_wem, nz_ib, p, substeps):
     x_em = machine.initial_state(Temr, u_em * w_mj)
     k_chg = -nD  # no gear change within the last Delta: clutch pedal up at start
 
-    # --- outputs, preallocated
-    z = [0.0] * n
-    o_v, o_gear, o_soc, o_we, o_wmj, o_wem, o_ww = z[:], [0] * n, z[:], z[:], z[:], z[:], z[:]
+    # --- outputs, preallocated as C doubles (8 B a value; a list of floats takes 32 B,
+    # which on a 10 h drive is 2.5 GB for the outputs alone)
+    z = array("d", bytes(8 * n))
+    o_v, o_gear, o_soc, o_we, o_wmj, o_wem, o_ww = (z[:], array("q", bytes(8 * n)), z[:], z[:], z[:],
+                                                    z[:], z[:])
     o_Te, o_Tc, o_Tmj, o_Tgb, o_Tem, o_Iem, o_Uem, o_Uemf = z[:], z[:], z[:], z[:], z[:], z[:], z[:], z[:]
     o_Ib, o_Ub, o_ped, o_Uc, o_Temr, o_Ter, o_ice, o_Tbc = z[:], z[:], z[:], z[:], z[:], z[:], z[:], z[:]
     o_socc, o_mfr, o_Treq, o_s = z[:], z[:], z[:], z[:]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from array import array
 
 import numpy as np
 
@@ -90,9 +91,9 @@ def simulate(cycle, faults=(), seed=0, noise=True, duration=None, params=None, s
     events = sorted((k0[f.name], f.name, float(f.size)) for f in flist)
 
     cols, ledger = plant.run(
-        v_ref.tolist(), np.sin(alpha).tolist(), events,
-        nz[SENSORS.index("w_e_sens")].tolist(), nz[SENSORS.index("w_em_sens")].tolist(),
-        nz[SENSORS.index("I_b_sens")].tolist(), p, N,
+        _doubles(v_ref), _doubles(np.sin(alpha)), events,
+        _doubles(nz[SENSORS.index("w_e_sens")]), _doubles(nz[SENSORS.index("w_em_sens")]),
+        _doubles(nz[SENSORS.index("I_b_sens")]), p, N,
     )
 
     data = {"t": t, "v": np.asarray(cols["v"]), "v_ref": v_ref,
@@ -126,14 +127,26 @@ def simulate(cycle, faults=(), seed=0, noise=True, duration=None, params=None, s
     return df
 
 
+def _doubles(x: np.ndarray) -> array:
+    """x as an array of C doubles: indexing gives Python floats, as from a list, at 8 B
+    a value instead of a list's 32."""
+    a = array("d")
+    a.frombytes(np.ascontiguousarray(x, dtype=np.float64).tobytes())
+    return a
+
+
 def _check_finite(df) -> None:
     """A drive with a non-finite value left the model (a fault too large for it): say
     where, instead of handing NaN to whoever reads the table."""
-    x = df.to_numpy(dtype=float, copy=False)
-    bad = ~np.isfinite(x)
-    if bad.any():
-        row = int(np.flatnonzero(bad.any(axis=1))[0])
-        cols = [c for c, b in zip(df.columns, bad[row]) if b]
+    first = {}  # column by column: a copy of the whole table would double a long drive's memory
+    for c in df.columns:
+        if df[c].dtype.kind == "f":
+            bad = np.flatnonzero(~np.isfinite(df[c].to_numpy()))
+            if bad.size:
+                first[c] = int(bad[0])
+    if first:
+        row = min(first.values())
+        cols = [c for c in df.columns if first.get(c) == row]
         t = float(df["t"].iloc[row])
         raise InputError(f"the simulation left its model at t = {t:.3f} s ({', '.join(cols[:4])} not "
                          "finite): a fault or a cycle beyond what the plant can take")

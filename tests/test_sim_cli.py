@@ -81,3 +81,13 @@ def test_bad_output_paths_fail_before_simulating(tmp_path):
             _one_line_error(sim("--cycle", "ftp75", "--out", str(ro / "x.parquet")), "not writable")
         finally:
             ro.chmod(0o700)
+
+
+@pytest.mark.parametrize("cycle", ["longhaul", "wltc"])
+def test_held_out_cycle_names(tmp_path, cycle):
+    out = tmp_path / "d.parquet"
+    r = sim("--cycle", cycle, "--duration", "10", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    d = pd.read_parquet(out)
+    # longhaul starts at motorway speed (capped by the 89 km/h limiter), wltc at rest
+    assert len(d) == 10 * 80 + 1 and d.v_ref.iloc[0] == (pytest.approx(89 / 3.6) if cycle == "longhaul" else 0.0)

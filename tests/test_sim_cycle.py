@@ -47,3 +47,38 @@ def test_missing_file_and_bad_type():
         load_cycle("/nonexistent/cycle.csv")
     with pytest.raises(InputError):
         load_cycle(42)
+
+
+def test_held_out_cycles():
+    """longhaul and wltc are built-in names; longhaul continues highway's trip without
+    sharing a sample (highway ends at 5400 s of its own time)."""
+    from hybridiag.sim.cycle import BUILTIN, TUNING
+
+    assert set(TUNING) < set(BUILTIN) and {"longhaul", "wltc"} <= set(BUILTIN) - set(TUNING)
+    lh = load_cycle("longhaul")
+    assert list(lh.columns) == ["time_s", "speed_mps", "grade"]
+    assert lh.time_s.iloc[0] == 0 and lh.time_s.iloc[-1] == 43386 and (lh.time_s.diff().dropna() == 1).all()
+    assert lh.grade.abs().max() > 0.01 and lh.speed_mps.max() > 30
+    assert (lh.speed_mps.iloc[:36000] > 0).sum() > 7 * 3600  # the first 10 h: 7 h of driving
+    h = load_cycle("highway")
+    # the next second of the same trip: close to highway's last speed, not equal to its rows
+    assert abs(lh.speed_mps.iloc[0] - h.speed_mps.iloc[-1]) < 0.5
+    assert not (lh.speed_mps.iloc[:5400].to_numpy() == h.speed_mps.to_numpy()[:5400]).all()
+    w = load_cycle("wltc")
+    assert w.time_s.iloc[-1] == 1800 and (w.grade == 0).all() and abs(w.speed_mps.max() * 3.6 - 131.3) < 0.1
+
+
+def test_unknown_name_lists_the_built_ins():
+    with pytest.raises(InputError, match="built-in cycles: ftp75, highway, longhaul, wltc"):
+        load_cycle("nedc")
+
+
+def test_campaign_takes_a_held_out_cycle(tmp_path):
+    import argparse
+
+    from hybridiag.campaign import add_arguments, run
+
+    ap = argparse.ArgumentParser()
+    add_arguments(ap)
+    with pytest.raises(InputError, match="choose from ftp75, highway, longhaul, wltc"):
+        run(ap.parse_args(["--cycle", "nedc", "--out", str(tmp_path / "c.csv")]))

@@ -46,12 +46,13 @@ def add_frames_argument(p: argparse.ArgumentParser) -> None:
 def add_drive_arguments(p: argparse.ArgumentParser, cycle_required: bool = False) -> None:
     """The simulated drive: cycle, faults, seed, duration, noise (sim, plant, hil)."""
     if cycle_required:
-        p.add_argument("--cycle", required=True, metavar="ftp75|highway|FILE.csv",
-                       help="driving cycle: a built-in name or a CSV of time_s, speed_mps[, grade]")
+        p.add_argument("--cycle", required=True, metavar="NAME|FILE.csv",
+                       help="driving cycle: ftp75, highway, longhaul, wltc or a CSV of "
+                            "time_s, speed_mps[, grade]")
     else:
-        p.add_argument("--cycle", default="ftp75", metavar="ftp75|highway|FILE.csv",
-                       help="driving cycle: a built-in name or a CSV of time_s, speed_mps[, grade] "
-                            "(default ftp75)")
+        p.add_argument("--cycle", default="ftp75", metavar="NAME|FILE.csv",
+                       help="driving cycle: ftp75, highway, longhaul, wltc or a CSV of "
+                            "time_s, speed_mps[, grade] (default ftp75)")
     p.add_argument("--fault", action="append", default=[], metavar="NAME[=SIZE][@T0]",
                    help="inject a fault, e.g. f_em_R=-0.5@400 (repeatable; size and onset "
                         "default to Table 4.1 and 400 s)")
