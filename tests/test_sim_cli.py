@@ -90,4 +90,5 @@ def test_held_out_cycle_names(tmp_path, cycle):
     assert r.returncode == 0, r.stderr
     d = pd.read_parquet(out)
     # longhaul starts at motorway speed (capped by the 89 km/h limiter), wltc at rest
-    assert len(d) == 10 * 80 + 1 and d.v_ref.iloc[0] == (pytest.approx(89 / 3.6) if cycle == "longhaul" else 0.0)
+    v0 = pytest.approx(89 / 3.6) if cycle == "longhaul" else 0.0
+    assert len(d) == 10 * 80 + 1 and d.v_ref.iloc[0] == v0
