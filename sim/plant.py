@@ -448,12 +448,26 @@ def run(vref, sin_a, fault_events, nz_we, nz_wem, nz_ib, p, substeps):
                 w_mj = w_mj_n
                 slip = w_e - w_mj
             x_em = x_n
-            soc -= dt * I_b / Q_b  # (2.9)
+            # (2.8), SoC in [0, 1]: a limited integrator, as the ECU's (hd_gen.h). A full
+            # battery takes no more charge (what a fault keeps pushing in is heat), an
+            # empty one gives none; only a fault reaches either (f_pe charges it full)
+            soc -= dt * I_b / Q_b
+            if soc > 1.0:
+                soc = 1.0
+            elif soc < 0.0:
+                soc = 0.0
             m_f_r += dt * P_f / q_LHV  # (2.30)
             s_dist += dt * v  # (2.59), on the step's start speed
             m_v = m_v0 - m_f_r
             v = r_w * w_w
-        soc_ctrl -= Ts * (I_b0 + nz_ib[k]) / Q_b  # A.3.3 local controller
+        # A.3.3 local controller, kept in [0, 1] as the SoC it estimates (2.8): a battery
+        # controller that counts a full battery's charging current as charge would report
+        # a SoC the battery cannot have (thesis silent; chosen)
+        soc_ctrl -= Ts * (I_b0 + nz_ib[k]) / Q_b
+        if soc_ctrl > 1.0:
+            soc_ctrl = 1.0
+        elif soc_ctrl < 0.0:
+            soc_ctrl = 0.0
 
     E_kin1 = e_kin(m_v0 - m_f_r, w_w, w_mj, w_e)
     cols = {
