@@ -35,15 +35,16 @@ def main(argv=None) -> int:
 
     jobs = [(c, f, a.seed) for c in ("ftp75", "highway") for f in ("none",) + tuple(FAULTS)]
     t0 = time.time()
-    print(f"| cycle | fault | SoC min | SoC max | soc_ctrl min | soc_ctrl max | SoC = 1 from [s] |\n"
-          f"|---|---|---|---|---|---|---|")
+    print("| cycle | fault | SoC min | SoC max | soc_ctrl min | soc_ctrl max | SoC = 1 from [s] |\n"
+          "|---|---|---|---|---|---|---|")
     worst = (1.0, 0.0)
     with ProcessPoolExecutor(a.jobs) as ex:
         for (c, f, _), (lo, hi, elo, ehi, full) in ex.map(_one, jobs):
             worst = (min(worst[0], lo, elo), max(worst[1], hi, ehi))
             print(f"| {c} | {f} | {lo:.4f} | {hi:.4f} | {elo:.4f} | {ehi:.4f} | "
                   f"{'-' if full is None else f'{full:.1f}'} |", flush=True)
-    print(f"\nseed {a.seed}: SoC and soc_ctrl within [{worst[0]:.4f}, {worst[1]:.4f}] over {len(jobs)} drives, "
+    print(f"\nseed {a.seed}: SoC and soc_ctrl within [{worst[0]:.4f}, {worst[1]:.4f}] "
+          f"over {len(jobs)} drives, "
           f"{time.time() - t0:.0f} s wall")
     return 0 if worst[0] >= 0.0 and worst[1] <= 1.0 else 1
 
