@@ -29,7 +29,7 @@ ext: $(EXT_STAMP)
 demo: $(EXT_STAMP)
 	$(BIN)/hybridiag demo
 
-test: test-c test-py
+test: lint test-c test-py
 
 test-c:
 	$(MAKE) -C csrc/test run

@@ -71,7 +71,8 @@ class DCMachine:
 
     def plant(self, f_em_ka: float, f_em_R: float, f_pe: float, dt: float, f_em_k: float = 0.0):
         if f_em_k != 0.0:
-            raise ParameterError("f_em_k is a fault of the map machine (6.2a); the DC machine has f_em_ka (4.3a)")
+            raise ParameterError("f_em_k is a fault of the map machine (6.2a); "
+                                 "the DC machine has f_em_ka (4.3a)")
         ka = (1.0 + f_em_ka) * self.ka  # (4.3a)
         R = (1.0 + f_em_R) * self.R  # (4.3b)
         pe = 1.0 + f_pe  # (4.3c) on the delivered voltage

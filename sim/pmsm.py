@@ -127,7 +127,8 @@ class MapMachine:
 
     def plant(self, f_em_ka: float, f_em_R: float, f_pe: float, dt: float, f_em_k: float = 0.0):
         if f_em_ka != 0.0:
-            raise ParameterError("f_em_ka is a fault of the DC machine (4.3a); the map machine has f_em_k (6.2a)")
+            raise ParameterError("f_em_ka is a fault of the DC machine (4.3a); "
+                                 "the map machine has f_em_k (6.2a)")
         k0, R0, c_f = self.k0, self.R0, self.c_f
         k = k0 * (1.0 + f_em_k)  # (6.2a)
         R = R0 * (1.0 + f_em_R)  # (6.2b)

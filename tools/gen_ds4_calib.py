@@ -21,6 +21,7 @@ sys.path.insert(0, str(ROOT))
 
 from hybridiag.params import load  # noqa: E402
 from sim.pmsm import load_map  # noqa: E402
+from tools.cgen import c_real, write_files  # noqa: E402
 
 NT, NW, NU = 25, 20, 4  # HD_PMSM_NT/NW/NU of csrc/hd_ekf.h
 
@@ -40,15 +41,10 @@ const hd_ds4_calib *hd_ds4_calib_default_ptr(void);
 """
 
 
-def _lit(x: float) -> str:
-    r = repr(float(x))
-    if "e" not in r and "." not in r:
-        r += ".0"
-    return f"(hd_real){r}"
 
 
 def _arr(xs, per_line=10) -> str:
-    xs = [_lit(x) for x in xs]
+    xs = [c_real(x) for x in xs]
     rows = [", ".join(xs[i:i + per_line]) for i in range(0, len(xs), per_line)]
     return "{\n        " + ",\n        ".join(rows) + "}"
 
@@ -62,23 +58,23 @@ def render_c(p: dict) -> str:
     flat3 = [v for plane in m["P_loss"] for row in plane for v in row]
     flat2 = lambda t: [v for row in t for v in row]  # noqa: E731
     fields = [
-        (_lit(em["k"]), "k", "em_map.k"),
-        (_lit(em["R_em"]), "R_em", "em_map.R_em"),
-        (_lit(em["c_f"]), "c_f", "em_map.c_f"),
-        (_lit(math.exp(-Ts / em["tau_em"])), "a_T", "exp(-Ts / em_map.tau_em)"),
-        (_lit(dg["eps"]), "eps", "observers.eps"),
-        (_lit(dg["U_b_min"]), "U_b_min", "observers.U_b_min"),
-        (_lit(dg["w_min"]), "w_min", "observers.w_min"),
-        (_lit(math.exp(-Ts / dg["tau_r"]) if dg["tau_r"] > 0 else 0.0), "a_r",
+        (c_real(em["k"]), "k", "em_map.k"),
+        (c_real(em["R_em"]), "R_em", "em_map.R_em"),
+        (c_real(em["c_f"]), "c_f", "em_map.c_f"),
+        (c_real(math.exp(-Ts / em["tau_em"])), "a_T", "exp(-Ts / em_map.tau_em)"),
+        (c_real(dg["eps"]), "eps", "observers.eps"),
+        (c_real(dg["U_b_min"]), "U_b_min", "observers.U_b_min"),
+        (c_real(dg["w_min"]), "w_min", "observers.w_min"),
+        (c_real(math.exp(-Ts / dg["tau_r"]) if dg["tau_r"] > 0 else 0.0), "a_r",
          "exp(-Ts / observers.tau_r), 0 when tau_r = 0"),
-        (_lit(dg["x_lim"]), "x_lim", "observers.x_lim"),
-        ("{" + ", ".join(_lit(x) for x in dg["P0"]) + "}", "P0", "observers.P0"),
-        ("{" + ", ".join(_lit(x) for x in dg["Q"]) + "}", "Q", "observers.Q"),
-        (_lit(dg["P_max"]), "P_max", "observers.P_max"),
-        (_lit(dg["R_T"]), "R_T", "observers.R_T"),
-        (_lit(dg["R_I"]), "R_I", "observers.R_I"),
+        (c_real(dg["x_lim"]), "x_lim", "observers.x_lim"),
+        ("{" + ", ".join(c_real(x) for x in dg["P0"]) + "}", "P0", "observers.P0"),
+        ("{" + ", ".join(c_real(x) for x in dg["Q"]) + "}", "Q", "observers.Q"),
+        (c_real(dg["P_max"]), "P_max", "observers.P_max"),
+        (c_real(dg["R_T"]), "R_T", "observers.R_T"),
+        (c_real(dg["R_I"]), "R_I", "observers.R_I"),
         ("{\n        " + ",\n        ".join([
-            _lit(m["T0"]), _lit(m["dT"]), _lit(m["w0"]), _lit(m["dw"]), _lit(m["U0"]), _lit(m["dU"]),
+            *(c_real(m[k]) for k in ("T0", "dT", "w0", "dw", "U0", "dU")),
             _arr(flat3), _arr(flat2(m["T_max"])), _arr(flat2(m["T_min"]))]) + "}",
          "map", f"em_map.map_file ({em['map_file']})"),
     ]
@@ -92,17 +88,15 @@ def render_c(p: dict) -> str:
     for init, name, comment in fields:
         lines.append(f"    /* .{name}: {comment} */")
         lines.append(f"    {init},")
-    lines += ["};", "", "const hd_ds4_calib *hd_ds4_calib_default_ptr(void) { return &hd_ds4_calib_default; }"]
+    lines += ["};", "",
+              "const hd_ds4_calib *hd_ds4_calib_default_ptr(void) { return &hd_ds4_calib_default; }"]
     return "\n".join(lines) + "\n"
 
 
 def generate(out_dir: Path, params: Path | None = None) -> list[Path]:
     p = load(params)
-    out_dir.mkdir(parents=True, exist_ok=True)
     files = {out_dir / "hd_ds4_calib_default.h": HEADER, out_dir / "hd_ds4_calib_default.c": render_c(p)}
-    for f, text in files.items():
-        f.write_text(text)
-    return list(files)
+    return write_files(files)
 
 
 def main(argv: list[str] | None = None) -> int:

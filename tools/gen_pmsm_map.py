@@ -42,7 +42,8 @@ OUT = ROOT / "hybridiag" / "data" / "pmsm_map.json"
 CONST = {
     "p": (4, "pole pairs, common for a traction PMSM of this size"),
     "psi": (0.09, "Wb, magnet flux linkage: no-load base speed ~390 rad/s at 256 V"),
-    "L": (0.50e-3, "H, L_d = L_q (surface magnets); psi/L = 180 A < I_max: field weakening to any speed; full-torque base speed ~170 rad/s at 256 V"),
+    "L": (0.50e-3, "H, L_d = L_q (surface magnets); psi/L = 180 A < I_max: field weakening to any speed; "
+          "full-torque base speed ~170 rad/s at 256 V"),
     "R_s": (0.035, "ohm per phase, chosen so that (3.17) fitted to the map lands near 3.5.4's k, R_em"),
     "I_max": (450.0, "A peak phase current limit: ~215 Nm peak torque"),
     "m": (0.95, "modulation limit of the inverter (fraction of the SVPWM voltage U_b/sqrt3)"),
@@ -54,7 +55,8 @@ CONST = {
     "V_0": (0.8, "V, inverter conduction threshold (IGBT/diode)"),
     "k_sw": (0.0008, "W/(V A), inverter switching loss per volt and ampere"),
     "P_max": (33000.0, "W, the 33 kW machine of 3.5.1 (rating, both directions)"),
-    "w_fade": (40.0, "rad/s: T_min fades linearly to 0 at standstill (one grid step), so regeneration never drives a stopping truck backwards"),
+    "w_fade": (40.0, "rad/s: T_min fades linearly to 0 at standstill (one grid step), "
+               "so regeneration never drives a stopping truck backwards"),
 }
 GRID = {
     "T": (-240.0, 20.0, 25),   # Nm: -240 .. 240, EMS requests at most +-200 Nm

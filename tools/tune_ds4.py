@@ -50,7 +50,8 @@ QUANTILES = (0.99, 0.999)
 MARGIN = 2.0
 Q_GRID = (1e-10, 3e-10, 1e-9)
 TAU_GRID = (1.0, 2.0, 5.0)
-DEBOUNCE = 2400  # samples a single fault must be diagnosed alone to become a DTC: diagnosis.ds4.debounce (30 s)
+# samples a single fault must be diagnosed alone to become a DTC: diagnosis.ds4.debounce (30 s)
+DEBOUNCE = 2400
 COLS = ["t", "T_em_req", "w_em_sens", "U_b_sens_a", "T_em_sens", "I_b_sens"]
 
 
@@ -93,7 +94,8 @@ def first_dtc(alarms: np.ndarray):
     who = np.argmax(cand, axis=1)
     run = 0
     for i in range(len(alarms)):
-        run = run + 1 if alone[i] and (i > 0 and alone[i - 1] and who[i] == who[i - 1]) else (1 if alone[i] else 0)
+        same = i > 0 and alone[i - 1] and who[i] == who[i - 1]
+        run = run + 1 if alone[i] and same else (1 if alone[i] else 0)
         if run >= DEBOUNCE:
             return names[who[i]]
     return None
@@ -126,7 +128,7 @@ def evaluate(drives: dict, Q: tuple, tau_r: float, quantile: float):
     J = MARGIN * np.maximum(Tmax, nu * 80.0)  # at least 1 s worth of nu
     missed = wrong = wrong_dtc = 0
     det, est_err = [], []
-    for (cy, s, f), (r, x) in res.items():
+    for (_cy, _s, f), (r, x) in res.items():
         if f is None:
             continue
         k0 = int(round(T0 / 0.0125))
