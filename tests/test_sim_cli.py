@@ -43,7 +43,12 @@ def test_can_log_output(tmp_path):
     r = sim("--cycle", "ftp75", "--duration", "2", "--out", str(out))
     assert r.returncode == 0, r.stderr
     frames = read_all(out)
-    assert frames.size > 2 * 80 * 9 and frames["t"].max() < 2.0 + 0.0125
+    # real timing (the default): a sender's last cycle may start up to a period after the
+    # last sample, and its frames leave up to the jitter and the queue later
+    assert frames.size > 2 * 80 * 9 and frames["t"].max() < 2.0 + 0.0125 + 0.003 + 9 * 0.00026 + 1e-9
+    burst = tmp_path / "b.log"
+    assert sim("--cycle", "ftp75", "--duration", "2", "--bus-timing", "burst", "--out", str(burst)).returncode == 0
+    assert read_all(burst)["t"].max() < 2.0 + 0.0125
 
 
 @pytest.mark.parametrize("args,words", [
