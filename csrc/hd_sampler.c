@@ -72,6 +72,7 @@ static void align(const hd_smp_state *st, const hd_smp_config *cfg, double b, ui
     int32_t j, s;
     double tau = 0.0;
     bool any = false;
+    uint32_t burst = 0u;
     for (j = 0; j < cfg->n_in; ++j) {
         if (!has_bit(stale, j) && (!any || st->t_last[j] < tau)) {
             tau = st->t_last[j];
@@ -84,9 +85,29 @@ static void align(const hd_smp_state *st, const hd_smp_config *cfg, double b, ui
     if (tau < b - cfg->align_lag) {
         tau = b - cfg->align_lag;
     }
+    /* the burst at tau: messages whose last frames follow tau one after another at most
+     * align_tol apart (at most n_in passes, each adding one message or ending) */
+    {
+        double edge = tau;
+        int32_t pass;
+        for (pass = 0; pass < cfg->n_in; ++pass) {
+            bool grown = false;
+            for (j = 0; j < cfg->n_in; ++j) {
+                double tl = st->t_last[j];
+                if (!has_bit(stale, j) && !has_bit(burst, j) && tl >= tau && tl - edge <= cfg->align_tol) {
+                    burst |= bit_of(j);
+                    edge = tl > edge ? tl : edge;
+                    grown = true;
+                }
+            }
+            if (!grown) {
+                break;
+            }
+        }
+    }
     for (j = 0; j < cfg->n_in; ++j) {
         double tp = st->t_prev[j], tl = st->t_last[j], w;
-        if (has_bit(stale, j) || !st->have_prev[j] || !(tl - tau > cfg->align_tol) || !(tp < tl)) {
+        if (has_bit(stale, j) || has_bit(burst, j) || !st->have_prev[j] || !(tl > tau) || !(tp < tl)) {
             continue; /* as it is: the latest values */
         }
         w = tau > tp ? (tau - tp) / (tl - tp) : 0.0; /* <= 1: tau < tl */

@@ -28,15 +28,17 @@
  *       w = (tau - t_prev) / (t_last - t_prev), clamped to [0, 1],
  *       v = v_prev + w (v_last - v_prev)                       (linear interpolation)
  *   or, for the slots of cfg.hold (states that step: gear, pedal), v = v_prev while
- *   tau < t_last, the value in effect at tau. v = v_last as without alignment when
- *   t_last - tau <= align_tol (frames that close together are one instant: a burst
- *   that the bus serialised), when the message has no previous frame since the grid
- *   was anchored, when the two frames are not in time order, or when either value is
- *   not available. So a log whose frames of one sample are stamped within align_tol
- *   of each other gives the samples it gave without alignment, bit for bit. A frame's
- *   time is when it was received, not when its sender read the sensors: release
- *   jitter and bus queueing shift it, so tau carries that error (a few ms), where the
- *   latest value carried up to a period.
+ *   tau < t_last, the value in effect at tau. v = v_last as without alignment for the
+ *   burst at tau: the messages whose last frames follow tau one after another, each at
+ *   most align_tol after the one before (frames the bus serialised back to back were
+ *   read at one instant: one sender's messages, or a plant's whole burst); and when
+ *   the message has no previous frame since the grid was anchored, when its last frame
+ *   is older than tau (held back by align_lag), when the two frames are not in time
+ *   order, or when either value is not available. So a log whose frames of one sample
+ *   follow each other at most align_tol apart gives the samples it gave without
+ *   alignment, bit for bit. A frame's time is when it was received, not when its
+ *   sender read the sensors: release jitter and bus queueing shift it, so tau carries
+ *   that error (a few ms), where the latest value carried up to a period.
  * - A signal is unavailable in a sample when its message's last frame is older than
  *   `timeout` when the sample is taken (the end of its window, or the frame that closed
  *   it if that came earlier), or when it carried not-available/error.
@@ -72,7 +74,7 @@ typedef struct {
     int32_t n_slot;     /* input signals: mx.sig[].slot = 0 .. n_slot - 1 */
     double grace;       /* s, 0 .. Ts / 2 (exclusive): see "Grace" above; 0 = none */
     int32_t align;      /* 1: take every sample at the common instant (see "Alignment"); 0: latest values */
-    double align_tol;   /* s, 0 .. Ts: a message whose last frame is this close after tau is taken as it is */
+    double align_tol;   /* s, 0 .. Ts: frames at most this far apart are back to back (one burst): see "Alignment" */
     double align_lag;   /* s, 0 .. timeout: tau is never earlier than the sample instant minus this */
     uint32_t hold;      /* bit per slot: a state that steps, held (not interpolated) at tau */
 } hd_smp_config;

@@ -50,7 +50,7 @@ class Sampler:
         self.k_open = 0
         self.seen = 0                                    # bitmask of inputs seen in the open window
         self.align = align
-        self.align_tol = len(self.inputs) * cd.STAGGER if align_tol is None else float(align_tol)
+        self.align_tol = 1.5 * cd.STAGGER if align_tol is None else float(align_tol)
         self.align_lag = min(float(align_lag), self.timeout)
         self.last_v = {c: np.nan for c in signals}
         self.last_t = {c: -np.inf for c in signals}
@@ -300,9 +300,20 @@ class Sampler:
         tau = np.min(fresh_t, axis=0) if n else np.zeros(0)
         any_fresh = np.isfinite(tau)
         tau = np.where(tau < b - self.align_lag, b - self.align_lag, tau)
+        # the burst at tau: last frames that follow tau one after another <= align_tol apart
+        if n:
+            cand = np.sort(np.array([np.where(~st & (tl >= tau), tl, np.inf) for _, tl, _, _, st in msg]),
+                           axis=0)
+            with np.errstate(invalid="ignore"):  # inf - inf: no message there, not in the burst
+                gap = cand - np.vstack([tau[None, :], cand[:-1]])
+            gaps_ok = np.logical_and.accumulate(gap <= self.align_tol, axis=0)
+            edge = np.max(np.where(gaps_ok, cand, -np.inf), axis=0)
+        else:
+            edge = np.zeros(0)
         cols: dict[str, np.ndarray] = {}
         for m, tl, tp, vals, stale in msg:
-            use = (any_fresh & ~stale & np.isfinite(tp) & (tl - tau > self.align_tol) & (tp < tl)
+            burst = (tl >= tau) & (tl <= edge)
+            use = (any_fresh & ~stale & np.isfinite(tp) & (tl > tau) & ~burst & (tp < tl)
                    if self.align and n else np.zeros(n, dtype=bool))
             with np.errstate(invalid="ignore", divide="ignore"):
                 w = np.where(tau > tp, (tau - tp) / (tl - tp), 0.0)

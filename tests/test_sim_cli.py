@@ -47,7 +47,8 @@ def test_can_log_output(tmp_path):
     # last sample, and its frames leave up to the jitter and the queue later
     assert frames.size > 2 * 80 * 9 and frames["t"].max() < 2.0 + 0.0125 + 0.003 + 9 * 0.00026 + 1e-9
     burst = tmp_path / "b.log"
-    assert sim("--cycle", "ftp75", "--duration", "2", "--bus-timing", "burst", "--out", str(burst)).returncode == 0
+    r = sim("--cycle", "ftp75", "--duration", "2", "--bus-timing", "burst", "--out", str(burst))
+    assert r.returncode == 0, r.stderr
     assert read_all(burst)["t"].max() < 2.0 + 0.0125
 
 

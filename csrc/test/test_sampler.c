@@ -103,7 +103,7 @@ static void test_alignment(const hd_smp_config *base)
     hd_can_frame f[HD_CAN_DEFAULT_N_IN];
     int32_t k, j, n0, s, gear = slot_of(1, 0);
     a.align = 1;
-    a.align_tol = HD_CAN_DEFAULT_N_IN * 3e-4; /* one burst serialised */
+    a.align_tol = 4.5e-4; /* frames 0.3 ms apart are back to back */
     a.align_lag = 2 * a.Ts;
     a.hold = 1u << (uint32_t)gear;
     CHECK(hd_smp_init(&sa, &a, &hd_can_default) == HD_OK);
@@ -138,7 +138,6 @@ static void test_alignment(const hd_smp_config *base)
     /* senders Ts / 10 apart: message j's k-th frame at k Ts + j Ts / 10 with raw value
      * 100 + 10 k + j, i.e. raw = 100 + 10 t / Ts for every message; the unaligned
      * sampler on the same frames as the contrast */
-    a.align_tol = 1e-3; /* below the senders' spacing */
     CHECK(hd_smp_init(&sa, &a, &hd_can_default) == HD_OK);
     CHECK(hd_smp_init(&sz, &z, &hd_can_default) == HD_OK);
     o = out_with(CAP);

@@ -36,6 +36,9 @@ DEFAULT_TIMEOUT_CYCLES = 5
 DEFAULT_MAX_GAP = 60.0  # s: a longer silence of the inputs (or a jump back) anchors the grid anew
 DEFAULT_GRACE = cd.TS / 4  # s after a window's end that its missing messages may still come in
 DEFAULT_ALIGN_LAG = 2 * cd.TS  # s: the common instant is never older than this before the sample
+# s: input frames at most this far apart were sent back to back (one sender's messages, a
+# plant's burst: 0.26-0.32 ms per 8-byte frame at 500 kbit/s) and are taken as one instant
+DEFAULT_ALIGN_TOL = 1.5 * cd.STAGGER
 _MIN_CAP = 1 << 15      # samples the output buffers hold at least
 
 
@@ -96,9 +99,7 @@ class Sampler:
             "close_early": 1 if close_early else 0, "n_in": len(self.inputs),
             "n_slot": len(self.columns), "grace": float(grace),
             "align": 1 if align else 0,
-            # frames this close after the common instant are one instant: by default the
-            # time the bus takes to serialise one frame of every input message
-            "align_tol": float(len(self.inputs) * cd.STAGGER if align_tol is None else align_tol),
+            "align_tol": float(DEFAULT_ALIGN_TOL if align_tol is None else align_tol),
             "align_lag": min(float(align_lag), self.timeout),
             "hold": sum(1 << i for i, c in enumerate(self.columns) if c in STEPPED),
         })
