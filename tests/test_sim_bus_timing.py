@@ -68,3 +68,17 @@ def test_real_frames_sample_back_to_the_drive_and_the_lost_ones_are_counted():
     ok = (g == df["gear"].to_numpy()[k]) | (g == df["gear"].to_numpy()[k - 1]) | np.isnan(g)
     assert ok.mean() > 0.99
     assert Codec.default().plant_messages()
+
+
+@pytest.mark.parametrize("command", ["sim", "plant", "hil", "demo"])
+def test_real_timing_is_the_default_of_the_commands_and_burst_stays_selectable(command):
+    import argparse
+    import importlib
+
+    from hybridiag.cli import COMMANDS
+
+    p = argparse.ArgumentParser()
+    importlib.import_module(COMMANDS[command][0]).add_arguments(p)
+    need = ["--cycle", "ftp75", "--out", "x.log"] if command == "sim" else []
+    assert p.parse_args(need).bus_timing == "real"
+    assert p.parse_args(need + ["--bus-timing", "burst"]).bus_timing == "burst"
