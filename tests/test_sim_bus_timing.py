@@ -82,3 +82,20 @@ def test_real_timing_is_the_default_of_the_commands_and_burst_stays_selectable(c
     need = ["--cycle", "ftp75", "--out", "x.log"] if command == "sim" else []
     assert p.parse_args(need).bus_timing == "real"
     assert p.parse_args(need + ["--bus-timing", "burst"]).bus_timing == "burst"
+
+
+def test_a_sender_that_stops_and_lost_frames_under_alignment_invalidate_and_never_alarm():
+    # the common instant is held back at most align_lag by the silent sender, then its
+    # signals go stale: the tests that need them turn invalid, no test alarms
+    from hybridiag import Diagnoser
+
+    df = simulate("ftp75", seed=303, duration=90)
+    f = encode_drive(df, 303, bus_timing="real", loss=0.02, stops={"bms": 45.0})
+    s = Sampler()
+    tab = s.feed(f)
+    after = tab["t"].to_numpy() > 45.0 + 0.1
+    assert tab.loc[after, "I_b_sens"].isna().all() and tab.loc[~after, "I_b_sens"].notna().mean() > 0.99
+    assert np.isfinite(tab.loc[after, "w_em_sens"]).mean() > 0.99      # the others keep coming
+    v = Diagnoser("ds1").run(tab)
+    assert not v[[c for c in v.columns if c.startswith("alarm_")]].to_numpy().any()
+    assert not v.loc[after, "valid_ds1_t3"].any() and v.loc[after, "valid_ds1_t1"].mean() > 0.5
