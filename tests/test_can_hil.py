@@ -125,3 +125,31 @@ def check_other_log_formats_open(hil, tmp_path, suffix):
     # BLF keeps its start time in milliseconds: compare times from the first frame
     np.testing.assert_allclose(back["t"] - back["t"][0], part["t"] - part["t"][0], atol=2e-6)
     assert (back["data"] == part["data"]).all()
+
+
+def test_real_timing_hil_node_equals_the_replay_of_its_log_and_isolates(tmp_path):
+    # each ECU of the truck on its own clock: the C node and the replay of the log it
+    # recorded align the samples the same way, sample for sample
+    from hybridiag import Diagnoser
+    from hybridiag.formats.registry import read_all
+
+    log, out = tmp_path / "bus.log", tmp_path / "verdicts.parquet"
+    r = run_hil("ftp75", "ds1", faults=["f_em_U_sens=-20@60"], duration=120, realtime=0.0,
+                log=str(log), out=str(out), bus_timing="real", seed=305)
+    assert r.sent_per_message == r.received_per_message
+    # EEC1/ETC2 have no counter: their "lost" counts windows a jittering sender left
+    # without its frame; the messages with a counter lose nothing
+    assert not any(v for m, v in r.lost.items() if m not in ("EEC1", "ETC2"))
+    s = Sampler()
+    smp = pd.concat([s.feed(read_all(log)), s.flush()], ignore_index=True)
+    replayed = Diagnoser("ds1").run(smp)
+    live = pd.read_parquet(out)
+    n = min(len(live), len(replayed))
+    assert n >= len(r.plant) - 2
+    # the node's last window closes at the quiet bus, the replay's at the end of the file
+    pd.testing.assert_frame_equal(live.iloc[:n - 1].reset_index(drop=True),
+                                  replayed.iloc[:n - 1].reset_index(drop=True),
+                                  check_dtype=False, check_exact=True)
+    v = r.verdicts
+    assert not v.loc[v["t"] < 60.0, [c for c in v.columns if c.startswith("alarm_")]].to_numpy().any()
+    assert v["dtc_ds1"].iloc[-1] == "f_em_U_sens"
