@@ -147,6 +147,7 @@ static void emit(hd_smp_state *st, const hd_smp_config *cfg, hd_smp_out *out, in
         }
         if (count && window != 0u && !(window & bit) && !(st->counted & bit)) {
             st->stats.lost[j] += 1; /* a window with input frames, none of this one's */
+            st->miss_k[j] = ks;
         }
     }
     out->n = i + 1;
@@ -192,6 +193,7 @@ static void restart(hd_smp_state *st)
     st->seen = 0;
     (void)memset(st->have_msg, 0, sizeof st->have_msg);
     (void)memset(st->have_prev, 0, sizeof st->have_prev);
+    (void)memset(st->miss_k, 0, sizeof st->miss_k);
 }
 
 /* x / 16 rounded half to even, for integers (numpy's round of the unwrapping step) */
@@ -314,6 +316,11 @@ int32_t hd_smp_feed(hd_smp_state *st, const hd_smp_config *cfg, const hd_can_mat
                 }
             }
             st->last_cnt[j] = cnt;
+        } else if (st->have_msg[j] && k - st->last_k[j] == 2 && st->miss_k[j] == k - 1 &&
+                   t - st->t_last[j] < 1.5 * cfg->Ts) {
+            st->stats.lost[j] -= 1; /* the window it skipped held no lost frame */
+        } else {
+            /* no counter, and no window skipped: nothing to take back */
         }
         st->have_prev[j] = st->have_msg[j];
         st->t_prev[j] = st->t_last[j];

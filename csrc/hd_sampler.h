@@ -46,7 +46,10 @@
  *   much, closes the open window and anchors the grid anew at the next input frame.
  * - Lost frames: for messages with a counter, from the counter step unwrapped by the
  *   window step between two frames; for the others, the closed windows that had input
- *   frames but none of that message.
+ *   frames but none of that message, except a window that the message's next frame
+ *   shows was only skipped: it comes two windows after the one before it but less than
+ *   1.5 Ts after it in time (a sender whose clock drifts or jitters across a window
+ *   boundary leaves one window without its frame and puts two in the next).
  *
  * Both closing rules look at the frame sequence only, so the same frames give the same
  * samples whether they come in one call, in chunks, or frame by frame. Work per frame
@@ -113,6 +116,7 @@ typedef struct {
     bool have_msg[HD_SMP_MAX_IN];  /* since the last restart */
     bool have_prev[HD_SMP_MAX_IN]; /* two frames since the last restart */
     int64_t last_k[HD_SMP_MAX_IN]; /* window of its last frame */
+    int64_t miss_k[HD_SMP_MAX_IN]; /* the last window counted without its frame (no counter) */
     int32_t last_cnt[HD_SMP_MAX_IN];
     uint32_t slots_of[HD_SMP_MAX_IN]; /* from the matrix at init: slots of each input message */
     uint32_t counted;       /* from the matrix at init: input messages with a counter */

@@ -58,6 +58,7 @@ class Sampler:
         self.prev_t = {c: -np.inf for c in signals}
         self.last_cnt: dict[int, int] = {}
         self.last_msg_k: dict[int, int] = {}
+        self.nonempty: set[int] = set()                  # the last windows that had input frames
         self.last_frame_t = -np.inf
         self.stats = SamplerStats(lost={m.name: 0 for m in self.inputs},
                                   received={m.name: 0 for m in self.inputs})
@@ -100,6 +101,7 @@ class Sampler:
         self.prev_t = {c: -np.inf for c in self.prev_t}
         self.last_cnt.clear()
         self.last_msg_k.clear()
+        self.nonempty = set()
         return out
 
     def flush(self) -> pd.DataFrame:
@@ -167,8 +169,10 @@ class Sampler:
                 w = np.minimum(w, len(wins) - 1)
                 hit = (wins[w] == ks) & (comp[w] < len(k))
                 t_close[hit] = t[comp[w[hit]]]
-        per_msg = self._per_message(dec, use, j, k, t)
+        wins = set(np.unique(k).tolist()) | self.nonempty
+        per_msg = self._per_message(dec, use, j, k, t, wins)
         self._count_missing(ks, k, j)
+        self.nonempty = set(sorted(wins)[-2:])
         out = self._table(ks, per_msg, t_close)
         self.k_open = k_end
         self.seen = 0 if k_end > k_last else mask_last
@@ -232,7 +236,8 @@ class Sampler:
             k = np.maximum.accumulate(k + shift)
 
     def _per_message(self, dec: cd.Decoded, use: np.ndarray, j: np.ndarray, k: np.ndarray,
-                     t: np.ndarray) -> dict[int, tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]]:
+                     t: np.ndarray, nonempty: set[int]
+                     ) -> dict[int, tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]]:
         """Per input message: (window, time, values) of its used frames; counts lost frames."""
         out = {}
         pos_in_use = np.full(len(dec.status), -1, dtype=np.int64)
@@ -262,6 +267,15 @@ class Sampler:
                 nstep = d + 16 * np.round((steps - d) / 16.0).astype(np.int64)
                 self.stats.lost[m.name] += int(np.sum(np.maximum(nstep - 1, 0)))
                 self.last_cnt[m.index] = int(c[-1])
+            elif prev_k is not None or len(kk) > 1:
+                # a window skipped, not lost: the next frame two windows on, < 1.5 Ts later
+                # (the window between had input frames, so it was counted as missing)
+                first = m.signals[0].name
+                tt = t[q]
+                prev_t = np.concatenate([[self.last_t[first]], tt[:-1]]) if prev_k is not None else tt[:-1]
+                cur_k, cur_t = (kk, tt) if prev_k is not None else (kk[1:], tt[1:])
+                skip = (steps == 2) & np.isin(cur_k - 1, list(nonempty)) & (cur_t - prev_t < 1.5 * self.Ts)
+                self.stats.lost[m.name] -= int(np.count_nonzero(skip))
             self.last_msg_k[m.index] = int(kk[-1])
         return out
 

@@ -61,7 +61,8 @@ def _perturb(f, mode, rng):
     elif mode == "senders":                              # each message on its own clock
         m = c.lookup(f["id"], f["ext"])
         phase = rng.uniform(0, cd.TS, m.max() + 1)
-        f["t"] += phase[m] + rng.uniform(0, 3e-3, n)
+        f["t"] += phase[m] + rng.uniform(0, 3e-3, n) + np.arange(n) * 1e-7   # and a drift
+        f = np.delete(f, rng.choice(n, n // 100, replace=False))
         f = f[np.argsort(f["t"], kind="stable")]
     elif mode == "duplicates":
         dup = f[rng.choice(n, n // 100, replace=False)].copy()

@@ -135,6 +135,27 @@ static void test_alignment(const hd_smp_config *base)
     }
     CHECK(o.n == 40 && memcmp(v0, val_, sizeof(double) * (size_t)(o.n * HD_CAN_DEFAULT_N_SLOT)) == 0);
 
+    /* EEC1 (no counter) sent late in each period, its phase then slipping across the
+     * window boundary: window 5 left without its frame, window 6 with two: skipped, not
+     * lost; then a frame really missing: lost */
+    CHECK(hd_smp_init(&sz, &z, &hd_can_default) == HD_OK);
+    o = out_with(CAP);
+    for (k = 0; k < 30; ++k) {
+        double t0 = 0.00625 + k * 0.0125;
+        for (j = 1; j < HD_CAN_DEFAULT_N_IN; ++j) {
+            f[0] = frame_of(inputs[j], t0 + 3e-4 * j, 100, (uint32_t)k);
+            CHECK(hd_smp_feed(&sz, &z, &hd_can_default, f, 1, &o) == 1);
+        }
+        if (k != 20) {
+            f[0] = frame_of(inputs[0], t0 + (k < 5 ? 0.0063 : 0.0068), 100, (uint32_t)k);
+            CHECK(hd_smp_feed(&sz, &z, &hd_can_default, f, 1, &o) == 1);
+        }
+        if (k == 6) {
+            CHECK(sz.stats.lost[0] == 0 && o.n == 7); /* window 5 closed without EEC1 */
+        }
+    }
+    CHECK(sz.stats.lost[0] == 1 && sz.stats.received[0] == 29);
+
     /* senders Ts / 10 apart: message j's k-th frame at k Ts + j Ts / 10 with raw value
      * 100 + 10 k + j, i.e. raw = 100 + 10 t / Ts for every message; the unaligned
      * sampler on the same frames as the contrast */
