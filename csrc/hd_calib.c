@@ -23,6 +23,7 @@ int32_t hd_calib_check(const hd_calib *cal)
               in(cal->r_w, 1e-2, 10.0) && in(cal->C_r, 0.0, 1.0) && in(cal->C_d, 0.0, 10.0) &&
               in(cal->A_f, 0.0, 100.0) && in(cal->u_f, 1e-2, 1e2) && in(cal->k_roll_low, 0.0, 1e9) &&
               in(cal->alpha_f, 1e-3, 1e3) && unit_open(cal->a_reinit) && unit_open(cal->a_r) &&
+              unit_open(cal->a_t7) && in(cal->L_t7, 0.0, 10.0) &&
               in(cal->U_em_min, 1e-3, 1e4) &&
               cal->ds1_t2_min_gear >= 1 && cal->ds1_t2_min_gear <= HD_N_GEARS && cal->settle_n >= 0 &&
               cal->holdoff_n >= 0 && cal->debounce_n >= 1 && cal->lag_settle_n >= 0 &&

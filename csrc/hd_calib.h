@@ -63,6 +63,8 @@ typedef struct {
     hd_real alpha_f;     /* alpha of the filter (4.7), 1/s, > 0 */
     hd_real a_reinit;    /* exp(-Ts/tau_reinit), lag of (4.8), [0, 1) */
     hd_real a_r;         /* exp(-Ts/tau_r), output lag of the dynamic residuals, [0, 1); 0 = none */
+    hd_real a_t7;        /* exp(-Ts/tau_t7), output lag of DS3 Test 7, [0, 1) */
+    hd_real L_t7;        /* pull of DS3 Test 7's integrated speed towards the EM-side speed, 1/s, >= 0 */
     hd_real U_em_min;    /* |U~_em| below this makes (4.9)-type tests invalid, V, > 0 */
     int32_t ds1_t2_min_gear; /* DS1 Test 2 valid from this gear on, 1..12 */
     int32_t settle_n;    /* samples after clutch engagement before clutch tests run, >= 0 */

@@ -6,7 +6,7 @@
  * listed, the rest is zero (C99 6.7.8p21) and never read. */
 /* cppcheck-suppress misra-c2012-9.3 */
 const hd_can_matrix hd_can_default = {
-    23, 101,
+    24, 104,
     { /* messages: pgn, dlc, counter bit, checksum bit, input, first signal, signals */
         {0x0EA00u, 3u, 255u, 255u, -1, 0u, 1u}, /* RQST */
         {0x0EB00u, 8u, 255u, 255u, -1, 1u, 2u}, /* TPDT */
@@ -28,9 +28,10 @@ const hd_can_matrix hd_can_default = {
         {0x0FF43u, 8u, 56u, 60u, -1, 59u, 3u}, /* HD_DS2_B */
         {0x0FF44u, 8u, 56u, 60u, -1, 62u, 9u}, /* HD_DS3_A */
         {0x0FF45u, 8u, 56u, 60u, -1, 71u, 9u}, /* HD_DS3_B */
-        {0x0FF46u, 8u, 56u, 60u, -1, 80u, 9u}, /* HD_DS4_A */
-        {0x0FF48u, 8u, 56u, 60u, -1, 89u, 9u}, /* HD_DS2I_A */
-        {0x0FF49u, 8u, 56u, 60u, -1, 98u, 3u}, /* HD_DS2I_B */
+        {0x0FF46u, 8u, 56u, 60u, -1, 80u, 3u}, /* HD_DS3_C */
+        {0x0FF48u, 8u, 56u, 60u, -1, 83u, 9u}, /* HD_DS2I_A */
+        {0x0FF49u, 8u, 56u, 60u, -1, 92u, 3u}, /* HD_DS2I_B */
+        {0x0FF4Au, 8u, 56u, 60u, -1, 95u, 9u}, /* HD_DS4_A */
     },
     { /* signals: scale, offset, largest valid raw value, start bit, bits, slot */
         {1.0, 0.0, 16777215u, 0u, 24u, -1}, /* RQST.RQST_PGN */
@@ -113,15 +114,9 @@ const hd_can_matrix hd_can_default = {
         {0.001, 0.0, 16063u, 36u, 14u, -1}, /* HD_DS3_B.Tn_ds3_t6 */
         {1.0, 0.0, 1u, 50u, 2u, -1}, /* HD_DS3_B.alarm_ds3_t6 */
         {1.0, 0.0, 1u, 52u, 2u, -1}, /* HD_DS3_B.valid_ds3_t6 */
-        {0.001, 0.0, 16063u, 0u, 14u, -1}, /* HD_DS4_A.Tn_ds4_t1 */
-        {1.0, 0.0, 1u, 14u, 2u, -1}, /* HD_DS4_A.alarm_ds4_t1 */
-        {1.0, 0.0, 1u, 16u, 2u, -1}, /* HD_DS4_A.valid_ds4_t1 */
-        {0.001, 0.0, 16063u, 18u, 14u, -1}, /* HD_DS4_A.Tn_ds4_t2 */
-        {1.0, 0.0, 1u, 32u, 2u, -1}, /* HD_DS4_A.alarm_ds4_t2 */
-        {1.0, 0.0, 1u, 34u, 2u, -1}, /* HD_DS4_A.valid_ds4_t2 */
-        {0.001, 0.0, 16063u, 36u, 14u, -1}, /* HD_DS4_A.Tn_ds4_t3 */
-        {1.0, 0.0, 1u, 50u, 2u, -1}, /* HD_DS4_A.alarm_ds4_t3 */
-        {1.0, 0.0, 1u, 52u, 2u, -1}, /* HD_DS4_A.valid_ds4_t3 */
+        {0.001, 0.0, 16063u, 0u, 14u, -1}, /* HD_DS3_C.Tn_ds3_t7 */
+        {1.0, 0.0, 1u, 14u, 2u, -1}, /* HD_DS3_C.alarm_ds3_t7 */
+        {1.0, 0.0, 1u, 16u, 2u, -1}, /* HD_DS3_C.valid_ds3_t7 */
         {0.001, 0.0, 16063u, 0u, 14u, -1}, /* HD_DS2I_A.Tn_ds2i_t1 */
         {1.0, 0.0, 1u, 14u, 2u, -1}, /* HD_DS2I_A.alarm_ds2i_t1 */
         {1.0, 0.0, 1u, 16u, 2u, -1}, /* HD_DS2I_A.valid_ds2i_t1 */
@@ -134,6 +129,15 @@ const hd_can_matrix hd_can_default = {
         {0.001, 0.0, 16063u, 0u, 14u, -1}, /* HD_DS2I_B.Tn_ds2i_t4 */
         {1.0, 0.0, 1u, 14u, 2u, -1}, /* HD_DS2I_B.alarm_ds2i_t4 */
         {1.0, 0.0, 1u, 16u, 2u, -1}, /* HD_DS2I_B.valid_ds2i_t4 */
+        {0.001, 0.0, 16063u, 0u, 14u, -1}, /* HD_DS4_A.Tn_ds4_t1 */
+        {1.0, 0.0, 1u, 14u, 2u, -1}, /* HD_DS4_A.alarm_ds4_t1 */
+        {1.0, 0.0, 1u, 16u, 2u, -1}, /* HD_DS4_A.valid_ds4_t1 */
+        {0.001, 0.0, 16063u, 18u, 14u, -1}, /* HD_DS4_A.Tn_ds4_t2 */
+        {1.0, 0.0, 1u, 32u, 2u, -1}, /* HD_DS4_A.alarm_ds4_t2 */
+        {1.0, 0.0, 1u, 34u, 2u, -1}, /* HD_DS4_A.valid_ds4_t2 */
+        {0.001, 0.0, 16063u, 36u, 14u, -1}, /* HD_DS4_A.Tn_ds4_t3 */
+        {1.0, 0.0, 1u, 50u, 2u, -1}, /* HD_DS4_A.alarm_ds4_t3 */
+        {1.0, 0.0, 1u, 52u, 2u, -1}, /* HD_DS4_A.valid_ds4_t3 */
     }
 };
 

@@ -151,3 +151,65 @@ bool hd_ds3_t6(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool fir
     hd_gen_soc_advance(cal, ts, I_b);
     return true;
 }
+
+/* Test 7 (beyond the thesis): the MSO of Test 6 (B.5: U_b,sens,b, no speed sensor) with
+ * (2.8) as its residual equation instead of (5.10), a generator in integral causality that
+ * the structural sweep finds (docs/structure.md, "DS3 Test 7"). The driveline is
+ * integrated from the control signals: w_gb = u_f w_w from (5.10), w_gb' = -b/a of (4.6)
+ * with every speed-dependent torque at the integrated speed (the engine's at
+ * w_e = w_mj = u_gb w_gb, (B.2)-(B.5)); the EM at that speed gives
+ * I_em = (U~_em - w_em k_i)/R_em (4.10a), T_em = k_a I_em (B.1), U~_em from U_em,ctrl,
+ * and I_b = I_em U~_em/U_b,sens,b (4.10b); the residual is
+ *   r = U_b,sens,b - (n U_oc(SoC) - n R_b I_b)   (2.8), V,
+ * with SoC integrated by (2.9). Nothing is divided by R_b or differentiated: the voltage
+ * sensor's noise reaches r once, where T6 amplifies it by 1/(n R_b) and alpha a. A torque
+ * constant off by f_em_ka makes the integrated speed, so the EM current, so U_b differ
+ * from the plant's, always with the sign of the EM's work.
+ * The integrator starts from T6's EM-side speed (through tau_reinit; the only speed this
+ * MSO has, (5.14)) and is pulled towards that speed, w_gb' += L (w_gb,EM - w_gb): at
+ * L = 3/holdoff while the CUSUM waits (the start error is forgotten to e^-3, and no lag
+ * error: the model carries the acceleration), at L_t7 after. The pull uses the same
+ * MSO's equations (em_I, em_P, bat_U from U_b,sens,b), so the signature is unchanged.
+ * r passes a lag a_t7 that runs only after the wait and holds while the test is
+ * invalid: the fault's part has one sign, the noise's and the start errors' have none. */
+void hd_ds3_t7_track(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts)
+{
+    hd_ds3_t6_track(cal, c, ts);
+}
+
+bool hd_ds3_t7(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r)
+{
+    hd_truck_dyn_in d;
+    hd_real a, b, w, w_em, I_em, I_b, soc, rr, w6, I_b6, I_em6, L;
+    const hd_real U_bs = c->x[HD_IN_U_B_SENS_B];
+    const bool waiting = first || ts->cusum.holdoff > 0; /* the CUSUM's hold-off (4.6.2) */
+    if (!ts->w_lp.ready || !c->Uf_ctrl_ok || c->gear < 1) {
+        return false;
+    }
+    if (first) {
+        ts->w_int = ts->w_lp.y; /* (5.14) from the EM-side speed of B.5 */
+    }
+    w = ts->w_int;
+    w_em = hd_truck_w_em(cal, c->u_gb, w);
+    I_em = (c->Uf_ctrl - w_em * cal->k_i) / cal->R_em; /* (4.10a) */
+    if (!hd_div(I_em * c->Uf_ctrl, U_bs, HD_EPS, &I_b)) { /* (4.10b) */
+        return false;
+    }
+    soc = hd_gen_soc(c, ts, first);
+    rr = U_bs - hd_truck_U_b(cal, soc, I_b); /* (2.8) */
+    if (!waiting) {
+        ts->vt[0].rf = cal->a_t7 * ts->vt[0].rf + ((hd_real)1 - cal->a_t7) * rr;
+    }
+    *r = ts->vt[0].rf;
+    hd_gen_dyn_in(cal, c, ts, first, w, c->u_gb * w, &d); /* w_e = w_mj */
+    d.T_em = cal->k_a * I_em;                             /* (B.1) */
+    hd_truck_ab(cal, &d, &a, &b);
+    ts->w_int = w - cal->Ts * b / a; /* (5.10), (5.13): a > 0 always (inertias, mass) */
+    L = waiting ? (hd_real)3 / (cal->Ts * (hd_real)(cal->holdoff_n > 0 ? cal->holdoff_n : 1)) : cal->L_t7;
+    if (t6_speed(cal, c, soc, &w6, &I_b6, &I_em6)) {
+        ts->w_int += cal->Ts * hd_fmin(L, (hd_real)1 / cal->Ts) * (w6 - w);
+    }
+    hd_gen_fuel_advance(cal, c, ts, c->u_gb * w);
+    hd_gen_soc_advance(cal, ts, I_b);
+    return true;
+}

@@ -11,7 +11,7 @@
 #define HD_SYS_DS2I 4 /* Diagnosis system 2, integral causality (ICDS), 5.3-5.4 (5.9)-(5.14), Figs 5.2-5.4 */
 #define HD_SYS_DS4 5 /* Diagnosis system 4, 6.4-6.5, (6.19)-(6.29), Table 6.1 */
 #define HD_N_SYSTEMS 5
-#define HD_MAX_TESTS 6 /* tests of the largest system */
+#define HD_MAX_TESTS 7 /* tests of the largest system */
 
 /* Inputs: index of each field of hd_input (hd_input.h), = hybridiag.signals.DIAG_INPUTS.
  * Bit i of hd_input.valid says input i is available. */

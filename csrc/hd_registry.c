@@ -52,7 +52,7 @@ static const hd_test_def ds2_tests[4] = {
 };
 
 /* Diagnosis system 3 (4.5.3, 4.6.3, Appendix B.2-B.5, Tables 4.7-4.8; filter alpha = 0.1 in Tests 3-6) */
-static const hd_test_def ds3_tests[6] = {
+static const hd_test_def ds3_tests[7] = {
     /* t1: r = U_b,sens,a - U_b,sens,b */
     {hd_ds3_t1, NULL,
      HD_BIT(HD_IN_U_B_SENS_A) | HD_BIT(HD_IN_U_B_SENS_B),
@@ -80,6 +80,11 @@ static const hd_test_def ds3_tests[6] = {
      HD_BIT(HD_F_EM_KA) | HD_BIT(HD_F_PE) | HD_BIT(HD_F_B_SC) | HD_BIT(HD_F_B_U_SENS_B) | HD_BIT(HD_F_GB_W_SENS)},
     /* t6: (4.6)-(4.8), B.5: w_gb from the EM, U_b,b */
     {hd_ds3_t6, hd_ds3_t6_track,
+     HD_BIT(HD_IN_GEAR) | HD_BIT(HD_IN_CLUTCH_PED) | HD_BIT(HD_IN_U_EM_CTRL) | HD_BIT(HD_IN_ICE_CTRL) | HD_BIT(HD_IN_T_B_CTRL) | HD_BIT(HD_IN_ALPHA) | HD_BIT(HD_IN_SOC_CTRL) | HD_BIT(HD_IN_M_F_R) | HD_BIT(HD_IN_U_B_SENS_B),
+     HD_TF_CLUTCH | HD_TF_DYNAMIC,
+     HD_BIT(HD_F_EM_KA) | HD_BIT(HD_F_EM_R) | HD_BIT(HD_F_PE) | HD_BIT(HD_F_B_SC) | HD_BIT(HD_F_B_U_SENS_B)},
+    /* t7: beyond the thesis: T6's MSO with (2.8) as residual equation, driveline integrated from (5.10) */
+    {hd_ds3_t7, hd_ds3_t7_track,
      HD_BIT(HD_IN_GEAR) | HD_BIT(HD_IN_CLUTCH_PED) | HD_BIT(HD_IN_U_EM_CTRL) | HD_BIT(HD_IN_ICE_CTRL) | HD_BIT(HD_IN_T_B_CTRL) | HD_BIT(HD_IN_ALPHA) | HD_BIT(HD_IN_SOC_CTRL) | HD_BIT(HD_IN_M_F_R) | HD_BIT(HD_IN_U_B_SENS_B),
      HD_TF_CLUTCH | HD_TF_DYNAMIC,
      HD_BIT(HD_F_EM_KA) | HD_BIT(HD_F_EM_R) | HD_BIT(HD_F_PE) | HD_BIT(HD_F_B_SC) | HD_BIT(HD_F_B_U_SENS_B)},
@@ -137,7 +142,7 @@ const hd_system hd_systems[HD_N_SYSTEMS] = {
      HD_BIT(HD_F_EM_KA) | HD_BIT(HD_F_EM_R) | HD_BIT(HD_F_PE) | HD_BIT(HD_F_B_SC) | HD_BIT(HD_F_EM_U_SENS),
      HD_BIT(HD_IN_W_E_SENS) | HD_BIT(HD_IN_W_GB_SENS) | HD_BIT(HD_IN_I_B_SENS) | HD_BIT(HD_IN_I_EM_SENS) | HD_BIT(HD_IN_U_EM_SENS),
      ds2_tests},
-    {6, /* ds3 */
+    {7, /* ds3 */
      HD_BIT(HD_F_EM_KA) | HD_BIT(HD_F_EM_R) | HD_BIT(HD_F_PE) | HD_BIT(HD_F_B_SC) | HD_BIT(HD_F_B_U_SENS_A) | HD_BIT(HD_F_B_U_SENS_B) | HD_BIT(HD_F_GB_W_SENS),
      HD_BIT(HD_IN_W_GB_SENS) | HD_BIT(HD_IN_U_B_SENS_A) | HD_BIT(HD_IN_U_B_SENS_B),
      ds3_tests},

@@ -27,6 +27,8 @@ bool hd_ds3_t4(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool fir
 bool hd_ds3_t5(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r);
 bool hd_ds3_t6(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r);
 void hd_ds3_t6_track(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts);
+bool hd_ds3_t7(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r);
+void hd_ds3_t7_track(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts);
 
 /* ds2i: Diagnosis system 2, integral causality (ICDS) (5.3-5.4 (5.9)-(5.14), Figs 5.2-5.4), csrc/hd_ds2i.c */
 bool hd_ds2i_t1(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r);

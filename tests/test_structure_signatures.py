@@ -34,15 +34,18 @@ def _thesis_table(system: str) -> tuple[list[str], dict[str, tuple[list[str], li
         tab = TABLES[system]
         return tab["sensors"], {t: (v["faults"], v["sensors"]) for t, v in tab["tests"].items()}
     decl = _declarations()[system]
-    return decl["sensors"], {t: (v["faults"], v["thesis"]["sensors"]) for t, v in decl["tests"].items()}
+    return decl["sensors"], {t: (v["faults"], v["thesis"]["sensors"]) for t, v in decl["tests"].items()
+                             if "thesis" in v}
 
 
 @pytest.mark.parametrize("system", ["ds1", "ds2", "ds3", "ds2i"])
 def test_generated_signatures_are_the_thesis_tables(system):
+    from hybridiag.structure.thesis_tests import THESIS_TESTS
+
     gen = GEN["systems"][system]
     sensors, tab = _thesis_table(system)
     assert gen["sensors"] and set(gen["sensors"]) == set(sensors)
-    assert list(gen["tests"]) == list(tab)
+    assert [t for t in gen["tests"] if t in THESIS_TESTS[system]] == list(tab)
     for t, (faults, t_sensors) in tab.items():
         assert set(gen["tests"][t]["faults"]) == set(faults), (system, t)
         assert set(gen["tests"][t]["sensors"]) == set(t_sensors), (system, t)
@@ -116,3 +119,20 @@ def test_ds2i_is_ds2_with_every_generator_in_integral_causality():
         assert ds2i[t]["generator"]["icds"], t
     assert [ds2[t]["generator"]["causality"] for t in ("t3", "t4")] == ["mixed", "mixed"]
     assert [ds2i[t]["generator"]["residual"] for t in ("t3", "t4")] == ["s_w_gb_sens"] * 2
+
+
+def test_ds3_t7_separates_f_em_ka_from_f_gb_w_sens():
+    """DS3 Test 7 (beyond the thesis) is Test 6's MSO with (2.8) as residual equation: the
+    model gives it f_em_ka and not f_gb_w_sens (no speed sensor), in integral causality
+    without a loop; with it every fault of DS3 has its own signature."""
+    t6, t7 = (GEN["systems"]["ds3"]["tests"][t] for t in ("t6", "t7"))
+    assert t7["equations"] == t6["equations"] and t7["faults"] == t6["faults"]
+    assert "f_em_ka" in t7["faults"] and "f_gb_w_sens" not in t7["faults"]
+    assert t7["sensors"] == ["U_b_sens_b"]
+    g = t7["generator"]
+    assert (g["residual"], g["causality"], g["icds"], g["loops"]) == ("bat_U", "int", True, [])
+    tests = GEN["systems"]["ds3"]["tests"]
+    cols = {f: frozenset(t for t in tests if f in tests[t]["faults"]) for f in GEN["systems"]["ds3"]["faults"]}
+    assert len(set(cols.values())) == len(cols)
+    without = {f: c - {"t7"} for f, c in cols.items()}
+    assert without["f_em_ka"] - without["f_gb_w_sens"] == {"t6"}  # only T6 told them apart

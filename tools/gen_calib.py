@@ -158,6 +158,8 @@ def build_fields(p: dict, specs=None) -> list[tuple[str, str, str]]:
         (_lit(math.exp(-Ts / dg["tau_reinit"])), "a_reinit", "exp(-Ts / diagnosis.tau_reinit)"),
         (_lit(math.exp(-Ts / dg["tau_r"]) if dg["tau_r"] > 0 else 0.0), "a_r",
          "exp(-Ts / diagnosis.tau_r), 0 when tau_r = 0"),
+        (_lit(math.exp(-Ts / dg["tau_t7"])), "a_t7", "exp(-Ts / diagnosis.tau_t7)"),
+        (_lit(dg["L_t7"]), "L_t7", "diagnosis.L_t7"),
         (_lit(dg["U_em_min"]), "U_em_min", "diagnosis.U_em_min"),
         (str(int(dg["ds1_t2_min_gear"])), "ds1_t2_min_gear", "diagnosis.ds1_t2_min_gear"),
         (str(_samples(dg["clutch_settle"], Ts)), "settle_n", "diagnosis.clutch_settle / Ts"),

@@ -132,8 +132,26 @@ def render_registry_c(specs) -> str:
     return "\n".join(lines)
 
 
+SIGNATURES = ROOT / "hybridiag" / "data" / "signatures.json"
+
+
+def check_derived(specs, path: Path = SIGNATURES) -> None:
+    """A test whose MSO the structural model holds (tools/gen_signatures.py) must declare the
+    derived signature: the C table's row comes out of the model, not out of typing."""
+    import json
+
+    derived = json.loads(path.read_text())["systems"] if path.exists() else {}
+    for s in specs:
+        for t in s.tests:
+            d = derived.get(s.name, {}).get("tests", {}).get(t.name)
+            if d is not None and set(d["faults"]) != set(t.faults):
+                raise SystemExit(f"{s.path}: [tests.{t.name}] faults {', '.join(t.faults)} are not the "
+                                 f"structural model's {', '.join(d['faults'])} (run tools/gen_signatures.py)")
+
+
 def generate(out_dir: Path, systems_dir: Path | None = None) -> list[Path]:
     specs = registry.load_dir(systems_dir) if systems_dir is not None else registry.all_specs()
+    check_derived(specs)
     out_dir.mkdir(parents=True, exist_ok=True)
     files = {
         out_dir / "hd_ids.h": render_ids(specs),

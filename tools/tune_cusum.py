@@ -23,10 +23,11 @@ As code, per test:
 The residuals do not depend on nu and J, so the drives are simulated and diagnosed
 once; each candidate is one more pass of the C core with that calibration.
 
-    python tools/tune_cusum.py [--systems ds1,ds2,ds3] [--seeds 1000-1009] [--write]
+    python tools/tune_cusum.py [--systems ds1,ds2,ds3] [--seeds 1000-1009] [--tests t7] [--write]
 
 --write puts the chosen values into hybridiag/data/params.toml (with their origin) and
-regenerates the C calibration; docs/tuning.md records a run.
+regenerates the C calibration; docs/tuning.md records a run. --tests t7 tunes (and writes)
+only the named tests; the others keep params.toml's values while the candidates are tried.
 """
 
 from __future__ import annotations
@@ -109,11 +110,12 @@ def first_alarm_after(v: pd.DataFrame, system: str, test: str, t0: float) -> flo
     return float(t[i[0]] - t0) if i.size else math.inf
 
 
-def tune_system(system: str, drives: dict, Ts: float, holdoff_n: int) -> dict[str, dict]:
+def tune_system(system: str, drives: dict, Ts: float, holdoff_n: int,
+                only: list[str] | None = None) -> dict[str, dict]:
     from hybridiag.runtime import Diagnoser
 
     d0 = Diagnoser(system)
-    tests = list(d0.tests)
+    tests = [t for t in d0.tests if only is None or t in only]
     sig = d0.signature
     free = {k: df for k, df in drives.items() if k[1] == "none"}
     faulty = {k: df for k, df in drives.items() if k[1] in d0.faults}
@@ -206,6 +208,7 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", default="1000-1009", help="fault-free tuning seeds (never 0-9)")
     ap.add_argument("--faulty-seeds", default="1000")
     ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--tests", default=None, help="only these tests (comma list), e.g. t7")
     ap.add_argument("--write", action="store_true")
     ap.add_argument("--noise-power", type=float, default=None,
                     help="one noise power on every sensor (5.4.2: 0.01) instead of params.toml's")
@@ -230,7 +233,10 @@ def main(argv=None) -> int:
     holdoff_n = int(round(float(p["diagnosis"]["cusum_holdoff"]) / Ts))
     results = {}
     for system in systems:
-        results[system] = tune_system(system, drives, Ts, holdoff_n)
+        only = a.tests.split(",") if a.tests else None
+        if only and set(only) - set(Diagnoser(system).tests):
+            raise SystemExit(f"{system} has no test(s) {', '.join(sorted(set(only) - set(Diagnoser(system).tests)))}")
+        results[system] = tune_system(system, drives, Ts, holdoff_n, only)
         rows = [{"test": t, **c} for t, c in results[system].items()]
         print(f"\n{system}:\n" + pd.DataFrame(rows).to_string(index=False), flush=True)
     if a.write:

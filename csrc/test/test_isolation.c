@@ -1,4 +1,4 @@
-/* Isolation on every row of Tables 4.4, 4.6 and 4.8; the systems' tables against the
+/* Isolation on every row of Tables 4.4, 4.6 and 4.8 (with DS3's Test 7); the systems' tables against the
  * transcription below (tests/test_core_tables.py checks this transcription against
  * hybridiag/data/thesis_tables.json). */
 #include "hd_runtime.h"
@@ -19,13 +19,15 @@ static const int TABLE_4_6[4][HD_N_FAULTS] = {
     /* T3 */ {1, 1, 1, 0, 0, 0, 0, 0, 0},
     /* T4 */ {1, 0, 0, 1, 1, 0, 0, 0, 0},
 };
-static const int TABLE_4_8[6][HD_N_FAULTS] = {
+static const int TABLE_4_8[7][HD_N_FAULTS] = {
     /* T1 */ {0, 0, 0, 0, 0, 1, 1, 0, 0},
     /* T2 */ {0, 1, 1, 1, 0, 0, 1, 1, 0},
     /* T3 */ {1, 1, 1, 0, 0, 0, 0, 1, 0},
     /* T4 */ {1, 1, 0, 1, 0, 1, 0, 1, 0},
     /* T5 */ {1, 0, 1, 1, 0, 0, 1, 1, 0},
     /* T6 */ {1, 1, 1, 1, 0, 0, 1, 0, 0},
+    /* T7, beyond the thesis: T6's MSO with (2.8) as residual equation (docs/structure.md) */
+    /* T7 */ {1, 1, 1, 1, 0, 0, 1, 0, 0},
 };
 static const uint32_t FAULTS_DS12 = 0x1Fu; /* f_em_ka .. f_em_U_sens */
 static const uint32_t FAULTS_DS3 = 0xEFu;  /* all but f_em_U_sens */
@@ -85,7 +87,7 @@ int main(void)
     uint32_t f, sig[HD_MAX_TESTS];
     check_system(HD_SYS_DS1, TABLE_4_4, 4, FAULTS_DS12);
     check_system(HD_SYS_DS2, TABLE_4_6, 4, FAULTS_DS12);
-    check_system(HD_SYS_DS3, TABLE_4_8, 6, FAULTS_DS3);
+    check_system(HD_SYS_DS3, TABLE_4_8, 7, FAULTS_DS3);
     /* DS1: T1 and T3 have no fault in common: '?' */
     CHECK(hd_system_info(HD_SYS_DS1, &n, &f, sig) == HD_OK);
     CHECK(hd_isolate(sig, n, f, 0x5u, &st) == 0u && st == HD_DIAG_UNEXPLAINED);

@@ -21,6 +21,9 @@ The modelling choices that move the MSO counts are options of :func:`build`
   (B.1) T_em = k_a I_em and the power balance I_b U_b = I_em U~_em (4.10b), the form
   the residual generators of 4.6 and App. B use. ``"literal"`` is A.3.4 as printed:
   T_em = (U~_em k_a - w_em k_a k_i)/R_em, I_em = T_em/k_a, I_b = I_em U~_em/U_b.
+- ``engine_speed`` (default ``"w_e"``, A.3.2): the speed the engine's friction and fuel
+  maps (2.37), (2.29) read; ``"w_mj"`` is the joint speed, the same value with the clutch
+  engaged.
 - ``filter_ode`` (default True): U~_em = U_em/(tau_em s + 1) as a state equation plus its
   differential constraint; False: one (static) equation between U_em and U~_em.
 """
@@ -117,10 +120,13 @@ def _E(name, ref, component, text, unknowns, known=(), faults=(), diff=None, not
 
 
 def model_equations(*, u_gb_unknown: bool = True, T_gbl_speed: str = "w_e",
-                    em_form: str = "split", filter_ode: bool = True) -> list[Equation]:
+                    em_form: str = "split", filter_ode: bool = True,
+                    engine_speed: str = "w_e") -> list[Equation]:
     """The truck's equations without sensors (clutch engaged, a gear selected)."""
     if T_gbl_speed not in ("w_e", "w_mj"):
         raise InputError(f"T_gbl_speed must be w_e or w_mj, not '{T_gbl_speed}'")
+    if engine_speed not in ("w_e", "w_mj"):
+        raise InputError(f"engine_speed must be w_e or w_mj, not '{engine_speed}'")
     if em_form not in ("split", "literal"):
         raise InputError(f"em_form must be split or literal, not '{em_form}'")
     ugb = ("u_gb",) if u_gb_unknown else ()
@@ -166,10 +172,11 @@ def model_equations(*, u_gb_unknown: bool = True, T_gbl_speed: str = "w_e",
     add(_E("ice_T", "(2.35)", "engine",
            "T_e = (ice_ctrl 4 eta_ei/(N_cyl pi S B^2) - p_me0f - p_me0g) N_cyl S B^2/16",
            ["T_e", "p_me0f"], ["ice_ctrl"]))
-    add(_E("ice_pme", "(2.37)", "engine", "p_me0f = k1 (k2 + k3 S^2 w_e^2) Pi_bl sqrt(k4/B)",
-           ["p_me0f", "w_e"], not_unique=["w_e"]))
-    add(_E("ice_mf", "(2.29)", "engine", "d_m_f_r = ice_ctrl w_e/(4 pi q_LHV)",
-           ["d_m_f_r", "w_e"], ["ice_ctrl"], not_unique=["w_e"]))
+    we = engine_speed
+    add(_E("ice_pme", "(2.37)", "engine", f"p_me0f = k1 (k2 + k3 S^2 {we}^2) Pi_bl sqrt(k4/B)",
+           ["p_me0f", we], not_unique=[we]))
+    add(_E("ice_mf", "(2.29)", "engine", f"d_m_f_r = ice_ctrl {we}/(4 pi q_LHV)",
+           ["d_m_f_r", we], ["ice_ctrl"], not_unique=[we]))
     add(_E("fuel_d", "(2.30)", "fuel tank", "d/dt m_f_r = d_m_f_r",
            ["m_f_r", "d_m_f_r"], diff=("m_f_r", "d_m_f_r")))
 

@@ -56,6 +56,9 @@ TESTS: dict[str, dict[str, tuple[tuple[str, ...], str]]] = {
             "s_U_b_sens_b"), "ch_dw"),
     },
 }
+# Beyond the thesis: DS3 Test 7 is Test 6's MSO with (2.8) as residual equation, a
+# generator in integral causality (docs/structure.md, "DS3 Test 7").
+TESTS["ds3"]["t7"] = (TESTS["ds3"]["t6"][0], "bat_U")
 
 # The ICDS of 5.4.1: DS2 Tests 3 and 4 with (5.11) w_gb = w_gb,sens as residual equation.
 ICDS_RESIDUAL = "s_w_gb_sens"
@@ -63,3 +66,7 @@ TESTS["ds2i"] = {
     **{t: TESTS["ds2"][t] for t in ("t1", "t2")},
     **{t: (TESTS["ds2"][t][0], ICDS_RESIDUAL) for t in ("t3", "t4")},
 }
+
+# The tests each thesis table (4.4, 4.6, 4.8) holds; any other test is the project's own.
+THESIS_TESTS: dict[str, tuple[str, ...]] = {s: tuple(t for t in TESTS[s] if (s, t) != ("ds3", "t7"))
+                                            for s in TESTS}
