@@ -32,7 +32,9 @@ P = params.load()
 SYSTEMS = ("ds1", "ds2", "ds3")
 # The oracle judges the model, not the calibration: its bounds scale with the thesis's
 # offsets (Tables 4.3/4.5/4.7), which stay put when params.toml's nu are retuned.
-NU = {s: {t.name: float(t.thesis["nu"]) for t in systems.spec(s).tests} for s in SYSTEMS}
+# A test beyond the thesis (DS3 Test 7) has no thesis offset: its scale is params.toml's nu.
+NU = {s: {t.name: float(t.thesis["nu"]) if "nu" in t.thesis else float(P["diagnosis"][s][t.name]["nu"])
+          for t in systems.spec(s).tests} for s in SYSTEMS}
 TS = P["timing"]["Ts"]
 Q = 1.0 - P["diagnosis"]["alpha_f"] * TS
 A_R = float(np.exp(-TS / P["diagnosis"]["tau_r"])) if P["diagnosis"]["tau_r"] > 0 else 0.0

@@ -42,6 +42,11 @@ COUNTS = [
     ("ds2", {"u_gb_unknown": False}, (50, 1303, 46, 46)),
     ("ds1", {"em_form": "literal"}, (50, 1328, 49, 32)),
     ("ds2", {"em_form": "literal"}, (71, 2059, 66, 37)),
+    ("ds2", {"engine_speed": "w_mj"}, (74, 2156, 69, 54)),
+    ("ds2", {"engine_speed": "w_mj", "T_gbl_speed": "w_mj"}, (53, 1417, 49, 39)),
+    # the thesis's 79 MSOs and 74 with an integral, loop-free residual equation, but
+    # not its 2162 nor DS1's 65 (50), and against Table 4.4 (DS1 T3 gets f_em,ka)
+    ("ds2", {"em_form": "literal", "T_gbl_speed": "w_mj"}, (79, 2330, 74, 40)),
 ]
 
 

@@ -103,6 +103,17 @@ def tuned(system: str, cusum: dict[str, tuple[float, float]]):
     return Diagnoser(system, calib={"cusum": {t: {"nu": nu, "J": J} for t, (nu, J) in cusum.items()}})
 
 
+def page_T(v: pd.DataFrame, system: str, test: str, holdoff_n: int, nu: float) -> np.ndarray:
+    """The CUSUM test quantity of (4.1)-(4.2) from a run's residuals, in numpy: T_k =
+    max(0, T_k-1 + |r_k| - nu) over the samples where the CUSUM updates, held elsewhere,
+    by Lindley's form T_k = S_k - min(0, min_j<=k S_j) of the partial sums S. The same
+    recursion as hd_cusum_update in double instead of the core's float (--fast)."""
+    r = np.abs(v[f"r_{system}_{test}"].to_numpy(dtype=float))
+    act = cusum_active(v, system, test, holdoff_n) & np.isfinite(r)
+    S = np.cumsum(np.where(act, np.minimum(r, 1e30) - nu, 0.0))
+    return S - np.minimum(np.minimum.accumulate(S), 0.0)
+
+
 def first_alarm_after(v: pd.DataFrame, system: str, test: str, t0: float) -> float:
     t = v["t"].to_numpy()
     a = v[f"alarm_{system}_{test}"].to_numpy(dtype=bool) & (t >= t0)
@@ -111,7 +122,7 @@ def first_alarm_after(v: pd.DataFrame, system: str, test: str, t0: float) -> flo
 
 
 def tune_system(system: str, drives: dict, Ts: float, holdoff_n: int,
-                only: list[str] | None = None) -> dict[str, dict]:
+                only: list[str] | None = None, fast: bool = False) -> dict[str, dict]:
     from hybridiag.runtime import Diagnoser
 
     d0 = Diagnoser(system)
@@ -122,6 +133,7 @@ def tune_system(system: str, drives: dict, Ts: float, holdoff_n: int,
 
     # 1. candidate offsets from the fault-free residuals
     base = {k: Diagnoser(system).run(df) for k, df in free.items()}
+    fbase = {k: Diagnoser(system).run(df) for k, df in faulty.items()} if fast else {}
     cands: dict[str, list[float]] = {}
     means: dict[str, float] = {}  # the largest mean |r| of a fault-free tuning drive
     for test in tests:
@@ -141,7 +153,11 @@ def tune_system(system: str, drives: dict, Ts: float, holdoff_n: int,
         nus = {t: max(cands[t][qi], 1e-6) for t in tests}
         probe = {t: (nus[t], 1e12) for t in tests}  # the largest J hd_calib accepts: never reached
         Tmax = {t: 0.0 for t in tests}
-        for df in free.values():
+        for k, df in free.items():
+            if fast:
+                for t in tests:
+                    Tmax[t] = max(Tmax[t], float(page_T(base[k], system, t, holdoff_n, nus[t]).max()))
+                continue
             v = tuned(system, probe).run(df)
             for t in tests:
                 Tmax[t] = max(Tmax[t], float(np.nanmax(v[f"T_{system}_{t}"].to_numpy())))
@@ -150,8 +166,18 @@ def tune_system(system: str, drives: dict, Ts: float, holdoff_n: int,
         miss = {t: 0 for t in tests}
         leak = {t: 0 for t in tests}
         delays: dict[str, list[float]] = {t: [] for t in tests}
-        for (_cycle, fault, _seed), df in faulty.items():
-            v = tuned(system, cal).run(df)
+        for key, df in faulty.items():
+            fault = key[1]
+            if fast:
+                v = fbase[key]
+                tt = v["t"].to_numpy()
+                for t in tests:
+                    i = np.flatnonzero((page_T(v, system, t, holdoff_n, nus[t]) > Js[t]) & (tt >= 400.0))
+                    v[f"alarm_{system}_{t}"] = False
+                    if i.size:
+                        v.loc[v.index[i[0]], f"alarm_{system}_{t}"] = True
+            else:
+                v = tuned(system, cal).run(df)
             for t in tests:
                 ta = first_alarm_after(v, system, t, 400.0)
                 if sig.loc[t, fault]:
@@ -209,6 +235,8 @@ def main(argv=None) -> int:
     ap.add_argument("--faulty-seeds", default="1000")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--tests", default=None, help="only these tests (comma list), e.g. t7")
+    ap.add_argument("--fast", action="store_true",
+                    help="one core pass per drive; each candidate's CUSUM in numpy (page_T)")
     ap.add_argument("--write", action="store_true")
     ap.add_argument("--noise-power", type=float, default=None,
                     help="one noise power on every sensor (5.4.2: 0.01) instead of params.toml's")
@@ -236,7 +264,7 @@ def main(argv=None) -> int:
         only = a.tests.split(",") if a.tests else None
         if only and set(only) - set(Diagnoser(system).tests):
             raise SystemExit(f"{system} has no test(s) {', '.join(sorted(set(only) - set(Diagnoser(system).tests)))}")
-        results[system] = tune_system(system, drives, Ts, holdoff_n, only)
+        results[system] = tune_system(system, drives, Ts, holdoff_n, only, a.fast)
         rows = [{"test": t, **c} for t, c in results[system].items()]
         print(f"\n{system}:\n" + pd.DataFrame(rows).to_string(index=False), flush=True)
     if a.write:

@@ -19,6 +19,8 @@ VARIANTS: dict[str, dict] = {
     "u_gb_known": {"u_gb_unknown": False},
     "em_literal_A.3.4": {"em_form": "literal"},
     "filter_static": {"filter_ode": False},
+    "engine_maps_on_w_mj": {"engine_speed": "w_mj"},
+    "em_literal_and_T_gbl_on_w_mj": {"em_form": "literal", "T_gbl_speed": "w_mj"},
 }
 
 
