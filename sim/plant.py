@@ -21,6 +21,7 @@ Plant details where the thesis is silent (docs/sim.md lists them all):
 from __future__ import annotations
 
 import math
+from array import array
 from bisect import bisect_right
 
 from .ems import make_ems
@@ -160,9 +161,11 @@ def run(vref, sin_a, fault_events, nz_we, nz_wem, nz_ib, p, substeps):
     x_em = machine.initial_state(Temr, u_em * w_mj)
     k_chg = -nD  # no gear change within the last Delta: clutch pedal up at start
 
-    # --- outputs, preallocated
-    z = [0.0] * n
-    o_v, o_gear, o_soc, o_we, o_wmj, o_wem, o_ww = z[:], [0] * n, z[:], z[:], z[:], z[:], z[:]
+    # --- outputs, preallocated as C doubles (8 B a value; a list of floats takes 32 B,
+    # which on a 10 h drive is 2.5 GB for the outputs alone)
+    z = array("d", bytes(8 * n))
+    o_v, o_gear, o_soc, o_we, o_wmj, o_wem, o_ww = (z[:], array("q", bytes(8 * n)), z[:], z[:], z[:],
+                                                    z[:], z[:])
     o_Te, o_Tc, o_Tmj, o_Tgb, o_Tem, o_Iem, o_Uem, o_Uemf = z[:], z[:], z[:], z[:], z[:], z[:], z[:], z[:]
     o_Ib, o_Ub, o_ped, o_Uc, o_Temr, o_Ter, o_ice, o_Tbc = z[:], z[:], z[:], z[:], z[:], z[:], z[:], z[:]
     o_socc, o_mfr, o_Treq, o_s = z[:], z[:], z[:], z[:]
@@ -445,12 +448,26 @@ def run(vref, sin_a, fault_events, nz_we, nz_wem, nz_ib, p, substeps):
                 w_mj = w_mj_n
                 slip = w_e - w_mj
             x_em = x_n
-            soc -= dt * I_b / Q_b  # (2.9)
+            # (2.8), SoC in [0, 1]: a limited integrator, as the ECU's (hd_gen.h). A full
+            # battery takes no more charge (what a fault keeps pushing in is heat), an
+            # empty one gives none; only a fault reaches either (f_pe charges it full)
+            soc -= dt * I_b / Q_b
+            if soc > 1.0:
+                soc = 1.0
+            elif soc < 0.0:
+                soc = 0.0
             m_f_r += dt * P_f / q_LHV  # (2.30)
             s_dist += dt * v  # (2.59), on the step's start speed
             m_v = m_v0 - m_f_r
             v = r_w * w_w
-        soc_ctrl -= Ts * (I_b0 + nz_ib[k]) / Q_b  # A.3.3 local controller
+        # A.3.3 local controller, kept in [0, 1] as the SoC it estimates (2.8): a battery
+        # controller that counts a full battery's charging current as charge would report
+        # a SoC the battery cannot have (thesis silent; chosen)
+        soc_ctrl -= Ts * (I_b0 + nz_ib[k]) / Q_b
+        if soc_ctrl > 1.0:
+            soc_ctrl = 1.0
+        elif soc_ctrl < 0.0:
+            soc_ctrl = 0.0
 
     E_kin1 = e_kin(m_v0 - m_f_r, w_w, w_mj, w_e)
     cols = {
