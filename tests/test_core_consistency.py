@@ -39,6 +39,11 @@ TS = P["timing"]["Ts"]
 Q = 1.0 - P["diagnosis"]["alpha_f"] * TS
 A_R = float(np.exp(-TS / P["diagnosis"]["tau_r"])) if P["diagnosis"]["tau_r"] > 0 else 0.0
 BOUND = 0.01  # x nu, fault-free
+# DS3 Test 7 integrates the driveline from a start on T6's speed; what is left of that start
+# error after its hold-off (e^-3 of the (4.8) lag's error) decays with the back-EMF only,
+# minutes in top gear: up to 0.04 nu on FTP75, 0.07 nu on the highway. Its nu (q0.999 of
+# the noisy fault-free |r|) is also far tighter than the thesis's offsets the other bounds scale with.
+BOUND_OF = {("ds3", "t7"): 0.1}
 MOVED = 0.1  # x nu, a fault moves a residual
 ONSET = 400.0
 FAULT_DURATION = 700.0  # s of FTP75: 300 s of the fault, the EM is used in both directions
@@ -85,7 +90,8 @@ def test_fault_free_residuals_stay_near_zero(fault_free, cycle, system):
         dev, judged = deviation(df, out, system, t)
         assert judged.mean() > 0.3, (system, t, "the test is hardly ever judged")
         worst = float(dev[judged].max())
-        assert worst <= BOUND * nu, f"{cycle} {system} {t}: |dev| {worst:.4g} > {BOUND * nu:.4g}"
+        bound = BOUND_OF.get((system, t), BOUND) * nu
+        assert worst <= bound, f"{cycle} {system} {t}: |dev| {worst:.4g} > {bound:.4g}"
         assert not out[f"alarm_{system}_{t}"].any(), (cycle, system, t)
     assert (out[f"diag_{system}"] == "").all() and (out[f"dtc_{system}"] == "").all()
 

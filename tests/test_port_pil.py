@@ -10,6 +10,7 @@ ordinary suite.
 from __future__ import annotations
 
 import importlib.util
+import re
 import shutil
 import subprocess
 import sys
@@ -26,7 +27,8 @@ CSRC = ROOT / "csrc"
 HOST_CFLAGS = ["-std=c99", "-O2", "-ffp-contract=off", "-fno-math-errno", "-Wall", "-Wextra", "-Wconversion",
                "-Werror"]
 N_SYS = len(SYSTEMS)  # every declared system runs side by side (pil_runner.c)
-STEP_BYTES = 4 * (3 * 6 + 5)
+N_TESTS = int(re.search(r"#define HD_MAX_TESTS (\d+)", (CSRC / "hd_ids.h").read_text()).group(1))
+STEP_BYTES = 4 * (3 * N_TESTS + 5)  # r, T, Tn per test slot; valid, alarm, diag, diag_status, dtc
 
 
 def _load(name: str):
@@ -121,7 +123,8 @@ def test_vectors_drive_every_path(step_run):
     """Not a vacuous comparison: alarms, DTCs, DM11, invalid tests and rejected inputs occur."""
     w, _, out = step_run
     o = _runner_steps(out, w.ops)
-    valid, alarm, dtc = o[:, :, 18], o[:, :, 19], o[:, :, 22]
+    k = 3 * N_TESTS  # after r, T, Tn: valid, alarm, diag, diag_status, dtc
+    valid, alarm, dtc = o[:, :, k], o[:, :, k + 1], o[:, :, k + 4]
     from hybridiag.systems import all_specs
 
     # the vectors drive the DC machine: a system of the map machine (ds4) sees no fault of
@@ -146,7 +149,8 @@ def test_a_flipped_bit_is_named(step_run, tmp_path):
     other = tmp_path / "board.bin"
     data = bytearray(out.read_bytes())
     k_len = 1 + 4 * N_SYS
-    off = 16 + k_len + 5 * (1 + N_SYS * STEP_BYTES) + 1 + STEP_BYTES + 4 * 19  # step 5, ds2, alarm
+    # step 5, ds2, alarm
+    off = 16 + k_len + 5 * (1 + N_SYS * STEP_BYTES) + 1 + STEP_BYTES + 4 * (3 * N_TESTS + 1)
     data[off] ^= 0x01
     other.write_bytes(bytes(data))
     assert pil.first_difference(out, other) == off

@@ -132,7 +132,8 @@ def test_ds3_t7_separates_f_em_ka_from_f_gb_w_sens():
     g = t7["generator"]
     assert (g["residual"], g["causality"], g["icds"], g["loops"]) == ("bat_U", "int", True, [])
     tests = GEN["systems"]["ds3"]["tests"]
-    cols = {f: frozenset(t for t in tests if f in tests[t]["faults"]) for f in GEN["systems"]["ds3"]["faults"]}
+    cols = {f: frozenset(t for t in tests if f in tests[t]["faults"])
+            for f in GEN["systems"]["ds3"]["faults"]}
     assert len(set(cols.values())) == len(cols)
     without = {f: c - {"t7"} for f, c in cols.items()}
     assert without["f_em_ka"] - without["f_gb_w_sens"] == {"t6"}  # only T6 told them apart

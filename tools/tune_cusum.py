@@ -292,8 +292,9 @@ def main(argv=None) -> int:
     results = {}
     for system in systems:
         only = a.tests.split(",") if a.tests else None
-        if only and set(only) - set(Diagnoser(system).tests):
-            raise SystemExit(f"{system} has no test(s) {', '.join(sorted(set(only) - set(Diagnoser(system).tests)))}")
+        missing = sorted(set(only or ()) - set(Diagnoser(system).tests))
+        if missing:
+            raise SystemExit(f"{system} has no test(s) {', '.join(missing)}")
         results[system] = tune_system(system, drives, Ts, holdoff_n, only, a.fast)
         rows = [{"test": t, **c} for t, c in results[system].items()]
         print(f"\n{system}:\n" + pd.DataFrame(rows).to_string(index=False), flush=True)

@@ -36,7 +36,7 @@ PORT = HERE.parent
 ROOT = PORT.parent
 sys.path.insert(0, str(HERE))
 
-N_TESTS = 6  # HD_MAX_TESTS
+N_TESTS = int(re.search(r"#define HD_MAX_TESTS (\d+)", (ROOT / "csrc" / "hd_ids.h").read_text()).group(1))
 N_SLOT = 20  # HD_CAN_DEFAULT_N_SLOT: the vectors' sampler runs on the default CAN table
 OUT_FIELDS = [f"{q}[{i}]" for q in ("r", "T", "Tn") for i in range(N_TESTS)] + [
     "valid", "alarm", "diag", "diag_status", "dtc"]
