@@ -35,6 +35,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", metavar="FILE", help="everything above as JSON")
     p.add_argument("--T-gbl-speed", dest="T_gbl_speed", choices=("w_e", "w_mj"), default="w_e",
                    help="the speed the gearbox loss map reads (A.3.8: w_e)")
+    p.add_argument("--engine-speed", dest="engine_speed", choices=("w_e", "w_mj"), default="w_e",
+                   help="the speed the engine's friction and fuel maps read (A.3.2: w_e)")
     p.add_argument("--em-form", choices=("split", "literal"), default="split",
                    help="EM equations: (4.10a)/(B.1)/(4.10b) (split) or A.3.4 as printed (literal)")
     p.add_argument("--u-gb-known", action="store_true", help="treat u_gb = f(gear) as a known signal")
@@ -49,7 +51,7 @@ def _split(s: str | None) -> list[str] | None:
 
 
 def _build(args) -> smodel.Model:
-    opts = {"T_gbl_speed": args.T_gbl_speed, "em_form": args.em_form,
+    opts = {"T_gbl_speed": args.T_gbl_speed, "em_form": args.em_form, "engine_speed": args.engine_speed,
             "u_gb_unknown": not args.u_gb_known, "filter_ode": not args.filter_static}
     if args.system:
         if args.faults:
@@ -200,7 +202,8 @@ def run(args: argparse.Namespace) -> int:
     what = f"system {args.system}" if args.system else "sensors"
     out = [f"{what}: {', '.join(m.sensors)}", f"faults: {', '.join(m.faults)}",
            f"model: {len(m.equations)} equations ({len(m.sensors)} sensor equations), "
-           f"{len(m.unknowns)} unknowns; T_gb,l on {args.T_gbl_speed}, EM {args.em_form}, "
+           f"{len(m.unknowns)} unknowns; T_gb,l on {args.T_gbl_speed}, engine maps on {args.engine_speed}, "
+           f"EM {args.em_form}, "
            f"u_gb {'known' if args.u_gb_known else 'an unknown'}",
            f"MSOs: {len(d.msos)} (sizes {min((r.size for r in d.msos), default=0)}.."
            f"{max((r.size for r in d.msos), default=0)}), {d.candidates} candidate residual generators, "
