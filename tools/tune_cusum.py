@@ -23,14 +23,16 @@ As code, per test:
 The residuals do not depend on nu and J, so the drives are simulated and diagnosed
 once; each candidate is one more pass of the C core with that calibration.
 
-    python tools/tune_cusum.py [--systems ds1,ds2,ds3] [--seeds 1000-1009] [--bus-timing real] [--write]
+    python tools/tune_cusum.py [--systems ds1,ds2,ds3] [--seeds 1000-1009] [--bus-timing real]
+                               [--tests t7] [--fast] [--write]
 
 --bus-timing real|burst tunes on what the ECU samples from the bus (the plant's frames
 with that timing through the C sampler), not on the plant's own samples: with real
 timing the senders' skew is part of every fault-free residual.
 
 --write puts the chosen values into hybridiag/data/params.toml (with their origin) and
-regenerates the C calibration; docs/tuning.md records a run.
+regenerates the C calibration; docs/tuning.md records a run. --tests t7 tunes (and writes)
+only the named tests; the others keep params.toml's values while the candidates are tried.
 """
 
 from __future__ import annotations
@@ -117,6 +119,17 @@ def tuned(system: str, cusum: dict[str, tuple[float, float]]):
     return Diagnoser(system, calib={"cusum": {t: {"nu": nu, "J": J} for t, (nu, J) in cusum.items()}})
 
 
+def page_T(v: pd.DataFrame, system: str, test: str, holdoff_n: int, nu: float) -> np.ndarray:
+    """The CUSUM test quantity of (4.1)-(4.2) from a run's residuals, in numpy: T_k =
+    max(0, T_k-1 + |r_k| - nu) over the samples where the CUSUM updates, held elsewhere,
+    by Lindley's form T_k = S_k - min(0, min_j<=k S_j) of the partial sums S. The same
+    recursion as hd_cusum_update in double instead of the core's float (--fast)."""
+    r = np.abs(v[f"r_{system}_{test}"].to_numpy(dtype=float))
+    act = cusum_active(v, system, test, holdoff_n) & np.isfinite(r)
+    S = np.cumsum(np.where(act, np.minimum(r, 1e30) - nu, 0.0))
+    return S - np.minimum(np.minimum.accumulate(S), 0.0)
+
+
 def first_alarm_after(v: pd.DataFrame, system: str, test: str, t0: float) -> float:
     t = v["t"].to_numpy()
     a = v[f"alarm_{system}_{test}"].to_numpy(dtype=bool) & (t >= t0)
@@ -124,17 +137,19 @@ def first_alarm_after(v: pd.DataFrame, system: str, test: str, t0: float) -> flo
     return float(t[i[0]] - t0) if i.size else math.inf
 
 
-def tune_system(system: str, drives: dict, Ts: float, holdoff_n: int) -> dict[str, dict]:
+def tune_system(system: str, drives: dict, Ts: float, holdoff_n: int,
+                only: list[str] | None = None, fast: bool = False) -> dict[str, dict]:
     from hybridiag.runtime import Diagnoser
 
     d0 = Diagnoser(system)
-    tests = list(d0.tests)
+    tests = [t for t in d0.tests if only is None or t in only]
     sig = d0.signature
     free = {k: df for k, df in drives.items() if k[1] == "none"}
     faulty = {k: df for k, df in drives.items() if k[1] in d0.faults}
 
     # 1. candidate offsets from the fault-free residuals
     base = {k: Diagnoser(system).run(df) for k, df in free.items()}
+    fbase = {k: Diagnoser(system).run(df) for k, df in faulty.items()} if fast else {}
     cands: dict[str, list[float]] = {}
     means: dict[str, float] = {}  # the largest mean |r| of a fault-free tuning drive
     for test in tests:
@@ -154,7 +169,11 @@ def tune_system(system: str, drives: dict, Ts: float, holdoff_n: int) -> dict[st
         nus = {t: max(cands[t][qi], 1e-6) for t in tests}
         probe = {t: (nus[t], 1e12) for t in tests}  # the largest J hd_calib accepts: never reached
         Tmax = {t: 0.0 for t in tests}
-        for df in free.values():
+        for k, df in free.items():
+            if fast:
+                for t in tests:
+                    Tmax[t] = max(Tmax[t], float(page_T(base[k], system, t, holdoff_n, nus[t]).max()))
+                continue
             v = tuned(system, probe).run(df)
             for t in tests:
                 Tmax[t] = max(Tmax[t], float(np.nanmax(v[f"T_{system}_{t}"].to_numpy())))
@@ -163,8 +182,18 @@ def tune_system(system: str, drives: dict, Ts: float, holdoff_n: int) -> dict[st
         miss = {t: 0 for t in tests}
         leak = {t: 0 for t in tests}
         delays: dict[str, list[float]] = {t: [] for t in tests}
-        for (_cycle, fault, _seed), df in faulty.items():
-            v = tuned(system, cal).run(df)
+        for key, df in faulty.items():
+            fault = key[1]
+            if fast:
+                v = fbase[key]
+                tt = v["t"].to_numpy()
+                for t in tests:
+                    i = np.flatnonzero((page_T(v, system, t, holdoff_n, nus[t]) > Js[t]) & (tt >= 400.0))
+                    v[f"alarm_{system}_{t}"] = False
+                    if i.size:
+                        v.loc[v.index[i[0]], f"alarm_{system}_{t}"] = True
+            else:
+                v = tuned(system, cal).run(df)
             for t in tests:
                 ta = first_alarm_after(v, system, t, 400.0)
                 if sig.loc[t, fault]:
@@ -222,6 +251,9 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", default="1000-1009", help="fault-free tuning seeds (never 0-9)")
     ap.add_argument("--faulty-seeds", default="1000")
     ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--tests", default=None, help="only these tests (comma list), e.g. t7")
+    ap.add_argument("--fast", action="store_true",
+                    help="one core pass per drive; each candidate's CUSUM in numpy (page_T)")
     ap.add_argument("--write", action="store_true")
     ap.add_argument("--bus-timing", choices=("real", "burst", "none"), default="none",
                     help="tune on residuals of drives that went through the CAN bus with this timing "
@@ -251,7 +283,11 @@ def main(argv=None) -> int:
     holdoff_n = int(round(float(p["diagnosis"]["cusum_holdoff"]) / Ts))
     results = {}
     for system in systems:
-        results[system] = tune_system(system, drives, Ts, holdoff_n)
+        only = a.tests.split(",") if a.tests else None
+        missing = sorted(set(only or ()) - set(Diagnoser(system).tests))
+        if missing:
+            raise SystemExit(f"{system} has no test(s) {', '.join(missing)}")
+        results[system] = tune_system(system, drives, Ts, holdoff_n, only, a.fast)
         rows = [{"test": t, **c} for t, c in results[system].items()]
         print(f"\n{system}:\n" + pd.DataFrame(rows).to_string(index=False), flush=True)
     if a.write:
