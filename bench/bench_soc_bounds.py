@@ -1,6 +1,6 @@
 """The plant's SoC under every fault, both cycles: the range of SoC and soc_ctrl (2.8).
 
-    python bench/bench_soc_bounds.py [--seed 40] [--jobs 2]
+    python bench/bench_soc_bounds.py [--seed 50] [--jobs 2]
 
 Each fault at 400 s with its Table 4.1 size (f_em_k with the map machine, the others with
 the DC machine), plus a fault-free drive, on FTP75 and the whole highway drive. Measures;
@@ -28,7 +28,7 @@ def _one(job):
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--seed", type=int, default=40)
+    ap.add_argument("--seed", type=int, default=50)
     ap.add_argument("--jobs", type=int, default=2)
     a = ap.parse_args(argv)
     from hybridiag.signals import FAULTS

@@ -1,0 +1,162 @@
+"""Fault-free long drives on fresh seeds: no false alarm, no DTC, for ds1, ds2, ds3.
+
+    nice -n 10 python bench/bench_long_drives.py [--seeds 40-49] [--soak-seeds 40-42]
+                                                 [--highway-seeds 43,44] [--jobs 2]
+
+Drives (noise on, no fault):
+- ``4xftp75``: FTP75 four times back to back (each from standstill to standstill,
+  7 500 s), one drive per seed of --seeds;
+- ``longhaul10h``: the first 10 h of the held-out ``longhaul`` cycle (7.0 h of driving,
+  stops up to 2 h), one per seed of --soak-seeds;
+- ``highway10h``: the ``highway`` cycle repeated up to 10 h, one per --highway-seeds.
+The seeds default to 40-49, which no tuning (1000-1009, ds4 100-102) and no evaluation
+(0-9) uses. The CUSUM parameters are params.toml's: nothing here is tuned.
+
+Prints one Markdown row per system and drive: seeds, the largest Tn of each test over
+the drives, the runs with an alarm and the alarm onsets (campaign.evaluate's count),
+the runs with a confirmed DTC, and the CPU time per drive (simulation + all systems).
+A 10 h drive holds its 2.88 M-sample table in memory (about 2.4 GB per job at peak).
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+import pandas as pd
+
+SYSTEMS = ("ds1", "ds2", "ds3")
+TEN_HOURS = 36000.0
+
+
+def parse_seeds(text: str) -> list[int]:
+    out: list[int] = []
+    for part in text.split(","):
+        if part.strip():
+            a, _, b = part.partition("-")
+            out.extend(range(int(a), int(b or a) + 1))
+    return out
+
+
+def repeated(name: str, times: int) -> pd.DataFrame:
+    """The cycle ``name`` driven ``times`` times back to back, 1 s apart at each joint."""
+    from hybridiag.sim import load_cycle
+
+    c = load_cycle(name)
+    period = float(c["time_s"].iloc[-1] - c["time_s"].iloc[0]) + 1.0
+    parts = [c.assign(time_s=c["time_s"] - c["time_s"].iloc[0] + i * period) for i in range(times)]
+    return pd.concat(parts, ignore_index=True)
+
+
+def drive(name: str) -> tuple[object, float | None]:
+    """The cycle and duration of a named drive."""
+    if name == "4xftp75":
+        return repeated("ftp75", 4), None
+    if name == "longhaul10h":
+        return "longhaul", TEN_HOURS
+    if name == "highway10h":
+        return repeated("highway", 7), TEN_HOURS
+    raise ValueError(name)
+
+
+def one(job: tuple[str, int]) -> dict:
+    from hybridiag.sim import simulate
+
+    from hybridiag.campaign import evaluate
+    from hybridiag.runtime import Diagnoser
+
+    name, seed = job
+    cycle, duration = drive(name)
+    c0 = time.process_time()
+    df = simulate(cycle, seed=seed, noise=True, duration=duration)
+    c_sim = time.process_time() - c0
+    out = {"drive": name, "seed": seed, "t_end": float(df["t"].iloc[-1]), "cpu_sim": c_sim, "systems": {}}
+    soc = df["soc"].to_numpy()
+    out["soc"] = (float(soc.min()), float(soc.max()))
+    for s in SYSTEMS:
+        d = Diagnoser(s)
+        v = d.run(df)
+        if "t" not in v:
+            v.insert(0, "t", df["t"].to_numpy())
+        row = evaluate(v, s, "none", 0.0, d.signature)
+        t = v["t"].to_numpy()
+        first = {}
+        for test in d.tests:
+            a = np.flatnonzero(v[f"alarm_{s}_{test}"].to_numpy(dtype=bool))
+            if a.size:
+                first[test] = float(t[a[0]])
+        out["systems"][s] = {
+            "Tn_max": {test: float(np.nanmax(v[f"Tn_{s}_{test}"].to_numpy())) for test in d.tests},
+            "alarms": int(row["false_alarms"]), "first_alarm": first,
+            "dtc": not row["isolated"],  # isolated == no DTC confirmed, for a fault-free run
+        }
+        del v
+    out["cpu"] = time.process_time() - c0
+    with open("/proc/self/status") as f:
+        hwm = [x for x in f if x.startswith("VmHWM")]
+    out["hwm_gb"] = (int(hwm[0].split()[1]) / 2**20 if hwm
+                     else resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20)
+    return out
+
+
+def table(results: list[dict]) -> str:
+    lines = ["| system | drive | seeds | max Tn per test | runs with an alarm (onsets) | runs with a DTC "
+             "| CPU per drive [s] |", "|---|---|---|---|---|---|---|"]
+    drives = list(dict.fromkeys(r["drive"] for r in results))
+    for s in SYSTEMS:
+        for name in drives:
+            rs = [r for r in results if r["drive"] == name]
+            seeds = sorted(r["seed"] for r in rs)
+            tests = list(rs[0]["systems"][s]["Tn_max"])
+            tn = ", ".join(f"T{t[1:]} {max(r['systems'][s]['Tn_max'][t] for r in rs):.2f}" for t in tests)
+            alarmed = sum(r["systems"][s]["alarms"] > 0 for r in rs)
+            onsets = sum(r["systems"][s]["alarms"] for r in rs)
+            dtcs = sum(r["systems"][s]["dtc"] for r in rs)
+            cpu = np.mean([r["cpu"] for r in rs])
+            if len(seeds) > 1 and seeds == list(range(seeds[0], seeds[-1] + 1)):
+                span = f"{seeds[0]}-{seeds[-1]}"
+            else:
+                span = ",".join(map(str, seeds))
+            lines.append(f"| {s} | {name} ({rs[0]['t_end']:.0f} s) | {span} | {tn} | {alarmed} of {len(rs)} "
+                         f"({onsets}) | {dtcs} of {len(rs)} | {cpu:.0f} |")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--seeds", default="40-49", help="seeds of the 4 x FTP75 drives")
+    ap.add_argument("--soak-seeds", default="40-42", help="seeds of the 10 h longhaul drives")
+    ap.add_argument("--highway-seeds", default="43,44", help="seeds of the 10 h repeated-highway drives")
+    ap.add_argument("--jobs", type=int, default=2)
+    a = ap.parse_args(argv)
+    jobs = [("longhaul10h", s) for s in parse_seeds(a.soak_seeds)]
+    jobs += [("highway10h", s) for s in parse_seeds(a.highway_seeds)]
+    jobs += [("4xftp75", s) for s in parse_seeds(a.seeds)]
+    used = {s for _, s in jobs} & (set(range(10)) | set(range(100, 103)) | set(range(1000, 1010)))
+    if used:
+        raise SystemExit(f"seeds {sorted(used)} are evaluation or tuning seeds: use fresh ones")
+    t0 = time.time()
+    results = []
+    with ProcessPoolExecutor(max(1, a.jobs)) as ex:
+        for r in ex.map(one, jobs):
+            results.append(r)
+            bad = {s: x["first_alarm"] for s, x in r["systems"].items() if x["first_alarm"] or x["dtc"]}
+            print(f"{r['drive']} seed {r['seed']}: {r['t_end']:.0f} s, CPU {r['cpu']:.1f} s "
+                  f"(simulation {r['cpu_sim']:.1f} s), peak {r['hwm_gb']:.2f} GB, "
+                  f"SoC {r['soc'][0]:.3f}-{r['soc'][1]:.3f}, first alarms {bad or 'none'}", flush=True)
+    order = {"4xftp75": 0, "longhaul10h": 1, "highway10h": 2}
+    results.sort(key=lambda r: (order[r["drive"]], r["seed"]))
+    print()
+    print(table(results))
+    alarms = sum(x["alarms"] + x["dtc"] for r in results for x in r["systems"].values())
+    print(f"\n{len(results)} drives, {sum(r['t_end'] for r in results) / 3600:.1f} h driven, "
+          f"{time.time() - t0:.0f} s wall, {alarms} false alarms + DTCs")
+    return 0 if alarms == 0 else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

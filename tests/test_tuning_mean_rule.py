@@ -1,0 +1,71 @@
+"""4.1.2's rule on the shipped offsets: E{s} = E{|r|} - nu < 0 on fault-free tuning drives.
+
+A quantile of |r| above 0.5 can still lie below its mean; such a nu lets T climb on every
+long fault-free drive (DS3 T4 at nu = 6.738 alarmed 5 675 s into 4 x FTP75). Every test
+whose nu params.toml says came from tools/tune_cusum.py must exceed the mean |r| (over
+the samples where its CUSUM updates, as the tuner counts them) of the fault-free tuning
+drives of seed 1000 on both tuning cycles, which the tuner saw.
+"""
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hybridiag.sim import simulate
+
+from hybridiag import params
+from hybridiag.runtime import Diagnoser
+from hybridiag.systems import SYSTEMS
+
+ROOT = Path(__file__).resolve().parent.parent
+P = params.load()
+SEED = 1000  # a tuning seed (tools/tune_cusum.py --seeds 1000-1009)
+
+
+def _tuner():
+    spec = importlib.util.spec_from_file_location("tune_cusum", ROOT / "tools" / "tune_cusum.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+TUNER = _tuner()
+RAW = params.load_raw()  # with origins
+TUNED = [(s, t) for s in SYSTEMS for t, v in RAW["diagnosis"].get(s, {}).items()
+         if isinstance(v, dict) and "tune_cusum" in str(v.get("origin", ""))]
+
+
+@pytest.fixture(scope="module", params=TUNER.CYCLES)
+def means(request):
+    """(cycle, {(system, test): mean |r|}) of one fault-free tuning drive."""
+    df = simulate(request.param, seed=SEED, noise=True)
+    holdoff_n = int(round(float(P["diagnosis"]["cusum_holdoff"]) / float(P["timing"]["Ts"])))
+    out = {}
+    for s in sorted({s for s, _ in TUNED}):
+        v = Diagnoser(s).run(df)
+        for sy, t in TUNED:
+            if sy == s:
+                r = np.abs(v[f"r_{s}_{t}"].to_numpy())[TUNER.cusum_active(v, s, t, holdoff_n)]
+                out[(s, t)] = float(np.mean(r[np.isfinite(r)])) if np.isfinite(r).any() else 0.0
+    return request.param, out
+
+
+def test_the_tuned_tests_are_found():
+    assert {("ds1", "t1"), ("ds3", "t4"), ("ds3", "t6")} <= set(TUNED)
+
+
+def test_every_tuned_nu_exceeds_the_mean_abs_residual(means):
+    cycle, m_abs = means
+    low = {f"{s} {t}": (P["diagnosis"][s][t]["nu"], round(m, 4)) for (s, t), m in m_abs.items()
+           if not P["diagnosis"][s][t]["nu"] > m}
+    assert not low, f"nu <= fault-free mean |r| (4.1.2) on {cycle}: {low}"
+
+
+def test_the_rule_has_teeth(means):
+    """The DS3 T4 offset shipped before the rule (6.738, a 0.6 quantile) is below the mean
+    |r| of the fault-free FTP75 tuning drive: the test above would have caught it."""
+    cycle, m_abs = means
+    if cycle != "ftp75":
+        pytest.skip("the old DS3 T4 offset was above the mean on the highway (E{|r|}/nu = 0.94)")
+    assert m_abs[("ds3", "t4")] > 6.738
