@@ -1,7 +1,8 @@
 """Fault-free long drives on fresh seeds: no false alarm, no DTC, for ds1, ds2, ds3.
 
     nice -n 10 python bench/bench_long_drives.py [--seeds 40-49] [--soak-seeds 40-42]
-                                                 [--highway-seeds 43,44] [--jobs 2]
+                                                 [--highway-seeds 43,44] [--bus-timing real]
+                                                 [--jobs 2]
 
 Drives (noise on, no fault):
 - ``4xftp75``: FTP75 four times back to back (each from standstill to standstill,
@@ -11,6 +12,9 @@ Drives (noise on, no fault):
 - ``highway10h``: the ``highway`` cycle repeated up to 10 h, one per --highway-seeds.
 The seeds default to 40-49, which no tuning (1000-1009, ds4 100-102) and no evaluation
 (0-9) uses. The CUSUM parameters are params.toml's: nothing here is tuned.
+--bus-timing real|burst puts each drive on the CAN bus first (the plant's frames with that
+timing through the C sampler, tools/tune_cusum.py's through_bus), as the ECU sees it;
+none diagnoses the plant's own samples.
 
 Prints one Markdown row per system and drive: seeds, the largest Tn of each test over
 the drives, the runs with an alarm and the alarm onsets (campaign.evaluate's count),
@@ -21,14 +25,17 @@ A 10 h drive holds its 2.88 M-sample table in memory (about 2.4 GB per job at pe
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import resource
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+ROOT = Path(__file__).resolve().parent.parent
 SYSTEMS = ("ds1", "ds2", "ds3")
 TEN_HOURS = 36000.0
 
@@ -63,13 +70,21 @@ def drive(name: str) -> tuple[object, float | None]:
     raise ValueError(name)
 
 
-def one(job: tuple[str, int]) -> dict:
+def through_bus(df: pd.DataFrame, seed: int, bus_timing: str) -> pd.DataFrame:
+    """The tuner's own path onto the bus and through the sampler (one definition)."""
+    spec = importlib.util.spec_from_file_location("tune_cusum", ROOT / "tools" / "tune_cusum.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod.through_bus(df, seed, None if bus_timing == "none" else bus_timing)
+
+
+def one(job: tuple[str, int, str]) -> dict:
     from hybridiag.sim import simulate
 
     from hybridiag.campaign import evaluate
     from hybridiag.runtime import Diagnoser
 
-    name, seed = job
+    name, seed, bus_timing = job
     cycle, duration = drive(name)
     c0 = time.process_time()
     df = simulate(cycle, seed=seed, noise=True, duration=duration)
@@ -77,6 +92,8 @@ def one(job: tuple[str, int]) -> dict:
     out = {"drive": name, "seed": seed, "t_end": float(df["t"].iloc[-1]), "cpu_sim": c_sim, "systems": {}}
     soc = df["soc"].to_numpy()
     out["soc"] = (float(soc.min()), float(soc.max()))
+    if bus_timing != "none":
+        df = through_bus(df, seed, bus_timing)
     for s in SYSTEMS:
         d = Diagnoser(s)
         v = d.run(df)
@@ -131,12 +148,15 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", default="40-49", help="seeds of the 4 x FTP75 drives")
     ap.add_argument("--soak-seeds", default="40-42", help="seeds of the 10 h longhaul drives")
     ap.add_argument("--highway-seeds", default="43,44", help="seeds of the 10 h repeated-highway drives")
+    ap.add_argument("--bus-timing", choices=("real", "burst", "none"), default="real",
+                    help="through the CAN bus with this timing first (default real), or none")
     ap.add_argument("--jobs", type=int, default=2)
     a = ap.parse_args(argv)
-    jobs = [("longhaul10h", s) for s in parse_seeds(a.soak_seeds)]
-    jobs += [("highway10h", s) for s in parse_seeds(a.highway_seeds)]
-    jobs += [("4xftp75", s) for s in parse_seeds(a.seeds)]
-    used = {s for _, s in jobs} & (set(range(10)) | set(range(100, 103)) | set(range(1000, 1010)))
+    bt = a.bus_timing
+    jobs = [("longhaul10h", s, bt) for s in parse_seeds(a.soak_seeds)]
+    jobs += [("highway10h", s, bt) for s in parse_seeds(a.highway_seeds)]
+    jobs += [("4xftp75", s, bt) for s in parse_seeds(a.seeds)]
+    used = {s for _, s, _ in jobs} & (set(range(10)) | set(range(100, 103)) | set(range(1000, 1010)))
     if used:
         raise SystemExit(f"seeds {sorted(used)} are evaluation or tuning seeds: use fresh ones")
     t0 = time.time()
@@ -153,7 +173,8 @@ def main(argv=None) -> int:
     print()
     print(table(results))
     alarms = sum(x["alarms"] + x["dtc"] for r in results for x in r["systems"].values())
-    print(f"\n{len(results)} drives, {sum(r['t_end'] for r in results) / 3600:.1f} h driven, "
+    hours = sum(r["t_end"] for r in results) / 3600
+    print(f"\nbus timing {bt}: {len(results)} drives, {hours:.1f} h driven, "
           f"{time.time() - t0:.0f} s wall, {alarms} false alarms + DTCs")
     return 0 if alarms == 0 else 1
 
