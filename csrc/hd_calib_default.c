@@ -108,10 +108,10 @@ const hd_calib hd_calib_default = {
     {(hd_real)0.0, (hd_real)0.0, (hd_real)100.0, (hd_real)120.0, (hd_real)0.0, (hd_real)25000.0, (hd_real)0.01, (hd_real)0.001, (hd_real)0.01, (hd_real)15.0, (hd_real)70.0, (hd_real)180.0, (hd_real)1000.0, (hd_real)0.0, (hd_real)100.0, (hd_real)1100.0, (hd_real)100.0, (hd_real)100.0},
     /* .cusum: diagnosis.ds1..ds4 nu, J (unused slots: 0, 1) */
     {
-        {{(hd_real)1.317, (hd_real)105.4}, {(hd_real)14.07, (hd_real)1191.0}, {(hd_real)3.959, (hd_real)513.8}, {(hd_real)266.3, (hd_real)35600.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}},
-        {{(hd_real)1.317, (hd_real)105.4}, {(hd_real)3.966, (hd_real)418.4}, {(hd_real)15.66, (hd_real)6144.0}, {(hd_real)18.65, (hd_real)3843.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}},
-        {{(hd_real)1.372, (hd_real)109.8}, {(hd_real)1.313, (hd_real)128.0}, {(hd_real)15.66, (hd_real)6504.0}, {(hd_real)10.29, (hd_real)12490.0}, {(hd_real)20.78, (hd_real)3356.0}, {(hd_real)163.6, (hd_real)14070.0}},
-        {{(hd_real)0.7529, (hd_real)92.82}, {(hd_real)7.214, (hd_real)577.1}, {(hd_real)0.5343, (hd_real)469.6}, {(hd_real)0.5362, (hd_real)893.7}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}},
+        {{(hd_real)1.283, (hd_real)102.7}, {(hd_real)13.76, (hd_real)1426.0}, {(hd_real)3.857, (hd_real)514.2}, {(hd_real)290.3, (hd_real)35370.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}},
+        {{(hd_real)1.283, (hd_real)102.7}, {(hd_real)3.867, (hd_real)418.8}, {(hd_real)15.62, (hd_real)6177.0}, {(hd_real)15.61, (hd_real)5942.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}},
+        {{(hd_real)1.34, (hd_real)107.2}, {(hd_real)1.28, (hd_real)126.6}, {(hd_real)13.08, (hd_real)9559.0}, {(hd_real)13.18, (hd_real)10060.0}, {(hd_real)20.73, (hd_real)3392.0}, {(hd_real)163.1, (hd_real)15780.0}},
+        {{(hd_real)1.283, (hd_real)102.7}, {(hd_real)3.867, (hd_real)418.8}, {(hd_real)0.5343, (hd_real)469.6}, {(hd_real)0.5362, (hd_real)893.7}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}},
         {{(hd_real)0.0002461, (hd_real)0.07893}, {(hd_real)0.0004725, (hd_real)0.5799}, {(hd_real)0.000239, (hd_real)0.06516}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}}},
     /* .debounce_sys_n: diagnosis.debounce_<sys> (else diagnosis.debounce) / Ts, per system */
     {80, 80, 80, 80, 2400},

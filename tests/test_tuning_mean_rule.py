@@ -4,10 +4,12 @@ A quantile of |r| above 0.5 can still lie below its mean; such a nu lets T climb
 long fault-free drive (DS3 T4 at nu = 6.738 alarmed 5 675 s into 4 x FTP75). Every test
 whose nu params.toml says came from tools/tune_cusum.py must exceed the mean |r| (over
 the samples where its CUSUM updates, as the tuner counts them) of the fault-free tuning
-drives of seed 1000 on both tuning cycles, which the tuner saw.
+drives of seed 1000 on both tuning cycles, which the tuner saw: through the bus with
+the timing its origin names (tune_cusum --bus-timing), else the plant's own samples.
 """
 
 import importlib.util
+import re
 from pathlib import Path
 
 import numpy as np
@@ -36,18 +38,25 @@ TUNED = [(s, t) for s in SYSTEMS for t, v in RAW["diagnosis"].get(s, {}).items()
          if isinstance(v, dict) and "tune_cusum" in str(v.get("origin", ""))]
 
 
+def _bus(system: str, test: str) -> str | None:
+    m = re.search(r"through the bus with (\w+) timing", RAW["diagnosis"][system][test]["origin"])
+    return m.group(1) if m else None
+
+
 @pytest.fixture(scope="module", params=TUNER.CYCLES)
 def means(request):
     """(cycle, {(system, test): mean |r|}) of one fault-free tuning drive."""
     df = simulate(request.param, seed=SEED, noise=True)
     holdoff_n = int(round(float(P["diagnosis"]["cusum_holdoff"]) / float(P["timing"]["Ts"])))
     out = {}
-    for s in sorted({s for s, _ in TUNED}):
-        v = Diagnoser(s).run(df)
-        for sy, t in TUNED:
-            if sy == s:
-                r = np.abs(v[f"r_{s}_{t}"].to_numpy())[TUNER.cusum_active(v, s, t, holdoff_n)]
-                out[(s, t)] = float(np.mean(r[np.isfinite(r)])) if np.isfinite(r).any() else 0.0
+    for bus in sorted({_bus(s, t) for s, t in TUNED}, key=str):
+        drive = TUNER.through_bus(df, SEED, bus)  # as tune_cusum's _simulate: bus seed = seed
+        for s in sorted({s for s, t in TUNED if _bus(s, t) == bus}):
+            v = Diagnoser(s).run(drive)
+            for sy, t in TUNED:
+                if sy == s and _bus(s, t) == bus:
+                    r = np.abs(v[f"r_{s}_{t}"].to_numpy())[TUNER.cusum_active(v, s, t, holdoff_n)]
+                    out[(s, t)] = float(np.mean(r[np.isfinite(r)])) if np.isfinite(r).any() else 0.0
     return request.param, out
 
 
