@@ -114,7 +114,7 @@ const hd_calib hd_calib_default = {
     {
         {{(hd_real)0.7529, (hd_real)92.82}, {(hd_real)15.95, (hd_real)1276.0}, {(hd_real)4.226, (hd_real)338.1}, {(hd_real)164.0, (hd_real)13120.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}},
         {{(hd_real)0.7529, (hd_real)92.82}, {(hd_real)7.214, (hd_real)577.1}, {(hd_real)10.15, (hd_real)13700.0}, {(hd_real)10.14, (hd_real)13120.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}},
-        {{(hd_real)1.064, (hd_real)115.1}, {(hd_real)1.528, (hd_real)122.2}, {(hd_real)10.15, (hd_real)13920.0}, {(hd_real)6.738, (hd_real)80720.0}, {(hd_real)26.87, (hd_real)2592.0}, {(hd_real)201.5, (hd_real)16120.0}, {(hd_real)0.03245, (hd_real)3.93}},
+        {{(hd_real)1.064, (hd_real)115.1}, {(hd_real)1.528, (hd_real)122.2}, {(hd_real)10.15, (hd_real)13920.0}, {(hd_real)6.738, (hd_real)80720.0}, {(hd_real)26.87, (hd_real)2592.0}, {(hd_real)201.5, (hd_real)16120.0}, {(hd_real)0.05875, (hd_real)32.72}},
         {{(hd_real)0.7529, (hd_real)92.82}, {(hd_real)7.214, (hd_real)577.1}, {(hd_real)0.5343, (hd_real)469.6}, {(hd_real)0.5362, (hd_real)893.7}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}},
         {{(hd_real)0.0002461, (hd_real)0.07893}, {(hd_real)0.0004725, (hd_real)0.5799}, {(hd_real)0.000239, (hd_real)0.06516}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}}},
     /* .debounce_sys_n: diagnosis.debounce_<sys> (else diagnosis.debounce) / Ts, per system */
