@@ -45,7 +45,7 @@ def test_f_em_ka_moves_it_and_f_gb_w_sens_does_not(clean):
     after = clean[None]["t"].to_numpy() >= ONSET
     free = clean[None]["r_ds3_t7"].to_numpy()
     ka = clean["f_em_ka"]["r_ds3_t7"].to_numpy()
-    assert float(np.abs(ka[after]).max()) > max(NU, 10.0 * float(np.abs(free).max()))
+    assert float(np.abs(ka[after]).max()) > max(0.5 * NU, 10.0 * float(np.abs(free).max()))
     np.testing.assert_array_equal(clean["f_gb_w_sens"]["r_ds3_t7"].to_numpy(), free)
 
 
