@@ -11,10 +11,10 @@ with a time limit, and every fourth one also goes through ``hybridiag replay``. 
   from the command (must be 0);
 - hangs: a child over its time limit (must be 0);
 - prefix mismatches: a truncated file whose frames are not a prefix of the intact file's
-  frames (must be 0). A text log cut inside its last line may still hold a line that
-  parses (python-can's readers take it too: a candump line cut after some data bytes is
-  a shorter frame); that last frame is left out of the comparison, and the sampler
-  refuses it downstream by its length or checksum for the project's messages.
+  frames (must be 0). A text log cut inside a line ends in a line without its newline:
+  the readers count it as a half-written last line and never read it as a frame (a
+  candump line cut after some data bytes would parse as a shorter frame), so every
+  frame of a truncated file is compared.
 
     python bench/fuzz_logs.py --seconds 60 [--seed 0]     (make fuzz runs it)
 
@@ -51,7 +51,6 @@ from hybridiag.formats.report import ReadReport
 for line in sys.stdin:
     path, ref = line.rstrip("\n").split("\t")
     rep = ReadReport(path)
-    text = open(path, "rb").read()[-1:]
     try:
         f = read_all(path, report=rep)
     except InputError as e:
@@ -63,8 +62,6 @@ for line in sys.stdin:
         if ref != "-":
             g = np.load(ref)
             n = min(f.size, g.size)
-            if not text.endswith(b"\n") and path.rsplit(".", 1)[-1] in ("log", "asc", "trc", "csv"):
-                n -= 1  # a cut last line that still parses (python-can reads it so): see the doc
             same = all(np.array_equal(f[k][:n], g[k][:n]) for k in f.dtype.names)
             out["prefix_ok"] = bool(same and f.size <= g.size)
     print(json.dumps(out), flush=True)

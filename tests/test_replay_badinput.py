@@ -174,18 +174,31 @@ def test_unknown_suffix_goes_to_python_can_and_fails_clearly(tmp_path):
         read_all(path)
 
 
-def test_truncated_text_last_line_without_newline(tmp_path):
+@pytest.mark.parametrize("fmt", ["log", "asc", "trc", "csv"])
+def test_truncated_text_last_line_is_half_written_never_a_frame(tmp_path, fmt):
+    """A text log cut anywhere inside its last frame line (the writer stopped mid-line):
+    the line without its newline is counted and quoted as half-written and never read,
+    so the frames are exactly the intact file's first ones (python-can would read
+    "(0.9) can0 18F00503#FFFF" as a 2-byte frame, "d 8 B5 7C" as an 8-byte one)."""
     frames = synthetic(100, special=False)
-    path = tmp_path / "x.log"
+    path = tmp_path / f"x.{fmt}"
     write_frames(frames, path)
     data = path.read_bytes()
     intact = read_all(path)
-    path.write_bytes(data[:-1])  # drop the final newline
-    assert np.array_equal(read_all(path)["t"], intact["t"])
-    path.write_bytes(data[: len(data) - 20])  # half a line at the end
-    report = ReadReport(str(path))
-    got = read_all(path, report)
-    assert got.size == 99 and report.skipped == {"unreadable lines": 1}
+    if fmt == "asc":  # python-can's ASC ends with a trailer line: cut inside the last frame
+        data = data[: data.rindex(b"End TriggerBlock")]
+    last = data.rindex(b"\n", 0, len(data) - 1) + 1  # start of the last frame line
+    for cut in range(last + 1, len(data)):  # every cut inside it, the newline included
+        path.write_bytes(data[:cut])
+        report = ReadReport(str(path))
+        got = read_all(path, report)
+        assert got.size == intact.size - 1 and (got == intact[:-1]).all(), (fmt, cut)
+        if not data[last:cut].strip():  # only the indent of the line: nothing of it lost
+            assert report.skipped == {}, (fmt, cut)
+            continue
+        assert report.skipped == {"half-written last lines": 1}, (fmt, cut, report.skipped)
+        line_no = data[:cut].count(b"\n") + 1
+        assert report.examples[-1].startswith(f"line {line_no}:")
 
 
 @pytest.mark.parametrize("fmt", ["log", "asc", "csv", "blf"])

@@ -60,21 +60,24 @@ def blocks(
     """Blocks of whole lines as uint8 arrays, with the number of lines before each block
     and in it.
 
-    Memory stays at about two blocks whatever the file size. A last line without a
-    newline is still delivered, unless the stream broke off there (a damaged .gz): then
-    it is a half line, counted in ``report`` and not read.
+    Memory stays at about two blocks whatever the file size. A last line without its
+    newline is never delivered: the writer stopped inside it (a cut file, a logger
+    killed mid-line), so its fields may be cut too ("18F00503#FFFF" is a whole
+    candump frame of 2 bytes, "d 8 B5 7C" an ASC frame missing 6). It is counted in
+    ``report`` and quoted: "half-written last lines", or "half lines where the file
+    breaks off" when a damaged .gz broke off there.
     """
     carry = b""
     lines_before = 0
     while True:
         raw = f.read(block_bytes)
         if not raw:
-            if carry and getattr(f, "damage", None):
-                if report is not None:
+            if carry.strip() and report is not None:
+                if getattr(f, "damage", None):
                     report.skip("half lines where the file breaks off", 1,
                                 f"line {lines_before + 1}: {carry[:60]!r} (cut off)")
-            elif carry:
-                yield np.frombuffer(carry + b"\n", dtype=np.uint8), lines_before, 1
+                else:
+                    half_written_line(report, lines_before + 1, carry)
             return
         data = carry + raw
         cut = data.rfind(b"\n")
@@ -85,6 +88,12 @@ def blocks(
         n_lines = data.count(b"\n", 0, cut + 1)
         yield np.frombuffer(data, dtype=np.uint8, count=cut + 1), lines_before, n_lines
         lines_before += n_lines
+
+
+def half_written_line(report, line_no: int, text: bytes) -> None:
+    """Count and quote a last line that lost its newline (never read as a frame)."""
+    shown = text[:60].decode("utf-8", "replace")
+    report.skip("half-written last lines", 1, f"line {line_no}: {shown!r} (no newline)")
 
 
 def lines(buf: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

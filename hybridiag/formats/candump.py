@@ -266,5 +266,4 @@ def read_stream(fd: int, report: ReadReport, linger: float = STREAM_LINGER_S) ->
                 yield _parse_block(buf, lines_before, report)
             lines_before += n_lines
     if carry.strip():
-        text = carry.decode("utf-8", "replace")
-        report.skip("half-written last lines", 1, f"line {lines_before + 1}: {text[:60]!r} (no newline)")
+        ts.half_written_line(report, lines_before + 1, carry)
