@@ -5,7 +5,10 @@
 CLANG   ?= clang
 FUZZ_SECONDS ?= 60
 CFLAGS  := -std=c99 -O1 -g -ffp-contract=off -Wall -Wextra -Werror -I../.. -I..
-SAN     := -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined
+# No trace-cmp: its callbacks took 65 % of fuzz_step's time, and nothing these targets
+# read is a magic integer to guess (floats, flags, choices taken modulo, matrix ids by index).
+SAN     := -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined \
+           -fno-sanitize-coverage=trace-cmp
 CORE    := $(wildcard ../../*.c)
 HDRS    := $(wildcard ../../*.h) $(wildcard *.h) ../scenario.h
 TARGETS := fuzz_step fuzz_sampler fuzz_calib

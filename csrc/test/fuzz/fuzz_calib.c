@@ -3,12 +3,20 @@
  * The fuzzer's bytes overwrite part of the default calibration (any field, any bits).
  * hd_calib_check must answer without undefined behaviour; when it accepts the
  * calibration, hd_init accepts it for every system and a drive of the synthetic
- * scenario gives finite outputs (the check is what keeps the state finite). */
+ * scenario gives finite outputs (the check is what keeps the state finite).
+ *
+ * The drive is DRIVE_N steps from the restart, in gear with the clutch closed: tests
+ * that wait for the clutch to settle or for their hold-off run within it when the input
+ * also shortens settle_n / lag_settle_n / holdoff_n (coverage leads the fuzzer there),
+ * instead of every execution paying hundreds of steps. */
 #include <math.h>
 #include "fuzz_common.h"
 #include "hd_calib_default.h"
 #include "hd_runtime.h"
 #include "../scenario.h"
+
+#define DRIVE_N 128
+#define DRIVE_K 1200 /* scenario.h at 15 s: first gear, clutch closed */
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size);
 
@@ -45,7 +53,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     system = 1 + (int32_t)(fz_u8(&b) % HD_N_SYSTEMS);
     FZ_REQUIRE(hd_init(&st, &cal, system) == HD_OK);
     {
-        for (k = 0; k < 400; ++k) {
+        for (k = DRIVE_K; k < DRIVE_K + DRIVE_N; ++k) {
             scenario(k, &seed, &in);
             hd_step(&st, &in, &out);
             for (i = 0; i < HD_MAX_TESTS; ++i) {

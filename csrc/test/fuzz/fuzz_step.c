@@ -1,42 +1,99 @@
 /* libFuzzer target: every diagnosis system's step on arbitrary inputs.
  *
- * The fuzzer's bytes choose a system, then a sequence of operations on the synthetic
- * drive of scenario.h: step with one field replaced by arbitrary float bits, with
- * validity bits cleared, with a spike, or with the whole input struct raw; reset,
- * clear the DTCs, or re-initialise. After every step: every r, T, Tn finite; T, Tn >= 0;
- * the alarm bits exactly the tests with Tn > 1; diagnosis and DTC within the system's
- * faults; and a test that is invalid at a sample never raises its T there (an invalid
- * input cannot lead to an alarm). */
+ * The fuzzer's bytes choose a system and a saved state of the synthetic drive of
+ * scenario.h, then a sequence of operations: step with one field replaced by arbitrary
+ * float bits, with validity bits cleared, with a spike, or with the whole input struct
+ * raw; reset, clear the DTCs, or re-initialise. After every step: every r, T, Tn
+ * finite; T, Tn >= 0; the alarm bits exactly the tests with Tn > 1; diagnosis and DTC
+ * within the system's faults; and a test that is invalid at a sample never raises its T
+ * there (an invalid input cannot lead to an alarm).
+ *
+ * An execution is at most MAX_STEPS steps. What needs a long drive (tests becoming
+ * valid once the clutch and the lags have settled, hold-offs ending after a restart, a
+ * reset or a gear change) is in the saved states instead, each taken a few steps before
+ * that moment, so that a short input reaches it. Under ASan an execution so costs tens
+ * of microseconds instead of the ~0.7 ms of 512 steps from one warm state. */
 #include <math.h>
 #include "fuzz_common.h"
 #include "hd_calib_default.h"
 #include "hd_runtime.h"
 #include "../scenario.h"
 
-#define MAX_OPS 256
-#define MAX_STEPS 512  /* per input: keeps an execution around a millisecond */
-#define WARM_K 1200    /* the drive is started from here: clutch settled, hold-offs over */
+#define MAX_OPS 64
+#define MAX_STEPS 64   /* per input */
+#define WARM_K 1200    /* clutch settled, hold-offs over: every test valid */
+#define LEAD 16        /* a saved state is this many steps before its moment */
+#define N_SNAP 24
+#define PHASE_N 8400   /* steps watched after a cold start or a reset: gears 1 to 6 */
 
-/* One warm state per system, made once (the harness may hold state; the core may not). */
-static hd_state warm[HD_N_SYSTEMS];
-static unsigned int warm_seed[HD_N_SYSTEMS];
-static int warm_done = 0;
+/* The saved states of one system, made once (the harness may hold state; the core may
+ * not): the warm drive, and along a cold start (hd_init at k = 0) and a reset (hd_reset
+ * at WARM_K) the state LEAD steps before each moment at which a test's validity changes
+ * or a dynamic test's hold-off ends (clutch settled, lags settled, the re-initialisation
+ * (4.8) at each gear change). */
+typedef struct {
+    hd_state st;
+    unsigned int seed;
+    int32_t k;
+} snap;
 
-static void make_warm(void)
+static snap snaps[HD_N_SYSTEMS][N_SNAP];
+static int32_t n_snaps[HD_N_SYSTEMS];
+static int snaps_done = 0;
+
+static uint32_t holding(const hd_state *st)
 {
-    int32_t s, k;
+    uint32_t m = 0u;
+    int32_t i;
+    for (i = 0; i < HD_MAX_TESTS; ++i) {
+        m |= st->test[i].cusum.holdoff > 0 ? 1u << (uint32_t)i : 0u;
+    }
+    return m;
+}
+
+/* drive n steps from (st, seed, k), saving the state LEAD steps before each event */
+static void watch(int32_t s, hd_state st, unsigned int seed, int32_t k, int32_t n, int32_t cap)
+{
+    static snap ring[LEAD];
     hd_input in;
     hd_output out;
+    uint32_t valid = 0u, hold = holding(&st);
+    int32_t i, last = -LEAD;
+    for (i = 0; i < n && n_snaps[s] < cap; ++i) {
+        snap *r = &ring[i % LEAD];
+        r->st = st;
+        r->seed = seed;
+        r->k = k;
+        scenario(k++, &seed, &in);
+        hd_step(&st, &in, &out);
+        if (i > 0 && (out.valid != valid || holding(&st) != hold) && i - last >= LEAD) {
+            snaps[s][n_snaps[s]++] = ring[(i >= LEAD ? i - LEAD + 1 : 0) % LEAD];
+            last = i;
+        }
+        valid = out.valid;
+        hold = holding(&st);
+    }
+}
+
+static void make_snaps(void)
+{
+    int32_t s, k;
     for (s = 0; s < HD_N_SYSTEMS; ++s) {
+        hd_state st;
         unsigned int seed = 1u;
-        FZ_REQUIRE(hd_init(&warm[s], &hd_calib_default, s + 1) == HD_OK);
+        hd_input in;
+        hd_output out;
+        FZ_REQUIRE(hd_init(&st, &hd_calib_default, s + 1) == HD_OK);
+        watch(s, st, seed, 0, PHASE_N, N_SNAP - 8);
         for (k = 0; k < WARM_K; ++k) {
             scenario(k, &seed, &in);
-            hd_step(&warm[s], &in, &out);
+            hd_step(&st, &in, &out);
         }
-        warm_seed[s] = seed;
+        snaps[s][n_snaps[s]++] = (snap){st, seed, WARM_K};
+        hd_reset(&st);
+        watch(s, st, seed, WARM_K, PHASE_N, N_SNAP);
     }
-    warm_done = 1;
+    snaps_done = 1;
 }
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size);
@@ -47,24 +104,27 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     hd_state st;
     hd_output out;
     hd_input in;
-    int32_t system = 1 + (int32_t)(fz_u8(&b) % HD_N_SYSTEMS), n_tests, i, k = WARM_K, op_n, steps = 0;
+    int32_t system = 1 + (int32_t)(fz_u8(&b) % HD_N_SYSTEMS), n_tests, i, k, op_n, steps = 0;
     uint32_t faults, sig[HD_MAX_TESTS];
     unsigned int seed;
     hd_real T_prev[HD_MAX_TESTS];
+    const snap *from;
 
-    if (!warm_done) {
-        make_warm();
+    if (!snaps_done) {
+        make_snaps();
     }
     FZ_REQUIRE(hd_system_info(system, &n_tests, &faults, sig) == HD_OK);
-    st = warm[system - 1];
-    seed = warm_seed[system - 1];
+    from = &snaps[system - 1][fz_u8(&b) % (uint32_t)n_snaps[system - 1]];
+    st = from->st;
+    seed = from->seed;
+    k = from->k;
     for (i = 0; i < HD_MAX_TESTS; ++i) {
         T_prev[i] = st.test[i].cusum.T;
     }
     for (op_n = 0; op_n < MAX_OPS && b.n > 0 && steps < MAX_STEPS; ++op_n) {
         uint8_t op = fz_u8(&b);
         /* a run of plain steps moves the drive on, so that tests become valid */
-        int32_t run = 1 + (int32_t)(fz_u8(&b) % 64u) * ((op & 0x80u) ? 8 : 1);
+        int32_t run = 1 + (int32_t)(fz_u8(&b) % 16u) * ((op & 0x80u) ? 4 : 1);
         int32_t r;
         switch (op & 0x7u) {
         case 5:
