@@ -1,10 +1,12 @@
 # libFuzzer targets under ASan + UBSan (clang: `apt-get install clang libclang-rt-14-dev`).
 #   make run FUZZ_SECONDS=60   each target that long, corpus in corpus/<target>/
+#   make run FUZZ_RUNS=10000000  each target for that many executions instead
 #   make regress               every kept input (corpus/ and crashes/) once: fast, in CI
 # A crash leaves its input in crashes/<target>/; keep it there as a regression input.
 CLANG   ?= clang
 FUZZ_SECONDS ?= 60
-CFLAGS  := -std=c99 -O1 -g -ffp-contract=off -Wall -Wextra -Werror -I../.. -I..
+# -O2: an execution costs half of -O1's under ASan (fuzz_step 23 000 vs 10 900 per CPU s)
+CFLAGS  := -std=c99 -O2 -g -ffp-contract=off -Wall -Wextra -Werror -I../.. -I..
 # No trace-cmp: its callbacks took 65 % of fuzz_step's time, and nothing these targets
 # read is a magic integer to guess (floats, flags, choices taken modulo, matrix ids by index).
 SAN     := -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined \
@@ -28,8 +30,8 @@ $(BUILD)/%: %.c $(CORE) $(HDRS) | check-clang
 run: $(BINS)
 	@for t in $(TARGETS); do \
 	  mkdir -p corpus/$$t crashes/$$t; \
-	  echo "fuzz: $$t for $(FUZZ_SECONDS) s"; \
-	  ./$(BUILD)/$$t -max_total_time=$(FUZZ_SECONDS) -max_len=4096 -timeout=10 -rss_limit_mb=2048 \
+	  echo "fuzz: $$t for $(if $(FUZZ_RUNS),$(FUZZ_RUNS) executions,$(FUZZ_SECONDS) s)"; \
+	  ./$(BUILD)/$$t $(if $(FUZZ_RUNS),-runs=$(FUZZ_RUNS),-max_total_time=$(FUZZ_SECONDS)) -max_len=4096 -timeout=10 -rss_limit_mb=2048 \
 	    -artifact_prefix=crashes/$$t/ -print_final_stats=1 corpus/$$t 2> $(BUILD)/$$t.log \
 	    || { tail -30 $(BUILD)/$$t.log; exit 1; }; \
 	  grep -E "stat::number_of_executed_units|stat::peak_rss_mb" $(BUILD)/$$t.log | tr '\n' ' '; echo; \
