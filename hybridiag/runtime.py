@@ -15,24 +15,27 @@ there. A column the system's sensor configuration needs (4.5: its sensors, and
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
+
+if TYPE_CHECKING:  # pandas is imported where a table is made: a replay to parquet needs none
+    import pandas as pd
 
 from ._core import load_core
 from .errors import HybridiagError, InputError
 from .signals import DIAG_INPUTS, FAULTS
 
 
+@functools.cache
 def _arrow_str_dtype():
     """pandas' default string dtype when it is Arrow-backed (pandas 3), else None."""
+    import pandas as pd
+
     dt = pd.Series(["x"]).dtype
     return dt if isinstance(dt, pd.StringDtype) and dt.storage == "pyarrow" else None
-
-
-_ARROW_STR = _arrow_str_dtype()
 
 
 def core_systems(lib) -> dict[str, int]:
@@ -95,10 +98,7 @@ class Diagnoser:
         self._fault_bits = [j for j in range(len(FAULTS)) if (fmask[0] >> j) & 1]
         self.tests: list[str] = [f"t{i + 1}" for i in range(self._n)]
         self.faults: list[str] = [FAULTS[j] for j in self._fault_bits]
-        self.signature = pd.DataFrame(
-            [[(sig[i] >> j) & 1 for j in self._fault_bits] for i in range(self._n)],
-            index=self.tests, columns=self.faults, dtype=int,
-        )
+        self._signature_rows = [[(sig[i] >> j) & 1 for j in self._fault_bits] for i in range(self._n)]
         # the sensor configuration (4.5) must be present as columns, and the gear
         self.required: tuple[str, ...] = ("gear",) + tuple(
             x for i, x in enumerate(DIAG_INPUTS) if x != "gear" and (sensors[0] >> i) & 1)
@@ -151,8 +151,17 @@ class Diagnoser:
             cols += [f"{q}_{s}_{t}" for t in self.tests]
         return cols + [f"diag_{s}", f"dtc_{s}"]
 
+    @property
+    def signature(self) -> pd.DataFrame:
+        """The fault signature matrix: a row per test, a column per fault, 1 = sensitive."""
+        import pandas as pd
+
+        return pd.DataFrame(self._signature_rows, index=self.tests, columns=self.faults, dtype=int)
+
     def run(self, df: pd.DataFrame) -> pd.DataFrame:
         """Diagnose every row of df (one 80 Hz sample per row), carrying the state on."""
+        import pandas as pd
+
         if not isinstance(df, pd.DataFrame):
             raise InputError(f"Diagnoser.run expects a pandas DataFrame, not {type(df).__name__}")
         missing = [c for c in self.required if c not in df.columns]
@@ -263,17 +272,21 @@ class Diagnoser:
         """:meth:`_masks_to_names` as a column for pandas, built the cheap way for the
         pandas in use: where strings are Arrow-backed (pandas 3), by Arrow's take over the
         few distinct names, instead of converting every Python string."""
-        if _ARROW_STR is None or masks.size == 0:
+        arrow_str = _arrow_str_dtype()
+        if arrow_str is None or masks.size == 0:
             return self._masks_to_names(masks, status)
+        import pandas as pd
         import pyarrow as pa
 
         run_keys, lengths = self._name_runs(masks, status)
         uniq, run_code = np.unique(run_keys, return_inverse=True)
         names = pa.array([self._fault_names(int(k) // 4, int(k) % 4) for k in uniq], pa.large_string())
         codes = np.repeat(run_code.astype(np.int32), lengths)
-        return pd.array(names.take(pa.array(codes)), dtype=_ARROW_STR)
+        return pd.array(names.take(pa.array(codes)), dtype=arrow_str)
 
     def _unpack(self, out: np.ndarray) -> pd.DataFrame:
+        import pandas as pd
+
         # One 2-D block per dtype, laid out as pandas stores it (columns x rows), so the
         # frame is built without the copy that consolidating 50 separate columns costs.
         s, m, n = self.system, self._n, len(out)

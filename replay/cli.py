@@ -11,9 +11,9 @@ import argparse
 import os
 import sys
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from hybridiag.errors import HybridiagError, InputError
 from hybridiag.formats.registry import DEFAULT_CHUNK, FIGURE_SUFFIXES, STDIN, check_output
@@ -25,6 +25,9 @@ from .pipeline import MAX_GAP_RANGE, MAX_GAP_S, ReplayInfo, stream, systems_of
 from .sinks import Sink, check_out
 from .summary import Summary, row, text
 from .timeline import Timeline
+
+if TYPE_CHECKING:  # pandas is imported for figures, results MCAP and the many-log table only
+    import pandas as pd
 
 PLOT_BLOCK = 8  # samples per plotted point (max of Tn, min of validity): 10 Hz
 
@@ -119,6 +122,8 @@ class _PlotKeeper:
         self.parts: list[pd.DataFrame] = []
 
     def add(self, v: pd.DataFrame) -> None:
+        import pandas as pd
+
         cols = [c for c in v.columns if c.startswith(("Tn_", "valid_", "alarm_", "dtc_"))]
         n = len(v) // PLOT_BLOCK * PLOT_BLOCK
         if n == 0:
@@ -140,6 +145,8 @@ class _PlotKeeper:
 
     def draw(self, path: str, systems, log: str, many: bool, tag: str | None = None,
              onset: float | None = None) -> list[str]:
+        import pandas as pd
+
         from hybridiag.formats.outfile import replacing
         from hybridiag.plots import plot_test_quantities
 
@@ -179,6 +186,7 @@ def _run_one(log: str, opt: Options, many: bool) -> tuple[str, dict]:
     tag = (opt.tags or {}).get(log)
     target = _named(opt.out, log, many, tag=tag) if opt.out is not None else None
     keeper = _PlotKeeper() if opt.plot else None
+    mcap_out = target is not None and str(target).lower().endswith(".mcap")
     live = log == STDIN
     timelines = [Timeline(s, label=f"{s}: " if len(systems) > 1 else "") for s in systems] \
         if live else []
@@ -206,15 +214,20 @@ def _run_one(log: str, opt: Options, many: bool) -> tuple[str, dict]:
             for inputs, verdicts in stream(
                 log, systems, start=opt.start, end=opt.end, dbc=opt.dbc, chunk=opt.chunk,
                 max_gap=opt.max_gap, info=info, progress=bar.update if bar is not None else None,
-                signal_map=opt.signal_map,
+                signal_map=opt.signal_map, columnar=True,
             ):
-                summary.update(verdicts)
+                summary.update(verdicts)  # reads the columns: no DataFrame
+                table = verdicts.to_pandas() if (timelines or keeper is not None or mcap_out) \
+                    else None
                 for tl in timelines:
-                    tl(verdicts)
-                if sink is not None:
-                    sink.write(inputs, verdicts, info.t0_log or 0.0)
+                    tl(table)
+                if sink is not None:  # parquet and CSV are written from the columns
+                    if mcap_out:
+                        sink.write(inputs.to_pandas(), table, info.t0_log or 0.0)
+                    else:
+                        sink.write(inputs, verdicts, info.t0_log or 0.0)
                 if keeper is not None:
-                    keeper.add(verdicts)
+                    keeper.add(table)
         finally:
             if bar is not None:
                 bar.close()
@@ -296,6 +309,8 @@ def run(args: argparse.Namespace) -> int:
             print(txt)
     rows = [r for (_, r, _) in results if r]
     if rows:
+        import pandas as pd
+
         print()
         print(pd.DataFrame(rows).to_string(index=False))
     for _log, err in failed:

@@ -20,14 +20,19 @@ from __future__ import annotations
 import os
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from hybridiag.can.sampler import DEFAULT_MAX_GAP
 from hybridiag.errors import InputError
 from hybridiag.formats.registry import DEFAULT_CHUNK, read_frames
 from hybridiag.formats.report import ReadReport
+
+from .columns import Inputs, Verdicts
+
+if TYPE_CHECKING:  # tables are made on demand (stream(columnar=False), replay())
+    import pandas as pd
 from hybridiag.signals import DIAG_INPUTS
 from hybridiag.systems import SYSTEMS
 
@@ -115,15 +120,15 @@ class _Segment:
         self.info = info
         self.seg: Segment | None = None
 
-    def run(self, frames: np.ndarray | None) -> Iterator[tuple[pd.DataFrame, pd.DataFrame]]:
+    def run(self, frames: np.ndarray | None) -> Iterator[tuple[Inputs, Verdicts]]:
         """(inputs, verdicts) of the samples these frames complete (None: end of stream),
         in batches of bounded size."""
         s = self.sampler
-        for table in ([s.flush()] if frames is None else s.feed_batches(frames)):
-            if len(table):
+        for table in ([s.flush_arrays()] if frames is None else s.feed_arrays(frames)):
+            if len(table["t"]):
                 yield self._diagnose(table)
 
-    def _diagnose(self, table: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
+    def _diagnose(self, table: dict[str, np.ndarray]) -> tuple[Inputs, Verdicts]:
         s = self.sampler
         info = self.info
         t_log0 = float(s.t_of(0))
@@ -131,17 +136,15 @@ class _Segment:
             info.t0_log = t_log0
         if self.offset is None:
             self.offset = t_log0 - info.t0_log
-        k = np.rint((table["t"].to_numpy() - t_log0) / s.Ts)
+        k = np.rint((table["t"] - t_log0) / s.Ts)
         t = self.offset + k * s.Ts
         cols = {"t": t}
         for c in DIAG_INPUTS:
-            cols[c] = table[c].to_numpy() if c in table.columns else np.full(len(t), np.nan)
-        inputs = pd.DataFrame(cols)
+            cols[c] = table[c] if c in table else np.full(len(t), np.nan)
+        inputs = Inputs(cols)
         # what Diagnoser.run does, with the C inputs packed once for all systems
         packed = self.diags[0]._pack(cols, len(t))
-        outs = [d._unpack(d._run_packed(packed)) for d in self.diags]
-        outs[0].insert(0, "t", t)
-        verdicts = outs[0] if len(outs) == 1 else pd.concat(outs, axis=1)
+        verdicts = Verdicts(t, [(d, d._run_packed(packed)) for d in self.diags])
         if self.seg is None:
             self.seg = Segment(float(t[0]), float(t[-1]))
             info.segments.append(self.seg)
@@ -149,7 +152,7 @@ class _Segment:
         self.seg.samples += len(t)
         return inputs, verdicts
 
-    def close(self) -> Iterator[tuple[pd.DataFrame, pd.DataFrame]]:
+    def close(self) -> Iterator[tuple[Inputs, Verdicts]]:
         yield from self.run(None)
         self.info.add_sampler_stats(self.sampler.stats)
 
@@ -166,13 +169,25 @@ def stream(
     info: ReplayInfo | None = None,
     progress: Callable[[int], None] | None = None,
     signal_map: dict[str, str] | None = None,
+    columnar: bool = False,
 ) -> Iterator[tuple[pd.DataFrame, pd.DataFrame]]:
     """Yield (inputs, verdicts) tables chunk by chunk; fills ``info`` as it goes.
+
+    ``columnar=True`` yields :class:`.columns.Inputs` and :class:`.columns.Verdicts`
+    instead of DataFrames (their ``to_pandas()`` gives the tables): what the command
+    uses, so that a replay to parquet builds no DataFrame.
 
     Raises InputError when nothing usable was found (no frames, none of the DBC's ids),
     and before reading the log when the DBC lacks a signal a system needs
     (hybridiag.can.dbccheck; ``signal_map`` maps a DBC's names onto the vocabulary).
     """
+    chunks = _stream(path, system, start, end, dbc, chunk, max_gap, info, progress, signal_map)
+    if columnar:
+        return chunks
+    return ((i.to_pandas(), v.to_pandas()) for i, v in chunks)
+
+
+def _stream(path, system, start, end, dbc, chunk, max_gap, info, progress, signal_map):
     from hybridiag.can.codec import Codec
     from hybridiag.can.dbccheck import check_systems
 
@@ -435,6 +450,8 @@ def replay(
     ``attrs['replay']`` holds the :class:`ReplayInfo` as a dict (frames read, skips,
     sampler statistics with lost frames and invalid spans, segments, time jumps).
     """
+    import pandas as pd
+
     info = ReplayInfo(os.fspath(path), systems_of(system), ReadReport(os.fspath(path)))
     parts = []
     for inputs, verdicts in stream(

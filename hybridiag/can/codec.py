@@ -22,10 +22,12 @@ import math
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import cantools
 import numpy as np
-import pandas as pd
+
+if TYPE_CHECKING:  # pandas only where a table is made (encode, decode_table)
+    import pandas as pd
 
 from ..errors import InputError
 from ..params import load as load_params
@@ -134,6 +136,8 @@ def _load_dbc(path: Path):
             text = path.read_bytes().decode("cp1252")  # cantools' own default for DBC
         except UnicodeDecodeError as e:
             raise InputError(f"cannot load DBC {path}: not text ({e.reason})") from None
+    import cantools  # here, not at the top: it imports python-can, which imports asammdf
+
     try:
         return cantools.database.load_string(text, database_format="dbc", strict=True)
     except Exception as e:  # noqa: BLE001 - any parse error of a user's file is one line
@@ -156,6 +160,75 @@ def _check_signal(path: Path, m, s) -> None:
         raise InputError(f"{where}: range [{lo}, {hi}] holds no raw value (offset {offset})")
 
 
+def _layouts_of(path: Path, db) -> list[dict]:
+    """The checked layouts of a cantools database, as plain data (what the cache keeps)."""
+    out = []
+    for m in db.messages:
+        sigs = []
+        for s in m.signals:
+            _check_signal(path, m, s)
+            full = (1 << s.length) - 1
+            hi = s.maximum if s.maximum is not None else s.offset + full * s.scale
+            raw_max = min(full, int(round((hi - s.offset) / s.scale)))
+            sigs.append([s.name, s.start, s.length, float(s.scale), float(s.offset), raw_max,
+                         s.unit or ""])
+        out.append({"name": m.name, "frame_id": m.frame_id, "dlc": m.length,
+                    "sender": str(m.senders[0]) if m.senders else "", "signals": sigs,
+                    "cycle_s": m.cycle_time / 1000.0 if m.cycle_time else None})
+    return out
+
+
+# The layouts of a DBC once checked, by the SHA-256 of its bytes: a replay then needs no
+# cantools import (which pulls in python-can and, through it, asammdf and sympy: ~0.5 s
+# of a 1 s replay). JSON, not pickle: the cache is a user-writable folder.
+_CACHE_VERSION = 1
+
+
+def _cache_file(data: bytes) -> Path | None:
+    import hashlib
+    import os
+
+    root = os.environ.get("HYBRIDIAG_CACHE") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"),
+        "hybridiag")
+    if root in ("", "0", "off"):
+        return None
+    digest = hashlib.sha256(data).hexdigest()
+    return Path(root) / "dbc" / f"{digest}.v{_CACHE_VERSION}.json"
+
+
+def cached_layouts(path: Path) -> list[dict]:
+    """The DBC's checked layouts: from the cache when this exact file was read before,
+    else parsed and checked with cantools (errors: one line) and cached."""
+    import json
+    import os
+
+    if path.suffix.lower() != ".dbc":
+        raise InputError(f"cannot load DBC {path}: the CAN matrix must be a .dbc file")
+    try:
+        data = path.read_bytes()
+    except OSError as e:
+        raise InputError(f"cannot load DBC {path}: {e.strerror}") from None
+    cache = _cache_file(data)
+    if cache is not None:
+        try:
+            got = json.loads(cache.read_text())
+            if isinstance(got, list):
+                return got
+        except (OSError, ValueError):
+            pass
+    layouts = _layouts_of(path, _load_dbc(path))
+    if cache is not None:
+        try:  # written whole, then renamed: a reader never sees half a file
+            cache.parent.mkdir(parents=True, exist_ok=True)
+            tmp = cache.with_name(f"{cache.name}.{os.getpid()}.tmp")
+            tmp.write_text(json.dumps(layouts))
+            os.replace(tmp, cache)
+        except OSError:
+            pass  # no cache: the next run parses again
+    return layouts
+
+
 class Codec:
     """The CAN matrix: lookup, pack and unpack. Build once (``Codec.default()``)."""
 
@@ -164,29 +237,25 @@ class Codec:
         path = Path(dbc) if dbc is not None else dbc_path()
         aliases = dict(aliases or {})
         self.aliases = aliases
-        self.db = _load_dbc(path)
         self.path = path
+        self._db = None
         self.messages: list[MessageLayout] = []
-        for i, m in enumerate(self.db.messages):
+        for i, m in enumerate(cached_layouts(path)):
             sigs, cnt, crc, used = [], None, None, 0
-            for s in m.signals:
-                _check_signal(path, m, s)
-                full = (1 << s.length) - 1
-                hi = s.maximum if s.maximum is not None else s.offset + full * s.scale
-                raw_max = min(full, int(round((hi - s.offset) / s.scale)))
-                lay = SignalLayout(aliases.get(s.name, s.name), s.start, s.length, float(s.scale),
-                                   float(s.offset), raw_max, s.unit or "")
-                used |= ((1 << s.length) - 1) << s.start
-                if s.name.endswith("_cnt"):
+            for name, start, length, scale, offset, raw_max, unit in m["signals"]:
+                lay = SignalLayout(aliases.get(name, name), start, length, scale, offset,
+                                   raw_max, unit)
+                used |= ((1 << length) - 1) << start
+                if name.endswith("_cnt"):
                     cnt = lay
-                elif s.name.endswith("_crc"):
+                elif name.endswith("_crc"):
                     crc = lay
                 else:
                     sigs.append(lay)
-            cyc = m.cycle_time / 1000.0 if m.cycle_time else None
+            fid = m["frame_id"]
             self.messages.append(MessageLayout(
-                i, m.name, m.frame_id, int(pgn_of(np.array([m.frame_id]))[0]), m.length,
-                str(m.senders[0]) if m.senders else "", tuple(sigs), cnt, crc, cyc, used))
+                i, m["name"], fid, int(pgn_of(np.array([fid]))[0]), m["dlc"], m["sender"],
+                tuple(sigs), cnt, crc, m["cycle_s"], used))
         self.by_name = {m.name: m for m in self.messages}
         self.by_pgn = {m.pgn: m for m in self.messages}
         if len(self.by_pgn) != len(self.messages):
@@ -195,6 +264,13 @@ class Codec:
         pgns = np.array(sorted(self.by_pgn), dtype=np.uint32)
         self._pgns = pgns
         self._pgn_index = np.array([self.by_pgn[int(p)].index for p in pgns], dtype=np.int16)
+
+    @property
+    def db(self):
+        """The cantools database of the DBC (parsed on first use)."""
+        if self._db is None:
+            self._db = _load_dbc(self.path)
+        return self._db
 
     @classmethod
     @functools.cache
@@ -290,7 +366,7 @@ class Codec:
         t = df["t"].to_numpy(dtype=np.float64)
         cnt = (np.arange(n) + counter0) & 0xF
         cols = {c: df[c].to_numpy(dtype=np.float64) for c in df.columns if c != "t"
-                and c in self.signal_message and pd.api.types.is_numeric_dtype(df[c])}
+                and c in self.signal_message and df[c].dtype.kind in "biuf"}
         out = fr.empty(n * len(msgs)).reshape(n, len(msgs))
         for j, m in enumerate(msgs):
             u = self.pack(m, cols, n=n, counter=cnt)
@@ -339,6 +415,8 @@ class Codec:
         pos = dec.pos.get(m.index, np.zeros(0, dtype=np.int64))
         d = {"t": frames["t"][pos]}
         d.update(dec.values.get(m.index, {s.name: np.zeros(0) for s in m.signals}))
+        import pandas as pd
+
         return pd.DataFrame(d)
 
 

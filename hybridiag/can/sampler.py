@@ -23,9 +23,12 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
+
+if TYPE_CHECKING:  # the tables are made on demand: the replay pipeline takes the arrays
+    import pandas as pd
 
 from . import codec as cd
 from . import frames as fr
@@ -115,6 +118,17 @@ class Sampler:
         for p in self._feed_parts(frames):
             yield self._table([p])
 
+    def feed_arrays(self, frames: np.ndarray) -> Iterator[dict[str, np.ndarray]]:
+        """As :meth:`feed_batches`, each batch as the table's columns (no pandas)."""
+        for p in self._feed_parts(frames):
+            yield self._columns([p])
+
+    def flush_arrays(self) -> dict[str, np.ndarray]:
+        """As :meth:`flush`, as the table's columns."""
+        self._out.n = 0
+        self._lib.hd_smp_flush(self._st, self._cfg, self._out)
+        return self._columns([self._take()])
+
     def _feed_parts(self, frames: np.ndarray) -> Iterator[dict[str, np.ndarray]]:
         f = np.ascontiguousarray(frames, dtype=fr.FRAME_DTYPE)
         n = len(f)
@@ -199,21 +213,26 @@ class Sampler:
         return {k: v[:n].copy() for k, v in self._buf.items() if k != "window"}
 
     def _table(self, parts: list[dict[str, np.ndarray]]) -> pd.DataFrame:
+        import pandas as pd
+
+        return pd.DataFrame(self._columns(parts))
+
+    def _columns(self, parts: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+        """``t``, ``t_close`` and a column per slot (NaN where not valid)."""
         parts = [p for p in parts if len(p["t"])]
         ns = len(self.columns)
         if not parts:
             data = {"t": np.zeros(0), "t_close": np.zeros(0)}
             data.update({c: np.zeros(0) for c in self.columns})
-            return pd.DataFrame(data)
+            return data
         p = parts[0] if len(parts) == 1 else {k: np.concatenate([q[k] for q in parts]) for k in parts[0]}
         value = p["value"][:, :ns]
         ok = ((p["valid"][:, None] >> np.arange(ns, dtype=np.uint32)) & 1).astype(bool)
         value = np.where(ok, value, np.nan)
         self._count_stale(p["stale"], p["t"])
-        table = pd.DataFrame(value, columns=self.columns)
-        table.insert(0, "t_close", p["t_close"])
-        table.insert(0, "t", p["t"])
-        return table
+        data = {"t": p["t"], "t_close": p["t_close"]}
+        data.update({c: value[:, i] for i, c in enumerate(self.columns)})
+        return data
 
     def _count_stale(self, stale_bits: np.ndarray, t: np.ndarray) -> None:
         """Stale samples and spans [t_first, t_last] per signal (those of a message go

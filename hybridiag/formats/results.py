@@ -18,14 +18,46 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 import pyarrow as pa
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 from .registry import RESULT_SUFFIXES, check_output
 
 REAL_PREFIXES = ("r_", "T_", "Tn_")
+
+_ARROW_TYPES = {np.dtype(k): v for k, v in (
+    (np.float32, pa.float32()), (np.float64, pa.float64()), (np.int8, pa.int8()),
+    (np.int16, pa.int16()), (np.int32, pa.int32()), (np.int64, pa.int64()),
+    (np.uint8, pa.uint8()), (np.uint16, pa.uint16()), (np.uint32, pa.uint32()),
+    (np.uint64, pa.uint64()))}
+
+
+def arrow_of(a: np.ndarray):
+    """A numpy column as an Arrow array, from its buffer: pa.array would import pandas
+    (~0.3 s, the largest import of a replay) to check whether it was given a Series."""
+    a = np.ascontiguousarray(a)
+    if a.ndim == 1 and a.dtype == np.bool_:
+        bits = np.packbits(a, bitorder="little")
+        return pa.Array.from_buffers(pa.bool_(), a.size, [None, pa.py_buffer(bits)])
+    typ = _ARROW_TYPES.get(a.dtype.newbyteorder("=")) if a.dtype.isnative else None
+    if a.ndim == 1 and typ is not None:
+        return pa.Array.from_buffers(typ, a.size, [None, pa.py_buffer(a)])
+    return pa.array(a)
+
+
+def arrow_strings(names: list[str], codes: np.ndarray):
+    """``names[codes]`` as an Arrow large_string array (no pandas; see :func:`arrow_of`)."""
+    raw = [x.encode() for x in names]
+    off = np.zeros(len(raw) + 1, dtype=np.int64)
+    off[1:] = np.cumsum([len(x) for x in raw])
+    uniq = pa.Array.from_buffers(pa.large_string(), len(raw),
+                                 [None, pa.py_buffer(off), pa.py_buffer(b"".join(raw))])
+    return uniq.take(arrow_of(np.asarray(codes, dtype=np.int32)))
 
 
 def check_out(path: str) -> str:
@@ -42,16 +74,15 @@ def file_sha256(path: str | os.PathLike) -> str:
 
 def units_of(columns, dbc: str | os.PathLike | None = None) -> dict[str, str]:
     """Units of result columns: signals from the DBC, Tn = T/J (threshold 1), flags."""
-    from hybridiag.can.codec import dbc_path
+    from pathlib import Path
+
+    from hybridiag.can.codec import cached_layouts, dbc_path
 
     sig_units: dict[str, str] = {}
-    try:
-        import cantools
-
-        db = cantools.database.load_file(str(dbc or dbc_path()), strict=False)
-        for m in db.messages:
-            for s in m.signals:
-                sig_units[s.name] = s.unit or ""
+    try:  # the codec's checked layouts (cached: no cantools import on a replay)
+        for m in cached_layouts(Path(dbc or dbc_path())):
+            for name, *_, unit in m["signals"]:
+                sig_units[name] = unit
     except Exception:  # noqa: BLE001 - units are a courtesy; a DBC problem is reported elsewhere
         pass
     out = {}
@@ -172,9 +203,13 @@ class ResultsWriter:
         for c in verdicts.columns:
             x = verdicts[c]
             if c != "t" and x.dtype.kind == "f" and c.startswith(REAL_PREFIXES):
-                cols[c] = pa.array(x.to_numpy(dtype=real))
+                cols[c] = arrow_of(x.to_numpy(dtype=real))
+            elif x.dtype == object and hasattr(x, "__arrow_array__"):
+                cols[c] = x.__arrow_array__()  # a replay's columns (pa.array imports pandas)
+            elif x.dtype != object and x.dtype.kind in "fbiu":
+                cols[c] = arrow_of(x.to_numpy())
             else:
-                cols[c] = pa.array(x.to_numpy() if x.dtype != object and x.dtype.kind in "fbiu" else x)
+                cols[c] = pa.array(x)
         return pa.table(cols)
 
     def close(self) -> None:

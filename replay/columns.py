@@ -1,0 +1,171 @@
+"""One chunk of a replay's samples as columns, pandas only when asked for.
+
+The replay command writes verdicts to parquet or CSV through Arrow and keeps a summary:
+neither needs a DataFrame, and building one per chunk (plus importing pandas) was a
+third of a replay's CPU. :class:`Verdicts` holds the C core's output records of each
+system and gives what those consumers read — ``columns``, ``len``, ``chunk[name]`` with
+``to_numpy``/``iat``/``dtype``, Arrow arrays — and :meth:`Verdicts.to_pandas` the very
+table ``Diagnoser._unpack`` makes, for everything else (plots, the live timeline,
+results MCAP, the Python API).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+_OBJ = np.dtype(object)
+_F64 = np.dtype(np.float64)
+_BOOL = np.dtype(bool)
+
+
+class Column:
+    """What a consumer reads of a pandas Series: dtype, to_numpy, iat, and Arrow."""
+
+    def __init__(self, get, dtype: np.dtype, n: int, arrow=None) -> None:
+        self._get, self.dtype, self._n, self._arrow = get, dtype, n, arrow
+
+    def to_numpy(self, dtype=None):
+        return self._get(None if dtype is None else np.dtype(dtype))
+
+    def __len__(self) -> int:
+        return self._n
+
+    @property
+    def iat(self):
+        return _At(self)
+
+    def __arrow_array__(self, type=None):  # noqa: A002 - pyarrow's protocol
+        from hybridiag.formats.results import arrow_of
+
+        if self._arrow is not None:
+            return self._arrow()
+        return arrow_of(self.to_numpy())
+
+
+class _At:
+    def __init__(self, col: Column) -> None:
+        self._col = col
+
+    def __getitem__(self, i: int):
+        last = getattr(self._col, "_last", None)
+        return last(i) if last is not None else self._col.to_numpy()[i]
+
+
+class Inputs:
+    """The sampled input signals of a chunk (``t`` first), as a dict of arrays."""
+
+    def __init__(self, cols: dict[str, np.ndarray]) -> None:
+        self._cols = cols
+        self.columns = list(cols)
+
+    def __len__(self) -> int:
+        return len(self._cols["t"])
+
+    def to_pandas(self) -> pd.DataFrame:
+        import pandas as pd
+
+        return pd.DataFrame(self._cols)
+
+
+class Verdicts:
+    """The verdicts of a chunk: ``t``, then each system's columns in Diagnoser order."""
+
+    def __init__(self, t: np.ndarray, parts) -> None:
+        """``parts``: (Diagnoser, its hd_output records for these samples) per system."""
+        self._t = t
+        self._parts = parts
+        self._cols: dict[str, tuple] = {"t": ("t",)}
+        for d, out in parts:
+            s, m = d.system, d._n
+            for q in ("r", "T", "Tn", "valid", "alarm") + (("est",) if d.estimates else ()):
+                for i, test in enumerate(d.tests[:m]):
+                    self._cols[f"{q}_{s}_{test}"] = (q, d, out, i)
+            self._cols[f"diag_{s}"] = ("diag", d, out)
+            self._cols[f"dtc_{s}"] = ("dtc", d, out)
+        self.columns = list(self._cols)
+        self._names: dict[str, tuple] = {}
+        self._blocks: dict[tuple[int, str], np.ndarray] = {}
+        self._frame = None
+
+    def _block(self, q: str, d, out) -> np.ndarray:
+        """One quantity of one system as (tests x samples), each test's row contiguous:
+        one transposing pass over the records instead of a strided gather per column."""
+        key = (id(d), q)
+        b = self._blocks.get(key)
+        if b is None:
+            m = d._n
+            if q in ("valid", "alarm"):
+                bits = out[q]
+                b = ((bits[None, :] >> np.arange(m, dtype=np.uint32)[:, None]) & np.uint32(1)).astype(bool)
+            else:
+                b = np.ascontiguousarray(out[q][:, :m].T)
+            self._blocks[key] = b
+        return b
+
+    def __len__(self) -> int:
+        return len(self._t)
+
+    def __getitem__(self, name: str) -> Column:
+        spec = self._cols[name]
+        n = len(self._t)
+        q = spec[0]
+        if q == "t":
+            return Column(lambda dt: self._t if dt is None else self._t.astype(dt, copy=False),
+                          _F64, n)
+        if q in ("r", "T", "Tn", "est"):
+            _, d, out, i = spec
+
+            def get(dt, q=q, d=d, out=out, i=i):  # hd_real: float32 unless a double core
+                return self._block(q, d, out)[i].astype(_F64 if dt is None else dt)
+            return Column(get, _F64, n)
+        if q in ("valid", "alarm"):
+            _, d, out, i = spec
+
+            def get(dt, q=q, d=d, out=out, i=i):
+                b = self._block(q, d, out)[i]
+                return b if dt is None else b.astype(dt, copy=False)
+            return Column(get, _BOOL, n)
+        col = Column(lambda dt, name=name: self._name_values(name), _OBJ, n,
+                     arrow=lambda name=name: self._name_arrow(name))
+        col._last = lambda i, name=name: self._runs(name)[0][self._runs(name)[1][i]]
+        return col
+
+    # the diagnosis and DTC as fault names: a few distinct values, named once per run
+    def _runs(self, name: str):
+        got = self._names.get(name)
+        if got is None:
+            q, d, out = self._cols[name]
+            masks, status = (out["diag"], out["diag_status"]) if q == "diag" else (out["dtc"], None)
+            keys, lengths = d._name_runs(masks, status)
+            uniq, code = np.unique(keys, return_inverse=True)
+            names = [d._fault_names(int(k) // 4, int(k) % 4) for k in uniq]
+            got = self._names[name] = (names, np.repeat(code.astype(np.int32), lengths))
+        return got
+
+    def _name_values(self, name: str) -> np.ndarray:
+        if len(self._t) == 0:
+            return np.empty(0, dtype=object)
+        names, codes = self._runs(name)
+        return np.array(names, dtype=object)[codes]
+
+    def _name_arrow(self, name: str):
+        from hybridiag.formats.results import arrow_strings
+
+        if len(self._t) == 0:
+            return arrow_strings([], np.zeros(0, dtype=np.int32))
+        return arrow_strings(*self._runs(name))
+
+    def to_pandas(self) -> pd.DataFrame:
+        """The table Diagnoser._unpack makes, each system's joined, ``t`` first."""
+        if self._frame is None:
+            import pandas as pd
+
+            outs = [d._unpack(out) for d, out in self._parts]
+            outs[0].insert(0, "t", self._t)
+            self._frame = outs[0] if len(outs) == 1 else pd.concat(outs, axis=1)
+        return self._frame
