@@ -23,9 +23,9 @@ PROBE = r"""
 import sys
 from hybridiag.cli import main
 rc = main(["replay", *sys.argv[1:]])
-print("LOADED", " ".join(sorted({m.split(".")[0] for m in sys.modules} & set(%r))))
+print("LOADED", " ".join(sorted({m.split(".")[0] for m in sys.modules} & set(HEAVY))))
 sys.exit(rc)
-""" % (HEAVY,)
+""".replace("HEAVY", repr(HEAVY))
 
 
 @pytest.fixture(scope="module")
