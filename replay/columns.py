@@ -121,7 +121,7 @@ class Verdicts:
             _, d, out, i = spec
 
             def get(dt, q=q, d=d, out=out, i=i):  # hd_real: float32 unless a double core
-                return self._block(q, d, out)[i].astype(_F64 if dt is None else dt)
+                return self._block(q, d, out)[i].astype(_F64 if dt is None else dt, copy=False)
             return Column(get, _F64, n)
         if q in ("valid", "alarm"):
             _, d, out, i = spec
@@ -133,6 +133,7 @@ class Verdicts:
         col = Column(lambda dt, name=name: self._name_values(name), _OBJ, n,
                      arrow=lambda name=name: self._name_arrow(name))
         col._last = lambda i, name=name: self._runs(name)[0][self._runs(name)[1][i]]
+        col.name_codes = lambda name=name: self._runs(name)  # (names, code per sample)
         return col
 
     # the diagnosis and DTC as fault names: a few distinct values, named once per run

@@ -38,16 +38,26 @@ class SystemSummary:
             pre = f"Tn_{s}_"
             self.tests = [c[len(pre):] for c in v.columns if c.startswith(pre)]
         t = v["t"].to_numpy()
-        diag = v[f"diag_{s}"].to_numpy(dtype=object)
-        prev = np.empty(diag.size, dtype=object)
-        prev[0] = self._prev
-        prev[1:] = diag[:-1]
-        at = np.flatnonzero(diag != prev)
+        col = v[f"diag_{s}"]
+        if hasattr(col, "name_codes"):  # a replay's columns: compare codes, not strings
+            names, codes = col.name_codes()
+            at = np.flatnonzero(codes[1:] != codes[:-1]) + 1
+            if self._prev != names[codes[0]]:
+                at = np.concatenate(([0], at))
+            diag_at = [names[codes[i]] for i in at[: max(MAX_CHANGES - len(self.changes), 0)]]
+            last = names[codes[-1]]
+        else:
+            diag = col.to_numpy(dtype=object)
+            prev = np.empty(diag.size, dtype=object)
+            prev[0] = self._prev
+            prev[1:] = diag[:-1]
+            at = np.flatnonzero(diag != prev)
+            diag_at = [diag[i] for i in at[: max(MAX_CHANGES - len(self.changes), 0)]]
+            last = diag[-1]
         self.n_changes += at.size
-        room = MAX_CHANGES - len(self.changes)
-        for i in at[: max(room, 0)]:
-            self.changes.append((float(t[i]), str(diag[i])))
-        self._prev = diag[-1]
+        for i, name in zip(at, diag_at):
+            self.changes.append((float(t[i]), str(name)))
+        self._prev = last
         for test in self.tests:
             if test not in self.first_alarm:
                 a = v[f"alarm_{s}_{test}"].to_numpy(dtype=bool)
@@ -56,7 +66,7 @@ class SystemSummary:
             inv = int((~v[f"valid_{s}_{test}"].to_numpy(dtype=bool)).sum())
             self.invalid[test] = self.invalid.get(test, 0) + inv
         self.samples += len(v)
-        self.final_diag = str(diag[-1])
+        self.final_diag = str(last)
         self.final_dtc = str(v[f"dtc_{s}"].iat[-1])
 
 

@@ -566,3 +566,18 @@ int64_t ht_mcap_chunk(const uint8_t *data, int64_t n, int64_t *pos, const uint8_
     *pos = at;
     return nf;
 }
+
+int64_t ht_count_lines(const uint8_t *buf, int64_t n)
+{
+    int64_t count = 0;
+    const uint8_t *p = buf, *end = buf + n;
+    while (p < end) {
+        const uint8_t *q = memchr(p, '\n', (size_t)(end - p));
+        if (q == NULL) {
+            break;
+        }
+        ++count;
+        p = q + 1;
+    }
+    return count;
+}

@@ -39,6 +39,8 @@ typedef struct {
 /* Each parser reads buf[0:n] (whole lines, n > 0 and buf[n-1] == '\n'), writes up to
  * one frame per line to out and up to one entry per line to slow (both sized by the
  * caller to the number of lines), sets *n_slow and returns the number of frames. */
+/* Newlines in buf[0..n): the lines of a block (memchr: several times bytes.count). */
+int64_t ht_count_lines(const uint8_t *buf, int64_t n);
 int64_t ht_candump(const uint8_t *buf, int64_t n, ht_frame *out, ht_slow *slow, int64_t *n_slow);
 int64_t ht_asc(const uint8_t *buf, int64_t n, ht_frame *out, ht_slow *slow, int64_t *n_slow);
 int64_t ht_trc(const uint8_t *buf, int64_t n, const ht_trc_cols *cols, ht_frame *out,

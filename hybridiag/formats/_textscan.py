@@ -67,6 +67,7 @@ def blocks(
     ``report`` and quoted: "half-written last lines", or "half lines where the file
     breaks off" when a damaged .gz broke off there.
     """
+    count = _line_counter()
     carry = b""
     lines_before = 0
     while True:
@@ -85,9 +86,20 @@ def blocks(
             carry = data
             continue
         carry = data[cut + 1 :]
-        n_lines = data.count(b"\n", 0, cut + 1)
+        n_lines = count(data, cut + 1)
         yield np.frombuffer(data, dtype=np.uint8, count=cut + 1), lines_before, n_lines
         lines_before += n_lines
+
+
+def _line_counter():
+    """Newlines in data[:n]: the C extension's memchr loop, else bytes.count."""
+    from . import _cparse
+
+    lib = _cparse.lib
+    if lib is None:
+        return lambda data, n: data.count(b"\n", 0, n)
+    ffi = _cparse.ffi
+    return lambda data, n: int(lib.ht_count_lines(ffi.from_buffer(data), n))
 
 
 def half_written_line(report, line_no: int, text: bytes) -> None:

@@ -35,11 +35,16 @@ class _OneLine:
     """python-can's ASCReader applied to single lines (its per-line logic, not its loop)."""
 
     def __init__(self) -> None:
-        import can
-        from can.io import asc
+        self._r = None  # python-can (which imports asammdf and sympy) only for a line that needs it
 
-        self._r = can.ASCReader(io.StringIO(""))
-        self._regex = asc.ASC_MESSAGE_REGEX
+    def _reader(self):
+        if self._r is None:
+            import can
+            from can.io import asc
+
+            self._r = can.ASCReader(io.StringIO(""))
+            self._regex = asc.ASC_MESSAGE_REGEX
+        return self._r
 
     def classify(self, text: str):
         """A line the C parser did not take, for _cparse.merge: a frame row, or why not."""
@@ -52,6 +57,7 @@ class _OneLine:
 
     def parse(self, line: str):
         line = line.strip()
+        self._reader()
         if not self._regex.match(line):
             return None
         kwargs: dict = {}
