@@ -44,6 +44,16 @@ def parse(kind: str, buf: np.ndarray, n_lines: int, trc_cols=None) -> tuple[np.n
     return out[:n], slow[: n_slow[0]]
 
 
+def count_lines(data: bytes, n: int) -> int:
+    """Newlines in data[:n], for :func:`._textscan.blocks` (memchr: faster than bytes.count)."""
+    return int(lib.ht_count_lines(ffi.from_buffer(data), n))
+
+
+def line_counter():
+    """What :func:`._textscan.blocks` counts lines with: C when built, else its default."""
+    return count_lines if lib is not None else None
+
+
 def trc_cols(columns: dict[str, int], start: float):
     c = ffi.new("ht_trc_cols *")
     c.o, c.t, c.i, c.l, c.d = (columns[k] for k in "OTILD")

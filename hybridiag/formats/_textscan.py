@@ -55,7 +55,7 @@ def note_damage(f: BinaryIO, report) -> None:
 
 
 def blocks(
-    f: BinaryIO, block_bytes: int = BLOCK_BYTES, report=None
+    f: BinaryIO, block_bytes: int = BLOCK_BYTES, report=None, count=None
 ) -> Iterator[tuple[np.ndarray, int, int]]:
     """Blocks of whole lines as uint8 arrays, with the number of lines before each block
     and in it.
@@ -67,7 +67,7 @@ def blocks(
     ``report`` and quoted: "half-written last lines", or "half lines where the file
     breaks off" when a damaged .gz broke off there.
     """
-    count = _line_counter()
+    count = count or (lambda data, n: data.count(b"\n", 0, n))  # newlines in data[:n]
     carry = b""
     lines_before = 0
     while True:
@@ -89,17 +89,6 @@ def blocks(
         n_lines = count(data, cut + 1)
         yield np.frombuffer(data, dtype=np.uint8, count=cut + 1), lines_before, n_lines
         lines_before += n_lines
-
-
-def _line_counter():
-    """Newlines in data[:n]: the C extension's memchr loop, else bytes.count."""
-    from . import _cparse
-
-    lib = _cparse.lib
-    if lib is None:
-        return lambda data, n: data.count(b"\n", 0, n)
-    ffi = _cparse.ffi
-    return lambda data, n: int(lib.ht_count_lines(ffi.from_buffer(data), n))
 
 
 def half_written_line(report, line_no: int, text: bytes) -> None:

@@ -85,7 +85,7 @@ def read(path: str, report: ReadReport) -> Iterator[np.ndarray]:
         return
     one = None
     with ts.open_binary(path) as f:
-        for buf, lines_before, n_lines in ts.blocks(f, report=report):
+        for buf, lines_before, n_lines in ts.blocks(f, report=report, count=_cparse.line_counter()):
             if _cparse.lib is not None:
                 out, slow = _cparse.parse("asc", buf, n_lines)
                 if slow.size:

@@ -88,7 +88,7 @@ def _one_line(text: str):
 def read(path: str, report: ReadReport) -> Iterator[np.ndarray]:
     report.format = "candump"
     with ts.open_binary(path) as f:
-        for buf, lines_before, n_lines in ts.blocks(f, report=report):
+        for buf, lines_before, n_lines in ts.blocks(f, report=report, count=_cparse.line_counter()):
             if _cparse.lib is not None:
                 out, slow = _cparse.parse("candump", buf, n_lines)
                 yield _cparse.merge(buf, out, slow, _one_line, lines_before, report)

@@ -93,7 +93,7 @@ def read(path: str, report: ReadReport) -> Iterator[np.ndarray]:
         return None if msg is None else message_row(msg)
 
     with ts.open_binary(path) as f:
-        for buf, lines_before, n_lines in ts.blocks(f, report=report):
+        for buf, lines_before, n_lines in ts.blocks(f, report=report, count=_cparse.line_counter()):
             if c_cols is not None:
                 out, slow = _cparse.parse("trc", buf, n_lines, c_cols)
                 yield _cparse.merge(buf, out, slow, one_line, lines_before, report)
