@@ -84,8 +84,9 @@ def test_dbc_layouts_cached_by_content(tmp_path, monkeypatch):
     assert len(files) == 1
     assert cd.Codec().messages == ref.messages  # read back from the cache
     # a damaged cache entry is parsed again (never trusted half-written)
-    files[0].write_text('[{"name": ')
-    assert cd.Codec().messages == ref.messages
+    for bad in ('[{"name": ', '[1]', '[{"name": "x"}]', '{}'):
+        files[0].write_text(bad)
+        assert cd.Codec().messages == ref.messages, bad
     assert json.loads(files[0].read_text())  # and written whole again
     # another DBC (one scale changed) is another entry, with its own layouts
     text = cd.dbc_path().read_text(encoding="cp1252")

@@ -180,8 +180,28 @@ def _layouts_of(path: Path, db) -> list[dict]:
 
 # The layouts of a DBC once checked, by the SHA-256 of its bytes: a replay then needs no
 # cantools import (which pulls in python-can and, through it, asammdf and sympy: ~0.5 s
-# of a 1 s replay). JSON, not pickle: the cache is a user-writable folder.
+# of a 1 s replay). JSON, not pickle: the cache is a user-writable folder. Bump the
+# version when _check_signal or _layouts_of change what they accept or keep.
 _CACHE_VERSION = 1
+_KEYS = {"name": str, "frame_id": int, "dlc": int, "sender": str, "signals": list}
+
+
+def _well_formed(got) -> bool:
+    """A cache entry of the shape _layouts_of writes (anything else is parsed again)."""
+    if not isinstance(got, list):
+        return False
+    for m in got:
+        if not isinstance(m, dict) or any(not isinstance(m.get(k), t) for k, t in _KEYS.items()):
+            return False
+        if not (m.get("cycle_s") is None or isinstance(m["cycle_s"], (int, float))):
+            return False
+        for sig in m["signals"]:
+            if not (isinstance(sig, list) and len(sig) == 7 and isinstance(sig[0], str)
+                    and all(isinstance(x, int) for x in (sig[1], sig[2], sig[5]))
+                    and all(isinstance(x, (int, float)) for x in (sig[3], sig[4]))
+                    and isinstance(sig[6], str)):
+                return False
+    return True
 
 
 def _cache_file(data: bytes) -> Path | None:
@@ -213,7 +233,7 @@ def cached_layouts(path: Path) -> list[dict]:
     if cache is not None:
         try:
             got = json.loads(cache.read_text())
-            if isinstance(got, list):
+            if _well_formed(got):
                 return got
         except (OSError, ValueError):
             pass
