@@ -284,3 +284,29 @@ def test_dbc_mismatch_names_the_messages_and_what_failed(tmp_path):
     msg = str(e.value)
     assert "EEC1: " in msg and "6 bytes long, the DBC says 8" in msg
     assert "12 bytes long" in msg and "CAN FD" in msg
+
+
+@pytest.mark.parametrize("fmt", ["asc", "trc"])
+def test_last_line_with_fewer_data_bytes_than_its_dlc_is_half_written(tmp_path, fmt):
+    """A last line that ends (newline and all) before its DLC's data bytes: the writer
+    stopped inside it. Counted as half-written, never a frame with bytes missing; the same
+    line before the end keeps python-can's reading (a shorter frame)."""
+    frames = synthetic(100, special=False)
+    frames["dlc"], frames["flags"] = 8, 0
+    path = tmp_path / f"x.{fmt}"
+    write_frames(frames, path)
+    data = path.read_bytes()
+    intact = read_all(path)
+    if fmt == "asc":
+        data = data[: data.rindex(b"End TriggerBlock")]
+    cut = data[: len(data) - 1].rstrip()[:-6] + b"\n"  # two of its eight bytes gone
+    path.write_bytes(cut)
+    report = ReadReport(str(path))
+    got = read_all(path, report)
+    assert got.size == intact.size - 1 and (got == intact[:-1]).all()
+    assert report.skipped == {"half-written last lines": 1}, report.skipped
+    assert "fewer data bytes than its DLC" in report.examples[-1]
+    # the last line whole: every frame, nothing skipped
+    path.write_bytes(data)
+    report = ReadReport(str(path))
+    assert (read_all(path, report) == intact).all() and not report.skipped

@@ -91,6 +91,50 @@ def blocks(
         lines_before += n_lines
 
 
+def held_back(chunks, check):
+    """The chunks of ``(buf, lines_before, frames)``, the last one through ``check`` first:
+    only at the end of the file is a block known to hold its last line."""
+    prev = None
+    for item in chunks:
+        if prev is not None:
+            yield prev[2]
+        prev = item
+    if prev is not None:
+        yield check(*prev)
+
+
+def drop_short_last_line(buf: np.ndarray, lines_before: int, out: np.ndarray, report,
+                         short_time) -> np.ndarray:
+    """``out`` without its last frame when the file's last line is a frame line with fewer
+    data bytes than its DLC (the writer stopped before the line's end, then a newline
+    came): a half-written last line, counted and quoted, never a frame (python-can would
+    read it as a frame with bytes missing). ``short_time(text)`` gives such a line's
+    frame time, None for any other line."""
+    if out.size == 0:
+        return out
+    data = buf.tobytes()
+    end = len(data.rstrip())
+    start = data.rfind(b"\n", 0, end) + 1
+    text = data[start:end].decode("utf-8", "replace")
+    t = short_time(text)
+    if t is None or out["t"][-1] != t:
+        return out
+    line_no = lines_before + data.count(b"\n", 0, start) + 1
+    report.skip("half-written last lines", 1,
+                f"line {line_no}: {text.strip()[:60]!r} (fewer data bytes than its DLC)")
+    return out[:-1]
+
+
+def hex_bytes_before(tokens: list[str]) -> int:
+    """How many of ``tokens`` are, from the first, two-digit hex bytes."""
+    n = 0
+    for x in tokens:
+        if len(x) != 2 or any(c not in "0123456789abcdefABCDEF" for c in x):
+            break
+        n += 1
+    return n
+
+
 def half_written_line(report, line_no: int, text: bytes) -> None:
     """Count and quote a last line that lost its newline (never read as a frame)."""
     shown = text[:60].decode("utf-8", "replace")

@@ -83,21 +83,40 @@ def read(path: str, report: ReadReport) -> Iterator[np.ndarray]:
         report.format = "asc (base dec, python-can)"
         yield from python_can_reader(path, report)
         return
-    one = None
     with ts.open_binary(path) as f:
-        for buf, lines_before, n_lines in ts.blocks(f, report=report, count=_cparse.line_counter()):
-            if _cparse.lib is not None:
-                out, slow = _cparse.parse("asc", buf, n_lines)
-                if slow.size:
-                    one = one or _OneLine()
-                    out = _cparse.merge(buf, out, slow, one.classify, lines_before, report)
-                yield out
-                continue
-            out, slow = _fast_block(buf)
-            if slow.size:
-                out, one = _slow_rows(buf, slow, out, one, lines_before, report)
-            yield out
+        yield from ts.held_back(_chunks(f, report), lambda buf, before, out:
+                                ts.drop_short_last_line(buf, before, out, report, _short_time))
         ts.note_damage(f, report)
+
+
+def _chunks(f, report: ReadReport):
+    """(block, lines before it, its frames) of the whole file."""
+    one = None
+    for buf, lines_before, n_lines in ts.blocks(f, report=report, count=_cparse.line_counter()):
+        if _cparse.lib is not None:
+            out, slow = _cparse.parse("asc", buf, n_lines)
+            if slow.size:
+                one = one or _OneLine()
+                out = _cparse.merge(buf, out, slow, one.classify, lines_before, report)
+            yield buf, lines_before, out
+            continue
+        out, slow = _fast_block(buf)
+        if slow.size:
+            out, one = _slow_rows(buf, slow, out, one, lines_before, report)
+        yield buf, lines_before, out
+
+
+def _short_time(text: str) -> float | None:
+    """The time of a classic data frame line ``T ch ID Rx d DLC bytes...`` holding fewer
+    data bytes than its DLC; None for any other line."""
+    tok = text.split()
+    if len(tok) < 6 or tok[3] not in ("Rx", "Tx") or tok[4] != "d":
+        return None
+    try:
+        dlc, t = int(tok[5], 16), float(tok[0]) + 0.0
+    except ValueError:
+        return None
+    return t if ts.hex_bytes_before(tok[6:]) < min(dlc, 8) else None
 
 
 def _fast_block(buf: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

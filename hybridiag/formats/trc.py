@@ -92,13 +92,29 @@ def read(path: str, report: ReadReport) -> Iterator[np.ndarray]:
             msg = None
         return None if msg is None else message_row(msg)
 
-    with ts.open_binary(path) as f:
+    def chunks(f):
         for buf, lines_before, n_lines in ts.blocks(f, report=report, count=_cparse.line_counter()):
             if c_cols is not None:
                 out, slow = _cparse.parse("trc", buf, n_lines, c_cols)
-                yield _cparse.merge(buf, out, slow, one_line, lines_before, report)
+                yield buf, lines_before, _cparse.merge(buf, out, slow, one_line, lines_before, report)
             else:
-                yield _block(buf, cols, start, hdr, lines_before, report)
+                yield buf, lines_before, _block(buf, cols, start, hdr, lines_before, report)
+
+    def short_time(text: str) -> float | None:
+        """The time of a data line (DT) holding fewer data bytes than its DLC, else None."""
+        tok = text.split()
+        if len(tok) <= max(cols["O"], cols["T"], cols["L"]) or tok[cols["T"]] != "DT":
+            return None
+        try:
+            dlc, off = int(tok[cols["L"]]), float(tok[cols["O"]])
+        except ValueError:
+            return None
+        short = ts.hex_bytes_before(tok[cols["D"]:]) < min(dlc, 8)
+        return off / 1000 + start if short else None
+
+    with ts.open_binary(path) as f:
+        yield from ts.held_back(chunks(f), lambda buf, before, out:
+                                ts.drop_short_last_line(buf, before, out, report, short_time))
 
 
 def _block(buf, cols, start, hdr, lines_before, report) -> np.ndarray:
