@@ -17,7 +17,8 @@ from importlib import resources
 
 from .results_mcap import LOG_TOPIC
 
-N_TESTS = {"ds1": 4, "ds2": 4, "ds3": 6}  # Tables 4.3-4.5 (the test checks them against the registry)
+# Tables 4.3-4.5 and DS3 T7 (beyond the thesis); the test checks them against the registry
+N_TESTS = {"ds1": 4, "ds2": 4, "ds3": 7}
 FILE = "foxglove_layout.json"
 
 
