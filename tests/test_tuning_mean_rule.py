@@ -4,8 +4,9 @@ A quantile of |r| above 0.5 can still lie below its mean; such a nu lets T climb
 long fault-free drive (DS3 T4 at nu = 6.738 alarmed 5 675 s into 4 x FTP75). Every test
 whose nu params.toml says came from tools/tune_cusum.py must exceed the mean |r| (over
 the samples where its CUSUM updates, as the tuner counts them) of the fault-free tuning
-drives of seed 1000 on both tuning cycles, which the tuner saw: through the bus with
-the timing its origin names (tune_cusum --bus-timing), else the plant's own samples.
+drives of the first tuning seed its origin names, on both tuning cycles, which the tuner
+saw: through the bus with the timing its origin names (tune_cusum --bus-timing), else
+the plant's own samples.
 """
 
 import importlib.util
@@ -22,7 +23,6 @@ from hybridiag.systems import SYSTEMS
 
 ROOT = Path(__file__).resolve().parent.parent
 P = params.load()
-SEED = 1000  # a tuning seed (tools/tune_cusum.py --seeds 1000-1009)
 
 
 def _tuner():
@@ -43,18 +43,24 @@ def _bus(system: str, test: str) -> str | None:
     return m.group(1) if m else None
 
 
+def _seed(system: str, test: str) -> int:
+    """The first fault-free tuning seed of the test's origin ("seeds 1000-1009")."""
+    return int(re.search(r"seeds (\d+)", RAW["diagnosis"][system][test]["origin"]).group(1))
+
+
 @pytest.fixture(scope="module", params=TUNER.CYCLES)
 def means(request):
     """(cycle, {(system, test): mean |r|}) of one fault-free tuning drive."""
-    df = simulate(request.param, seed=SEED, noise=True)
     holdoff_n = int(round(float(P["diagnosis"]["cusum_holdoff"]) / float(P["timing"]["Ts"])))
     out = {}
-    for bus in sorted({_bus(s, t) for s, t in TUNED}, key=str):
-        drive = TUNER.through_bus(df, SEED, bus)  # as tune_cusum's _simulate: bus seed = seed
-        for s in sorted({s for s, t in TUNED if _bus(s, t) == bus}):
-            v = Diagnoser(s).run(drive)
-            for sy, t in TUNED:
-                if sy == s and _bus(s, t) == bus:
+    for seed in sorted({_seed(s, t) for s, t in TUNED}):
+        df = simulate(request.param, seed=seed, noise=True)
+        for bus in sorted({_bus(s, t) for s, t in TUNED if _seed(s, t) == seed}, key=str):
+            drive = TUNER.through_bus(df, seed, bus)  # as tune_cusum's _simulate: bus seed = seed
+            mine = [(s, t) for s, t in TUNED if _seed(s, t) == seed and _bus(s, t) == bus]
+            for s in sorted({s for s, _ in mine}):
+                v = Diagnoser(s).run(drive)
+                for t in [t for sy, t in mine if sy == s]:
                     r = np.abs(v[f"r_{s}_{t}"].to_numpy())[TUNER.cusum_active(v, s, t, holdoff_n)]
                     out[(s, t)] = float(np.mean(r[np.isfinite(r)])) if np.isfinite(r).any() else 0.0
     return request.param, out
