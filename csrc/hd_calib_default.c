@@ -112,10 +112,10 @@ const hd_calib hd_calib_default = {
     {(hd_real)0.0, (hd_real)0.0, (hd_real)100.0, (hd_real)120.0, (hd_real)0.0, (hd_real)25000.0, (hd_real)0.01, (hd_real)0.001, (hd_real)0.01, (hd_real)15.0, (hd_real)70.0, (hd_real)180.0, (hd_real)1000.0, (hd_real)0.0, (hd_real)100.0, (hd_real)1100.0, (hd_real)100.0, (hd_real)100.0},
     /* .cusum: diagnosis.ds1..ds4 nu, J (unused slots: 0, 1) */
     {
-        {{(hd_real)0.7529, (hd_real)92.82}, {(hd_real)15.95, (hd_real)1276.0}, {(hd_real)4.226, (hd_real)338.1}, {(hd_real)164.0, (hd_real)13120.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}},
-        {{(hd_real)0.7529, (hd_real)92.82}, {(hd_real)7.214, (hd_real)577.1}, {(hd_real)10.15, (hd_real)13700.0}, {(hd_real)10.14, (hd_real)13120.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}},
-        {{(hd_real)1.064, (hd_real)115.1}, {(hd_real)1.528, (hd_real)122.2}, {(hd_real)10.15, (hd_real)13920.0}, {(hd_real)6.738, (hd_real)80720.0}, {(hd_real)26.87, (hd_real)2592.0}, {(hd_real)201.5, (hd_real)16120.0}, {(hd_real)0.05875, (hd_real)32.72}},
-        {{(hd_real)0.7529, (hd_real)92.82}, {(hd_real)7.214, (hd_real)577.1}, {(hd_real)0.5343, (hd_real)469.6}, {(hd_real)0.5362, (hd_real)893.7}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}},
+        {{(hd_real)1.283, (hd_real)102.7}, {(hd_real)13.76, (hd_real)1426.0}, {(hd_real)3.857, (hd_real)514.2}, {(hd_real)290.3, (hd_real)35370.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}},
+        {{(hd_real)1.283, (hd_real)102.7}, {(hd_real)3.867, (hd_real)418.8}, {(hd_real)15.62, (hd_real)6177.0}, {(hd_real)15.61, (hd_real)5942.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}},
+        {{(hd_real)1.34, (hd_real)107.2}, {(hd_real)1.28, (hd_real)126.6}, {(hd_real)13.08, (hd_real)9559.0}, {(hd_real)13.18, (hd_real)10060.0}, {(hd_real)20.73, (hd_real)3392.0}, {(hd_real)163.1, (hd_real)15780.0}, {(hd_real)0.05875, (hd_real)32.72}},
+        {{(hd_real)1.283, (hd_real)102.7}, {(hd_real)3.867, (hd_real)418.8}, {(hd_real)0.5343, (hd_real)469.6}, {(hd_real)0.5362, (hd_real)893.7}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}},
         {{(hd_real)0.0002461, (hd_real)0.07893}, {(hd_real)0.0004725, (hd_real)0.5799}, {(hd_real)0.000239, (hd_real)0.06516}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}}},
     /* .debounce_sys_n: diagnosis.debounce_<sys> (else diagnosis.debounce) / Ts, per system */
     {80, 80, 80, 80, 2400},
