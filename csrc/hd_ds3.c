@@ -181,6 +181,7 @@ bool hd_ds3_t7(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool fir
 {
     hd_truck_dyn_in d;
     hd_real a, b, w, w_em, I_em, I_b, soc, rr, w6, I_b6, I_em6, L;
+    int32_t n_hold;
     const hd_real U_bs = c->x[HD_IN_U_B_SENS_B];
     const bool waiting = first || ts->cusum.holdoff > 0; /* the CUSUM's hold-off (4.6.2) */
     if (!ts->w_lp.ready || !c->Uf_ctrl_ok || c->gear < 1) {
@@ -205,7 +206,8 @@ bool hd_ds3_t7(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool fir
     d.T_em = cal->k_a * I_em;                             /* (B.1) */
     hd_truck_ab(cal, &d, &a, &b);
     ts->w_int = w - cal->Ts * b / a; /* (5.10), (5.13): a > 0 always (inertias, mass) */
-    L = waiting ? (hd_real)3 / (cal->Ts * (hd_real)(cal->holdoff_n > 0 ? cal->holdoff_n : 1)) : cal->L_t7;
+    n_hold = (cal->holdoff_n > 0) ? cal->holdoff_n : 1;
+    L = waiting ? ((hd_real)3 / (cal->Ts * (hd_real)n_hold)) : cal->L_t7;
     if (t6_speed(cal, c, soc, &w6, &I_b6, &I_em6)) {
         ts->w_int += cal->Ts * hd_fmin(L, (hd_real)1 / cal->Ts) * (w6 - w);
     }
