@@ -55,26 +55,30 @@ def note_damage(f: BinaryIO, report) -> None:
 
 
 def blocks(
-    f: BinaryIO, block_bytes: int = BLOCK_BYTES, report=None
+    f: BinaryIO, block_bytes: int = BLOCK_BYTES, report=None, count=None
 ) -> Iterator[tuple[np.ndarray, int, int]]:
     """Blocks of whole lines as uint8 arrays, with the number of lines before each block
     and in it.
 
-    Memory stays at about two blocks whatever the file size. A last line without a
-    newline is still delivered, unless the stream broke off there (a damaged .gz): then
-    it is a half line, counted in ``report`` and not read.
+    Memory stays at about two blocks whatever the file size. A last line without its
+    newline is never delivered: the writer stopped inside it (a cut file, a logger
+    killed mid-line), so its fields may be cut too ("18F00503#FFFF" is a whole
+    candump frame of 2 bytes, "d 8 B5 7C" an ASC frame missing 6). It is counted in
+    ``report`` and quoted: "half-written last lines", or "half lines where the file
+    breaks off" when a damaged .gz broke off there.
     """
+    count = count or (lambda data, n: data.count(b"\n", 0, n))  # newlines in data[:n]
     carry = b""
     lines_before = 0
     while True:
         raw = f.read(block_bytes)
         if not raw:
-            if carry and getattr(f, "damage", None):
-                if report is not None:
+            if carry.strip() and report is not None:
+                if getattr(f, "damage", None):
                     report.skip("half lines where the file breaks off", 1,
                                 f"line {lines_before + 1}: {carry[:60]!r} (cut off)")
-            elif carry:
-                yield np.frombuffer(carry + b"\n", dtype=np.uint8), lines_before, 1
+                else:
+                    half_written_line(report, lines_before + 1, carry)
             return
         data = carry + raw
         cut = data.rfind(b"\n")
@@ -82,9 +86,59 @@ def blocks(
             carry = data
             continue
         carry = data[cut + 1 :]
-        n_lines = data.count(b"\n", 0, cut + 1)
+        n_lines = count(data, cut + 1)
         yield np.frombuffer(data, dtype=np.uint8, count=cut + 1), lines_before, n_lines
         lines_before += n_lines
+
+
+def held_back(chunks, check):
+    """The chunks of ``(buf, lines_before, frames)``, the last one through ``check`` first:
+    only at the end of the file is a block known to hold its last line."""
+    prev = None
+    for item in chunks:
+        if prev is not None:
+            yield prev[2]
+        prev = item
+    if prev is not None:
+        yield check(*prev)
+
+
+def drop_short_last_line(buf: np.ndarray, lines_before: int, out: np.ndarray, report,
+                         short_time) -> np.ndarray:
+    """``out`` without its last frame when the file's last line is a frame line with fewer
+    data bytes than its DLC (the writer stopped before the line's end, then a newline
+    came): a half-written last line, counted and quoted, never a frame (python-can would
+    read it as a frame with bytes missing). ``short_time(text)`` gives such a line's
+    frame time, None for any other line."""
+    if out.size == 0:
+        return out
+    data = buf.tobytes()
+    end = len(data.rstrip())
+    start = data.rfind(b"\n", 0, end) + 1
+    text = data[start:end].decode("utf-8", "replace")
+    t = short_time(text)
+    if t is None or out["t"][-1] != t:
+        return out
+    line_no = lines_before + data.count(b"\n", 0, start) + 1
+    report.skip("half-written last lines", 1,
+                f"line {line_no}: {text.strip()[:60]!r} (fewer data bytes than its DLC)")
+    return out[:-1]
+
+
+def hex_bytes_before(tokens: list[str]) -> int:
+    """How many of ``tokens`` are, from the first, two-digit hex bytes."""
+    n = 0
+    for x in tokens:
+        if len(x) != 2 or any(c not in "0123456789abcdefABCDEF" for c in x):
+            break
+        n += 1
+    return n
+
+
+def half_written_line(report, line_no: int, text: bytes) -> None:
+    """Count and quote a last line that lost its newline (never read as a frame)."""
+    shown = text[:60].decode("utf-8", "replace")
+    report.skip("half-written last lines", 1, f"line {line_no}: {shown!r} (no newline)")
 
 
 def lines(buf: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -88,7 +88,7 @@ def _one_line(text: str):
 def read(path: str, report: ReadReport) -> Iterator[np.ndarray]:
     report.format = "candump"
     with ts.open_binary(path) as f:
-        for buf, lines_before, n_lines in ts.blocks(f, report=report):
+        for buf, lines_before, n_lines in ts.blocks(f, report=report, count=_cparse.line_counter()):
             if _cparse.lib is not None:
                 out, slow = _cparse.parse("candump", buf, n_lines)
                 yield _cparse.merge(buf, out, slow, _one_line, lines_before, report)
@@ -266,5 +266,4 @@ def read_stream(fd: int, report: ReadReport, linger: float = STREAM_LINGER_S) ->
                 yield _parse_block(buf, lines_before, report)
             lines_before += n_lines
     if carry.strip():
-        text = carry.decode("utf-8", "replace")
-        report.skip("half-written last lines", 1, f"line {lines_before + 1}: {text[:60]!r} (no newline)")
+        ts.half_written_line(report, lines_before + 1, carry)
