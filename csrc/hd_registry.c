@@ -26,6 +26,18 @@ static const hd_test_def ds1_tests[4] = {
      0u,
      HD_BIT(HD_F_EM_KA) | HD_BIT(HD_F_B_SC) | HD_BIT(HD_F_EM_U_SENS)},
 };
+static const hd_size_def ds1_sizes[5] = {
+    /* f_em_ka from t2: s = T_em (2.25)-(2.26): T_em,sens = (1 + f) T_em */
+    {HD_F_EM_KA, 1, HD_SZ_LINEAR, hd_ds1_s_em_ka},
+    /* f_em_R from t2: s = T_em: T_em,sens = T_em / (1 + f) */
+    {HD_F_EM_R, 1, HD_SZ_RATIO, hd_ds1_s_em_R},
+    /* f_pe from t1: s = U_em,ctrl: U_em = (1 + f) U_em,ctrl (4.3c) */
+    {HD_F_PE, 0, HD_SZ_LINEAR, hd_ds1_s_pe},
+    /* f_b_sc from t4: s = I_b,sens U_b k_a = T_em,sens U~_em - r: U_b,true = (1 + f) U_b */
+    {HD_F_B_SC, 3, HD_SZ_LINEAR, hd_ds1_s_b_sc},
+    /* f_em_U_sens from t1: s = 1: an offset on U_em,sens */
+    {HD_F_EM_U_SENS, 0, HD_SZ_LINEAR, hd_ds1_s_em_U_sens},
+};
 
 /* Diagnosis system 2 (4.5.2, 4.6.2, Appendix B.1, Tables 4.5-4.6) */
 static const hd_test_def ds2_tests[4] = {
@@ -49,6 +61,16 @@ static const hd_test_def ds2_tests[4] = {
      HD_BIT(HD_IN_GEAR) | HD_BIT(HD_IN_CLUTCH_PED) | HD_BIT(HD_IN_ICE_CTRL) | HD_BIT(HD_IN_T_B_CTRL) | HD_BIT(HD_IN_ALPHA) | HD_BIT(HD_IN_SOC_CTRL) | HD_BIT(HD_IN_M_F_R) | HD_BIT(HD_IN_W_GB_SENS) | HD_BIT(HD_IN_W_E_SENS) | HD_BIT(HD_IN_I_B_SENS) | HD_BIT(HD_IN_U_EM_SENS),
      HD_TF_CLUTCH | HD_TF_DYNAMIC,
      HD_BIT(HD_F_EM_KA) | HD_BIT(HD_F_B_SC) | HD_BIT(HD_F_EM_U_SENS)},
+};
+static const hd_size_def ds2_sizes[4] = {
+    /* f_em_R from t2: s = I_em^2 R_em / U_b: the copper loss the model misses */
+    {HD_F_EM_R, 1, HD_SZ_LINEAR, hd_ds2_s_em_R},
+    /* f_pe from t1: s = -U_em,ctrl: U_em = (1 + f) U_em,ctrl (4.3c) */
+    {HD_F_PE, 0, HD_SZ_LINEAR, hd_ds2_s_pe},
+    /* f_b_sc from t2: s = I_em U~_em / U_b = I_b,sens - r: U_b,true = (1 + f) U_b */
+    {HD_F_B_SC, 1, HD_SZ_RATIO, hd_ds2_s_b_sc},
+    /* f_em_U_sens from t1: s = -1: an offset on U_em,sens */
+    {HD_F_EM_U_SENS, 0, HD_SZ_LINEAR, hd_ds2_s_em_U_sens},
 };
 
 /* Diagnosis system 3 (4.5.3, 4.6.3, Appendix B.2-B.5, Tables 4.7-4.8; filter alpha = 0.1 in Tests 3-6) */
@@ -84,6 +106,20 @@ static const hd_test_def ds3_tests[6] = {
      HD_TF_CLUTCH | HD_TF_DYNAMIC,
      HD_BIT(HD_F_EM_KA) | HD_BIT(HD_F_EM_R) | HD_BIT(HD_F_PE) | HD_BIT(HD_F_B_SC) | HD_BIT(HD_F_B_U_SENS_B)},
 };
+static const hd_size_def ds3_sizes[6] = {
+    /* f_em_R from t2: s = -n R_b I_b: I_em,true = I_em / (1 + f) */
+    {HD_F_EM_R, 1, HD_SZ_RATIO, hd_ds3_s_em_R},
+    /* f_pe from t2: s = -n R_b ((2 + f) U~^2 - w_em k_i U~)/(R_em U_b,sens,b), at the estimate f */
+    {HD_F_PE, 1, HD_SZ_LINEAR, hd_ds3_s_pe},
+    /* f_b_sc from t2: s = U_b = U_b,sens,b - r: U_b,true = (1 + f) U_b */
+    {HD_F_B_SC, 1, HD_SZ_LINEAR, hd_ds3_s_b_sc},
+    /* f_b_U_sens_a from t1: s = 1: an offset on U_b,sens,a */
+    {HD_F_B_U_SENS_A, 0, HD_SZ_LINEAR, hd_ds3_s_b_U_sens_a},
+    /* f_b_U_sens_b from t1: s = -1: an offset on U_b,sens,b */
+    {HD_F_B_U_SENS_B, 0, HD_SZ_LINEAR, hd_ds3_s_b_U_sens_b},
+    /* f_gb_w_sens from t2: s = -n R_b u_em u_gb k_i U~/(R_em U_b,sens,b): w_em too high by u_em u_gb f */
+    {HD_F_GB_W_SENS, 1, HD_SZ_LINEAR, hd_ds3_s_gb_w_sens},
+};
 
 /* Diagnosis system 2, integral causality (ICDS) (5.3-5.4 (5.9)-(5.14), Figs 5.2-5.4; Tests 1-2 and the MSOs of Tests 3-4 as 4.6.2, App. B.1) */
 static const hd_test_def ds2i_tests[4] = {
@@ -108,6 +144,16 @@ static const hd_test_def ds2i_tests[4] = {
      HD_TF_CLUTCH | HD_TF_DYNAMIC,
      HD_BIT(HD_F_EM_KA) | HD_BIT(HD_F_B_SC) | HD_BIT(HD_F_EM_U_SENS)},
 };
+static const hd_size_def ds2i_sizes[4] = {
+    /* f_em_R from t2: s = I_em^2 R_em / U_b (DS2) */
+    {HD_F_EM_R, 1, HD_SZ_LINEAR, hd_ds2i_s_em_R},
+    /* f_pe from t1: s = -U_em,ctrl (DS2) */
+    {HD_F_PE, 0, HD_SZ_LINEAR, hd_ds2i_s_pe},
+    /* f_b_sc from t2: s = I_b,sens - r (DS2) */
+    {HD_F_B_SC, 1, HD_SZ_RATIO, hd_ds2i_s_b_sc},
+    /* f_em_U_sens from t1: s = -1 (DS2) */
+    {HD_F_EM_U_SENS, 0, HD_SZ_LINEAR, hd_ds2i_s_em_U_sens},
+};
 
 /* Diagnosis system 4 (6.4-6.5, (6.19)-(6.29), Table 6.1) */
 static const hd_test_def ds4_tests[3] = {
@@ -127,26 +173,39 @@ static const hd_test_def ds4_tests[3] = {
      0u,
      HD_BIT(HD_F_EM_R) | HD_BIT(HD_F_EM_K)},
 };
+static const hd_size_def ds4_sizes[3] = {
+    /* f_em_R from t2 */
+    {HD_F_EM_R, 1, HD_SZ_OBSERVER, NULL},
+    /* f_pe from t3 */
+    {HD_F_PE, 2, HD_SZ_OBSERVER, NULL},
+    /* f_em_k from t1 */
+    {HD_F_EM_K, 0, HD_SZ_OBSERVER, NULL},
+};
 
 const hd_system hd_systems[HD_N_SYSTEMS] = {
     {4, /* ds1 */
      HD_BIT(HD_F_EM_KA) | HD_BIT(HD_F_EM_R) | HD_BIT(HD_F_PE) | HD_BIT(HD_F_B_SC) | HD_BIT(HD_F_EM_U_SENS),
      HD_BIT(HD_IN_W_GB_SENS) | HD_BIT(HD_IN_I_B_SENS) | HD_BIT(HD_IN_I_EM_SENS) | HD_BIT(HD_IN_U_EM_SENS) | HD_BIT(HD_IN_T_EM_SENS),
-     ds1_tests},
+     ds1_tests,
+     5, ds1_sizes},
     {4, /* ds2 */
      HD_BIT(HD_F_EM_KA) | HD_BIT(HD_F_EM_R) | HD_BIT(HD_F_PE) | HD_BIT(HD_F_B_SC) | HD_BIT(HD_F_EM_U_SENS),
      HD_BIT(HD_IN_W_E_SENS) | HD_BIT(HD_IN_W_GB_SENS) | HD_BIT(HD_IN_I_B_SENS) | HD_BIT(HD_IN_I_EM_SENS) | HD_BIT(HD_IN_U_EM_SENS),
-     ds2_tests},
+     ds2_tests,
+     4, ds2_sizes},
     {6, /* ds3 */
      HD_BIT(HD_F_EM_KA) | HD_BIT(HD_F_EM_R) | HD_BIT(HD_F_PE) | HD_BIT(HD_F_B_SC) | HD_BIT(HD_F_B_U_SENS_A) | HD_BIT(HD_F_B_U_SENS_B) | HD_BIT(HD_F_GB_W_SENS),
      HD_BIT(HD_IN_W_GB_SENS) | HD_BIT(HD_IN_U_B_SENS_A) | HD_BIT(HD_IN_U_B_SENS_B),
-     ds3_tests},
+     ds3_tests,
+     6, ds3_sizes},
     {4, /* ds2i */
      HD_BIT(HD_F_EM_KA) | HD_BIT(HD_F_EM_R) | HD_BIT(HD_F_PE) | HD_BIT(HD_F_B_SC) | HD_BIT(HD_F_EM_U_SENS),
      HD_BIT(HD_IN_W_E_SENS) | HD_BIT(HD_IN_W_GB_SENS) | HD_BIT(HD_IN_I_B_SENS) | HD_BIT(HD_IN_I_EM_SENS) | HD_BIT(HD_IN_U_EM_SENS),
-     ds2i_tests},
+     ds2i_tests,
+     4, ds2i_sizes},
     {3, /* ds4 */
      HD_BIT(HD_F_EM_R) | HD_BIT(HD_F_PE) | HD_BIT(HD_F_EM_K),
      HD_BIT(HD_IN_W_EM_SENS) | HD_BIT(HD_IN_U_B_SENS_A) | HD_BIT(HD_IN_T_EM_SENS) | HD_BIT(HD_IN_I_B_SENS),
-     ds4_tests},
+     ds4_tests,
+     3, ds4_sizes},
 };

@@ -18,7 +18,7 @@ int32_t hd_state_size(void) { return (int32_t)sizeof(hd_state); }
 
 static void reset_tests(hd_state *st)
 {
-    (void)memset(st->test, 0, sizeof st->test);
+    (void)memset(st->test, 0, sizeof st->test); /* the sizes stay: a DTC's size is kept */
     hd_lag_drop(&st->front.Uf_ctrl);
     hd_lag_drop(&st->front.Uf_sens);
     hd_lag_drop(&st->front.w_gb_lp);
@@ -54,6 +54,7 @@ void hd_reset(hd_state *st) { reset_tests(st); }
 void hd_clear_dtc(hd_state *st)
 {
     st->dtc = 0u;
+    (void)memset(st->size, 0, sizeof st->size); /* the sizes belonged to the cleared DTCs */
     st->alone_fault = 0u;
     st->alone_n = 0;
     st->front.in_prev_ok = 0u;  /* the spike rule starts afresh */
@@ -184,6 +185,63 @@ static bool sane(hd_test_state *ts)
     return ok;
 }
 
+/* f of the linear parameter th (hd_system.h forms). */
+static hd_real size_of(int32_t form, hd_real th)
+{
+    hd_real f = th;
+    if (form == HD_SZ_RATIO) {
+        f = th > (hd_real)-0.999 ? (hd_real)1 / ((hd_real)1 + th) - (hd_real)1 : (hd_real)999;
+    }
+    return f;
+}
+
+/* Fault sizes (hd_system.h, docs/sizes.md): recursive least squares of r = s th over
+ * the estimating test's CUSUM run, restarted whenever its T is 0, unless the fault is
+ * a confirmed DTC (then the estimate is kept). Work: one regressor per estimator. */
+static void update_sizes(hd_state *st, const hd_ctx *c, hd_output *out)
+{
+    const hd_system *sys = st->sys;
+    int32_t k;
+    for (k = 0; k < sys->n_sizes; k++) {
+        const hd_size_def *d = &sys->sizes[k];
+        const hd_test_state *ts = &st->test[d->test];
+        hd_size_est *e = &st->size[d->fault];
+        const uint32_t fbit = HD_BIT(d->fault);
+        hd_real s = (hd_real)0;
+        if (d->form == HD_SZ_OBSERVER) {
+            if (ts->ekf.P > (hd_real)0) { /* the observer has started */
+                out->size[d->fault] = ts->ekf.x;
+                out->size_ok |= fbit;
+            }
+            continue;
+        }
+        if ((out->valid & HD_BIT(d->test)) != 0u) {
+            if (!(ts->cusum.T > (hd_real)0) && (st->dtc & fbit) == 0u) {
+                e->th = (hd_real)0; /* a new CUSUM run starts after this sample */
+                e->S = (hd_real)0;
+                e->alarmed = false;
+            } else if (d->regressor(st->cal, c, out->r[d->test], size_of(d->form, e->th), &s) &&
+                       hd_isfinite(s) && s != (hd_real)0) {
+                const hd_real S = e->S + s * s;
+                const hd_real th = e->th + s * (out->r[d->test] - s * e->th) / S;
+                if (hd_isfinite(S) && hd_isfinite(th)) {
+                    e->S = S;
+                    e->th = th;
+                }
+            } else {
+                /* no regressor at this sample: the run goes on without it */
+            }
+            if ((out->alarm & HD_BIT(d->test)) != 0u && e->S > (hd_real)0) {
+                e->alarmed = true;
+            }
+        }
+        if (e->alarmed) {
+            out->size[d->fault] = size_of(d->form, e->th);
+            out->size_ok |= fbit;
+        }
+    }
+}
+
 /* The tests of st's system on the sample described by c, the isolation and the DTCs. */
 static void run_tests(hd_state *st, const hd_ctx *c, hd_output *out)
 {
@@ -250,6 +308,7 @@ static void run_tests(hd_state *st, const hd_ctx *c, hd_output *out)
         st->dtc |= single;
     }
     out->dtc = st->dtc;
+    update_sizes(st, c, out);
 }
 
 void hd_step(hd_state *st, const hd_input *in, hd_output *out)
@@ -328,5 +387,19 @@ int32_t hd_system_sensors(int32_t system, uint32_t *sensors)
         return HD_ERR_ARG;
     }
     *sensors = sys->sensors;
+    return HD_OK;
+}
+
+int32_t hd_system_sizes(int32_t system, uint32_t *faults)
+{
+    int32_t k;
+    const hd_system *sys = system_table(system);
+    if (sys == NULL || faults == NULL) {
+        return HD_ERR_ARG;
+    }
+    *faults = 0u;
+    for (k = 0; k < sys->n_sizes; k++) {
+        *faults |= HD_BIT(sys->sizes[k].fault);
+    }
     return HD_OK;
 }

@@ -42,7 +42,19 @@ typedef struct {
     uint32_t dtc;             /* confirmed faults, latched until hd_clear_dtc / hd_init */
     hd_real est[HD_MAX_TESTS]; /* estimate of the test's fault where its generator has an
                                   observer (DS4, hd_ekf.h), -; 0 otherwise */
+    hd_real size[HD_N_FAULTS]; /* estimated size of fault bit i (relative for a parameter,
+                                  the sensor's unit for an offset); 0 unless size_ok */
+    uint32_t size_ok;          /* fault bit i: size[i] holds an estimate: the test that
+                                  estimates it has alarmed in its current CUSUM run (or
+                                  its observer runs, DS4); kept while the fault is a DTC */
 } hd_output;
+
+/* Least squares of one fault's size over its test's CUSUM run (hd_system.h); read-only. */
+typedef struct {
+    hd_real th;     /* the linear parameter: f (HD_SZ_LINEAR) or 1/(1 + f) - 1 (HD_SZ_RATIO) */
+    hd_real S;      /* sum of s^2 over the run, >= 0 */
+    bool alarmed;   /* the test has alarmed in this run */
+} hd_size_est;
 
 /* Per-test state of a residual generator; read-only for the caller. */
 typedef struct {
@@ -81,6 +93,7 @@ typedef struct {
     hd_front front;                /* the front end of its inputs */
     hd_test_state test[HD_MAX_TESTS];
     uint32_t dtc;                  /* confirmed faults */
+    hd_size_est size[HD_N_FAULTS]; /* fault size estimators, index HD_F_x */
     uint32_t alone_fault;          /* fault diagnosed alone at the previous sample, 0 none */
     int32_t alone_n;               /* samples it has been alone, saturating */
 } hd_state;
@@ -125,5 +138,9 @@ int32_t hd_system_info(int32_t system, int32_t *n_tests, uint32_t *faults, uint3
 /* The sensor configuration of system `system` (4.5): *sensors = the input bits
  * (1 << HD_IN_x) of its sensors. Returns HD_OK or HD_ERR_ARG. */
 int32_t hd_system_sensors(int32_t system, uint32_t *sensors);
+
+/* The faults of system `system` whose size it estimates (hd_output.size): *faults =
+ * their fault bits. Returns HD_OK or HD_ERR_ARG. */
+int32_t hd_system_sizes(int32_t system, uint32_t *faults);
 
 #endif

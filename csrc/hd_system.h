@@ -71,11 +71,34 @@ typedef struct {
     uint32_t signature; /* fault bits (1 << HD_F_x) the test reacts to */
 } hd_test_def;
 
+/* Fault size estimation (docs/sizes.md). The size f of a fault is estimated from the
+ * residual r of one test of its signature: a regressor s from the model, such that
+ * r = s f (HD_SZ_LINEAR) or r = s (1/(1 + f) - 1) (HD_SZ_RATIO) for a fault of that
+ * size, and least squares over the test's CUSUM run, the samples since its T was last
+ * 0 (the CUSUM's own estimate of the change time). The regressor sees this sample, the
+ * test's residual r and the current size estimate f (for a regressor that depends on
+ * the size: the secant s(f) = r(f)/f); false: no regressor at this sample.
+ * HD_SZ_OBSERVER: the test's observer estimates the fault itself (DS4, hd_ekf.h). */
+typedef bool (*hd_size_fn)(const hd_calib *cal, const hd_ctx *c, hd_real r, hd_real f, hd_real *s);
+
+#define HD_SZ_LINEAR 0
+#define HD_SZ_RATIO 1
+#define HD_SZ_OBSERVER 2
+
+typedef struct {
+    int32_t fault;         /* HD_F_x */
+    int32_t test;          /* index of the test whose residual (or observer) estimates it */
+    int32_t form;          /* HD_SZ_x */
+    hd_size_fn regressor;  /* NULL for HD_SZ_OBSERVER */
+} hd_size_def;
+
 struct hd_system {
     int32_t n_tests;           /* 1 .. HD_MAX_TESTS */
     uint32_t faults;           /* fault bits of the system's faults */
     uint32_t sensors;          /* input bits of its sensor configuration (4.5) */
     const hd_test_def *tests;  /* n_tests entries */
+    int32_t n_sizes;           /* size estimators, 0 .. HD_N_FAULTS */
+    const hd_size_def *sizes;  /* n_sizes entries (NULL if none) */
 };
 typedef struct hd_system hd_system;
 

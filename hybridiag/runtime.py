@@ -105,6 +105,12 @@ class Diagnoser:
         self._diag_none, self._diag_unexplained = int(lib.HD_DIAG_NONE), int(lib.HD_DIAG_UNEXPLAINED)
         # systems whose tests estimate their fault (DS4's observers) add est_<sys>_<t>
         self.estimates = _has_estimates(system)
+        # the faults whose size the system estimates (docs/sizes.md): size_<sys>_<fault>
+        smask = ffi.new("uint32_t *")
+        if lib.hd_system_sizes(sid, smask) != lib.HD_OK:
+            raise HybridiagError(f"hd_system_sizes failed for {system}")
+        self._size_bits = [j for j in range(len(FAULTS)) if (smask[0] >> j) & 1]
+        self.sizes: list[str] = [FAULTS[j] for j in self._size_bits]
 
         real = np.float64 if ffi.sizeof("hd_real") == 8 else np.float32
         self._real = real
@@ -118,7 +124,7 @@ class Diagnoser:
         out_fields = [
             ("r", (real, m)), ("T", (real, m)), ("Tn", (real, m)), ("valid", np.uint32),
             ("alarm", np.uint32), ("diag", np.uint32), ("diag_status", np.int32), ("dtc", np.uint32),
-            ("est", (real, m)),
+            ("est", (real, m)), ("size", (real, len(FAULTS))), ("size_ok", np.uint32),
         ]
         self._out_dtype = np.dtype({
             "names": [f for f, _ in out_fields],
@@ -149,6 +155,7 @@ class Diagnoser:
         cols = []
         for q in ("r", "T", "Tn", "valid", "alarm") + (("est",) if self.estimates else ()):
             cols += [f"{q}_{s}_{t}" for t in self.tests]
+        cols += [f"size_{s}_{f}" for f in self.sizes]
         return cols + [f"diag_{s}", f"dtc_{s}"]
 
     def run(self, df: pd.DataFrame) -> pd.DataFrame:
@@ -273,6 +280,14 @@ class Diagnoser:
         codes = np.repeat(run_code.astype(np.int32), lengths)
         return pd.array(names.take(pa.array(codes)), dtype=_ARROW_STR)
 
+    def _size_block(self, out: np.ndarray) -> np.ndarray:
+        """size_<sys>_<fault> rows (float64, NaN where the core has no estimate)."""
+        block = np.empty((len(self._size_bits), len(out)), dtype=np.float64)
+        for k, j in enumerate(self._size_bits):
+            ok = (out["size_ok"] >> np.uint32(j)) & np.uint32(1)
+            block[k] = np.where(ok != 0, out["size"][:, j].astype(np.float64), np.nan)
+        return block
+
     def _unpack(self, out: np.ndarray) -> pd.DataFrame:
         # One 2-D block per dtype, laid out as pandas stores it (columns x rows), so the
         # frame is built without the copy that consolidating 50 separate columns costs.
@@ -293,6 +308,9 @@ class Diagnoser:
         if self.estimates:
             parts.append(pd.DataFrame(out["est"][:, :m].astype(np.float64),
                                       columns=[f"est_{s}_{t}" for t in self.tests], copy=False))
+        if self.sizes:
+            parts.append(pd.DataFrame(self._size_block(out).T, columns=[f"size_{s}_{f}" for f in self.sizes],
+                                      copy=False))
         parts.append(pd.DataFrame({f"diag_{s}": self._names_column(out["diag"], out["diag_status"]),
                                    f"dtc_{s}": self._names_column(out["dtc"], None)}))
         return pd.concat(parts, axis=1)
@@ -311,6 +329,8 @@ class Diagnoser:
         if self.estimates:
             for i, t in enumerate(self.tests):
                 data[f"est_{s}_{t}"] = out["est"][:, i].astype(np.float64)
+        for f, row in zip(self.sizes, self._size_block(out)):
+            data[f"size_{s}_{f}"] = row
         data[f"diag_{s}"] = self._masks_to_names(out["diag"], out["diag_status"])
         data[f"dtc_{s}"] = self._masks_to_names(out["dtc"], None)
         return data

@@ -45,6 +45,21 @@ class TestSpec:
     thesis: dict                 # the thesis's nu, J, sensors (and a note), as transcribed
 
 
+# How a fault enters the residual of the test that estimates its size (csrc/hd_system.h
+# HD_SZ_x; docs/sizes.md): r = s f ("linear"), r = s (1/(1 + f) - 1) ("ratio"), or the
+# test's own observer estimates it ("observer", DS4).
+SIZE_FORMS = {"linear": "HD_SZ_LINEAR", "ratio": "HD_SZ_RATIO", "observer": "HD_SZ_OBSERVER"}
+SIZES_PER_FRAME = 3  # size estimates per CAN frame (hybridiag.can.dbcgen)
+
+
+@dataclass(frozen=True)
+class SizeSpec:
+    fault: str                   # the fault whose size is estimated
+    test: str                    # the test whose residual (or observer) estimates it
+    form: str                    # key of SIZE_FORMS
+    how: str                     # one line: the regressor s
+
+
 @dataclass(frozen=True)
 class SystemSpec:
     name: str
@@ -58,10 +73,19 @@ class SystemSpec:
     path: Path
     machine: str = "dc"          # the electric machine its model is: "dc" (ch. 4-5) or "map" (ch. 6)
     estimates: bool = False      # its tests report an estimate of their fault (est_<sys>_<t>)
+    sizes: tuple["SizeSpec", ...] = ()  # fault size estimators (size_<sys>_<fault>), FAULTS order
+    size_pgn: int | None = None  # first PGN of its size frames (HD_<SYS>_S1 ..)
 
     @property
     def test_names(self) -> tuple[str, ...]:
         return tuple(t.name for t in self.tests)
+
+    @property
+    def size_pgns(self) -> tuple[int, ...]:
+        if not self.sizes or self.size_pgn is None:
+            return ()
+        n = -(-len(self.sizes) // SIZES_PER_FRAME)
+        return tuple(self.size_pgn + k for k in range(n))
 
     @property
     def can_pgns(self) -> tuple[int, ...]:
@@ -106,6 +130,30 @@ def _test(name: str, d: dict, system_faults: tuple[str, ...], where: str) -> Tes
     )
 
 
+def _sizes(d, system_faults: tuple[str, ...], tests: tuple[TestSpec, ...], where: str) -> tuple[SizeSpec, ...]:
+    """[sizes]: fault = { test = "tN", form = "linear" | "ratio" | "observer", how = ".." }."""
+    where = f"{where} [sizes]"
+    if not isinstance(d, dict):
+        raise InputError(f"{where}: must be a table of fault = {{ test, form }}")
+    by_name = {t.name: t for t in tests}
+    out = []
+    for fault, v in d.items():
+        if fault not in system_faults:
+            raise InputError(f"{where}: {fault} is not a fault of the system")
+        if not isinstance(v, dict) or set(v) - {"test", "form", "how"}:
+            raise InputError(f"{where}: {fault} must be {{ test = \"tN\", form = .., how = .. }}")
+        t = by_name.get(v.get("test"))
+        if t is None:
+            raise InputError(f"{where}: {fault}: test must be one of {', '.join(by_name)}")
+        if fault not in t.faults and v.get("form") != "observer":  # an observer's own fault is not in its signature (Table 6.1)
+            raise InputError(f"{where}: {fault}: {t.name} does not react to it (its signature)")
+        form = v.get("form")
+        if form not in SIZE_FORMS:
+            raise InputError(f"{where}: {fault}: form must be one of {', '.join(SIZE_FORMS)}")
+        out.append(SizeSpec(fault, t.name, form, str(v.get("how", ""))))
+    return tuple(sorted(out, key=lambda z: FAULTS.index(z.fault)))
+
+
 def load_file(path: Path) -> SystemSpec:
     """One declaration, checked (a clear InputError names the file and the key)."""
     where = str(path)
@@ -114,7 +162,7 @@ def load_file(path: Path) -> SystemSpec:
     except (OSError, tomllib.TOMLDecodeError) as e:
         raise InputError(f"{where}: {e}") from None
     unknown = set(d) - {"name", "id", "title", "source", "sensors", "faults", "can_pgn", "tests",
-                        "machine", "estimates"}
+                        "machine", "estimates", "sizes", "size_pgn"}
     if unknown:
         raise InputError(f"{where}: unknown key(s) {', '.join(sorted(unknown))}")
     name = d.get("name")
@@ -140,15 +188,20 @@ def load_file(path: Path) -> SystemSpec:
     estimates = d.get("estimates", False)
     if not isinstance(estimates, bool):
         raise InputError(f"{where}: estimates must be true or false")
+    test_specs = tuple(_test(t, v if isinstance(v, dict) else {}, faults, where) for t, v in tests.items())
+    sizes = _sizes(d.get("sizes", {}), faults, test_specs, where)
+    size_pgn = d.get("size_pgn")
+    if sizes and (isinstance(size_pgn, bool) or not isinstance(size_pgn, int) or not 0xFF00 <= size_pgn <= 0xFFFF):
+        raise InputError(f"{where}: a system with [sizes] needs size_pgn, a proprietary B PGN 0xFF00..0xFFFF")
     spec = SystemSpec(
-        machine=machine, estimates=estimates,
+        machine=machine, estimates=estimates, sizes=sizes, size_pgn=size_pgn if sizes else None,
         name=name, id=sid, title=str(d.get("title", name)), source=str(d.get("source", "")),
         sensors=_names(d.get("sensors"), DIAG_INPUTS, "sensors", where),
         faults=faults, can_pgn=pgn,
-        tests=tuple(_test(t, v if isinstance(v, dict) else {}, faults, where) for t, v in tests.items()),
+        tests=test_specs,
         path=Path(path),
     )
-    if spec.can_pgns[-1] > 0xFFFF:
+    if spec.can_pgns[-1] > 0xFFFF or (spec.size_pgns and spec.size_pgns[-1] > 0xFFFF):
         raise InputError(f"{where}: its test frames run past PGN 0xFFFF")
     return spec
 
@@ -163,7 +216,7 @@ def load_dir(directory: Path) -> tuple[SystemSpec, ...]:
                          + ", ".join(f"{s.name}={s.id}" for s in specs))
     seen: dict[int, str] = {}
     for s in specs:
-        for pgn in s.can_pgns:
+        for pgn in s.can_pgns + s.size_pgns:
             if pgn in seen:
                 raise InputError(f"{s.path}: PGN {pgn:#x} is {seen[pgn]}'s already")
             seen[pgn] = s.name

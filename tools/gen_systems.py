@@ -41,6 +41,10 @@ def c_fault(name: str) -> str:
     return "HD_F_" + name[2:].upper()  # f_em_ka -> HD_F_EM_KA
 
 
+def size_fn(system: str, fault: str) -> str:
+    return f"hd_{system}_s_{fault[2:]}"  # f_em_R -> hd_ds1_s_em_R
+
+
 def c_system(name: str) -> str:
     return "HD_SYS_" + name.upper()
 
@@ -94,6 +98,10 @@ def render_registry_h(specs) -> str:
             lines.append(f"bool hd_{s.name}_{t.name}({args}, bool first, hd_real *r);")
             if t.track:
                 lines.append(f"void hd_{s.name}_{t.name}_track({args});")
+        for z in s.sizes:
+            if z.form != "observer":
+                lines.append(f"bool {size_fn(s.name, z.fault)}(const hd_calib *cal, const hd_ctx *c, hd_real r, "
+                             "hd_real f, hd_real *s);")
         lines.append("")
     lines += ["/* The test tables, index HD_SYS_x - 1. */",
               "extern const hd_system hd_systems[HD_N_SYSTEMS];", "",
@@ -122,12 +130,21 @@ def render_registry_c(specs) -> str:
                       f"     {flags},",
                       f"     {_mask([c_fault(f) for f in t.faults])}}},"]
         lines.append("};")
+        if s.sizes:
+            lines += [f"static const hd_size_def {s.name}_sizes[{len(s.sizes)}] = {{"]
+            for z in s.sizes:
+                fn = "NULL" if z.form == "observer" else size_fn(s.name, z.fault)
+                lines += [f"    /* {z.fault} from {z.test}: {z.how} */" if z.how else f"    /* {z.fault} from {z.test} */",
+                          f"    {{{c_fault(z.fault)}, {s.test_names.index(z.test)}, "
+                          f"{registry.SIZE_FORMS[z.form]}, {fn}}},"]
+            lines.append("};")
     lines += ["", "const hd_system hd_systems[HD_N_SYSTEMS] = {"]
     for s in specs:
         lines += [f"    {{{len(s.tests)}, /* {s.name} */",
                   f"     {_mask([c_fault(f) for f in s.faults])},",
                   f"     {_mask([c_input(x) for x in s.sensors])},",
-                  f"     {s.name}_tests}},"]
+                  f"     {s.name}_tests,",
+                  f"     {len(s.sizes)}, {s.name + '_sizes' if s.sizes else 'NULL'}}},"]
     lines += ["};", ""]
     return "\n".join(lines)
 
