@@ -6,7 +6,7 @@
  * listed, the rest is zero (C99 6.7.8p21) and never read. */
 /* cppcheck-suppress misra-c2012-9.3 */
 const hd_can_matrix hd_can_default = {
-    23, 101,
+    32, 123,
     { /* messages: pgn, dlc, counter bit, checksum bit, input, first signal, signals */
         {0x0EA00u, 3u, 255u, 255u, -1, 0u, 1u}, /* RQST */
         {0x0EB00u, 8u, 255u, 255u, -1, 1u, 2u}, /* TPDT */
@@ -31,6 +31,15 @@ const hd_can_matrix hd_can_default = {
         {0x0FF46u, 8u, 56u, 60u, -1, 80u, 9u}, /* HD_DS4_A */
         {0x0FF48u, 8u, 56u, 60u, -1, 89u, 9u}, /* HD_DS2I_A */
         {0x0FF49u, 8u, 56u, 60u, -1, 98u, 3u}, /* HD_DS2I_B */
+        {0x0FF60u, 8u, 56u, 60u, -1, 101u, 3u}, /* HD_DS1_S1 */
+        {0x0FF61u, 8u, 56u, 60u, -1, 104u, 2u}, /* HD_DS1_S2 */
+        {0x0FF62u, 8u, 56u, 60u, -1, 106u, 3u}, /* HD_DS2_S1 */
+        {0x0FF63u, 8u, 56u, 60u, -1, 109u, 1u}, /* HD_DS2_S2 */
+        {0x0FF64u, 8u, 56u, 60u, -1, 110u, 3u}, /* HD_DS3_S1 */
+        {0x0FF65u, 8u, 56u, 60u, -1, 113u, 3u}, /* HD_DS3_S2 */
+        {0x0FF66u, 8u, 56u, 60u, -1, 116u, 3u}, /* HD_DS2I_S1 */
+        {0x0FF67u, 8u, 56u, 60u, -1, 119u, 1u}, /* HD_DS2I_S2 */
+        {0x0FF68u, 8u, 56u, 60u, -1, 120u, 3u}, /* HD_DS4_S1 */
     },
     { /* signals: scale, offset, largest valid raw value, start bit, bits, slot */
         {1.0, 0.0, 16777215u, 0u, 24u, -1}, /* RQST.RQST_PGN */
@@ -134,6 +143,28 @@ const hd_can_matrix hd_can_default = {
         {0.001, 0.0, 16063u, 0u, 14u, -1}, /* HD_DS2I_B.Tn_ds2i_t4 */
         {1.0, 0.0, 1u, 14u, 2u, -1}, /* HD_DS2I_B.alarm_ds2i_t4 */
         {1.0, 0.0, 1u, 16u, 2u, -1}, /* HD_DS2I_B.valid_ds2i_t4 */
+        {1e-05, -1.0, 257023u, 0u, 18u, -1}, /* HD_DS1_S1.size_ds1_f_em_ka */
+        {1e-05, -1.0, 257023u, 18u, 18u, -1}, /* HD_DS1_S1.size_ds1_f_em_R */
+        {1e-05, -1.0, 257023u, 36u, 18u, -1}, /* HD_DS1_S1.size_ds1_f_pe */
+        {1e-05, -1.0, 257023u, 0u, 18u, -1}, /* HD_DS1_S2.size_ds1_f_b_sc */
+        {0.0005, -64.0, 257023u, 18u, 18u, -1}, /* HD_DS1_S2.size_ds1_f_em_U_sens */
+        {1e-05, -1.0, 257023u, 0u, 18u, -1}, /* HD_DS2_S1.size_ds2_f_em_R */
+        {1e-05, -1.0, 257023u, 18u, 18u, -1}, /* HD_DS2_S1.size_ds2_f_pe */
+        {1e-05, -1.0, 257023u, 36u, 18u, -1}, /* HD_DS2_S1.size_ds2_f_b_sc */
+        {0.0005, -64.0, 257023u, 0u, 18u, -1}, /* HD_DS2_S2.size_ds2_f_em_U_sens */
+        {1e-05, -1.0, 257023u, 0u, 18u, -1}, /* HD_DS3_S1.size_ds3_f_em_R */
+        {1e-05, -1.0, 257023u, 18u, 18u, -1}, /* HD_DS3_S1.size_ds3_f_pe */
+        {1e-05, -1.0, 257023u, 36u, 18u, -1}, /* HD_DS3_S1.size_ds3_f_b_sc */
+        {0.0005, -64.0, 257023u, 0u, 18u, -1}, /* HD_DS3_S2.size_ds3_f_b_U_sens_a */
+        {0.0005, -64.0, 257023u, 18u, 18u, -1}, /* HD_DS3_S2.size_ds3_f_b_U_sens_b */
+        {0.0005, -64.0, 257023u, 36u, 18u, -1}, /* HD_DS3_S2.size_ds3_f_gb_w_sens */
+        {1e-05, -1.0, 257023u, 0u, 18u, -1}, /* HD_DS2I_S1.size_ds2i_f_em_R */
+        {1e-05, -1.0, 257023u, 18u, 18u, -1}, /* HD_DS2I_S1.size_ds2i_f_pe */
+        {1e-05, -1.0, 257023u, 36u, 18u, -1}, /* HD_DS2I_S1.size_ds2i_f_b_sc */
+        {0.0005, -64.0, 257023u, 0u, 18u, -1}, /* HD_DS2I_S2.size_ds2i_f_em_U_sens */
+        {1e-05, -1.0, 257023u, 0u, 18u, -1}, /* HD_DS4_S1.size_ds4_f_em_R */
+        {1e-05, -1.0, 257023u, 18u, 18u, -1}, /* HD_DS4_S1.size_ds4_f_pe */
+        {1e-05, -1.0, 257023u, 36u, 18u, -1}, /* HD_DS4_S1.size_ds4_f_em_k */
     }
 };
 

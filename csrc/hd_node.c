@@ -48,7 +48,8 @@ int32_t hd_node_init(hd_node *nd, const hd_node_config *cfg, const hd_can_matrix
             return HD_ERR_ARG;
         }
         for (i = 0; i < HD_NODE_MAX_OUT_SIG; ++i) {
-            if ((int32_t)o->role[i] > HD_NODE_SIG_VALID || (int32_t)o->test[i] >= HD_MAX_TESTS) {
+            const int32_t lim = o->role[i] == (uint8_t)HD_NODE_SIG_SIZE ? HD_N_FAULTS : HD_MAX_TESTS;
+            if ((int32_t)o->role[i] > HD_NODE_SIG_SIZE || (int32_t)o->test[i] >= lim) {
                 return HD_ERR_ARG;
             }
         }
@@ -291,6 +292,9 @@ static void pack_verdict(const hd_node *nd, const hd_node_out_msg *o, const hd_o
         case HD_NODE_SIG_TN: raw = raw_of(s, (double)out->Tn[t]); break;
         case HD_NODE_SIG_ALARM: raw = raw_of(s, ((out->alarm >> t) & 1u) != 0u ? 1.0 : 0.0); break;
         case HD_NODE_SIG_VALID: raw = raw_of(s, ((out->valid >> t) & 1u) != 0u ? 1.0 : 0.0); break;
+        case HD_NODE_SIG_SIZE:
+            raw = ((out->size_ok >> t) & 1u) != 0u ? raw_of(s, (double)out->size[t]) : field_mask(s->length);
+            break;
         default: raw = field_mask(s->length); break;
         }
         u |= (raw & field_mask(s->length)) << s->start;

@@ -3,7 +3,7 @@
  * What an ECU team calls, all in C: the frames of the bus go through the sampler
  * (hd_sampler.h) into 80 Hz samples, each sample through hd_step (hd_runtime.h), and
  * each verdict comes back packed as CAN frames: per test Tn (4.12), alarm and valid in
- * the messages HD_<SYS>_A/B, and the DM1 (J1939-73) of the confirmed faults, once a
+ * the messages HD_<SYS>_A/B, the fault size estimates in HD_<SYS>_S1.., and the DM1 (J1939-73) of the confirmed faults, once a
  * second and on change, by BAM (J1939-21) when it holds more than one DTC.
  *
  * Integration (two tasks, one node state, caller-owned):
@@ -60,13 +60,14 @@
 #define HD_NODE_SIG_TN 1        /* Tn of test `test`, >= 0 */
 #define HD_NODE_SIG_ALARM 2     /* alarm bit of test `test`, 0/1 */
 #define HD_NODE_SIG_VALID 3     /* valid bit of test `test`, 0/1 */
+#define HD_NODE_SIG_SIZE 4      /* size of fault bit `test` (hd_output.size); NA while none */
 
 /* One verdict message: its place in the matrix and what each of its signals carries. */
 typedef struct {
     int32_t msg;                        /* index in mx->msg (counter and checksum from there) */
     uint32_t id;                        /* 29-bit id; its source address byte is replaced by sa */
     uint8_t role[HD_NODE_MAX_OUT_SIG];  /* HD_NODE_SIG_x of signal mx->sig[sig0 + i] */
-    uint8_t test[HD_NODE_MAX_OUT_SIG];  /* its test, 0 .. HD_MAX_TESTS - 1 */
+    uint8_t test[HD_NODE_MAX_OUT_SIG];  /* its test, 0 .. HD_MAX_TESTS - 1 (a size: its fault, 0 .. HD_N_FAULTS - 1) */
 } hd_node_out_msg;
 
 /* Configuration, const, may live in flash; hybridiag.can.node builds it from a DBC. */

@@ -18,7 +18,13 @@ int32_t hd_state_size(void) { return (int32_t)sizeof(hd_state); }
 
 static void reset_tests(hd_state *st)
 {
-    (void)memset(st->test, 0, sizeof st->test); /* the sizes stay: a DTC's size is kept */
+    int32_t k;
+    (void)memset(st->test, 0, sizeof st->test);
+    for (k = 0; k < HD_N_FAULTS; k++) { /* the size of a confirmed DTC is kept */
+        if ((st->dtc & HD_BIT(k)) == 0u) {
+            (void)memset(&st->size[k], 0, sizeof st->size[k]);
+        }
+    }
     hd_lag_drop(&st->front.Uf_ctrl);
     hd_lag_drop(&st->front.Uf_sens);
     hd_lag_drop(&st->front.w_gb_lp);
@@ -197,7 +203,9 @@ static hd_real size_of(int32_t form, hd_real th)
 
 /* Fault sizes (hd_system.h, docs/sizes.md): recursive least squares of r = s th over
  * the estimating test's CUSUM run, restarted whenever its T is 0, unless the fault is
- * a confirmed DTC (then the estimate is kept). Work: one regressor per estimator. */
+ * a confirmed DTC (then the estimate is kept). A size is reported for a fault the
+ * diagnosis names or has confirmed, once its test has alarmed in the run: the size it
+ * would have if it were the fault. Work: one regressor per estimator. */
 static void update_sizes(hd_state *st, const hd_ctx *c, hd_output *out)
 {
     const hd_system *sys = st->sys;
@@ -235,7 +243,7 @@ static void update_sizes(hd_state *st, const hd_ctx *c, hd_output *out)
                 e->alarmed = true;
             }
         }
-        if (e->alarmed) {
+        if (e->alarmed && ((out->diag | out->dtc) & fbit) != 0u) { /* the size of a candidate */
             out->size[d->fault] = size_of(d->form, e->th);
             out->size_ok |= fbit;
         }

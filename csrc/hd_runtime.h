@@ -44,9 +44,10 @@ typedef struct {
                                   observer (DS4, hd_ekf.h), -; 0 otherwise */
     hd_real size[HD_N_FAULTS]; /* estimated size of fault bit i (relative for a parameter,
                                   the sensor's unit for an offset); 0 unless size_ok */
-    uint32_t size_ok;          /* fault bit i: size[i] holds an estimate: the test that
-                                  estimates it has alarmed in its current CUSUM run (or
-                                  its observer runs, DS4); kept while the fault is a DTC */
+    uint32_t size_ok;          /* fault bit i: size[i] holds an estimate: the fault is a
+                                  candidate of diag or a DTC, and the test that estimates
+                                  it has alarmed in its current CUSUM run (DS4: its
+                                  observer runs); kept while the fault is a DTC */
 } hd_output;
 
 /* Least squares of one fault's size over its test's CUSUM run (hd_system.h); read-only. */

@@ -55,3 +55,9 @@ FAULTS: tuple[str, ...] = (
     "f_em_U_sens", "f_b_U_sens_a", "f_b_U_sens_b", "f_gb_w_sens",
     "f_em_k",
 )
+# The unit of each fault's size: parameter faults are relative, p = (1 + f) p_nom ("-");
+# sensor faults are offsets in their sensor's unit (thesis_tables.json fault_sizes).
+FAULT_UNITS: dict[str, str] = {
+    "f_em_ka": "-", "f_em_R": "-", "f_pe": "-", "f_b_sc": "-", "f_em_k": "-",
+    "f_em_U_sens": "V", "f_b_U_sens_a": "V", "f_b_U_sens_b": "V", "f_gb_w_sens": "rad/s",
+}

@@ -122,7 +122,7 @@ class ReferenceEcuNode:
         self.stats.samples += n
         vals = {}
         for c in v.columns:
-            if c.startswith(("Tn_", "alarm_", "valid_")):
+            if c.startswith(("Tn_", "alarm_", "valid_", "size_")):
                 vals[c] = v[c].to_numpy(dtype=np.float64)
         cnt = (self._k + np.arange(n)) & 0xF
         self._k += n

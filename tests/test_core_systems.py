@@ -57,9 +57,11 @@ def test_dbc_test_messages_are_the_declarations():
     codec = Codec.default()
     for s in systems.all_specs():
         msgs = codec.diag_messages(s.name)
-        assert [m.pgn for m in msgs] == list(s.can_pgns)
+        assert [m.pgn for m in msgs] == list(s.can_pgns) + list(s.size_pgns)
         names = [sig.name for m in msgs for sig in m.signals]
         assert [n for n in names if n.startswith("Tn_")] == [f"Tn_{s.name}_{t}" for t in s.test_names]
+        # the size frames carry exactly the declared estimators, in FAULTS order
+        assert [n for n in names if n.startswith("size_")] == [f"size_{s.name}_{z.fault}" for z in s.sizes]
 
 
 def _write(d: Path, name: str, text: str) -> None:

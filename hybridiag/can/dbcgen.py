@@ -25,6 +25,7 @@ from importlib import resources
 from pathlib import Path
 
 from .. import systems as registry
+from ..signals import FAULT_UNITS
 from . import j1939
 from .j1939 import (
     DA_GLOBAL,
@@ -147,6 +148,38 @@ def _diag_messages(specs=None) -> list[Msg]:
     return out
 
 
+# Fault sizes, 18 bits each: a relative parameter fault at 1e-5 from -1 (up to +1.57:
+# 0.03 % of a 3 % fault per bit), a sensor offset at 5e-4 of its unit from -64 (to 64.5).
+_SIZE_REL = (1e-5, -1.0)
+_SIZE_OFFSET = (5e-4, -64.0)
+
+
+def _size_messages(specs=None) -> list[Msg]:
+    """The fault size frames of every system that estimates sizes ([sizes] of its
+    declaration): HD_<SYS>_S1, _S2, .. on its size_pgn, three faults per frame, one frame
+    per sample; a fault without an estimate is sent as not available."""
+    out: list[Msg] = []
+    per = registry.SIZES_PER_FRAME
+    for spec in specs or registry.all_specs():
+        faults = [z.fault for z in spec.sizes]
+        for part in range(0, len(faults), per):
+            chunk = faults[part:part + per]
+            sigs = []
+            for slot, fault in enumerate(chunk):
+                sensor = FAULT_UNITS[fault] != "-"
+                scale, offset = _SIZE_OFFSET if sensor else _SIZE_REL
+                what = "offset, in the sensor's unit" if sensor else "relative: p = (1 + f) p_nom"
+                sigs.append(Sig(f"size_{spec.name}_{fault}", 18 * slot, 18, scale, offset,
+                                FAULT_UNITS[fault],
+                                comment=f"{spec.name}: estimated size of {fault} ({what}); "
+                                        "not available while there is no estimate"))
+            name = f"HD_{spec.name.upper()}_S{part // per + 1}"
+            out.append(_prop(name, spec.size_pgns[part // per], SA_ECU, "HD_ECU", tuple(sigs),
+                             f"diagnosis ECU, {spec.name}: fault size estimates {chunk[0]}..{chunk[-1]}, "
+                             "one frame per sample", priority=6))
+    return out
+
+
 def messages() -> list[Msg]:
     """The whole CAN matrix, plant messages first (in their send order within a sample)."""
     plant = [
@@ -210,7 +243,7 @@ def messages() -> list[Msg]:
         Sig("DM1_OC1", 40, 7, spn=1706, comment="DTC 1: occurrence count", na=False),
         Sig("DM1_CM1", 47, 1, comment="DTC 1: SPN conversion method (0 = version 4)", na=False),
     )
-    ecu = _diag_messages() + [
+    ecu = _diag_messages() + _size_messages() + [
         Msg("DM1", PGN_DM1, SA_ECU, 6, "HD_ECU", dm_lamps,
             "J1939-73 DM1 active DTCs: the confirmed faults dtc_<sys>; more than one DTC goes by BAM",
             cycle_ms=1000.0),

@@ -30,7 +30,9 @@ NODE_MAX_GAP = 0.5   # s: a silence of all inputs this long anchors the node's g
 DM1_PERIOD = 1.0     # s (J1939-73)
 DEFAULT_DEADLINE = cd.TS  # s: a verdict later than one period after its closing frame is late
 _ROLE = {"Tn": 1, "alarm": 2, "valid": 3}
-_SIG = re.compile(r"^(Tn|alarm|valid)_(ds\d+)_t(\d+)$")
+_ROLE_SIZE = 4
+_SIG = re.compile(r"^(Tn|alarm|valid)_([a-z][a-z0-9_]*?)_t(\d+)$")
+_SIZE = re.compile(r"^size_([a-z][a-z0-9_]*?)_(f_\w+)$")
 _TX_CAP = 1 << 15
 _V_CAP = 1 << 12
 
@@ -93,9 +95,13 @@ class CoreNode:
                 raise InputError(f"{m.name}: more than {int(lib.HD_NODE_MAX_OUT_SIG)} signals")
             for k, s in enumerate(sigs):
                 g = _SIG.match(s[0])
+                z = _SIZE.match(s[0])
                 if g and g.group(2) == system and 1 <= int(g.group(3)) <= int(lib.HD_MAX_TESTS):
                     o.role[k] = _ROLE[g.group(1)]
                     o.test[k] = int(g.group(3)) - 1
+                elif z and z.group(1) == system and z.group(2) in S.FAULTS:
+                    o.role[k] = _ROLE_SIZE
+                    o.test[k] = S.FAULTS.index(z.group(2))
         cfg.sa = sa
         cfg.delay = ECU_DELAY
         cfg.stagger = cd.STAGGER
@@ -109,7 +115,12 @@ class CoreNode:
             calib = lib.hd_calib_default_ptr()
         self._cal = calib
         self._nd = ffi.new("hd_node *")
-        rc = lib.hd_node_init(self._nd, cfg, self._mx, calib, {"ds1": 1, "ds2": 2, "ds3": 3}[system])
+        from ..runtime import core_systems
+
+        ids = core_systems(lib)
+        if system not in ids:
+            raise InputError(f"unknown diagnosis system {system!r} (choose from {', '.join(sorted(ids, key=ids.get))})")
+        rc = lib.hd_node_init(self._nd, cfg, self._mx, calib, ids[system])
         if rc != 0:
             raise InputError(f"hd_node_init failed for {system} (code {rc})")
         self.sampler.attach(ffi.addressof(self._nd[0], "smp"))
