@@ -153,24 +153,27 @@ bool hd_ds3_t6(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool fir
 }
 
 /* Fault size regressors of Tests 1 and 2 (hd_system.h, docs/sizes.md). Test 2 is
- * r = U_b,sens,b - n (U_oc - R_b I_b) with the model's I_b = I_em U~_em/U_b,sens,b: a
- * fault that moves the true I_b by dI_b gives r = -n R_b dI_b; one that scales the
- * pack gives r = f U_b. */
+ * r = U_b,sens,b - n (U_oc(SoC) - R_b I_b) with the model's I_b = I_em U~_em/U_b,sens,b:
+ * a fault that moves the true I_b by dI_b gives r = -n R_b dI_b; one that scales the
+ * pack gives r = f U_b. The generator integrates its SoC from the model's I_b, so such
+ * a fault also drifts that SoC, and U_oc with it (a slow part of r that grows with the
+ * drive, not with s): the regressors take n (U_oc(SoC) - U_oc(soc_ctrl)) out of r, the
+ * battery controller's SoC standing for the true one. */
 
-/* I_b of Test 2's model (2.25), and the pack resistance n R_b; false as Test 2 is. */
-static bool t2_model(const hd_calib *cal, const hd_ctx *c, hd_real *I_b)
+/* I_b of Test 2's model (2.25); false as Test 2 is. r loses its SoC part. */
+static bool t2_model(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real *I_b)
 {
     const hd_real I_em = (c->Uf_ctrl - c->w_em * cal->k_i) / cal->R_em;
+    *r += cal->n_cells * (hd_truck_U_oc(cal, ts->soc) - hd_truck_U_oc(cal, c->x[HD_IN_SOC_CTRL]));
     return c->Uf_ctrl_ok && hd_div(I_em * c->Uf_ctrl, c->x[HD_IN_U_B_SENS_B], HD_EPS, I_b);
 }
 
 /* f_em_R: the true I_em = I_em/(1 + f) (4.3b), so dI_b = I_b (1/(1 + f) - 1). */
-bool hd_ds3_s_em_R(const hd_calib *cal, const hd_ctx *c, hd_real r, hd_real f, hd_real *s)
+bool hd_ds3_s_em_R(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s)
 {
     hd_real I_b;
-    (void)r;
     (void)f;
-    if (!t2_model(cal, c, &I_b)) {
+    if (!t2_model(cal, c, ts, r, &I_b)) {
         return false;
     }
     *s = -cal->n_cells * cal->R_b * I_b;
@@ -179,12 +182,11 @@ bool hd_ds3_s_em_R(const hd_calib *cal, const hd_ctx *c, hd_real r, hd_real f, h
 
 /* f_pe: U~_em,true = (1 + f) U~ (4.3c), so dP = f ((2 + f) U~^2 - w_em k_i U~)/R_em, not
  * linear in f: the secant at the current estimate f, r = s(f) f. */
-bool hd_ds3_s_pe(const hd_calib *cal, const hd_ctx *c, hd_real r, hd_real f, hd_real *s)
+bool hd_ds3_s_pe(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s)
 {
     const hd_real U = c->Uf_ctrl;
-    hd_real dI;
-    (void)r;
-    if (!c->Uf_ctrl_ok ||
+    hd_real I_b, dI;
+    if (!t2_model(cal, c, ts, r, &I_b) ||
         !hd_div(((hd_real)2 + f) * U * U - c->w_em * cal->k_i * U, cal->R_em * c->x[HD_IN_U_B_SENS_B], HD_EPS, &dI)) {
         return false;
     }
@@ -193,19 +195,21 @@ bool hd_ds3_s_pe(const hd_calib *cal, const hd_ctx *c, hd_real r, hd_real f, hd_
 }
 
 /* f_b_sc: U_b,true = (1 + f) U_b (4.3d), r = U_b f, U_b = U_b,sens,b - r. */
-bool hd_ds3_s_b_sc(const hd_calib *cal, const hd_ctx *c, hd_real r, hd_real f, hd_real *s)
+bool hd_ds3_s_b_sc(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s)
 {
-    (void)cal;
+    hd_real I_b;
     (void)f;
-    *s = c->x[HD_IN_U_B_SENS_B] - r;
+    (void)t2_model(cal, c, ts, r, &I_b);
+    *s = c->x[HD_IN_U_B_SENS_B] - *r;
     return true;
 }
 
 /* f_b_U_sens_a from Test 1: an offset on U_b,sens,a, r = f. */
-bool hd_ds3_s_b_U_sens_a(const hd_calib *cal, const hd_ctx *c, hd_real r, hd_real f, hd_real *s)
+bool hd_ds3_s_b_U_sens_a(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s)
 {
     (void)cal;
     (void)c;
+    (void)ts;
     (void)r;
     (void)f;
     *s = (hd_real)1;
@@ -213,10 +217,11 @@ bool hd_ds3_s_b_U_sens_a(const hd_calib *cal, const hd_ctx *c, hd_real r, hd_rea
 }
 
 /* f_b_U_sens_b from Test 1: r = -f. */
-bool hd_ds3_s_b_U_sens_b(const hd_calib *cal, const hd_ctx *c, hd_real r, hd_real f, hd_real *s)
+bool hd_ds3_s_b_U_sens_b(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s)
 {
     (void)cal;
     (void)c;
+    (void)ts;
     (void)r;
     (void)f;
     *s = (hd_real)-1;
@@ -225,12 +230,11 @@ bool hd_ds3_s_b_U_sens_b(const hd_calib *cal, const hd_ctx *c, hd_real r, hd_rea
 
 /* f_gb_w_sens from Test 2: w_em is too high by u_em u_gb f, the model's I_em too low by
  * u_em u_gb f k_i/R_em, its I_b by that times U~/U_b,sens,b. */
-bool hd_ds3_s_gb_w_sens(const hd_calib *cal, const hd_ctx *c, hd_real r, hd_real f, hd_real *s)
+bool hd_ds3_s_gb_w_sens(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s)
 {
-    hd_real dI;
-    (void)r;
+    hd_real I_b, dI;
     (void)f;
-    if (!c->Uf_ctrl_ok ||
+    if (!t2_model(cal, c, ts, r, &I_b) ||
         !hd_div(cal->u_em * c->u_gb * cal->k_i * c->Uf_ctrl, cal->R_em * c->x[HD_IN_U_B_SENS_B], HD_EPS, &dI)) {
         return false;
     }

@@ -216,6 +216,7 @@ static void update_sizes(hd_state *st, const hd_ctx *c, hd_output *out)
         hd_size_est *e = &st->size[d->fault];
         const uint32_t fbit = HD_BIT(d->fault);
         hd_real s = (hd_real)0;
+        hd_real r = out->r[d->test];
         if (d->form == HD_SZ_OBSERVER) {
             if (ts->ekf.P > (hd_real)0) { /* the observer has started */
                 out->size[d->fault] = ts->ekf.x;
@@ -228,10 +229,10 @@ static void update_sizes(hd_state *st, const hd_ctx *c, hd_output *out)
                 e->th = (hd_real)0; /* a new CUSUM run starts after this sample */
                 e->S = (hd_real)0;
                 e->alarmed = false;
-            } else if (d->regressor(st->cal, c, out->r[d->test], size_of(d->form, e->th), &s) &&
-                       hd_isfinite(s) && s != (hd_real)0) {
+            } else if (d->regressor(st->cal, c, ts, &r, size_of(d->form, e->th), &s) && hd_isfinite(s) &&
+                       hd_isfinite(r) && s != (hd_real)0) {
                 const hd_real S = e->S + s * s;
-                const hd_real th = e->th + s * (out->r[d->test] - s * e->th) / S;
+                const hd_real th = e->th + s * (r - s * e->th) / S;
                 if (hd_isfinite(S) && hd_isfinite(th)) {
                     e->S = S;
                     e->th = th;

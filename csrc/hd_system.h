@@ -76,10 +76,13 @@ typedef struct {
  * r = s f (HD_SZ_LINEAR) or r = s (1/(1 + f) - 1) (HD_SZ_RATIO) for a fault of that
  * size, and least squares over the test's CUSUM run, the samples since its T was last
  * 0 (the CUSUM's own estimate of the change time). The regressor sees this sample, the
- * test's residual r and the current size estimate f (for a regressor that depends on
- * the size: the secant s(f) = r(f)/f); false: no regressor at this sample.
+ * test's state after its residual, the residual r and the current size estimate f (for
+ * a regressor that depends on the size: the secant s(f) = r(f)/f); it may take out of
+ * *r a part the fault moves through the generator's own integrators, computed from
+ * known signals (DS3 Test 2's SoC); false: no regressor at this sample.
  * HD_SZ_OBSERVER: the test's observer estimates the fault itself (DS4, hd_ekf.h). */
-typedef bool (*hd_size_fn)(const hd_calib *cal, const hd_ctx *c, hd_real r, hd_real f, hd_real *s);
+typedef bool (*hd_size_fn)(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r,
+                           hd_real f, hd_real *s);
 
 #define HD_SZ_LINEAR 0
 #define HD_SZ_RATIO 1

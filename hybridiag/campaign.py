@@ -12,7 +12,10 @@ Row semantics (issue 3; times in seconds after the onset):
 - ``false_alarms``: alarm onsets (rising edges, any test) before the onset, or all of
   them in a fault-free run;
 - ``spurious_tests``: tests that alarmed after the onset though the fault is not in
-  their signature.
+  their signature;
+- ``size_true``, ``size``, ``size_err``: the injected size, the system's estimate of
+  it at the end of the drive (``size_<sys>_<fault>``, docs/sizes.md; NaN if it has
+  none) and the error in % of the true size.
 """
 
 from __future__ import annotations
@@ -34,7 +37,7 @@ from .systems import SYSTEMS
 CYCLES = ("ftp75", "highway")
 COLUMNS = [
     "system", "fault", "cycle", "seed", "detected", "t_detect", "isolated", "t_isolate",
-    "diagnosis", "false_alarms", "spurious_tests",
+    "diagnosis", "false_alarms", "spurious_tests", "size_true", "size", "size_err",
 ]
 
 
@@ -93,7 +96,7 @@ def _rising(a: np.ndarray) -> np.ndarray:
 
 
 def evaluate(verdicts: pd.DataFrame, system: str, fault: str, t0: float,
-             signature: pd.DataFrame) -> dict:
+             signature: pd.DataFrame, size_true: float = math.nan) -> dict:
     """One campaign row from a verdict table (the columns of ``Diagnoser.run``)."""
     t = verdicts["t"].to_numpy()
     tests = list(signature.index)
@@ -122,7 +125,16 @@ def evaluate(verdicts: pd.DataFrame, system: str, fault: str, t0: float,
         "system": system, "fault": fault, "detected": False, "t_detect": math.nan,
         "isolated": False, "t_isolate": math.nan, "diagnosis": dtc[-1] if dtc.size else "",
         "false_alarms": false_alarms, "spurious_tests": "|".join(spurious),
+        "size_true": float(size_true), "size": math.nan, "size_err": math.nan,
     }
+    col = f"size_{system}_{fault}"
+    if fault != "none" and col in verdicts:
+        est = verdicts[col].to_numpy(dtype=np.float64)
+        ok = np.flatnonzero(np.isfinite(est))
+        if ok.size:
+            row["size"] = float(est[ok[-1]])
+            if math.isfinite(size_true) and size_true != 0.0:
+                row["size_err"] = 100.0 * (row["size"] - size_true) / abs(size_true)
     if fault == "none":
         row["detected"] = false_alarms > 0
         row["isolated"] = not confirmed
@@ -158,7 +170,8 @@ def run_job(job: Job) -> list[dict]:
         v = d.run(df)
         if "t" not in v:
             v.insert(0, "t", df["t"].to_numpy())
-        row = evaluate(v, system, job.fault, t0, d.signature)
+        row = evaluate(v, system, job.fault, t0, d.signature,
+                       float(sizes[job.fault]) if job.fault != "none" else math.nan)
         row.update(cycle=job.cycle, seed=job.seed)
         rows.append(row)
         if job.plot_dir:
@@ -238,6 +251,26 @@ def markdown(table: pd.DataFrame) -> str:
         spur = int(f.spurious_tests.fillna("").astype(str).str.len().gt(0).sum())
         lines.append(f"| {s} | {c} | {n_all} of {f.fault.nunique()} | {'; '.join(per)} "
                      f"| {fa} of {len(free)} | {spur} of {len(f)} |")
+    return "\n".join(lines)
+
+
+def size_markdown(table: pd.DataFrame) -> str:
+    """The size estimates per system and fault over every run that has one, as a
+    Markdown table (docs/sizes.md): |error| in % of the true size, mean and max, per cycle."""
+    f = table[table.fault != "none"]
+    cycles = list(dict.fromkeys(f.cycle))
+    head = "| system | fault | true size | " + " | ".join(
+        f"{c}: runs with an estimate, mean / max error [%]" for c in cycles) + " |"
+    lines = [head, "|---|---|---|" + "---|" * len(cycles)]
+    for (s, fault), g in f.groupby(["system", "fault"], sort=False):
+        cells = []
+        for c in cycles:
+            h = g[g.cycle == c]
+            e = h.size_err.abs().dropna()
+            cells.append(f"{len(e)}/{len(h)}" + (f", {e.mean():.2f} / {e.max():.2f}" if len(e) else ", none"))
+        true = g.size_true.dropna()
+        lines.append(f"| {s} | {fault} | {true.iloc[0]:g} | " + " | ".join(cells) + " |" if len(true)
+                     else f"| {s} | {fault} | | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 

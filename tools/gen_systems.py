@@ -100,8 +100,8 @@ def render_registry_h(specs) -> str:
                 lines.append(f"void hd_{s.name}_{t.name}_track({args});")
         for z in s.sizes:
             if z.form != "observer":
-                lines.append(f"bool {size_fn(s.name, z.fault)}(const hd_calib *cal, const hd_ctx *c, hd_real r, "
-                             "hd_real f, hd_real *s);")
+                lines.append(f"bool {size_fn(s.name, z.fault)}(const hd_calib *cal, const hd_ctx *c, "
+                             "const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s);")
         lines.append("")
     lines += ["/* The test tables, index HD_SYS_x - 1. */",
               "extern const hd_system hd_systems[HD_N_SYSTEMS];", "",
