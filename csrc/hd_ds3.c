@@ -180,17 +180,19 @@ bool hd_ds3_s_em_R(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts
     return true;
 }
 
-/* f_pe: U~_em,true = (1 + f) U~ (4.3c), so dP = f ((2 + f) U~^2 - w_em k_i U~)/R_em, not
- * linear in f: the secant at the current estimate f, r = s(f) f. */
+/* f_pe: U~_em,true = (1 + f) U~ (4.3c), so dP = f (2 U~^2 - w_em k_i U~)/R_em + f^2
+ * U~^2/R_em: r = s f + s2 f^2. */
 bool hd_ds3_s_pe(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s)
 {
     const hd_real U = c->Uf_ctrl;
-    hd_real I_b, dI;
+    hd_real I_b, q;
+    (void)f;
     if (!t2_model(cal, c, ts, r, &I_b) ||
-        !hd_div(((hd_real)2 + f) * U * U - c->w_em * cal->k_i * U, cal->R_em * c->x[HD_IN_U_B_SENS_B], HD_EPS, &dI)) {
+        !hd_div(-cal->n_cells * cal->R_b, cal->R_em * c->x[HD_IN_U_B_SENS_B], HD_EPS, &q)) {
         return false;
     }
-    *s = -cal->n_cells * cal->R_b * dI;
+    s[0] = q * ((hd_real)2 * U * U - c->w_em * cal->k_i * U);
+    s[1] = q * U * U;
     return true;
 }
 

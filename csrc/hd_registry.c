@@ -109,8 +109,8 @@ static const hd_test_def ds3_tests[6] = {
 static const hd_size_def ds3_sizes[6] = {
     /* f_em_R from t2: s = -n R_b I_b: I_em,true = I_em / (1 + f) */
     {HD_F_EM_R, 1, HD_SZ_RATIO, hd_ds3_s_em_R},
-    /* f_pe from t2: s = -n R_b ((2 + f) U~^2 - w_em k_i U~)/(R_em U_b,sens,b), at the estimate f */
-    {HD_F_PE, 1, HD_SZ_LINEAR, hd_ds3_s_pe},
+    /* f_pe from t2: r = s f + s2 f^2, s = -n R_b (2 U~^2 - w_em k_i U~)/(R_em U_b,sens,b), s2 = -n R_b U~^2/(R_em U_b,sens,b) */
+    {HD_F_PE, 1, HD_SZ_QUADRATIC, hd_ds3_s_pe},
     /* f_b_sc from t2: s = U_b = U_b,sens,b - r: U_b,true = (1 + f) U_b */
     {HD_F_B_SC, 1, HD_SZ_LINEAR, hd_ds3_s_b_sc},
     /* f_b_U_sens_a from t1: s = 1: an offset on U_b,sens,a */

@@ -201,6 +201,34 @@ static hd_real size_of(int32_t form, hd_real th)
     return f;
 }
 
+/* HD_SZ_QUADRATIC: the means of the normal equations move on, and f is the root near
+ * the last estimate of dJ/df = 0, J = mean (r - s f - s2 f^2)^2: a cubic, three Newton
+ * steps (from 0 the first is the linear least squares, m[3]/m[0]). */
+static void quadratic_update(hd_size_est *e, const hd_real *s, hd_real r)
+{
+    const hd_real x[5] = {s[0] * s[0], s[0] * s[1], s[1] * s[1], s[0] * r, s[1] * r};
+    hd_real f = e->th;
+    int32_t i;
+    e->n = e->n < 1000000000 ? e->n + 1 : e->n;
+    for (i = 0; i < 5; i++) {
+        e->m[i] += (x[i] - e->m[i]) / (hd_real)e->n;
+    }
+    e->S = e->m[0] * (hd_real)e->n;
+    for (i = 0; i < 3; i++) {
+        /* g = d(J/2)/df with the sign flipped, g' its derivative */
+        const hd_real g = e->m[3] + ((hd_real)2 * e->m[4] - e->m[0]) * f - (hd_real)3 * e->m[1] * f * f -
+                          (hd_real)2 * e->m[2] * f * f * f;
+        const hd_real dg = (hd_real)2 * e->m[4] - e->m[0] - (hd_real)6 * e->m[1] * f - (hd_real)6 * e->m[2] * f * f;
+        hd_real step;
+        if (hd_div(g, dg, (hd_real)1e-30, &step)) {
+            f -= step;
+        }
+    }
+    if (hd_isfinite(f)) {
+        e->th = hd_clamp(f, (hd_real)-1, (hd_real)10);
+    }
+}
+
 /* Fault sizes (hd_system.h, docs/sizes.md): recursive least squares of r = s th over
  * the estimating test's CUSUM run, restarted whenever its T is 0, unless the fault is
  * a confirmed DTC (then the estimate is kept). A size is reported for a fault the
@@ -215,7 +243,7 @@ static void update_sizes(hd_state *st, const hd_ctx *c, hd_output *out)
         const hd_test_state *ts = &st->test[d->test];
         hd_size_est *e = &st->size[d->fault];
         const uint32_t fbit = HD_BIT(d->fault);
-        hd_real s = (hd_real)0;
+        hd_real s[2] = {(hd_real)0, (hd_real)0};
         hd_real r = out->r[d->test];
         if (d->form == HD_SZ_OBSERVER) {
             if (ts->ekf.P > (hd_real)0) { /* the observer has started */
@@ -226,16 +254,18 @@ static void update_sizes(hd_state *st, const hd_ctx *c, hd_output *out)
         }
         if ((out->valid & HD_BIT(d->test)) != 0u) {
             if (!(ts->cusum.T > (hd_real)0) && (st->dtc & fbit) == 0u) {
-                e->th = (hd_real)0; /* a new CUSUM run starts after this sample */
-                e->S = (hd_real)0;
-                e->alarmed = false;
-            } else if (d->regressor(st->cal, c, ts, &r, size_of(d->form, e->th), &s) && hd_isfinite(s) &&
-                       hd_isfinite(r) && s != (hd_real)0) {
-                const hd_real S = e->S + s * s;
-                const hd_real th = e->th + s * (r - s * e->th) / S;
-                if (hd_isfinite(S) && hd_isfinite(th)) {
-                    e->S = S;
-                    e->th = th;
+                (void)memset(e, 0, sizeof *e); /* a new CUSUM run starts after this sample */
+            } else if (d->regressor(st->cal, c, ts, &r, size_of(d->form, e->th), s) && hd_isfinite(s[0]) &&
+                       hd_isfinite(s[1]) && hd_isfinite(r) && s[0] != (hd_real)0) {
+                if (d->form == HD_SZ_QUADRATIC) {
+                    quadratic_update(e, s, r);
+                } else {
+                    const hd_real S = e->S + s[0] * s[0];
+                    const hd_real th = e->th + s[0] * (r - s[0] * e->th) / S;
+                    if (hd_isfinite(S) && hd_isfinite(th)) {
+                        e->S = S;
+                        e->th = th;
+                    }
                 }
             } else {
                 /* no regressor at this sample: the run goes on without it */

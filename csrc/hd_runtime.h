@@ -52,8 +52,10 @@ typedef struct {
 
 /* Least squares of one fault's size over its test's CUSUM run (hd_system.h); read-only. */
 typedef struct {
-    hd_real th;     /* the linear parameter: f (HD_SZ_LINEAR) or 1/(1 + f) - 1 (HD_SZ_RATIO) */
+    hd_real th;     /* f (HD_SZ_LINEAR, _QUADRATIC) or 1/(1 + f) - 1 (HD_SZ_RATIO) */
     hd_real S;      /* sum of s^2 over the run, >= 0 */
+    hd_real m[5];   /* HD_SZ_QUADRATIC: means of s^2, s s2, s2^2, s r, s2 r over the run */
+    int32_t n;      /* HD_SZ_QUADRATIC: samples in the means */
     bool alarmed;   /* the test has alarmed in this run */
 } hd_size_est;
 

@@ -73,11 +73,11 @@ typedef struct {
 
 /* Fault size estimation (docs/sizes.md). The size f of a fault is estimated from the
  * residual r of one test of its signature: a regressor s from the model, such that
- * r = s f (HD_SZ_LINEAR) or r = s (1/(1 + f) - 1) (HD_SZ_RATIO) for a fault of that
+ * r = s f (HD_SZ_LINEAR), r = s (1/(1 + f) - 1) (HD_SZ_RATIO) or r = s f + s2 f^2
+ * (HD_SZ_QUADRATIC; the regressor writes s[0] = s, s[1] = s2) for a fault of that
  * size, and least squares over the test's CUSUM run, the samples since its T was last
  * 0 (the CUSUM's own estimate of the change time). The regressor sees this sample, the
- * test's state after its residual, the residual r and the current size estimate f (for
- * a regressor that depends on the size: the secant s(f) = r(f)/f); it may take out of
+ * test's state after its residual, the residual r and the current size estimate f; it may take out of
  * *r a part the fault moves through the generator's own integrators, computed from
  * known signals (DS3 Test 2's SoC); false: no regressor at this sample.
  * HD_SZ_OBSERVER: the test's observer estimates the fault itself (DS4, hd_ekf.h). */
@@ -87,6 +87,7 @@ typedef bool (*hd_size_fn)(const hd_calib *cal, const hd_ctx *c, const hd_test_s
 #define HD_SZ_LINEAR 0
 #define HD_SZ_RATIO 1
 #define HD_SZ_OBSERVER 2
+#define HD_SZ_QUADRATIC 3
 
 typedef struct {
     int32_t fault;         /* HD_F_x */

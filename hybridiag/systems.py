@@ -47,8 +47,9 @@ class TestSpec:
 
 # How a fault enters the residual of the test that estimates its size (csrc/hd_system.h
 # HD_SZ_x; docs/sizes.md): r = s f ("linear"), r = s (1/(1 + f) - 1) ("ratio"), or the
-# test's own observer estimates it ("observer", DS4).
-SIZE_FORMS = {"linear": "HD_SZ_LINEAR", "ratio": "HD_SZ_RATIO", "observer": "HD_SZ_OBSERVER"}
+# test's own observer estimates it ("observer", DS4), or r = s f + s2 f^2 ("quadratic").
+SIZE_FORMS = {"linear": "HD_SZ_LINEAR", "ratio": "HD_SZ_RATIO", "observer": "HD_SZ_OBSERVER",
+              "quadratic": "HD_SZ_QUADRATIC"}
 SIZES_PER_FRAME = 3  # size estimates per CAN frame (hybridiag.can.dbcgen)
 
 

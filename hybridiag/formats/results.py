@@ -40,6 +40,9 @@ def file_sha256(path: str | os.PathLike) -> str:
     return h.hexdigest()
 
 
+from hybridiag.signals import FAULT_UNITS  # noqa: E402
+
+
 def units_of(columns, dbc: str | os.PathLike | None = None) -> dict[str, str]:
     """Units of result columns: signals from the DBC, Tn = T/J (threshold 1), flags."""
     from hybridiag.can.codec import dbc_path
@@ -66,6 +69,13 @@ def units_of(columns, dbc: str | os.PathLike | None = None) -> dict[str, str]:
             out[c] = "fault names"
         elif c.startswith(("r_", "T_")):
             out[c] = "unit of the test's residual (docs/core.md)"
+        elif c.startswith("est_"):
+            out[c] = "- (relative: the observer's estimate of its fault, docs/ch6.md)"
+        elif c.startswith("size_"):
+            fault = next((f for f in FAULT_UNITS if c.endswith("_" + f)), None)
+            if fault is not None:
+                unit = FAULT_UNITS[fault]
+                out[c] = "- (relative)" if unit == "-" else unit
         elif c in sig_units:
             out[c] = sig_units[c]
     return out
