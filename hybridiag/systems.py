@@ -74,7 +74,7 @@ class SystemSpec:
     path: Path
     machine: str = "dc"          # the electric machine its model is: "dc" (ch. 4-5) or "map" (ch. 6)
     estimates: bool = False      # its tests report an estimate of their fault (est_<sys>_<t>)
-    sizes: tuple["SizeSpec", ...] = ()  # fault size estimators (size_<sys>_<fault>), FAULTS order
+    sizes: tuple[SizeSpec, ...] = ()  # fault size estimators (size_<sys>_<fault>), FAULTS order
     size_pgn: int | None = None  # first PGN of its size frames (HD_<SYS>_S1 ..)
 
     @property
@@ -131,7 +131,8 @@ def _test(name: str, d: dict, system_faults: tuple[str, ...], where: str) -> Tes
     )
 
 
-def _sizes(d, system_faults: tuple[str, ...], tests: tuple[TestSpec, ...], where: str) -> tuple[SizeSpec, ...]:
+def _sizes(d, system_faults: tuple[str, ...], tests: tuple[TestSpec, ...],
+           where: str) -> tuple[SizeSpec, ...]:
     """[sizes]: fault = { test = "tN", form = "linear" | "ratio" | "observer", how = ".." }."""
     where = f"{where} [sizes]"
     if not isinstance(d, dict):
@@ -146,7 +147,8 @@ def _sizes(d, system_faults: tuple[str, ...], tests: tuple[TestSpec, ...], where
         t = by_name.get(v.get("test"))
         if t is None:
             raise InputError(f"{where}: {fault}: test must be one of {', '.join(by_name)}")
-        if fault not in t.faults and v.get("form") != "observer":  # an observer's own fault is not in its signature (Table 6.1)
+        # an observer's own fault is not in its test's signature (Table 6.1)
+        if fault not in t.faults and v.get("form") != "observer":
             raise InputError(f"{where}: {fault}: {t.name} does not react to it (its signature)")
         form = v.get("form")
         if form not in SIZE_FORMS:
@@ -192,7 +194,8 @@ def load_file(path: Path) -> SystemSpec:
     test_specs = tuple(_test(t, v if isinstance(v, dict) else {}, faults, where) for t, v in tests.items())
     sizes = _sizes(d.get("sizes", {}), faults, test_specs, where)
     size_pgn = d.get("size_pgn")
-    if sizes and (isinstance(size_pgn, bool) or not isinstance(size_pgn, int) or not 0xFF00 <= size_pgn <= 0xFFFF):
+    if sizes and (isinstance(size_pgn, bool) or not isinstance(size_pgn, int)
+                  or not 0xFF00 <= size_pgn <= 0xFFFF):
         raise InputError(f"{where}: a system with [sizes] needs size_pgn, a proprietary B PGN 0xFF00..0xFFFF")
     spec = SystemSpec(
         machine=machine, estimates=estimates, sizes=sizes, size_pgn=size_pgn if sizes else None,

@@ -54,8 +54,8 @@ def test_run_columns_and_types(system):
     assert list(out.columns) == ["t"] + d.columns()
     assert len(d.columns()) == 5 * n + len(d.sizes) + 2
     for f in d.sizes:  # a size only with a diagnosis that names its fault
-        named = out[f"diag_{system}"].str.split("|").map(lambda x: f in x) | \
-            out[f"dtc_{system}"].str.split("|").map(lambda x: f in x)
+        named = out[f"diag_{system}"].str.split("|").map(lambda x, f=f: f in x) | \
+            out[f"dtc_{system}"].str.split("|").map(lambda x, f=f: f in x)
         assert not (out[f"size_{system}_{f}"].notna() & ~named).any()
         assert out[f"size_{system}_{f}"].dtype == np.float64
     for t in d.tests:

@@ -10,6 +10,7 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
+from hybridiag.sim import Fault, simulate
 
 from hybridiag import Diagnoser, systems
 from hybridiag.can.codec import Codec
@@ -18,7 +19,6 @@ from hybridiag.errors import InputError
 from hybridiag.nodes.ecu import EcuNode
 from hybridiag.nodes.plant import simulate_frames
 from hybridiag.signals import FAULT_UNITS
-from hybridiag.sim import Fault, simulate
 
 ONSET = 60.0
 # noise-free drives, Table 4.1 sizes: the residual is exactly r = s f (or its ratio or
@@ -80,8 +80,8 @@ def test_estimates_of_the_chapter_4_faults_noise_free(fault):
         err = 100.0 * abs(est[ok[-1]] - size) / abs(size)
         assert err < TOL.get((s, fault), TOL_DEFAULT), f"{s} {fault}: {est[ok[-1]]} vs {size} ({err:.2f} %)"
         # a size only while the diagnosis names the fault or has confirmed it
-        named = v[f"diag_{s}"].str.split("|").map(lambda x: fault in x) | \
-            v[f"dtc_{s}"].str.split("|").map(lambda x: fault in x)
+        named = v[f"diag_{s}"].str.split("|").map(lambda x, f=fault: f in x) | \
+            v[f"dtc_{s}"].str.split("|").map(lambda x, f=fault: f in x)
         assert named.to_numpy()[ok].all()
         checked += 1
     assert checked
@@ -160,11 +160,11 @@ def test_units_and_results_mcap_field_load_by_foxglove_rules(tmp_path):
     with open(path, "rb") as f:
         reader = make_reader(f)
         summary = reader.get_summary()
-        for ch in summary.channels.values():
-            if ch.topic == "/diag/ds3":
-                schema = json.loads(summary.schemas[ch.schema_id].data)
+        for chan in summary.channels.values():
+            if chan.topic == "/diag/ds3":
+                schema = json.loads(summary.schemas[chan.schema_id].data)
                 assert foxglove_fields(schema)["size_ds3_f_b_U_sens_a"] == "number"
-        for _, ch, msg in reader.iter_messages(topics=["/diag/ds3"]):
+        for _, _ch, msg in reader.iter_messages(topics=["/diag/ds3"]):
             got.append(json.loads(msg.data).get("size_ds3_f_b_U_sens_a", math.nan))
     got = np.array(got)
     want = v["size_ds3_f_b_U_sens_a"].to_numpy()

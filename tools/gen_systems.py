@@ -135,7 +135,8 @@ def render_registry_c(specs) -> str:
             lines += [f"static const hd_size_def {s.name}_sizes[{len(s.sizes)}] = {{"]
             for z in s.sizes:
                 fn = "NULL" if z.form == "observer" else size_fn(s.name, z.fault)
-                lines += [f"    /* {z.fault} from {z.test}: {z.how} */" if z.how else f"    /* {z.fault} from {z.test} */",
+                what = f": {z.how}" if z.how else ""
+                lines += [f"    /* {z.fault} from {z.test}{what} */",
                           f"    {{{c_fault(z.fault)}, {s.test_names.index(z.test)}, "
                           f"{registry.SIZE_FORMS[z.form]}, {fn}}},"]
             lines.append("};")

@@ -119,7 +119,8 @@ class CoreNode:
 
         ids = core_systems(lib)
         if system not in ids:
-            raise InputError(f"unknown diagnosis system {system!r} (choose from {', '.join(sorted(ids, key=ids.get))})")
+            choices = ", ".join(sorted(ids, key=ids.get))
+            raise InputError(f"unknown diagnosis system {system!r} (choose from {choices})")
         rc = lib.hd_node_init(self._nd, cfg, self._mx, calib, ids[system])
         if rc != 0:
             raise InputError(f"hd_node_init failed for {system} (code {rc})")
