@@ -12,6 +12,7 @@
 #define HD_SYS_DS4 5 /* Diagnosis system 4, 6.4-6.5, (6.19)-(6.29), Table 6.1 */
 #define HD_N_SYSTEMS 5
 #define HD_MAX_TESTS 6 /* tests of the largest system */
+#define HD_MAX_SIZES 6 /* fault size estimators of the largest table ([sizes]) */
 
 /* Inputs: index of each field of hd_input (hd_input.h), = hybridiag.signals.DIAG_INPUTS.
  * Bit i of hd_input.valid says input i is available. */

@@ -20,9 +20,12 @@ static void reset_tests(hd_state *st)
 {
     int32_t k;
     (void)memset(st->test, 0, sizeof st->test);
-    for (k = 0; k < HD_N_FAULTS; k++) { /* the size of a confirmed DTC is kept */
-        if ((st->dtc & HD_BIT(k)) == 0u) {
+    for (k = 0; k < st->sys->n_sizes; k++) { /* the size of a confirmed DTC is kept */
+        if ((st->dtc & HD_BIT(st->sys->sizes[k].fault)) == 0u) {
             (void)memset(&st->size[k], 0, sizeof st->size[k]);
+            if (st->sys->sizes[k].form == HD_SZ_QUADRATIC) {
+                (void)memset(&st->size_q, 0, sizeof st->size_q);
+            }
         }
     }
     hd_lag_drop(&st->front.Uf_ctrl);
@@ -61,6 +64,7 @@ void hd_clear_dtc(hd_state *st)
 {
     st->dtc = 0u;
     (void)memset(st->size, 0, sizeof st->size); /* the sizes belonged to the cleared DTCs */
+    (void)memset(&st->size_q, 0, sizeof st->size_q);
     st->alone_fault = 0u;
     st->alone_n = 0;
     st->front.in_prev_ok = 0u;  /* the spike rule starts afresh */
@@ -204,21 +208,22 @@ static hd_real size_of(int32_t form, hd_real th)
 /* HD_SZ_QUADRATIC: the means of the normal equations move on, and f is the root near
  * the last estimate of dJ/df = 0, J = mean (r - s f - s2 f^2)^2: a cubic, three Newton
  * steps (from 0 the first is the linear least squares, m[3]/m[0]). */
-static void quadratic_update(hd_size_est *e, const hd_real *s, hd_real r)
+static void quadratic_update(hd_size_est *e, hd_size_quad *q, const hd_real *s, hd_real r)
 {
     const hd_real x[5] = {s[0] * s[0], s[0] * s[1], s[1] * s[1], s[0] * r, s[1] * r};
+    const hd_real *m = q->m;
     hd_real f = e->th;
     int32_t i;
-    e->n = e->n < 1000000000 ? e->n + 1 : e->n;
+    q->n = q->n < COUNT_CAP ? q->n + 1 : q->n;
     for (i = 0; i < 5; i++) {
-        e->m[i] += (x[i] - e->m[i]) / (hd_real)e->n;
+        q->m[i] += (x[i] - q->m[i]) / (hd_real)q->n;
     }
-    e->S = e->m[0] * (hd_real)e->n;
+    e->S = m[0] * (hd_real)q->n;
     for (i = 0; i < 3; i++) {
         /* g = d(J/2)/df with the sign flipped, g' its derivative */
-        const hd_real g = e->m[3] + ((hd_real)2 * e->m[4] - e->m[0]) * f - (hd_real)3 * e->m[1] * f * f -
-                          (hd_real)2 * e->m[2] * f * f * f;
-        const hd_real dg = (hd_real)2 * e->m[4] - e->m[0] - (hd_real)6 * e->m[1] * f - (hd_real)6 * e->m[2] * f * f;
+        const hd_real g = m[3] + ((hd_real)2 * m[4] - m[0]) * f - (hd_real)3 * m[1] * f * f -
+                          (hd_real)2 * m[2] * f * f * f;
+        const hd_real dg = (hd_real)2 * m[4] - m[0] - (hd_real)6 * m[1] * f - (hd_real)6 * m[2] * f * f;
         hd_real step;
         if (hd_div(g, dg, (hd_real)1e-30, &step)) {
             f -= step;
@@ -241,7 +246,7 @@ static void update_sizes(hd_state *st, const hd_ctx *c, hd_output *out)
     for (k = 0; k < sys->n_sizes; k++) {
         const hd_size_def *d = &sys->sizes[k];
         const hd_test_state *ts = &st->test[d->test];
-        hd_size_est *e = &st->size[d->fault];
+        hd_size_est *e = &st->size[k];
         const uint32_t fbit = HD_BIT(d->fault);
         hd_real s[2] = {(hd_real)0, (hd_real)0};
         hd_real r = out->r[d->test];
@@ -255,10 +260,13 @@ static void update_sizes(hd_state *st, const hd_ctx *c, hd_output *out)
         if ((out->valid & HD_BIT(d->test)) != 0u) {
             if (!(ts->cusum.T > (hd_real)0) && (st->dtc & fbit) == 0u) {
                 (void)memset(e, 0, sizeof *e); /* a new CUSUM run starts after this sample */
+                if (d->form == HD_SZ_QUADRATIC) {
+                    (void)memset(&st->size_q, 0, sizeof st->size_q);
+                }
             } else if (d->regressor(st->cal, c, ts, &r, size_of(d->form, e->th), s) && hd_isfinite(s[0]) &&
                        hd_isfinite(s[1]) && hd_isfinite(r) && s[0] != (hd_real)0) {
                 if (d->form == HD_SZ_QUADRATIC) {
-                    quadratic_update(e, s, r);
+                    quadratic_update(e, &st->size_q, s, r);
                 } else {
                     const hd_real S = e->S + s[0] * s[0];
                     const hd_real th = e->th + s[0] * (r - s[0] * e->th) / S;

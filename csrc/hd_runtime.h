@@ -54,10 +54,14 @@ typedef struct {
 typedef struct {
     hd_real th;     /* f (HD_SZ_LINEAR, _QUADRATIC) or 1/(1 + f) - 1 (HD_SZ_RATIO) */
     hd_real S;      /* sum of s^2 over the run, >= 0 */
-    hd_real m[5];   /* HD_SZ_QUADRATIC: means of s^2, s s2, s2^2, s r, s2 r over the run */
-    int32_t n;      /* HD_SZ_QUADRATIC: samples in the means */
     bool alarmed;   /* the test has alarmed in this run */
 } hd_size_est;
+
+/* The normal equations of a system's HD_SZ_QUADRATIC estimator (at most one). */
+typedef struct {
+    hd_real m[5];   /* means of s^2, s s2, s2^2, s r, s2 r over the run */
+    int32_t n;      /* samples in the means */
+} hd_size_quad;
 
 /* Per-test state of a residual generator; read-only for the caller. */
 typedef struct {
@@ -96,7 +100,8 @@ typedef struct {
     hd_front front;                /* the front end of its inputs */
     hd_test_state test[HD_MAX_TESTS];
     uint32_t dtc;                  /* confirmed faults */
-    hd_size_est size[HD_N_FAULTS]; /* fault size estimators, index HD_F_x */
+    hd_size_est size[HD_MAX_SIZES]; /* fault size estimators, in the order of the system's table */
+    hd_size_quad size_q;           /* the normal equations of its quadratic estimator */
     uint32_t alone_fault;          /* fault diagnosed alone at the previous sample, 0 none */
     int32_t alone_n;               /* samples it has been alone, saturating */
 } hd_state;

@@ -99,9 +99,7 @@ def test_fault_free_drive_has_no_size_and_dm11_clears_it():
     d.reset()  # keeps the DTC and its size
     assert math.isfinite(d.step(df.iloc[-1].to_dict())["size_ds1_f_pe"])
     d.clear_dtc()  # DM11: the DTC and its size go
-    fresh = Diagnoser("ds1")
-    fresh.run(df.iloc[:10])
-    assert not math.isfinite(d.step(df.iloc[0].to_dict())["size_ds1_f_pe"])
+    assert not math.isfinite(d.step(df.iloc[-1].to_dict())["size_ds1_f_pe"])
 
 
 def _bus_sizes(codec: Codec, sent: np.ndarray, system: str) -> dict[str, np.ndarray]:

@@ -60,7 +60,9 @@ def render_ids(specs) -> str:
              "/* Diagnosis systems: HD_SYS_x = the id of its declaration, 1 .. HD_N_SYSTEMS. */"]
     lines += [f"#define {c_system(s.name)} {s.id} /* {s.title}, {s.source.split(';')[0]} */" for s in specs]
     lines += [f"#define HD_N_SYSTEMS {len(specs)}",
-              f"#define HD_MAX_TESTS {registry.max_tests(specs)} /* tests of the largest system */", "",
+              f"#define HD_MAX_TESTS {registry.max_tests(specs)} /* tests of the largest system */",
+              f"#define HD_MAX_SIZES {max([len(s.sizes) for s in specs] + [1])} "
+              "/* fault size estimators of the largest table ([sizes]) */", "",
               "/* Inputs: index of each field of hd_input (hd_input.h), = hybridiag.signals.DIAG_INPUTS.",
               " * Bit i of hd_input.valid says input i is available. */"]
     lines += [f"#define {c_input(name)} {i}" for i, (name, _) in enumerate(DIAG_INPUT_DOC)]
