@@ -155,7 +155,7 @@ def _sizes(d, system_faults: tuple[str, ...], tests: tuple[TestSpec, ...],
             raise InputError(f"{where}: {fault}: form must be one of {', '.join(SIZE_FORMS)}")
         out.append(SizeSpec(fault, t.name, form, str(v.get("how", ""))))
     if sum(z.form == "quadratic" for z in out) > 1:
-        raise InputError(f"{where}: at most one quadratic estimator per system (csrc/hd_runtime.h hd_size_quad)")
+        raise InputError(f"{where}: at most one quadratic estimator per system (hd_size_quad)")
     return tuple(sorted(out, key=lambda z: FAULTS.index(z.fault)))
 
 
