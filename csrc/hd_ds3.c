@@ -160,12 +160,20 @@ bool hd_ds3_t6(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool fir
  * drive, not with s): the regressors take n (U_oc(SoC) - U_oc(soc_ctrl)) out of r, the
  * battery controller's SoC standing for the true one. */
 
-/* I_b of Test 2's model (2.25); false as Test 2 is. r loses its SoC part. */
+/* I_b of Test 2's model (2.25); false as Test 2 is. r loses its SoC part. Computed once
+ * per sample for the four regressors of Test 2 (hd_memo sz_*). */
 static bool t2_model(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real *I_b)
 {
-    const hd_real I_em = (c->Uf_ctrl - c->w_em * cal->k_i) / cal->R_em;
-    *r += cal->n_cells * (hd_truck_U_oc(cal, ts->soc) - hd_truck_U_oc(cal, c->x[HD_IN_SOC_CTRL]));
-    return c->Uf_ctrl_ok && hd_div(I_em * c->Uf_ctrl, c->x[HD_IN_U_B_SENS_B], HD_EPS, I_b);
+    hd_memo *m = c->memo;
+    if (m->sz_ts != ts) {
+        const hd_real I_em = (c->Uf_ctrl - c->w_em * cal->k_i) / cal->R_em;
+        m->sz_ts = ts;
+        m->sz_dr = cal->n_cells * (hd_truck_U_oc(cal, ts->soc) - hd_truck_U_oc(cal, c->x[HD_IN_SOC_CTRL]));
+        m->sz_ok = c->Uf_ctrl_ok && hd_div(I_em * c->Uf_ctrl, c->x[HD_IN_U_B_SENS_B], HD_EPS, &m->sz_v);
+    }
+    *r += m->sz_dr;
+    *I_b = m->sz_v;
+    return m->sz_ok;
 }
 
 /* f_em_R: the true I_em = I_em/(1 + f) (4.3b), so dI_b = I_b (1/(1 + f) - 1). */

@@ -364,6 +364,7 @@ void hd_step(hd_state *st, const hd_input *in, hd_output *out)
     hd_memo memo;
     memo.sin_ok = false;
     memo.T_e_ok = false;
+    memo.sz_ts = NULL;
     c.memo = &memo;
     load_inputs(st, in, &c);
     front_end(st, &c);
@@ -387,6 +388,7 @@ int32_t hd_step_all(hd_state *const st[], int32_t n, const hd_input *in, hd_outp
         hd_memo memo; /* sin(alpha), T_e: the same for every system at this sample */
         memo.sin_ok = false;
         memo.T_e_ok = false;
+        memo.sz_ts = NULL;
         c.memo = &memo;
         load_inputs(st[0], in, &c);
         front_end(st[0], &c);

@@ -21,6 +21,10 @@ typedef struct {
     bool T_e_ok;
     hd_real T_e_w;      /* engine speed of the cached T_e */
     hd_real T_e;        /* hd_truck_T_e(ice_ctrl, T_e_w) */
+    const hd_test_state *sz_ts; /* the test whose size regressors share sz_* (NULL: none) */
+    bool sz_ok;         /* its shared model exists at this sample */
+    hd_real sz_dr;      /* what its regressors take out of r */
+    hd_real sz_v;       /* a model quantity they share (DS3 Test 2: its I_b) */
 } hd_memo;
 
 /* What the runtime knows at a sample, shared by every test of the system. */
