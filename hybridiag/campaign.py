@@ -259,14 +259,16 @@ def size_markdown(table: pd.DataFrame) -> str:
     f = table[table.fault != "none"]
     cycles = list(dict.fromkeys(f.cycle))
     head = "| system | fault | true size | " + " | ".join(
-        f"{c}: runs with an estimate, mean / max error [%]" for c in cycles) + " |"
-    lines = [head, "|---|---|---|" + "---|" * len(cycles)]
+        f"{c}: runs with an estimate, mean / max error [%]" for c in cycles) + " | all runs: mean / max [%] |"
+    lines = [head, "|---|---|---|" + "---|" * (len(cycles) + 1)]
     for (s, fault), g in f.groupby(["system", "fault"], sort=False):
         cells = []
         for c in cycles:
             h = g[g.cycle == c]
             e = h.size_err.abs().dropna()
             cells.append(f"{len(e)}/{len(h)}" + (f", {e.mean():.2f} / {e.max():.2f}" if len(e) else ", none"))
+        e = g.size_err.abs().dropna()
+        cells.append(f"{e.mean():.2f} / {e.max():.2f}" if len(e) else "none")
         true = g.size_true.dropna()
         lines.append(f"| {s} | {fault} | {true.iloc[0]:g} | " + " | ".join(cells) + " |" if len(true)
                      else f"| {s} | {fault} | | " + " | ".join(cells) + " |")
