@@ -48,7 +48,7 @@
 #include "hd_sampler.h"
 #include "hd_runtime.h"
 
-#define HD_NODE_MAX_OUT 4       /* verdict messages of one system */
+#define HD_NODE_MAX_OUT 6       /* verdict messages of one system: test and size frames */
 #define HD_NODE_MAX_OUT_SIG 16  /* signals of one verdict message */
 #define HD_NODE_QUEUE 64        /* events (samples, DM11) between rx and task */
 #define HD_NODE_SMP_CAP 48      /* samples one frame may close: cfg.smp.max_gap <= 45 Ts */

@@ -36,6 +36,8 @@ bool hd_ds3_t4(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool fir
 bool hd_ds3_t5(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r);
 bool hd_ds3_t6(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r);
 void hd_ds3_t6_track(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts);
+bool hd_ds3_t7(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r);
+void hd_ds3_t7_track(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts);
 bool hd_ds3_s_em_R(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s);
 bool hd_ds3_s_pe(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s);
 bool hd_ds3_s_b_sc(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s);

@@ -50,7 +50,7 @@ class Sampler:
         self.k_open = 0
         self.seen = 0                                    # bitmask of inputs seen in the open window
         self.align = align
-        self.align_tol = len(self.inputs) * cd.STAGGER if align_tol is None else float(align_tol)
+        self.align_tol = 1.5 * cd.STAGGER if align_tol is None else float(align_tol)
         self.align_lag = min(float(align_lag), self.timeout)
         self.last_v = {c: np.nan for c in signals}
         self.last_t = {c: -np.inf for c in signals}
@@ -58,6 +58,7 @@ class Sampler:
         self.prev_t = {c: -np.inf for c in signals}
         self.last_cnt: dict[int, int] = {}
         self.last_msg_k: dict[int, int] = {}
+        self.nonempty: set[int] = set()                  # the last windows that had input frames
         self.last_frame_t = -np.inf
         self.stats = SamplerStats(lost={m.name: 0 for m in self.inputs},
                                   received={m.name: 0 for m in self.inputs})
@@ -100,6 +101,7 @@ class Sampler:
         self.prev_t = {c: -np.inf for c in self.prev_t}
         self.last_cnt.clear()
         self.last_msg_k.clear()
+        self.nonempty = set()
         return out
 
     def flush(self) -> pd.DataFrame:
@@ -167,8 +169,10 @@ class Sampler:
                 w = np.minimum(w, len(wins) - 1)
                 hit = (wins[w] == ks) & (comp[w] < len(k))
                 t_close[hit] = t[comp[w[hit]]]
-        per_msg = self._per_message(dec, use, j, k, t)
+        wins = set(np.unique(k).tolist()) | self.nonempty
+        per_msg = self._per_message(dec, use, j, k, t, wins)
         self._count_missing(ks, k, j)
+        self.nonempty = set(sorted(wins)[-2:])
         out = self._table(ks, per_msg, t_close)
         self.k_open = k_end
         self.seen = 0 if k_end > k_last else mask_last
@@ -232,7 +236,8 @@ class Sampler:
             k = np.maximum.accumulate(k + shift)
 
     def _per_message(self, dec: cd.Decoded, use: np.ndarray, j: np.ndarray, k: np.ndarray,
-                     t: np.ndarray) -> dict[int, tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]]:
+                     t: np.ndarray, nonempty: set[int]
+                     ) -> dict[int, tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]]:
         """Per input message: (window, time, values) of its used frames; counts lost frames."""
         out = {}
         pos_in_use = np.full(len(dec.status), -1, dtype=np.int64)
@@ -262,6 +267,15 @@ class Sampler:
                 nstep = d + 16 * np.round((steps - d) / 16.0).astype(np.int64)
                 self.stats.lost[m.name] += int(np.sum(np.maximum(nstep - 1, 0)))
                 self.last_cnt[m.index] = int(c[-1])
+            elif prev_k is not None or len(kk) > 1:
+                # a window skipped, not lost: the next frame two windows on, < 1.5 Ts later
+                # (the window between had input frames, so it was counted as missing)
+                first = m.signals[0].name
+                tt = t[q]
+                prev_t = np.concatenate([[self.last_t[first]], tt[:-1]]) if prev_k is not None else tt[:-1]
+                cur_k, cur_t = (kk, tt) if prev_k is not None else (kk[1:], tt[1:])
+                skip = (steps == 2) & np.isin(cur_k - 1, list(nonempty)) & (cur_t - prev_t < 1.5 * self.Ts)
+                self.stats.lost[m.name] -= int(np.count_nonzero(skip))
             self.last_msg_k[m.index] = int(kk[-1])
         return out
 
@@ -300,9 +314,20 @@ class Sampler:
         tau = np.min(fresh_t, axis=0) if n else np.zeros(0)
         any_fresh = np.isfinite(tau)
         tau = np.where(tau < b - self.align_lag, b - self.align_lag, tau)
+        # the burst at tau: last frames that follow tau one after another <= align_tol apart
+        if n:
+            cand = np.sort(np.array([np.where(~st & (tl >= tau), tl, np.inf) for _, tl, _, _, st in msg]),
+                           axis=0)
+            with np.errstate(invalid="ignore"):  # inf - inf: no message there, not in the burst
+                gap = cand - np.vstack([tau[None, :], cand[:-1]])
+            gaps_ok = np.logical_and.accumulate(gap <= self.align_tol, axis=0)
+            edge = np.max(np.where(gaps_ok, cand, -np.inf), axis=0)
+        else:
+            edge = np.zeros(0)
         cols: dict[str, np.ndarray] = {}
         for m, tl, tp, vals, stale in msg:
-            use = (any_fresh & ~stale & np.isfinite(tp) & (tl - tau > self.align_tol) & (tp < tl)
+            burst = (tl >= tau) & (tl <= edge)
+            use = (any_fresh & ~stale & np.isfinite(tp) & (tl > tau) & ~burst & (tp < tl)
                    if self.align and n else np.zeros(n, dtype=bool))
             with np.errstate(invalid="ignore", divide="ignore"):
                 w = np.where(tau > tp, (tau - tp) / (tl - tp), 0.0)
