@@ -211,6 +211,8 @@ bool hd_ds3_t7(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool fir
     }
     hd_gen_fuel_advance(cal, c, ts, c->u_gb * w);
     hd_gen_soc_advance(cal, ts, I_b);
+    return true;
+}
 
 /* Fault size regressors of Tests 1 and 2 (hd_system.h, docs/sizes.md). Test 2 is
  * r = U_b,sens,b - n (U_oc(SoC) - R_b I_b) with the model's I_b = I_em U~_em/U_b,sens,b:
