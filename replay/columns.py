@@ -85,6 +85,8 @@ class Verdicts:
             for q in ("r", "T", "Tn", "valid", "alarm") + (("est",) if d.estimates else ()):
                 for i, test in enumerate(d.tests[:m]):
                     self._cols[f"{q}_{s}_{test}"] = (q, d, out, i)
+            for k, fault in enumerate(d.sizes):  # fault size estimates (docs/sizes.md)
+                self._cols[f"size_{s}_{fault}"] = ("size", d, out, k)
             self._cols[f"diag_{s}"] = ("diag", d, out)
             self._cols[f"dtc_{s}"] = ("dtc", d, out)
         self.columns = list(self._cols)
@@ -99,7 +101,9 @@ class Verdicts:
         b = self._blocks.get(key)
         if b is None:
             m = d._n
-            if q in ("valid", "alarm"):
+            if q == "size":
+                b = d._size_block(out)  # float64, NaN where the core has no estimate
+            elif q in ("valid", "alarm"):
                 bits = out[q]
                 b = ((bits[None, :] >> np.arange(m, dtype=np.uint32)[:, None]) & np.uint32(1)).astype(bool)
             else:
@@ -122,6 +126,12 @@ class Verdicts:
 
             def get(dt, q=q, d=d, out=out, i=i):  # hd_real: float32 unless a double core
                 return self._block(q, d, out)[i].astype(_F64 if dt is None else dt, copy=False)
+            return Column(get, _F64, n)
+        if q == "size":
+            _, d, out, k = spec
+
+            def get(dt, d=d, out=out, k=k):
+                return self._block("size", d, out)[k].astype(_F64 if dt is None else dt, copy=False)
             return Column(get, _F64, n)
         if q in ("valid", "alarm"):
             _, d, out, i = spec
