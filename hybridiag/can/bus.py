@@ -180,3 +180,154 @@ def send_all(bus: can.BusABC, msgs: list[can.Message], retry_s: float = 2.0) -> 
                     raise InputError(f"CAN send failed: {e}") from None
                 time.sleep(0.0005)
     return len(msgs)
+
+
+# ---- frame arrays on and off a bus ---------------------------------------------------------
+class FrameIO:
+    """Frame arrays (:mod:`.frames`) from and onto a python-can bus, in batches.
+
+    The generic path goes through ``can.Message`` (``bus.recv``/``bus.send``); a
+    SocketCAN bus opened by python-can gets :class:`SocketcanFrameIO`, which reads and
+    writes the raw ``struct can_frame`` bytes of that same socket (python-can set it up:
+    channel, filters in the kernel, SO_TIMESTAMPNS, FD mode).
+    """
+
+    def __init__(self, bus: can.BusABC):
+        self.bus = bus
+
+    def recv(self, timeout: float, max_n: int = 8192) -> np.ndarray:
+        """Wait up to ``timeout`` s for a frame, then take what is queued (at most max_n)."""
+        msg = self.bus.recv(timeout=timeout)
+        if msg is None:
+            return fr.empty(0)
+        batch = [msg]
+        while len(batch) < max_n:
+            m = self.bus.recv(timeout=0.0)
+            if m is None:
+                break
+            batch.append(m)
+        return messages_to_frames(batch)
+
+    def send(self, frames: np.ndarray, retry_s: float = 2.0) -> int:
+        return send_all(self.bus, frames_to_messages(frames), retry_s=retry_s)
+
+
+_CAN_EFF, _CAN_RTR, _CAN_ERR = 0x80000000, 0x40000000, 0x20000000
+_CAN_MTU, _CANFD_MTU = 16, 72
+_FD_LEN = np.array([next(v for v in (0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64, 255) if v >= i)
+                    for i in range(256)], dtype=np.uint8)
+
+
+class SocketcanFrameIO(FrameIO):
+    """SocketCAN without a ``can.Message`` per frame: python-can's per-frame path
+    (select, recvmsg, dissect, Message, enum flags) costs about 1 ms a frame on the
+    emulated CPU of ``vcan-vm``, more than the node's whole budget at 720 frames/s.
+    Here one ``recvmsg`` per frame, decoded in numpy per batch; the timestamps are the
+    kernel's SO_TIMESTAMPNS, computed as python-can computes them (s + ns * 1e-9), so
+    both paths give the same arrays (tests/test_can_bus.py)."""
+
+    def __init__(self, bus: can.BusABC):
+        super().__init__(bus)
+        import select
+
+        self.sock: socket.socket = bus.socket
+        self._select = select.select
+        self._anc = socket.CMSG_SPACE(16)
+
+    def recv(self, timeout: float, max_n: int = 8192) -> np.ndarray:
+        sock = self.sock
+        try:
+            if not self._select([sock], [], [], timeout)[0]:
+                return fr.empty(0)
+        except OSError as e:
+            raise InputError(f"CAN receive failed: {e.strerror or e}") from None
+        raw, stamps = [], []
+        flags = socket.MSG_DONTWAIT
+        while len(raw) < max_n:
+            try:
+                cf, anc, _f, _a = sock.recvmsg(_CANFD_MTU, self._anc, flags)
+            except BlockingIOError:
+                break
+            except OSError as e:
+                raise InputError(f"CAN receive failed: {e.strerror or e}") from None
+            raw.append(cf)
+            stamps.append(anc[0][2] if anc else b"\0" * 16)
+        return decode_can_frames(raw, stamps)
+
+    def send(self, frames: np.ndarray, retry_s: float = 2.0) -> int:
+        import time
+
+        buf = encode_can_frames(frames)
+        mv = memoryview(buf)
+        sock = self.sock
+        for i in range(len(frames)):
+            deadline = None
+            while True:
+                try:
+                    sock.send(mv[_CAN_MTU * i: _CAN_MTU * (i + 1)])
+                    break
+                except OSError as e:  # ENOBUFS / EAGAIN: the transmit queue is full; wait it out
+                    deadline = deadline or time.monotonic() + retry_s
+                    if time.monotonic() > deadline:
+                        raise InputError(f"CAN send failed: {e.strerror or e}") from None
+                    time.sleep(0.0005)
+        return len(frames)
+
+
+def frame_io(bus: can.BusABC) -> FrameIO:
+    """The fastest faithful frame I/O for ``bus`` (see :class:`FrameIO`)."""
+    if bus_kind(bus) == "socketcan" and isinstance(getattr(bus, "socket", None), socket.socket) \
+            and getattr(bus, "channel", "") and hasattr(socket, "CMSG_SPACE"):
+        return SocketcanFrameIO(bus)
+    return FrameIO(bus)
+
+
+def decode_can_frames(raw: list[bytes], stamps: list[bytes]) -> np.ndarray:
+    """``struct can_frame`` / ``canfd_frame`` bytes and their ``struct timespec`` ->
+    FRAME_DTYPE, as python-can's ``capture_message`` + :func:`messages_to_frames` give."""
+    n = len(raw)
+    f = fr.empty(n)
+    if n == 0:
+        return f
+    ts = np.frombuffer(b"".join(s[:16].ljust(16, b"\0") for s in stamps), dtype="<i8").reshape(n, 2)
+    f["t"] = ts[:, 0].astype(np.float64) + ts[:, 1].astype(np.float64) * 1e-9
+    fd = np.fromiter((len(c) == _CANFD_MTU for c in raw), dtype=bool, count=n)
+    head = np.frombuffer(b"".join(c[:16].ljust(16, b"\0") for c in raw), dtype=np.uint8).reshape(n, 16)
+    cid = head[:, :4].copy().view("<u4").reshape(n)
+    ext = (cid & _CAN_EFF) != 0
+    f["id"] = np.where(ext, cid & 0x1FFFFFFF, cid & 0x7FF)
+    f["ext"] = ext
+    f["flags"] = (np.where(cid & _CAN_ERR, fr.FLAG_ERROR, 0) | np.where(cid & _CAN_RTR, fr.FLAG_REMOTE, 0)
+                  | np.where(fd, fr.FLAG_FD, 0)).astype(np.uint8)
+    size = _FD_LEN[head[:, 4]]  # python-can rounds a length up to a valid (FD) length
+    len8 = head[:, 7]
+    f["dlc"] = np.where(~fd & (size == 8) & (len8 > 8) & (len8 <= 15), len8, size)  # len8_dlc
+    data = head[:, 8:16].copy()
+    data[np.arange(8)[None, :] >= np.minimum(size, 8)[:, None]] = 0  # python-can keeps data[:len]
+    data[(cid & _CAN_RTR) != 0] = 0  # and none of a remote frame
+    f["data"] = data
+    return f
+
+
+def encode_can_frames(f: np.ndarray) -> bytes:
+    """FRAME_DTYPE -> classic ``struct can_frame`` bytes, as python-can's
+    ``build_can_frame`` packs :func:`frames_to_messages`' messages."""
+    n = len(f)
+    out = np.zeros((n, _CAN_MTU), dtype=np.uint8)
+    if n == 0:
+        return out.tobytes()
+    flags = f["flags"]
+    err = (flags & fr.FLAG_ERROR) != 0
+    ext = f["ext"].astype(bool)
+    cid = np.where(ext, (f["id"] & 0x1FFFFFFF) | _CAN_EFF, f["id"] & 0x7FF).astype(np.uint32)
+    cid = np.where((flags & fr.FLAG_REMOTE) != 0, cid | _CAN_RTR, cid)
+    cid = np.where(err, np.uint32(_CAN_ERR | _CAN_EFF), cid).astype("<u4")  # a bare Message is extended
+    dlc = np.where(err, 0, np.minimum(f["dlc"], 8)).astype(np.uint8)
+    out[:, :4] = cid.view(np.uint8).reshape(n, 4)
+    out[:, 4] = dlc
+    out[:, 7] = dlc  # len8_dlc, as python-can packs msg.dlc
+    data = f["data"].copy()
+    data[np.arange(8)[None, :] >= dlc[:, None]] = 0
+    data[(flags & fr.FLAG_REMOTE) != 0] = 0  # a remote Message carries no data
+    out[:, 8:16] = data
+    return out.tobytes()

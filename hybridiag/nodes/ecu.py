@@ -31,7 +31,7 @@ import numpy as np
 import pandas as pd
 
 from ..can import frames as fr
-from ..can.bus import bus_kind, frames_to_messages, messages_to_frames, send_all
+from ..can.bus import bus_kind, frame_io
 from ..can.codec import Codec
 from ..can.j1939 import SA_ECU
 from ..can.node import DEFAULT_DEADLINE, ECU_DELAY, CoreNode, NodeStats
@@ -138,6 +138,7 @@ class EcuRunner:
         self.cpu_s = 0.0  # thread CPU time spent on the received frames: node + sending
         self.error: BaseException | None = None
         self._virtual = bus_kind(bus) == "virtual"
+        self.io = frame_io(bus)
         self.ros2 = False       # --frames ros2: the record's MCAP as ROS 2 can_msgs/Frame
         self.meta: dict | None = None  # provenance for the verdict file
 
@@ -150,23 +151,16 @@ class EcuRunner:
             self.close()
 
     def _loop(self) -> None:
-        bus, node = self.bus, self.node
+        io, node = self.io, self.node
         last_rx = time.monotonic()  # idle since listening began, until a frame comes
         while not self.stop.is_set():
-            msg = bus.recv(timeout=0.02)
-            if msg is None:
+            frames = io.recv(0.02, self.max_batch)
+            if not len(frames):
                 if self.idle_stop is not None and time.monotonic() - last_rx > self.idle_stop:
                     break
                 continue
             t_wall = time.monotonic()
             last_rx = t_wall
-            batch = [msg]
-            while len(batch) < self.max_batch:
-                m = bus.recv(timeout=0.0)
-                if m is None:
-                    break
-                batch.append(m)
-            frames = messages_to_frames(batch)
             frames["t"] = quantise_us(frames["t"])
             self.received += len(frames)
             self._rx.append(frames)
@@ -187,7 +181,7 @@ class EcuRunner:
             out = out.copy()
             out["t"] = time.time()  # what the kernel would stamp; the record says when we sent
         self._tx.append(out)
-        send_all(self.bus, frames_to_messages(out))
+        self.io.send(out)
 
     def close(self) -> None:
         if getattr(self, "_closed", False):

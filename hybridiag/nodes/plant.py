@@ -24,7 +24,7 @@ import numpy as np
 import pandas as pd
 
 from ..can import j1939
-from ..can.bus import bus_kind, frames_to_messages, send_all
+from ..can.bus import bus_kind, frame_io
 from ..can.codec import TS, Codec
 from ..errors import HybridiagError
 from ..params import load as load_params
@@ -134,6 +134,7 @@ class PlantNode:
         verdict_pgns = [m.pgn for m in self.codec.messages if m.name.endswith("_A") and m.sender == "HD_ECU"]
         self._verdict_pgns = set(verdict_pgns)
         self._virtual = bus_kind(bus) == "virtual"
+        self._io = frame_io(bus)
         self.send_times: list[float] = []   # wall time each row (sample or bin) went out (monotonic)
 
     def _count_verdicts(self, timeout: float) -> int:
@@ -180,7 +181,7 @@ class PlantNode:
             if not self._virtual:
                 row = row.copy()
                 row["t"] = time.time()
-            send_all(self.bus, frames_to_messages(row))
+            self._io.send(row)
             self.send_times.append(time.monotonic())
             if k != last_k:
                 self.stats.samples += 1
