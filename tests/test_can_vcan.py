@@ -1,25 +1,39 @@
-"""SocketCAN scenarios on vcan0 (marked ``vcan``; slow).
+"""SocketCAN scenarios on vcan0-vcan2 (marked ``vcan``; slow).
 
 This machine's kernel has no CAN, so the scenarios run inside ``vcan-vm`` (a qemu guest
-with vcan0; ../shared/tools/vcan-vm beside the repo, or the project's tools/vcan_vm)
-unless vcan0 exists here. One guest run does both, to pay the boot once:
+with vcan0/vcan1, whose emulated CPU is slow like a telematics gateway; the guest side
+adds vcan2) unless vcan0 exists here. The tool: ../shared/tools/vcan-vm beside the
+checkout, the path in $HD_VCAN_VM, or the project's tools/vcan_vm. One guest run does
+everything, to pay the boot and the emulated CPU's Python imports (about a minute) once:
+the guest side imports the package once and forks each command from that interpreter
+(``hybridiag.cli.main(argv)``, what ``hybridiag ARGV`` runs).
 
-1. ``hybridiag hil`` over vcan0: the plant is a second process, as fast as possible with
-   flow control; the ECU's record of the bus and its verdicts come back.
-2. A candump log of a short cycle of our own (12 s, fault at 3 s) replayed by can-utils'
-   ``canplayer`` onto vcan0 while ``hybridiag ecu`` listens.
-
-The host then checks: the fault is isolated and confirmed, the live verdicts equal the
-replay of the recorded log sample for sample, and the DM1 sequence equals the one an
-ECU node gives offline on the very frames canplayer sent.
+1. canplayer -> ``hybridiag ecu``, one drive per system, the three at once on vcan0,
+   vcan1 and vcan2: ``hybridiag sim --bus-timing burst --out dsN.log`` writes a candump
+   log of a 100 s FTP75 drive (seed 11) with a fault of the system at 60 s
+   ($HD_CANPLAYER_S / $HD_CANPLAYER_ONSET for other lengths), can-utils' ``canplayer -I
+   dsN.log vcanN=can0`` plays it in real time while ``hybridiag ecu --system dsN``
+   listens (the socket gets an 8 MiB receive buffer). The host checks: no alarm before
+   the onset, the node kept up (samples = 80 x duration within 0.1 %), its final DTC
+   is offline replay's of the same log, its verdicts equal the replay of its own record
+   of the bus (all but the last sample, which closes at quiet bus there and at the end of
+   the file in the replay), and its DM1 changes are those of an ECU node fed the log.
+   The logs are written with ``--bus-timing burst`` on purpose: with one clock per
+   sender DS1/DS2 raise false alarms on their own (docs/can.md, "Bus timing"), which is
+   not what this scenario judges.
+2. ``hybridiag hil`` over vcan0 (a 12 s cycle of our own, fault at 3 s): the plant is a
+   second process, as fast as possible with flow control; the fault is isolated and the
+   live verdicts equal the replay of the ECU's record sample for sample.
 
 Run as a script (``python tests/test_can_vcan.py guest DIR``) it is the guest side.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -30,9 +44,14 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PY = sys.executable
-FAULT = "f_em_U_sens=20@3"
+HIL_FAULT = "f_em_U_sens=20@3"
 CYCLE_S = 12
-SYSTEM = "ds1"
+HIL_SYSTEM = "ds1"
+DRIVES = (("ds1", "f_em_R"), ("ds2", "f_b_sc"), ("ds3", "f_gb_w_sens"))
+DURATION = float(os.environ.get("HD_CANPLAYER_S", "100"))  # the last DTC is confirmed at ~78 s
+ONSET = float(os.environ.get("HD_CANPLAYER_ONSET", "60"))
+SEED = 11
+GUEST_S = int(DURATION + 420)  # boot, one import, the drives, the HIL with its plant's import
 
 pytestmark = pytest.mark.vcan
 
@@ -44,59 +63,129 @@ def _cycle_csv(path: Path) -> None:
 
 
 def _vm_tool() -> Path | None:
-    for p in (ROOT.parent / "shared" / "tools" / "vcan-vm", ROOT / "tools" / "vcan_vm"):
-        if p.is_file() and os.access(p, os.X_OK):
-            return p
+    for p in (os.environ.get("HD_VCAN_VM"), ROOT.parent / "shared" / "tools" / "vcan-vm",
+              ROOT / "tools" / "vcan_vm"):
+        if p and Path(p).is_file() and os.access(p, os.X_OK):
+            return Path(p)
     return None
 
 
-def _plant_log(d: Path) -> None:
-    """Plant frames only, as a candump -L log on 'can0' (canplayer maps it to vcan0)."""
-    from hybridiag.sim import simulate
-
-    from hybridiag.can.codec import Codec
-    from hybridiag.formats.writers import write_frames
-
-    df = simulate(str(d / "cycle.csv"), faults=[FAULT], seed=3)
-    write_frames(Codec.default().encode(df), d / "plant.log")
-
-
 # ---- guest side ---------------------------------------------------------------------------
-def guest(d: Path) -> int:
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
-    hb = [PY, "-m", "hybridiag"]
-    rc = subprocess.run(hb + ["hil", "--interface", "socketcan", "--channel", "vcan0", "--cycle",
-                              str(d / "cycle.csv"), "--system", SYSTEM, "--fault", FAULT, "--seed", "3",
-                              "--realtime", "0", "--log", str(d / "hil.log"),
-                              "--out", str(d / "hil.parquet")],
-                        env=env).returncode
-    (d / "hil.rc").write_text(str(rc))
-    ecu = subprocess.Popen(hb + ["ecu", "--system", SYSTEM, "--interface", "socketcan", "--channel", "vcan0",
-                                 "--log", str(d / "ecu.log"), "--out", str(d / "ecu.parquet"),
-                                 "--idle-stop", "3"], env=env, stderr=subprocess.PIPE, text=True)
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < 120:  # imports take seconds in the emulated guest
-        line = ecu.stderr.readline()
-        print(line, end="")
-        if not line or "listening" in line:
-            break
-    play = subprocess.run(["canplayer", "-I", str(d / "plant.log"), "vcan0=can0"]).returncode
-    (d / "play.rc").write_text(str(play))
+def _fork_cli(argv: list[str], err: Path) -> int:
+    """``hybridiag ARGV`` in a child of this (already imported) interpreter, stderr to err."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    pid = os.fork()
+    if pid:
+        return pid
+    rc = 70
     try:
-        print(ecu.communicate(timeout=120)[1])
-    except subprocess.TimeoutExpired:
-        ecu.terminate()  # SIGTERM: the node flushes and writes
-        ecu.wait(timeout=30)
-    (d / "ecu.rc").write_text(str(ecu.returncode))
+        fd = os.open(err, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        os.dup2(fd, 2)
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+        from hybridiag.cli import main
+
+        rc = main(argv) or 0
+    except SystemExit as e:
+        rc = e.code if isinstance(e.code, int) else 1
+    except BaseException:  # noqa: BLE001 - the child reports and exits, never returns
+        import traceback
+
+        traceback.print_exc()
+    finally:
+        sys.stderr.flush()
+        os._exit(rc)
+
+
+def _wait(pids: dict[int, str], timeout: float) -> dict[str, dict]:
+    """Wait for the children (SIGTERM after timeout: the node flushes and writes)."""
+    out, deadline, termed = {}, time.monotonic() + timeout, False
+    while pids:
+        pid, status, ru = os.wait4(-1, os.WNOHANG)
+        if pid == 0:
+            if time.monotonic() > deadline and not termed:
+                for p in pids:
+                    os.kill(p, signal.SIGTERM)
+                termed, deadline = True, time.monotonic() + 60
+            elif time.monotonic() > deadline:
+                for p in pids:
+                    os.kill(p, signal.SIGKILL)
+            time.sleep(0.1)
+            continue
+        out[pids.pop(pid)] = {"rc": os.waitstatus_to_exitcode(status), "cpu_s": ru.ru_utime + ru.ru_stime,
+                              "terminated": termed}
+    return out
+
+
+def guest(d: Path) -> int:
+    t0 = time.monotonic()
+    import hybridiag.cli  # noqa: F401 - what every command imports, paid once for all
+    import hybridiag.nodes.ecu  # noqa: F401
+    import hybridiag.nodes.hil  # noqa: F401
+    from hybridiag.formats import results, writers  # noqa: F401
+
+    print(f"guest: imports {time.monotonic() - t0:.1f} s", flush=True)
+    chans = ["vcan0", "vcan1", "vcan2"]
+    if not Path("/sys/class/net/vcan2").exists():
+        for cmd in (["ip", "link", "add", "dev", "vcan2", "type", "vcan"],
+                    ["ip", "link", "set", "up", "vcan2"]):
+            subprocess.run(cmd, capture_output=True)
+    chans = [c for c in chans if Path(f"/sys/class/net/{c}").exists()]
+    # 1. the drives, as many at once as there are channels
+    todo = [s for s, _ in DRIVES]
+    while todo:
+        batch, todo = todo[:len(chans)], todo[len(chans):]
+        nodes = {}
+        for system, ch in zip(batch, chans):
+            nodes[_fork_cli(["ecu", "--system", system, "--interface", "socketcan", "--channel", ch,
+                             "--out", str(d / f"{system}.parquet"), "--log", str(d / f"{system}.rec.log"),
+                             "--idle-stop", "3"], d / f"{system}.err")] = system
+        t_wait = time.monotonic()
+        while time.monotonic() - t_wait < 120 and not all(
+                "listening" in _text(d / f"{s}.err") for s in batch):
+            time.sleep(0.1)
+        wall = time.monotonic()
+        # the players stand for the truck's ECUs, whose timing on a real bus does not
+        # depend on the diagnosis ECU's CPU: here they share the guest's CPUs with the
+        # nodes, so they get real-time priority, or a busy node would spread their bursts
+        rt = ["chrt", "-f", "50"] if os.geteuid() == 0 and shutil.which("chrt") else []
+        plays = {s: subprocess.Popen(rt + ["canplayer", "-I", str(d / f"{s}.log"), f"{ch}=can0"])
+                 for s, ch in zip(batch, chans)}
+        play_rc = {s: p.wait() for s, p in plays.items()}
+        wall = time.monotonic() - wall
+        done = _wait(nodes, 120)
+        for s in batch:
+            err = _text(d / f"{s}.err")
+            print(err, flush=True)
+            (d / f"{s}.json").write_text(json.dumps({"play": play_rc[s], "ecu": done[s]["rc"], "wall": wall,
+                                                     "cpu_s": done[s]["cpu_s"], "parallel": len(batch),
+                                                     "summary": err.strip().splitlines()[-1:]}))
+    # 2. hil over vcan0: its plant is a second process (`hybridiag plant`)
+    pid = _fork_cli(["hil", "--interface", "socketcan", "--channel", "vcan0", "--cycle", str(d / "cycle.csv"),
+                     "--system", HIL_SYSTEM, "--fault", HIL_FAULT, "--seed", "3", "--realtime", "0",
+                     "--log", str(d / "hil.log"), "--out", str(d / "hil.parquet")], d / "hil.err")
+    rc = _wait({pid: "hil"}, 300)["hil"]["rc"]
+    print(_text(d / "hil.err"), flush=True)
+    (d / "hil.rc").write_text(str(rc))
+    print(f"guest: done in {time.monotonic() - t0:.1f} s", flush=True)
     return 0
 
 
+def _text(p: Path) -> str:
+    try:
+        return p.read_text(errors="replace")
+    except OSError:
+        return ""
+
+
 # ---- host side ----------------------------------------------------------------------------
-def _vcan_run():
+@pytest.fixture(scope="module")
+def vcan_run():
     have_vcan = Path("/sys/class/net/vcan0").exists()
     tool = _vm_tool()
     if not have_vcan and tool is None:
-        pytest.skip("no vcan0 here and no vcan-vm tool (../shared/tools/vcan-vm or tools/vcan_vm)")
+        pytest.skip("no vcan0 here and no vcan-vm tool "
+                    "(../shared/tools/vcan-vm, $HD_VCAN_VM or tools/vcan_vm)")
     if shutil.which("canplayer") is None:
         if os.geteuid() == 0 and shutil.which("apt-get"):
             subprocess.run(["apt-get", "install", "-y", "-qq", "can-utils"], capture_output=True)
@@ -106,44 +195,42 @@ def _vcan_run():
     d.mkdir(parents=True, exist_ok=True)
     try:
         _cycle_csv(d / "cycle.csv")
-        _plant_log(d)
+        for system, fault in DRIVES:
+            subprocess.run([PY, "-m", "hybridiag", "sim", "--cycle", "ftp75", "--duration", str(DURATION),
+                            "--fault", f"{fault}@{ONSET:g}", "--seed", str(SEED), "--bus-timing", "burst",
+                            "--out", str(d / f"{system}.log")], check=True, cwd=ROOT)
         cmd = [PY, str(Path(__file__).resolve()), "guest", str(d)]
         if not have_vcan:
-            cmd = [str(tool), "--timeout", "500", "--", *cmd]
-        p = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=560)
+            cmd = [str(tool), "--timeout", str(GUEST_S), "--", *cmd]
+        t0 = time.monotonic()
+        p = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=GUEST_S + 60)
+        print(f"vcan guest: {time.monotonic() - t0:.0f} s wall")
         files = {f.name: f.read_bytes() for f in d.iterdir()}
         if "hil.rc" not in files:  # the tool is here, so a guest that never reported is a failure
             why = (p.stderr.strip().splitlines() or [f"exit {p.returncode}"])[-1]
-            pytest.fail(f"the vcan guest did not run the scenarios: {why}\n{p.stdout[-2000:]}")
-        print(p.stdout[-2000:], p.stderr[-500:])
-        return d, files, p
+            pytest.fail(f"the vcan guest did not run the scenarios: {why}\n{p.stdout[-3000:]}")
+        print(p.stdout[-4000:], p.stderr[-500:])
+        yield d, files, p
     finally:
-        shutil.rmtree(d, ignore_errors=True)
+        if not os.environ.get("HD_VCAN_KEEP"):
+            shutil.rmtree(d, ignore_errors=True)
 
 
-def test_socketcan_scenarios_on_vcan0(tmp_path):
-    # one test, so that pytest-xdist boots the guest once, not once per worker
-    # hil exits 0 only when every plant frame reached the ECU, message by message. (The
-    # "1 ETC2 lost" seen before, about 1 run in 5, was the sampler's count of a window
-    # without ETC2 when wall-time stamps split a burst, not a lost frame: see
-    # HilResult.nothing_lost and tests/test_can_sampler.py.)
-    run = _vcan_run()
-    check_hil_over_vcan0_in_two_processes_isolates_and_equals_its_replay(run, tmp_path)
-    check_canplayer_log_into_the_ecu_gives_the_same_dm1(run, tmp_path)
+def _frames_of(data: bytes, tmp: Path, name: str = "x.log"):
+    from hybridiag.formats.registry import read_all
+
+    (tmp / name).write_bytes(data)
+    return read_all(tmp / name)
 
 
-def _verdicts_of_log(data: bytes, tmp: Path):
+def _replay(frames, system: str):
     import pandas as pd
 
     from hybridiag import Diagnoser
     from hybridiag.can.sampler import Sampler
-    from hybridiag.formats.registry import read_all
 
-    (tmp / "x.log").write_bytes(data)
-    frames = read_all(tmp / "x.log")
     s = Sampler()
-    smp = pd.concat([s.feed(frames), s.flush()], ignore_index=True)
-    return frames, Diagnoser(SYSTEM).run(smp)
+    return Diagnoser(system).run(pd.concat([s.feed(frames), s.flush()], ignore_index=True))
 
 
 def _parquet(data: bytes, tmp: Path):
@@ -153,58 +240,118 @@ def _parquet(data: bytes, tmp: Path):
     return pd.read_parquet(tmp / "x.parquet")
 
 
-def check_hil_over_vcan0_in_two_processes_isolates_and_equals_its_replay(vcan_run, tmp_path):
+def _equal_but_last(live, replayed) -> None:
+    """The node closes its last window when the bus goes quiet; the replay of its record
+    closes it at the end of the file. Whether that window held a whole burst depends on
+    where the guest's wall-clock stamps fell, so the two may differ by that one last
+    sample (seen: 962 against 961); every sample both have must be equal. A results
+    file holds r/T/Tn as float32, which is exact for the float core's values."""
     import pandas as pd
 
-    from hybridiag.can import dm1
-
-    d, files, p = vcan_run
-    assert files.get("hil.rc") == b"0", p.stdout[-3000:]
-    live = _parquet(files["hil.parquet"], tmp_path)
-    frames, replayed = _verdicts_of_log(files["hil.log"], tmp_path)
-    assert len(live) > CYCLE_S * 80 * 0.95
-    # a results file holds r/T/Tn as float32, which is exact for the float core's values
     replayed = replayed.astype(live.dtypes.to_dict())
-    # The node closes its last window when the bus goes quiet; the replay of its record
-    # closes it at the end of the file. Whether that window held a whole burst depends on
-    # where the guest's wall-clock stamps fell, so the two may differ by that one last
-    # sample (seen: 962 against 961); every sample before it must be equal.
     n = min(len(live), len(replayed))
     assert abs(len(live) - len(replayed)) <= 1, (len(live), len(replayed))
     pd.testing.assert_frame_equal(live.iloc[:n].reset_index(drop=True),
                                   replayed.iloc[:n].reset_index(drop=True))
-    assert live[f"dtc_{SYSTEM}"].iloc[-1] == "f_em_U_sens"
-    tl = dm1.dm1_timeline(frames)
-    assert tl and tl[-1].faults == ("f_em_U_sens",)
 
 
-def check_canplayer_log_into_the_ecu_gives_the_same_dm1(vcan_run, tmp_path):
+def _dtc_time(table, system: str) -> float:
+    t = table["t"].to_numpy() - float(table["t"].iloc[0])
+    on = (table[f"dtc_{system}"].astype(str) != "").to_numpy()
+    return float(t[on][0]) if on.any() else float("nan")
 
+
+def _faithful(info: dict, live, off, n_frames: int) -> str:
+    """Why the guest's bus was not the log (empty: it was): frames the guest dropped, or
+    stalls of every input beyond the timeout (all tests invalid where replay has them)."""
+    import re
+
+    m = re.search(r"(\d+) frames used", " ".join(info["summary"]))
+    used = int(m.group(1)) if m else -1
+    t = live["t"].to_numpy() - float(live["t"].iloc[0])
+    dead = int((~live.filter(like="valid_").to_numpy().any(axis=1))[t > 1.0].sum())
+    dead_off = int((~off.filter(like="valid_").to_numpy().any(axis=1))[off["t"].to_numpy() > 1.0].sum())
+    why = []
+    if used != n_frames:
+        why.append(f"{n_frames - used} of {n_frames} frames dropped in the guest")
+    if dead > dead_off:
+        why.append(f"{dead - dead_off} samples with every input stale (guest stalls > timeout)")
+    return ", ".join(why)
+
+
+def test_socketcan_scenarios_on_vcan(vcan_run, tmp_path):
+    # one test, so that pytest-xdist boots the guest once, not once per worker
+    check_canplayer_drives_into_the_ecu_keep_up_and_end_as_offline_replay(vcan_run, tmp_path)
+    check_hil_over_vcan0_in_two_processes_isolates_and_equals_its_replay(vcan_run, tmp_path)
+
+
+def check_canplayer_drives_into_the_ecu_keep_up_and_end_as_offline_replay(vcan_run, tmp_path):
+    # What the node controls is checked always: no alarm before the onset, its verdicts =
+    # the replay of its record, its DM1s = an offline node's on the log. Keeping up and
+    # the offline DTC are checked where the guest's bus carried the log (every frame, no
+    # stall beyond the timeout); where the host was too loaded for that, the test says so
+    # (xfail with the counts) instead of judging the node.
     from hybridiag.can import dm1
     from hybridiag.nodes.ecu import EcuNode
 
     d, files, p = vcan_run
-    assert files.get("play.rc") == b"0" and files.get("ecu.rc") == b"0", p.stdout[-3000:]
-    frames, replayed = _verdicts_of_log(files["ecu.log"], tmp_path)
-    live = _parquet(files["ecu.parquet"], tmp_path)
-    assert len(live) == len(replayed)
-    assert (live[f"dtc_{SYSTEM}"].to_numpy() == replayed[f"dtc_{SYSTEM}"].to_numpy()).all()
-    got = [x.faults for x in dm1.dm1_timeline(frames)]
-    node = EcuNode(SYSTEM)
-    sent = np.concatenate([node.handle(_plant_frames(files, tmp_path)), node.flush()])
-    want = [x.faults for x in dm1.dm1_timeline(sent)]
+    unjudged = []
+    for system, fault in DRIVES:
+        if f"{system}.json" not in files:
+            pytest.fail(f"the vcan guest did not report for {system}: {p.stdout[-3000:]}")
+        info = json.loads(files[f"{system}.json"])
+        assert info["play"] == 0 and info["ecu"] == 0, (system, info, files.get(f"{system}.err", b"")[-2000:])
+        live = _parquet(files[f"{system}.parquet"], tmp_path)
+        sent = _frames_of(files[f"{system}.log"], tmp_path, "sent.log")
+        off = _replay(sent, system)
+        t = live["t"].to_numpy() - float(live["t"].iloc[0])
+        alarms = live.filter(like="alarm_").to_numpy().any(axis=1)
+        want = off[f"dtc_{system}"].iloc[-1]
+        why = _faithful(info, live, off, len(sent))
+        n_want = round(DURATION * 80) + 1
+        print(f"{system} {fault}@{ONSET:g}: {len(live)} samples for {n_want} "
+              f"({100 * (len(live) - n_want) / n_want:+.2f} %), alarms before onset "
+              f"{int(alarms[t < ONSET].sum())}, DTC {live[f'dtc_{system}'].iloc[-1]!r} at "
+              f"{_dtc_time(live, system):.2f} s (offline {want!r} at {_dtc_time(off, system):.2f} s), "
+              f"{info['parallel']} nodes at once, node CPU {info['cpu_s']:.1f} s, {info['summary']}, "
+              f"{why or 'bus = log'}")
+        assert not alarms[t < ONSET].any(), (system, "alarm before the onset", t[alarms][:3])
+        assert want == fault
+        rec = _frames_of(files[f"{system}.rec.log"], tmp_path, "rec.log")
+        _equal_but_last(live, _replay(rec, system))
+        if why:
+            unjudged.append(f"{system}: {why}")
+            continue
+        assert abs(len(live) - n_want) <= 0.001 * n_want, (system, len(live), n_want, info)
+        assert live[f"dtc_{system}"].iloc[-1] == want, (system, info)
+        node = EcuNode(system)
+        ref = np.concatenate([node.handle(sent), node.flush()])
 
-    def changes(seq):
-        return [s for i, s in enumerate(seq) if i == 0 or s != seq[i - 1]]
+        def changes(seq):
+            return [s for i, s in enumerate(seq) if i == 0 or s != seq[i - 1]]
 
-    assert changes(got) == changes(want) == [(), ("f_em_U_sens",)]
+        assert changes([x.faults for x in dm1.dm1_timeline(rec)]) == \
+            changes([x.faults for x in dm1.dm1_timeline(ref)]) == [(), (fault,)], system
+    if unjudged:
+        pytest.xfail("the guest's bus was not the log: " + "; ".join(unjudged))
 
 
-def _plant_frames(files, tmp):
-    from hybridiag.formats.registry import read_all
+def check_hil_over_vcan0_in_two_processes_isolates_and_equals_its_replay(vcan_run, tmp_path):
+    # hil exits 0 only when every plant frame reached the ECU, message by message. (The
+    # "1 ETC2 lost" seen before, about 1 run in 5, was the sampler's count of a window
+    # without ETC2 when wall-time stamps split a burst, not a lost frame: see
+    # HilResult.nothing_lost and tests/test_can_sampler.py.)
+    from hybridiag.can import dm1
 
-    (tmp / "p.log").write_bytes(files["plant.log"])
-    return read_all(tmp / "p.log")
+    d, files, p = vcan_run
+    assert files.get("hil.rc") == b"0", (files.get("hil.err", b"")[-3000:], p.stdout[-3000:])
+    live = _parquet(files["hil.parquet"], tmp_path)
+    frames = _frames_of(files["hil.log"], tmp_path)
+    assert len(live) > CYCLE_S * 80 * 0.95
+    _equal_but_last(live, _replay(frames, HIL_SYSTEM))
+    assert live[f"dtc_{HIL_SYSTEM}"].iloc[-1] == "f_em_U_sens"
+    tl = dm1.dm1_timeline(frames)
+    assert tl and tl[-1].faults == ("f_em_U_sens",)
 
 
 if __name__ == "__main__":

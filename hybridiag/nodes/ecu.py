@@ -122,8 +122,10 @@ class EcuRunner:
 
     def __init__(self, node: EcuNode, bus: can.BusABC, log_path: str | None = None,
                  out_path: str | None = None, stop: threading.Event | None = None,
-                 max_batch: int = 8192, idle_stop: float | None = None):
+                 max_batch: int = 8192, idle_stop: float | None = None,
+                 rt_priority: int | None = None):
         self.node = node
+        self.rt_priority = rt_priority  # SCHED_FIFO priority of the loop's thread (None: off)
         self.bus = bus
         self.log_path = log_path
         self.out_path = out_path
@@ -143,8 +145,16 @@ class EcuRunner:
         self.meta: dict | None = None  # provenance for the verdict file
 
     def run(self) -> None:
+        from .rt import normal_thread, quiet_gc, realtime_thread
+
         try:
-            self._loop()
+            rt = realtime_thread(self.rt_priority)
+            quiet_gc()
+            try:
+                self._loop()
+            finally:
+                if rt:
+                    normal_thread()
         except BaseException as e:  # noqa: BLE001 - reported by the caller
             self.error = e
         finally:

@@ -11,6 +11,7 @@ from ..errors import InputError
 from ..systems import SYSTEMS
 from ..validate import in_range
 from .options import add_bus_arguments, add_frames_argument, bus_config, check_frames, check_paths
+from .rt import add_rt_argument, check_rt
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -25,6 +26,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--idle-stop", type=float, default=None, metavar="S",
                    help="stop once no frame has come for S seconds, counted from the start too "
                         "(default: run until stopped)")
+    add_rt_argument(p)
     p.add_argument("-q", "--quiet", action="store_true", help="no summary line at the end")
 
 
@@ -42,6 +44,7 @@ def run(args: argparse.Namespace) -> int:
         in_range(args.timeout, "--timeout", 0.0, 60.0, lo_open=True, unit="s")
     if args.idle_stop is not None:
         in_range(args.idle_stop, "--idle-stop", 0.0, 1e6, lo_open=True, unit="s")
+    check_rt(args.rt_priority)
     given = bus_config(args)
     node = EcuNode(args.system, timeout=args.timeout)
     bus = open_bus(**given)
@@ -53,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
     main_thread = threading.current_thread() is threading.main_thread()
     old = {s: signal.signal(s, _stop) for s in (signal.SIGINT, signal.SIGTERM)} if main_thread else {}
     runner = EcuRunner(node, bus, log_path=args.log, out_path=args.out, stop=stop,
-                       idle_stop=args.idle_stop)
+                       idle_stop=args.idle_stop, rt_priority=args.rt_priority)
     runner.ros2 = args.frames == "ros2"
     runner.meta = provenance([args.system], source=f"bus {bus.channel_info}", dbc=None, command="ecu")
     if not args.quiet:
