@@ -15,9 +15,9 @@ the guest side imports the package once and forks each command from that interpr
    dsN.log vcanN=can0`` plays it in real time while ``hybridiag ecu --system dsN``
    listens (the socket gets an 8 MiB receive buffer). The host checks: no alarm before
    the onset, the node kept up (samples = 80 x duration within 0.1 %), its final DTC
-   is offline replay's of the same log, its verdicts equal the replay of its own record
-   of the bus (all but the last sample, which closes at quiet bus there and at the end of
-   the file in the replay), and its DM1 changes are those of an ECU node fed the log.
+   is offline replay's of the same log, its verdicts equal those of a node fed its own
+   record of the bus offline (the last sample may differ: it closes at quiet bus there and
+   at the end of the file offline), and its DM1 changes are those of a node fed the log.
    The logs are written with ``--bus-timing burst`` on purpose: with one clock per
    sender DS1/DS2 raise false alarms on their own (docs/can.md, "Bus timing"), which is
    not what this scenario judges.
@@ -233,6 +233,20 @@ def _replay(frames, system: str):
     return Diagnoser(system).run(pd.concat([s.feed(frames), s.flush()], ignore_index=True))
 
 
+def _node_on(record, system: str):
+    """The verdicts of an ECU node fed, offline, what the live node received (its record
+    without the frames it sent), in the record's order: the live node's own rules for
+    stalls (a silence > 0.5 s re-anchors it, one all-invalid step) included."""
+    from hybridiag.can.j1939 import SA_ECU
+    from hybridiag.nodes.ecu import EcuNode
+
+    rx = record[~((record["ext"] == 1) & ((record["id"] & 0xFF) == SA_ECU))]
+    node = EcuNode(system)
+    node.handle(rx)
+    node.flush()
+    return node.verdict_table()
+
+
 def _parquet(data: bytes, tmp: Path):
     import pandas as pd
 
@@ -318,7 +332,7 @@ def check_canplayer_drives_into_the_ecu_keep_up_and_end_as_offline_replay(vcan_r
         assert not alarms[t < ONSET].any(), (system, "alarm before the onset", t[alarms][:3])
         assert want == fault
         rec = _frames_of(files[f"{system}.rec.log"], tmp_path, "rec.log")
-        _equal_but_last(live, _replay(rec, system))
+        _equal_but_last(live, _node_on(rec, system))
         if why:
             unjudged.append(f"{system}: {why}")
             continue

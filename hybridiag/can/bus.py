@@ -12,6 +12,7 @@ burst is dropped silently.
 from __future__ import annotations
 
 import socket
+import struct
 
 import can
 import numpy as np
@@ -214,6 +215,10 @@ class FrameIO:
 
 _CAN_EFF, _CAN_RTR, _CAN_ERR = 0x80000000, 0x40000000, 0x20000000
 _CAN_MTU, _CANFD_MTU = 16, 72
+_HEAD = struct.Struct("=IBB1xB")    # can_id, len, flags, len8_dlc (linux/can.h)
+_STAMP = struct.Struct("@ll")       # struct timespec
+_ROW = struct.Struct("<dIBBBB8s")   # frames.FRAME_DTYPE
+_TXROW = struct.Struct("=IBB1xB8s")  # struct can_frame
 _FD_LEN = np.array([next(v for v in (0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64, 255) if v >= i)
                     for i in range(256)], dtype=np.uint8)
 
@@ -284,50 +289,41 @@ def frame_io(bus: can.BusABC) -> FrameIO:
 
 def decode_can_frames(raw: list[bytes], stamps: list[bytes]) -> np.ndarray:
     """``struct can_frame`` / ``canfd_frame`` bytes and their ``struct timespec`` ->
-    FRAME_DTYPE, as python-can's ``capture_message`` + :func:`messages_to_frames` give."""
-    n = len(raw)
-    f = fr.empty(n)
-    if n == 0:
-        return f
-    ts = np.frombuffer(b"".join(s[:16].ljust(16, b"\0") for s in stamps), dtype="<i8").reshape(n, 2)
-    f["t"] = ts[:, 0].astype(np.float64) + ts[:, 1].astype(np.float64) * 1e-9
-    fd = np.fromiter((len(c) == _CANFD_MTU for c in raw), dtype=bool, count=n)
-    head = np.frombuffer(b"".join(c[:16].ljust(16, b"\0") for c in raw), dtype=np.uint8).reshape(n, 16)
-    cid = head[:, :4].copy().view("<u4").reshape(n)
-    ext = (cid & _CAN_EFF) != 0
-    f["id"] = np.where(ext, cid & 0x1FFFFFFF, cid & 0x7FF)
-    f["ext"] = ext
-    f["flags"] = (np.where(cid & _CAN_ERR, fr.FLAG_ERROR, 0) | np.where(cid & _CAN_RTR, fr.FLAG_REMOTE, 0)
-                  | np.where(fd, fr.FLAG_FD, 0)).astype(np.uint8)
-    size = _FD_LEN[head[:, 4]]  # python-can rounds a length up to a valid (FD) length
-    len8 = head[:, 7]
-    f["dlc"] = np.where(~fd & (size == 8) & (len8 > 8) & (len8 <= 15), len8, size)  # len8_dlc
-    data = head[:, 8:16].copy()
-    data[np.arange(8)[None, :] >= np.minimum(size, 8)[:, None]] = 0  # python-can keeps data[:len]
-    data[(cid & _CAN_RTR) != 0] = 0  # and none of a remote frame
-    f["data"] = data
-    return f
+    FRAME_DTYPE, as python-can's ``capture_message`` + :func:`messages_to_frames` give
+    (one struct pack per frame: a receive batch is mostly a frame or a few, where numpy's
+    per-call overhead would dominate)."""
+    head, stamp, pack = _HEAD.unpack_from, _STAMP.unpack_from, _ROW.pack
+    rows = []
+    for cf, ts in zip(raw, stamps):
+        cid, size, _flags, len8 = head(cf)
+        sec, nsec = stamp(ts) if len(ts) >= _STAMP.size else (0, 0)
+        fd = len(cf) == _CANFD_MTU
+        size = int(_FD_LEN[size])  # python-can rounds a length up to a valid (FD) length
+        dlc = len8 if (not fd and size == 8 and 8 < len8 <= 15) else size  # len8_dlc
+        ext = cid & _CAN_EFF
+        rtr = cid & _CAN_RTR
+        flags = (fr.FLAG_ERROR if cid & _CAN_ERR else 0) | (fr.FLAG_REMOTE if rtr else 0) | \
+            (fr.FLAG_FD if fd else 0)
+        rows.append(pack(sec + nsec * 1e-9, cid & (0x1FFFFFFF if ext else 0x7FF), 1 if ext else 0, flags,
+                         dlc, 0, b"" if rtr else cf[8:8 + min(size, 8)]))  # 8s pads with zeros
+    return np.frombuffer(b"".join(rows), dtype=fr.FRAME_DTYPE).copy()
 
 
 def encode_can_frames(f: np.ndarray) -> bytes:
     """FRAME_DTYPE -> classic ``struct can_frame`` bytes, as python-can's
     ``build_can_frame`` packs :func:`frames_to_messages`' messages."""
-    n = len(f)
-    out = np.zeros((n, _CAN_MTU), dtype=np.uint8)
-    if n == 0:
-        return out.tobytes()
-    flags = f["flags"]
-    err = (flags & fr.FLAG_ERROR) != 0
-    ext = f["ext"].astype(bool)
-    cid = np.where(ext, (f["id"] & 0x1FFFFFFF) | _CAN_EFF, f["id"] & 0x7FF).astype(np.uint32)
-    cid = np.where((flags & fr.FLAG_REMOTE) != 0, cid | _CAN_RTR, cid)
-    cid = np.where(err, np.uint32(_CAN_ERR | _CAN_EFF), cid).astype("<u4")  # a bare Message is extended
-    dlc = np.where(err, 0, np.minimum(f["dlc"], 8)).astype(np.uint8)
-    out[:, :4] = cid.view(np.uint8).reshape(n, 4)
-    out[:, 4] = dlc
-    out[:, 7] = dlc  # len8_dlc, as python-can packs msg.dlc
-    data = f["data"].copy()
-    data[np.arange(8)[None, :] >= dlc[:, None]] = 0
-    data[(flags & fr.FLAG_REMOTE) != 0] = 0  # a remote Message carries no data
-    out[:, 8:16] = data
-    return out.tobytes()
+    pack = _TXROW.pack
+    data = f["data"].tobytes()
+    out = []
+    for i, (cid, ext, flags, dlc) in enumerate(zip(f["id"].tolist(), f["ext"].tolist(), f["flags"].tolist(),
+                                                   f["dlc"].tolist())):
+        if flags & fr.FLAG_ERROR:  # a bare error Message: extended, no id, no data
+            out.append(pack(_CAN_ERR | _CAN_EFF, 0, 0, 0, b""))
+            continue
+        n = min(dlc, 8)
+        cid = (cid & 0x1FFFFFFF) | _CAN_EFF if ext else cid & 0x7FF
+        if flags & fr.FLAG_REMOTE:  # a remote Message carries no data
+            out.append(pack(cid | _CAN_RTR, n, 0, n, b""))
+        else:
+            out.append(pack(cid, n, 0, n, data[8 * i: 8 * i + n]))  # len8_dlc = msg.dlc
+    return b"".join(out)

@@ -134,10 +134,16 @@ class EcuRunner:
         self.idle_stop = idle_stop
         self._rx: list[np.ndarray] = []
         self._tx: list[np.ndarray] = []
+        self._events: list[np.ndarray] = []  # rx and tx batches in the order they happened
+        self.stamps_backward = 0  # received frames stamped before the frame received before them
+        self._last_t = -math.inf
         self.received = 0
         self.latencies: list[float] = []   # wall s from a batch's arrival to its verdicts sent
         self.verdict_wall: list[float] = []  # per sample: monotonic wall time its verdict went out
         self.cpu_s = 0.0  # thread CPU time spent on the received frames: node + sending
+        # per batch, when a list: (wall when received, after the C node, after sending,
+        # samples completed, frames) on the monotonic clock
+        self.trace: list[tuple[float, float, float, int, int]] | None = None
         self.error: BaseException | None = None
         self._virtual = bus_kind(bus) == "virtual"
         self.io = frame_io(bus)
@@ -174,15 +180,22 @@ class EcuRunner:
             frames["t"] = quantise_us(frames["t"])
             self.received += len(frames)
             self._rx.append(frames)
+            self._events.append(frames)
+            t = frames["t"]
+            self.stamps_backward += int(np.count_nonzero(np.diff(t) < 0)) + int(t[0] < self._last_t)
+            self._last_t = float(t[-1])
             n0 = node.stats.samples
             c0 = time.thread_time()
             out = node.handle(frames, math.nan if self._virtual else time.time())
+            t_step = time.monotonic()
             self._send(out)
             self.cpu_s += time.thread_time() - c0
             now = time.monotonic()
             self.verdict_wall.extend([now] * (node.stats.samples - n0))
             if len(out):
                 self.latencies.append(now - t_wall)
+            if self.trace is not None:
+                self.trace.append((t_wall, t_step, now, node.stats.samples - n0, len(frames)))
 
     def _send(self, out: np.ndarray) -> None:
         if not len(out):
@@ -191,6 +204,7 @@ class EcuRunner:
             out = out.copy()
             out["t"] = time.time()  # what the kernel would stamp; the record says when we sent
         self._tx.append(out)
+        self._events.append(out)
         self.io.send(out)
 
     def close(self) -> None:
@@ -207,11 +221,16 @@ class EcuRunner:
             self.error = self.error or e
 
     def record(self) -> np.ndarray:
-        parts = [p for p in self._rx + self._tx if len(p)]
+        # On the virtual bus every stamp is bus time: the record in time order. On a real
+        # interface the received frames carry the kernel's stamps and the sent ones the
+        # wall clock after the node ran: the record in the order things happened, so a
+        # replay meets the frames in the order the node did even where the kernel's stamps
+        # step back (counted in stamps_backward).
+        parts = [p for p in (self._rx + self._tx if self._virtual else self._events) if len(p)]
         if not parts:
             return fr.empty(0)
         f = np.concatenate(parts)
-        return f[np.argsort(f["t"], kind="stable")]
+        return f[np.argsort(f["t"], kind="stable")] if self._virtual else f
 
     def write(self) -> None:
         """The record and the verdicts, each under a temporary name renamed when whole;

@@ -75,5 +75,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"hybridiag ecu: {node.stats.samples} samples, {st.frames_used} frames used, "
               f"{st.unknown_ids} unknown ids, {st.bad_dlc} bad DLC, {st.bad_checksum} bad checksum, "
               f"{st.error_frames} error frames, {sum(st.lost.values())} lost, "
-              f"{node.stats.dm1_sent} DM1, {node.stats.dm11_received} DM11", file=sys.stderr)
+              f"{node.stats.dm1_sent} DM1, {node.stats.dm11_received} DM11, "
+              f"{node.stats.overruns} overruns, {node.stats.late_verdicts} late verdicts, "
+              f"{runner.stamps_backward} stamps out of order", file=sys.stderr)
     return 0

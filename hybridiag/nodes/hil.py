@@ -41,6 +41,7 @@ class HilResult:
     deadline_misses: int = 0      # plant samples sent more than a period late
     ecu_cpu_s: float = 0.0        # CPU time of the ECU thread in handle + send (its thread clock)
     ecu_stats: object = None      # EcuStats of the node (overruns, late verdicts, ...)
+    ecu_trace: list | None = None  # trace=True: EcuRunner.trace (per batch wall times)
 
     @property
     def nothing_lost(self) -> bool:
@@ -72,11 +73,14 @@ def run_hil(cycle: str = "ftp75", system: str = "ds1", faults=(), seed: int = 0,
             out: str | None = None, on_verdicts=None, noise: bool = True,
             window: int | None = None, bus: dict | None = None, ros2: bool = False,
             meta: dict | None = None, bus_timing: str = "burst",
-            timing: dict | None = None, machine: str | None = None) -> HilResult:
+            timing: dict | None = None, machine: str | None = None,
+            rt_priority: int | None = None, trace: bool = False) -> HilResult:
     """``interface``/``channel`` and ``bus`` (more python-can keys: bitrate, fd, ...) are
     what the user gave; python-can merges them with its environment and config file
     (hybridiag.can.bus.resolve_config), and with no interface anywhere the run is on an
-    in-process virtual bus of its own."""
+    in-process virtual bus of its own. ``rt_priority``: SCHED_FIFO for the ECU's
+    receive/step thread and the plant's sending (hybridiag.nodes.rt); ``trace``: the
+    ECU keeps per-batch wall times (EcuRunner.trace)."""
     codec = Codec.default()
     wall0 = time.monotonic()
     given = given_config(interface, channel, extra=bus)
@@ -96,7 +100,8 @@ def run_hil(cycle: str = "ftp75", system: str = "ds1", faults=(), seed: int = 0,
     node.on_verdicts = on_verdicts
     ecu_bus = open_bus(**given)
     stop = threading.Event()
-    runner = EcuRunner(node, ecu_bus, log_path=log, out_path=out, stop=stop)
+    runner = EcuRunner(node, ecu_bus, log_path=log, out_path=out, stop=stop, rt_priority=rt_priority)
+    runner.trace = [] if trace else None
     runner.ros2 = ros2
     runner.meta = meta
     ecu_thread = threading.Thread(target=runner.run, name="hybridiag-ecu", daemon=True)
@@ -108,7 +113,8 @@ def run_hil(cycle: str = "ftp75", system: str = "ds1", faults=(), seed: int = 0,
         if interface == "virtual":
             plant_bus = open_bus(**given)
             try:
-                plant = PlantNode(frames, plant_bus, realtime=realtime, window=window, codec=codec)
+                plant = PlantNode(frames, plant_bus, realtime=realtime, window=window, codec=codec,
+                                  rt_priority=rt_priority)
                 plant_stats = plant.run()
                 send_times = plant.send_times
                 plant_sent = plant_stats.sent_per_message
@@ -116,7 +122,7 @@ def run_hil(cycle: str = "ftp75", system: str = "ds1", faults=(), seed: int = 0,
                 plant_bus.shutdown()
         else:
             plant_sent = _plant_process(cycle, faults, seed, duration, given, realtime, noise,
-                                        frames, codec, bus_timing, timing or {}, machine)
+                                        frames, codec, bus_timing, timing or {}, machine, rt_priority)
         # let the ECU take the last frames, then stop it
         deadline = time.monotonic() + 10.0
         n = frames.size
@@ -133,11 +139,12 @@ def run_hil(cycle: str = "ftp75", system: str = "ds1", faults=(), seed: int = 0,
     return HilResult(df, node.verdict_table(), runner.record(), plant_stats, dict(st.received),
                      dict(plant_sent or {}), dict(st.lost), st.as_dict(), time.monotonic() - wall0,
                      runner.latencies, send_times, runner.verdict_wall,
-                     plant_stats.deadline_misses if plant_stats else 0, runner.cpu_s, node.stats)
+                     plant_stats.deadline_misses if plant_stats else 0, runner.cpu_s, node.stats,
+                     runner.trace)
 
 
 def _plant_process(cycle, faults, seed, duration, given, realtime, noise, frames, codec,
-                   bus_timing="burst", timing=None, machine="dc"):
+                   bus_timing="burst", timing=None, machine="dc", rt_priority=None):
     """The plant as a second process, handed the same given bus options (it merges them
     with the same environment and config file) and the same bus timing."""
     cmd = [sys.executable, "-m", "hybridiag", "plant", "--cycle", str(cycle), "--seed", str(seed),
@@ -150,6 +157,8 @@ def _plant_process(cycle, faults, seed, duration, given, realtime, noise, frames
         cmd += ["--bus-loss", repr(timing["loss"])]
     for name, t in (timing.get("stops") or {}).items():
         cmd += ["--sender-stop", f"{name}@{t!r}"]
+    if rt_priority:
+        cmd += ["--rt-priority", str(rt_priority)]
     for key, value in given.items():
         if key in ("interface", "channel", "bitrate"):
             cmd += [f"--{key}", str(value)]

@@ -17,6 +17,7 @@ from .options import (
     check_realtime,
     timing_options,
 )
+from .rt import add_rt_argument, check_rt
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -29,6 +30,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="the ECU's record of the bus (.log .asc .blf .mcap)")
     add_frames_argument(p)
     p.add_argument("--out", default=None, metavar="FILE", help="verdicts: .parquet, .csv or .mcap")
+    add_rt_argument(p)
     p.add_argument("-q", "--quiet", action="store_true")
 
 
@@ -37,6 +39,7 @@ def run(args: argparse.Namespace) -> int:
     from .hil import run_hil
 
     check_realtime(args.realtime)
+    check_rt(args.rt_priority)
     inputs = [args.cycle] if str(args.cycle).lower().endswith(".csv") else []
     check_frames(args.frames, args.log, "--log")
     check_paths(args.out, args.log, inputs)
@@ -50,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
     r = run_hil(args.cycle, args.system, args.fault, args.seed, args.duration, interface, channel,
                 args.realtime, args.log, args.out, noise=not args.no_noise, bus=given,
                 ros2=args.frames == "ros2", meta=meta, bus_timing=mode, timing=kw,
-                machine=args.machine)
+                machine=args.machine, rt_priority=args.rt_priority)
     if not args.quiet:
         v = r.verdicts
         dtc = v[f"dtc_{args.system}"].iloc[-1] if len(v) else ""

@@ -102,7 +102,8 @@ class PlantNode:
 
     def __init__(self, frames: np.ndarray, bus: can.BusABC, realtime: float = 1.0,
                  window: int | None = None, codec: Codec | None = None,
-                 stop: threading.Event | None = None, on_sample=None):
+                 stop: threading.Event | None = None, on_sample=None, rt_priority: int | None = None):
+        self.rt_priority = rt_priority  # SCHED_FIFO for the sending thread (paced runs)
         self.codec = codec or Codec.default()
         if frames.ndim == 2:  # bursts: one row per sample
             self._rows = [frames[k] for k in range(len(frames))]
@@ -149,6 +150,17 @@ class PlantNode:
         return n
 
     def run(self) -> PlantStats:
+        from .rt import normal_thread, quiet_gc, realtime_thread
+
+        rt = realtime_thread(self.rt_priority)
+        quiet_gc()
+        try:
+            return self._run()
+        finally:
+            if rt:
+                normal_thread()
+
+    def _run(self) -> PlantStats:
         rows, row_k = self._rows, self._row_k
         n = len(rows)
         t0 = float(rows[0]["t"][0]) if n else 0.0

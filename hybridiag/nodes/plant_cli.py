@@ -13,6 +13,7 @@ from .options import (
     check_realtime,
     timing_options,
 )
+from .rt import add_rt_argument, check_rt
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -22,6 +23,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--window", type=int, default=None, metavar="N",
                    help="samples in flight ahead of the ECU's verdicts (default 256 at --realtime 0, "
                         "else 0 = no flow control)")
+    add_rt_argument(p)
     p.add_argument("-q", "--quiet", action="store_true")
 
 
@@ -30,6 +32,7 @@ def run(args: argparse.Namespace) -> int:
     from .plant import PlantNode, simulate_frames
 
     check_realtime(args.realtime)
+    check_rt(args.rt_priority)
     mode, kw = timing_options(args)
     df, frames = simulate_frames(args.cycle, args.fault, args.seed, args.duration, noise=not args.no_noise,
                                  bus_timing=mode, machine=args.machine, **kw)
@@ -37,7 +40,8 @@ def run(args: argparse.Namespace) -> int:
     if not args.quiet:
         warn_if_alone(bus, "plant")
     try:
-        st = PlantNode(frames, bus, realtime=args.realtime, window=args.window).run()
+        st = PlantNode(frames, bus, realtime=args.realtime, window=args.window,
+                        rt_priority=args.rt_priority).run()
     finally:
         bus.shutdown()
     if not args.quiet:
