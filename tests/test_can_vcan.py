@@ -11,7 +11,8 @@ the guest side imports the package once and forks each command from that interpr
 1. canplayer -> ``hybridiag ecu``, one drive per system, the three at once on vcan0,
    vcan1 and vcan2: ``hybridiag sim --bus-timing burst --out dsN.log`` writes a candump
    log of a 100 s FTP75 drive (seed 11) with a fault of the system at 60 s
-   ($HD_CANPLAYER_S / $HD_CANPLAYER_ONSET for other lengths), can-utils' ``canplayer -I
+   ($HD_CANPLAYER_S / $HD_CANPLAYER_ONSET for other lengths, $HD_CANPLAYER_AT_ONCE=1
+   for one drive after the other; $HD_VCAN_KEEP keeps the files in out/), can-utils' ``canplayer -I
    dsN.log vcanN=can0`` plays it in real time while ``hybridiag ecu --system dsN``
    listens (the socket gets an 8 MiB receive buffer). The host checks: no alarm before
    the onset, the node kept up (samples = 80 x duration within 0.1 %), its final DTC
@@ -51,7 +52,8 @@ DRIVES = (("ds1", "f_em_R"), ("ds2", "f_b_sc"), ("ds3", "f_gb_w_sens"))
 DURATION = float(os.environ.get("HD_CANPLAYER_S", "100"))  # the last DTC is confirmed at ~78 s
 ONSET = float(os.environ.get("HD_CANPLAYER_ONSET", "60"))
 SEED = 11
-GUEST_S = int(DURATION + 420)  # boot, one import, the drives, the HIL with its plant's import
+AT_ONCE = int(os.environ.get("HD_CANPLAYER_AT_ONCE", "3"))  # drives played at once (1: one by one)
+GUEST_S = int(DURATION * (3 // AT_ONCE + (3 % AT_ONCE > 0)) + 420)  # boot, one import, the drives, the HIL with its plant's import
 
 pytestmark = pytest.mark.vcan
 
@@ -130,7 +132,7 @@ def guest(d: Path) -> int:
         for cmd in (["ip", "link", "add", "dev", "vcan2", "type", "vcan"],
                     ["ip", "link", "set", "up", "vcan2"]):
             subprocess.run(cmd, capture_output=True)
-    chans = [c for c in chans if Path(f"/sys/class/net/{c}").exists()]
+    chans = [c for c in chans if Path(f"/sys/class/net/{c}").exists()][:AT_ONCE]
     # 1. the drives, as many at once as there are channels
     todo = [s for s, _ in DRIVES]
     while todo:
@@ -140,18 +142,18 @@ def guest(d: Path) -> int:
             nodes[_fork_cli(["ecu", "--system", system, "--interface", "socketcan", "--channel", ch,
                              "--out", str(d / f"{system}.parquet"), "--log", str(d / f"{system}.rec.log"),
                              "--idle-stop", "3"], d / f"{system}.err")] = system
-        t_wait = time.monotonic()
-        while time.monotonic() - t_wait < 120 and not all(
-                "listening" in _text(d / f"{s}.err") for s in batch):
-            time.sleep(0.1)
-        wall = time.monotonic()
-        # the players stand for the truck's ECUs, whose timing on a real bus does not
-        # depend on the diagnosis ECU's CPU: here they share the guest's CPUs with the
+        # each log is played as soon as its node listens (--idle-stop counts from the
+        # start). The players stand for the truck's ECUs, whose timing on a real bus does
+        # not depend on the diagnosis ECU's CPU: here they share the guest's CPUs with the
         # nodes, so they get real-time priority, or a busy node would spread their bursts
         rt = ["chrt", "-f", "50"] if os.geteuid() == 0 and shutil.which("chrt") else []
-        plays = {s: subprocess.Popen(rt + ["canplayer", "-I", str(d / f"{s}.log"), f"{ch}=can0"])
-                 for s, ch in zip(batch, chans)}
-        play_rc = {s: p.wait() for s, p in plays.items()}
+        plays, t_wait, wall = {}, time.monotonic(), time.monotonic()
+        while len(plays) < len(batch) and time.monotonic() - t_wait < 120:
+            for s, ch in zip(batch, chans):
+                if s not in plays and "listening" in _text(d / f"{s}.err"):
+                    plays[s] = subprocess.Popen(rt + ["canplayer", "-I", str(d / f"{s}.log"), f"{ch}=can0"])
+            time.sleep(0.05)
+        play_rc = {s: plays[s].wait() if s in plays else -1 for s in batch}
         wall = time.monotonic() - wall
         done = _wait(nodes, 120)
         for s in batch:
