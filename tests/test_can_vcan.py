@@ -53,7 +53,8 @@ DURATION = float(os.environ.get("HD_CANPLAYER_S", "100"))  # the last DTC is con
 ONSET = float(os.environ.get("HD_CANPLAYER_ONSET", "60"))
 SEED = 11
 AT_ONCE = int(os.environ.get("HD_CANPLAYER_AT_ONCE", "3"))  # drives played at once (1: one by one)
-GUEST_S = int(DURATION * (3 // AT_ONCE + (3 % AT_ONCE > 0)) + 420)  # boot, one import, the drives, the HIL with its plant's import
+# boot, one import, the drives, the HIL with its plant's import
+GUEST_S = int(DURATION * -(-3 // AT_ONCE) + 420)
 
 pytestmark = pytest.mark.vcan
 
