@@ -296,6 +296,7 @@ def _faithful(info: dict, live, off, n_frames: int) -> str:
     return ", ".join(why)
 
 
+@pytest.mark.timeout(GUEST_S + 300)  # the guest's own timeout, the host's checks
 def test_socketcan_scenarios_on_vcan(vcan_run, tmp_path):
     # one test, so that pytest-xdist boots the guest once, not once per worker
     check_canplayer_drives_into_the_ecu_keep_up_and_end_as_offline_replay(vcan_run, tmp_path)
