@@ -72,6 +72,7 @@ static void align(const hd_smp_state *st, const hd_smp_config *cfg, double b, ui
     int32_t j, s;
     double tau = 0.0;
     bool any = false;
+    uint32_t burst = 0u;
     for (j = 0; j < cfg->n_in; ++j) {
         if (!has_bit(stale, j) && (!any || st->t_last[j] < tau)) {
             tau = st->t_last[j];
@@ -84,9 +85,29 @@ static void align(const hd_smp_state *st, const hd_smp_config *cfg, double b, ui
     if (tau < b - cfg->align_lag) {
         tau = b - cfg->align_lag;
     }
+    /* the burst at tau: messages whose last frames follow tau one after another at most
+     * align_tol apart (at most n_in passes, each adding one message or ending) */
+    {
+        double edge = tau;
+        int32_t pass;
+        for (pass = 0; pass < cfg->n_in; ++pass) {
+            bool grown = false;
+            for (j = 0; j < cfg->n_in; ++j) {
+                double tl = st->t_last[j];
+                if (!has_bit(stale, j) && !has_bit(burst, j) && tl >= tau && tl - edge <= cfg->align_tol) {
+                    burst |= bit_of(j);
+                    edge = tl > edge ? tl : edge;
+                    grown = true;
+                }
+            }
+            if (!grown) {
+                break;
+            }
+        }
+    }
     for (j = 0; j < cfg->n_in; ++j) {
         double tp = st->t_prev[j], tl = st->t_last[j], w;
-        if (has_bit(stale, j) || !st->have_prev[j] || !(tl - tau > cfg->align_tol) || !(tp < tl)) {
+        if (has_bit(stale, j) || has_bit(burst, j) || !st->have_prev[j] || !(tl > tau) || !(tp < tl)) {
             continue; /* as it is: the latest values */
         }
         w = tau > tp ? (tau - tp) / (tl - tp) : 0.0; /* <= 1: tau < tl */
@@ -126,6 +147,7 @@ static void emit(hd_smp_state *st, const hd_smp_config *cfg, hd_smp_out *out, in
         }
         if (count && window != 0u && !(window & bit) && !(st->counted & bit)) {
             st->stats.lost[j] += 1; /* a window with input frames, none of this one's */
+            st->miss_k[j] = ks;
         }
     }
     out->n = i + 1;
@@ -171,6 +193,7 @@ static void restart(hd_smp_state *st)
     st->seen = 0;
     (void)memset(st->have_msg, 0, sizeof st->have_msg);
     (void)memset(st->have_prev, 0, sizeof st->have_prev);
+    (void)memset(st->miss_k, 0, sizeof st->miss_k);
 }
 
 /* x / 16 rounded half to even, for integers (numpy's round of the unwrapping step) */
@@ -293,6 +316,11 @@ int32_t hd_smp_feed(hd_smp_state *st, const hd_smp_config *cfg, const hd_can_mat
                 }
             }
             st->last_cnt[j] = cnt;
+        } else if (st->have_msg[j] && k - st->last_k[j] == 2 && st->miss_k[j] == k - 1 &&
+                   t - st->t_last[j] < 1.5 * cfg->Ts) {
+            st->stats.lost[j] -= 1; /* the window it skipped held no lost frame */
+        } else {
+            /* no counter, and no window skipped: nothing to take back */
         }
         st->have_prev[j] = st->have_msg[j];
         st->t_prev[j] = st->t_last[j];
