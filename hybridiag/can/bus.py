@@ -12,6 +12,7 @@ burst is dropped silently.
 from __future__ import annotations
 
 import socket
+import struct
 
 import can
 import numpy as np
@@ -180,3 +181,149 @@ def send_all(bus: can.BusABC, msgs: list[can.Message], retry_s: float = 2.0) -> 
                     raise InputError(f"CAN send failed: {e}") from None
                 time.sleep(0.0005)
     return len(msgs)
+
+
+# ---- frame arrays on and off a bus ---------------------------------------------------------
+class FrameIO:
+    """Frame arrays (:mod:`.frames`) from and onto a python-can bus, in batches.
+
+    The generic path goes through ``can.Message`` (``bus.recv``/``bus.send``); a
+    SocketCAN bus opened by python-can gets :class:`SocketcanFrameIO`, which reads and
+    writes the raw ``struct can_frame`` bytes of that same socket (python-can set it up:
+    channel, filters in the kernel, SO_TIMESTAMPNS, FD mode).
+    """
+
+    def __init__(self, bus: can.BusABC):
+        self.bus = bus
+
+    def recv(self, timeout: float, max_n: int = 8192) -> np.ndarray:
+        """Wait up to ``timeout`` s for a frame, then take what is queued (at most max_n)."""
+        msg = self.bus.recv(timeout=timeout)
+        if msg is None:
+            return fr.empty(0)
+        batch = [msg]
+        while len(batch) < max_n:
+            m = self.bus.recv(timeout=0.0)
+            if m is None:
+                break
+            batch.append(m)
+        return messages_to_frames(batch)
+
+    def send(self, frames: np.ndarray, retry_s: float = 2.0) -> int:
+        return send_all(self.bus, frames_to_messages(frames), retry_s=retry_s)
+
+
+_CAN_EFF, _CAN_RTR, _CAN_ERR = 0x80000000, 0x40000000, 0x20000000
+_CAN_MTU, _CANFD_MTU = 16, 72
+_HEAD = struct.Struct("=IBB1xB")    # can_id, len, flags, len8_dlc (linux/can.h)
+_STAMP = struct.Struct("@ll")       # struct timespec
+_ROW = struct.Struct("<dIBBBB8s")   # frames.FRAME_DTYPE
+_TXROW = struct.Struct("=IBB1xB8s")  # struct can_frame
+_FD_LEN = np.array([next(v for v in (0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64, 255) if v >= i)
+                    for i in range(256)], dtype=np.uint8)
+
+
+class SocketcanFrameIO(FrameIO):
+    """SocketCAN without a ``can.Message`` per frame: python-can's per-frame path
+    (select, recvmsg, dissect, Message, enum flags) costs about 1 ms a frame on the
+    emulated CPU of ``vcan-vm``, more than the node's whole budget at 720 frames/s.
+    Here one ``recvmsg`` per frame, decoded in numpy per batch; the timestamps are the
+    kernel's SO_TIMESTAMPNS, computed as python-can computes them (s + ns * 1e-9), so
+    both paths give the same arrays (tests/test_can_bus.py)."""
+
+    def __init__(self, bus: can.BusABC):
+        super().__init__(bus)
+        import select
+
+        self.sock: socket.socket = bus.socket
+        self._select = select.select
+        self._anc = socket.CMSG_SPACE(16)
+
+    def recv(self, timeout: float, max_n: int = 8192) -> np.ndarray:
+        sock = self.sock
+        try:
+            if not self._select([sock], [], [], timeout)[0]:
+                return fr.empty(0)
+        except OSError as e:
+            raise InputError(f"CAN receive failed: {e.strerror or e}") from None
+        raw, stamps = [], []
+        flags = socket.MSG_DONTWAIT
+        while len(raw) < max_n:
+            try:
+                cf, anc, _f, _a = sock.recvmsg(_CANFD_MTU, self._anc, flags)
+            except BlockingIOError:
+                break
+            except OSError as e:
+                raise InputError(f"CAN receive failed: {e.strerror or e}") from None
+            raw.append(cf)
+            stamps.append(anc[0][2] if anc else b"\0" * 16)
+        return decode_can_frames(raw, stamps)
+
+    def send(self, frames: np.ndarray, retry_s: float = 2.0) -> int:
+        import time
+
+        buf = encode_can_frames(frames)
+        mv = memoryview(buf)
+        sock = self.sock
+        for i in range(len(frames)):
+            deadline = None
+            while True:
+                try:
+                    sock.send(mv[_CAN_MTU * i: _CAN_MTU * (i + 1)])
+                    break
+                except OSError as e:  # ENOBUFS / EAGAIN: the transmit queue is full; wait it out
+                    deadline = deadline or time.monotonic() + retry_s
+                    if time.monotonic() > deadline:
+                        raise InputError(f"CAN send failed: {e.strerror or e}") from None
+                    time.sleep(0.0005)
+        return len(frames)
+
+
+def frame_io(bus: can.BusABC) -> FrameIO:
+    """The fastest faithful frame I/O for ``bus`` (see :class:`FrameIO`)."""
+    if bus_kind(bus) == "socketcan" and isinstance(getattr(bus, "socket", None), socket.socket) \
+            and getattr(bus, "channel", "") and hasattr(socket, "CMSG_SPACE"):
+        return SocketcanFrameIO(bus)
+    return FrameIO(bus)
+
+
+def decode_can_frames(raw: list[bytes], stamps: list[bytes]) -> np.ndarray:
+    """``struct can_frame`` / ``canfd_frame`` bytes and their ``struct timespec`` ->
+    FRAME_DTYPE, as python-can's ``capture_message`` + :func:`messages_to_frames` give
+    (one struct pack per frame: a receive batch is mostly a frame or a few, where numpy's
+    per-call overhead would dominate)."""
+    head, stamp, pack = _HEAD.unpack_from, _STAMP.unpack_from, _ROW.pack
+    rows = []
+    for cf, ts in zip(raw, stamps):
+        cid, size, _flags, len8 = head(cf)
+        sec, nsec = stamp(ts) if len(ts) >= _STAMP.size else (0, 0)
+        fd = len(cf) == _CANFD_MTU
+        size = int(_FD_LEN[size])  # python-can rounds a length up to a valid (FD) length
+        dlc = len8 if (not fd and size == 8 and 8 < len8 <= 15) else size  # len8_dlc
+        ext = cid & _CAN_EFF
+        rtr = cid & _CAN_RTR
+        flags = (fr.FLAG_ERROR if cid & _CAN_ERR else 0) | (fr.FLAG_REMOTE if rtr else 0) | \
+            (fr.FLAG_FD if fd else 0)
+        rows.append(pack(sec + nsec * 1e-9, cid & (0x1FFFFFFF if ext else 0x7FF), 1 if ext else 0, flags,
+                         dlc, 0, b"" if rtr else cf[8:8 + min(size, 8)]))  # 8s pads with zeros
+    return np.frombuffer(b"".join(rows), dtype=fr.FRAME_DTYPE).copy()
+
+
+def encode_can_frames(f: np.ndarray) -> bytes:
+    """FRAME_DTYPE -> classic ``struct can_frame`` bytes, as python-can's
+    ``build_can_frame`` packs :func:`frames_to_messages`' messages."""
+    pack = _TXROW.pack
+    data = f["data"].tobytes()
+    out = []
+    for i, (cid, ext, flags, dlc) in enumerate(zip(f["id"].tolist(), f["ext"].tolist(), f["flags"].tolist(),
+                                                   f["dlc"].tolist())):
+        if flags & fr.FLAG_ERROR:  # a bare error Message: extended, no id, no data
+            out.append(pack(_CAN_ERR | _CAN_EFF, 0, 0, 0, b""))
+            continue
+        n = min(dlc, 8)
+        cid = (cid & 0x1FFFFFFF) | _CAN_EFF if ext else cid & 0x7FF
+        if flags & fr.FLAG_REMOTE:  # a remote Message carries no data
+            out.append(pack(cid | _CAN_RTR, n, 0, n, b""))
+        else:
+            out.append(pack(cid, n, 0, n, data[8 * i: 8 * i + n]))  # len8_dlc = msg.dlc
+    return b"".join(out)

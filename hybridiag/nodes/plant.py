@@ -24,7 +24,7 @@ import numpy as np
 import pandas as pd
 
 from ..can import j1939
-from ..can.bus import bus_kind, frames_to_messages, send_all
+from ..can.bus import bus_kind, frame_io
 from ..can.codec import TS, Codec
 from ..errors import HybridiagError
 from ..params import load as load_params
@@ -118,7 +118,8 @@ class PlantNode:
 
     def __init__(self, frames: np.ndarray, bus: can.BusABC, realtime: float = 1.0,
                  window: int | None = None, codec: Codec | None = None,
-                 stop: threading.Event | None = None, on_sample=None):
+                 stop: threading.Event | None = None, on_sample=None, rt_priority: int | None = None):
+        self.rt_priority = rt_priority  # SCHED_FIFO for the sending thread (paced runs)
         self.codec = codec or Codec.default()
         if frames.ndim == 2:  # bursts: one row per sample
             self._rows = [frames[k] for k in range(len(frames))]
@@ -150,6 +151,7 @@ class PlantNode:
         verdict_pgns = [m.pgn for m in self.codec.messages if m.name.endswith("_A") and m.sender == "HD_ECU"]
         self._verdict_pgns = set(verdict_pgns)
         self._virtual = bus_kind(bus) == "virtual"
+        self._io = frame_io(bus)
         self.send_times: list[float] = []   # wall time each row (sample or bin) went out (monotonic)
 
     def _count_verdicts(self, timeout: float) -> int:
@@ -164,6 +166,17 @@ class PlantNode:
         return n
 
     def run(self) -> PlantStats:
+        from .rt import normal_thread, quiet_gc, realtime_thread
+
+        rt = realtime_thread(self.rt_priority)
+        quiet_gc()
+        try:
+            return self._run()
+        finally:
+            if rt:
+                normal_thread()
+
+    def _run(self) -> PlantStats:
         rows, row_k = self._rows, self._row_k
         n = len(rows)
         t0 = float(rows[0]["t"][0]) if n else 0.0
@@ -196,7 +209,7 @@ class PlantNode:
             if not self._virtual:
                 row = row.copy()
                 row["t"] = time.time()
-            send_all(self.bus, frames_to_messages(row))
+            self._io.send(row)
             self.send_times.append(time.monotonic())
             if k != last_k:
                 self.stats.samples += 1
