@@ -48,7 +48,10 @@ int32_t hd_node_init(hd_node *nd, const hd_node_config *cfg, const hd_can_matrix
             return HD_ERR_ARG;
         }
         for (i = 0; i < HD_NODE_MAX_OUT_SIG; ++i) {
-            const int32_t lim = o->role[i] == (uint8_t)HD_NODE_SIG_SIZE ? HD_N_FAULTS : HD_MAX_TESTS;
+            int32_t lim = (int32_t)HD_MAX_TESTS;
+            if (o->role[i] == (uint8_t)HD_NODE_SIG_SIZE) {
+                lim = (int32_t)HD_N_FAULTS;
+            }
             if ((int32_t)o->role[i] > HD_NODE_SIG_SIZE || (int32_t)o->test[i] >= lim) {
                 return HD_ERR_ARG;
             }
