@@ -81,6 +81,12 @@ def test_needs_agree_with_the_thesis_transcription():
     against the thesis's sensors per test, transcribed apart in the same declaration."""
     from hybridiag.systems import spec
 
+    checked = 0
     for system in ("ds1", "ds2", "ds3"):
         for t in spec(system).tests:
+            if not t.thesis:  # a test beyond the thesis (DS3 T7) has no transcription
+                assert t.what.startswith("beyond the thesis"), (system, t.name)
+                continue
             assert {s for s in t.needs if s in SENSORS} == set(t.thesis["sensors"]), (system, t.name)
+            checked += 1
+    assert checked == 4 + 4 + 6  # Tables 4.3, 4.5, 4.7
