@@ -215,3 +215,103 @@ bool hd_ds3_t7(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool fir
     hd_gen_soc_advance(cal, ts, I_b);
     return true;
 }
+
+/* Fault size regressors of Tests 1 and 2 (hd_system.h, docs/sizes.md). Test 2 is
+ * r = U_b,sens,b - n (U_oc(SoC) - R_b I_b) with the model's I_b = I_em U~_em/U_b,sens,b:
+ * a fault that moves the true I_b by dI_b gives r = -n R_b dI_b; one that scales the
+ * pack gives r = f U_b. The generator integrates its SoC from the model's I_b, so such
+ * a fault also drifts that SoC, and U_oc with it (a slow part of r that grows with the
+ * drive, not with s): the regressors take n (U_oc(SoC) - U_oc(soc_ctrl)) out of r, the
+ * battery controller's SoC standing for the true one. */
+
+/* I_b of Test 2's model (2.25); false as Test 2 is. r loses its SoC part. Computed once
+ * per sample for the four regressors of Test 2 (hd_memo sz_*). */
+static bool t2_model(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real *I_b)
+{
+    hd_memo *m = c->memo;
+    if (m->sz_ts != ts) {
+        const hd_real I_em = (c->Uf_ctrl - c->w_em * cal->k_i) / cal->R_em;
+        m->sz_ts = ts;
+        m->sz_dr = cal->n_cells * (hd_truck_U_oc(cal, ts->soc) - hd_truck_U_oc(cal, c->x[HD_IN_SOC_CTRL]));
+        m->sz_ok = c->Uf_ctrl_ok && hd_div(I_em * c->Uf_ctrl, c->x[HD_IN_U_B_SENS_B], HD_EPS, &m->sz_v);
+    }
+    *r += m->sz_dr;
+    *I_b = m->sz_v;
+    return m->sz_ok;
+}
+
+/* f_em_R: the true I_em = I_em/(1 + f) (4.3b), so dI_b = I_b (1/(1 + f) - 1). */
+bool hd_ds3_s_em_R(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s)
+{
+    hd_real I_b;
+    (void)f;
+    if (!t2_model(cal, c, ts, r, &I_b)) {
+        return false;
+    }
+    *s = -cal->n_cells * cal->R_b * I_b;
+    return true;
+}
+
+/* f_pe: U~_em,true = (1 + f) U~ (4.3c), so dP = f (2 U~^2 - w_em k_i U~)/R_em + f^2
+ * U~^2/R_em: r = s f + s2 f^2. */
+bool hd_ds3_s_pe(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s)
+{
+    const hd_real U = c->Uf_ctrl;
+    hd_real I_b, q;
+    (void)f;
+    if (!t2_model(cal, c, ts, r, &I_b) ||
+        !hd_div(-cal->n_cells * cal->R_b, cal->R_em * c->x[HD_IN_U_B_SENS_B], HD_EPS, &q)) {
+        return false;
+    }
+    s[0] = q * ((hd_real)2 * U * U - c->w_em * cal->k_i * U);
+    s[1] = q * U * U;
+    return true;
+}
+
+/* f_b_sc: U_b,true = (1 + f) U_b (4.3d), r = U_b f, U_b = U_b,sens,b - r. */
+bool hd_ds3_s_b_sc(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s)
+{
+    hd_real I_b;
+    (void)f;
+    (void)t2_model(cal, c, ts, r, &I_b);
+    *s = c->x[HD_IN_U_B_SENS_B] - *r;
+    return true;
+}
+
+/* f_b_U_sens_a from Test 1: an offset on U_b,sens,a, r = f. */
+bool hd_ds3_s_b_U_sens_a(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s)
+{
+    (void)cal;
+    (void)c;
+    (void)ts;
+    (void)r;
+    (void)f;
+    *s = (hd_real)1;
+    return true;
+}
+
+/* f_b_U_sens_b from Test 1: r = -f. */
+bool hd_ds3_s_b_U_sens_b(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s)
+{
+    (void)cal;
+    (void)c;
+    (void)ts;
+    (void)r;
+    (void)f;
+    *s = (hd_real)-1;
+    return true;
+}
+
+/* f_gb_w_sens from Test 2: w_em is too high by u_em u_gb f, the model's I_em too low by
+ * u_em u_gb f k_i/R_em, its I_b by that times U~/U_b,sens,b. */
+bool hd_ds3_s_gb_w_sens(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s)
+{
+    hd_real I_b, dI;
+    (void)f;
+    if (!t2_model(cal, c, ts, r, &I_b) ||
+        !hd_div(cal->u_em * c->u_gb * cal->k_i * c->Uf_ctrl, cal->R_em * c->x[HD_IN_U_B_SENS_B], HD_EPS, &dI)) {
+        return false;
+    }
+    *s = -cal->n_cells * cal->R_b * dI;
+    return true;
+}

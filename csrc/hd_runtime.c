@@ -18,7 +18,16 @@ int32_t hd_state_size(void) { return (int32_t)sizeof(hd_state); }
 
 static void reset_tests(hd_state *st)
 {
+    int32_t k;
     (void)memset(st->test, 0, sizeof st->test);
+    for (k = 0; k < st->sys->n_sizes; k++) { /* the size of a confirmed DTC is kept */
+        if ((st->dtc & HD_BIT(st->sys->sizes[k].fault)) == 0u) {
+            (void)memset(&st->size[k], 0, sizeof st->size[k]);
+            if (st->sys->sizes[k].form == HD_SZ_QUADRATIC) {
+                (void)memset(&st->size_q, 0, sizeof st->size_q);
+            }
+        }
+    }
     hd_lag_drop(&st->front.Uf_ctrl);
     hd_lag_drop(&st->front.Uf_sens);
     hd_lag_drop(&st->front.w_gb_lp);
@@ -54,6 +63,8 @@ void hd_reset(hd_state *st) { reset_tests(st); }
 void hd_clear_dtc(hd_state *st)
 {
     st->dtc = 0u;
+    (void)memset(st->size, 0, sizeof st->size); /* the sizes belonged to the cleared DTCs */
+    (void)memset(&st->size_q, 0, sizeof st->size_q);
     st->alone_fault = 0u;
     st->alone_n = 0;
     st->front.in_prev_ok = 0u;  /* the spike rule starts afresh */
@@ -184,6 +195,100 @@ static bool sane(hd_test_state *ts)
     return ok;
 }
 
+/* f of the linear parameter th (hd_system.h forms). */
+static hd_real size_of(int32_t form, hd_real th)
+{
+    hd_real f = th;
+    if (form == HD_SZ_RATIO) {
+        f = th > (hd_real)-0.999 ? (hd_real)1 / ((hd_real)1 + th) - (hd_real)1 : (hd_real)999;
+    }
+    return f;
+}
+
+/* HD_SZ_QUADRATIC: the means of the normal equations move on, and f is the root near
+ * the last estimate of dJ/df = 0, J = mean (r - s f - s2 f^2)^2: a cubic, three Newton
+ * steps (from 0 the first is the linear least squares, m[3]/m[0]). */
+static void quadratic_update(hd_size_est *e, hd_size_quad *q, const hd_real *s, hd_real r)
+{
+    const hd_real x[5] = {s[0] * s[0], s[0] * s[1], s[1] * s[1], s[0] * r, s[1] * r};
+    const hd_real *m = q->m;
+    hd_real f = e->th;
+    int32_t i;
+    q->n = q->n < COUNT_CAP ? q->n + 1 : q->n;
+    for (i = 0; i < 5; i++) {
+        q->m[i] += (x[i] - q->m[i]) / (hd_real)q->n;
+    }
+    e->S = m[0] * (hd_real)q->n;
+    for (i = 0; i < 3; i++) {
+        /* g = d(J/2)/df with the sign flipped, g' its derivative */
+        const hd_real g = m[3] + ((hd_real)2 * m[4] - m[0]) * f - (hd_real)3 * m[1] * f * f -
+                          (hd_real)2 * m[2] * f * f * f;
+        const hd_real dg = (hd_real)2 * m[4] - m[0] - (hd_real)6 * m[1] * f - (hd_real)6 * m[2] * f * f;
+        hd_real step;
+        if (hd_div(g, dg, (hd_real)1e-30, &step)) {
+            f -= step;
+        }
+    }
+    if (hd_isfinite(f)) {
+        e->th = hd_clamp(f, (hd_real)-1, (hd_real)10);
+    }
+}
+
+/* Fault sizes (hd_system.h, docs/sizes.md): recursive least squares of r = s th over
+ * the estimating test's CUSUM run, restarted whenever its T is 0, unless the fault is
+ * a confirmed DTC (then the estimate is kept). A size is reported for a fault the
+ * diagnosis names or has confirmed, once its test has alarmed in the run: the size it
+ * would have if it were the fault. Work: one regressor per estimator. */
+static void update_sizes(hd_state *st, const hd_ctx *c, hd_output *out)
+{
+    const hd_system *sys = st->sys;
+    int32_t k;
+    for (k = 0; k < sys->n_sizes; k++) {
+        const hd_size_def *d = &sys->sizes[k];
+        const hd_test_state *ts = &st->test[d->test];
+        hd_size_est *e = &st->size[k];
+        const uint32_t fbit = HD_BIT(d->fault);
+        hd_real s[2] = {(hd_real)0, (hd_real)0};
+        hd_real r = out->r[d->test];
+        if (d->form == HD_SZ_OBSERVER) {
+            if (ts->ekf.P > (hd_real)0) { /* the observer has started */
+                out->size[d->fault] = ts->ekf.x;
+                out->size_ok |= fbit;
+            }
+            continue;
+        }
+        if ((out->valid & HD_BIT(d->test)) != 0u) {
+            if (!(ts->cusum.T > (hd_real)0) && (st->dtc & fbit) == 0u) {
+                (void)memset(e, 0, sizeof *e); /* a new CUSUM run starts after this sample */
+                if (d->form == HD_SZ_QUADRATIC) {
+                    (void)memset(&st->size_q, 0, sizeof st->size_q);
+                }
+            } else if (d->regressor(st->cal, c, ts, &r, size_of(d->form, e->th), s) && hd_isfinite(s[0]) &&
+                       hd_isfinite(s[1]) && hd_isfinite(r) && s[0] != (hd_real)0) {
+                if (d->form == HD_SZ_QUADRATIC) {
+                    quadratic_update(e, &st->size_q, s, r);
+                } else {
+                    const hd_real S = e->S + s[0] * s[0];
+                    const hd_real th = e->th + s[0] * (r - s[0] * e->th) / S;
+                    if (hd_isfinite(S) && hd_isfinite(th)) {
+                        e->S = S;
+                        e->th = th;
+                    }
+                }
+            } else {
+                /* no regressor at this sample: the run goes on without it */
+            }
+            if ((out->alarm & HD_BIT(d->test)) != 0u && e->S > (hd_real)0) {
+                e->alarmed = true;
+            }
+        }
+        if (e->alarmed && ((out->diag | out->dtc) & fbit) != 0u) { /* the size of a candidate */
+            out->size[d->fault] = size_of(d->form, e->th);
+            out->size_ok |= fbit;
+        }
+    }
+}
+
 /* The tests of st's system on the sample described by c, the isolation and the DTCs. */
 static void run_tests(hd_state *st, const hd_ctx *c, hd_output *out)
 {
@@ -250,6 +355,7 @@ static void run_tests(hd_state *st, const hd_ctx *c, hd_output *out)
         st->dtc |= single;
     }
     out->dtc = st->dtc;
+    update_sizes(st, c, out);
 }
 
 void hd_step(hd_state *st, const hd_input *in, hd_output *out)
@@ -258,6 +364,7 @@ void hd_step(hd_state *st, const hd_input *in, hd_output *out)
     hd_memo memo;
     memo.sin_ok = false;
     memo.T_e_ok = false;
+    memo.sz_ts = NULL;
     c.memo = &memo;
     load_inputs(st, in, &c);
     front_end(st, &c);
@@ -281,6 +388,7 @@ int32_t hd_step_all(hd_state *const st[], int32_t n, const hd_input *in, hd_outp
         hd_memo memo; /* sin(alpha), T_e: the same for every system at this sample */
         memo.sin_ok = false;
         memo.T_e_ok = false;
+        memo.sz_ts = NULL;
         c.memo = &memo;
         load_inputs(st[0], in, &c);
         front_end(st[0], &c);
@@ -328,5 +436,19 @@ int32_t hd_system_sensors(int32_t system, uint32_t *sensors)
         return HD_ERR_ARG;
     }
     *sensors = sys->sensors;
+    return HD_OK;
+}
+
+int32_t hd_system_sizes(int32_t system, uint32_t *faults)
+{
+    int32_t k;
+    const hd_system *sys = system_table(system);
+    if (sys == NULL || faults == NULL) {
+        return HD_ERR_ARG;
+    }
+    *faults = 0u;
+    for (k = 0; k < sys->n_sizes; k++) {
+        *faults |= HD_BIT(sys->sizes[k].fault);
+    }
     return HD_OK;
 }

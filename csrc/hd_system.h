@@ -21,6 +21,10 @@ typedef struct {
     bool T_e_ok;
     hd_real T_e_w;      /* engine speed of the cached T_e */
     hd_real T_e;        /* hd_truck_T_e(ice_ctrl, T_e_w) */
+    const hd_test_state *sz_ts; /* the test whose size regressors share sz_* (NULL: none) */
+    bool sz_ok;         /* its shared model exists at this sample */
+    hd_real sz_dr;      /* what its regressors take out of r */
+    hd_real sz_v;       /* a model quantity they share (DS3 Test 2: its I_b) */
 } hd_memo;
 
 /* What the runtime knows at a sample, shared by every test of the system. */
@@ -71,11 +75,38 @@ typedef struct {
     uint32_t signature; /* fault bits (1 << HD_F_x) the test reacts to */
 } hd_test_def;
 
+/* Fault size estimation (docs/sizes.md). The size f of a fault is estimated from the
+ * residual r of one test of its signature: a regressor s from the model, such that
+ * r = s f (HD_SZ_LINEAR), r = s (1/(1 + f) - 1) (HD_SZ_RATIO) or r = s f + s2 f^2
+ * (HD_SZ_QUADRATIC; the regressor writes s[0] = s, s[1] = s2) for a fault of that
+ * size, and least squares over the test's CUSUM run, the samples since its T was last
+ * 0 (the CUSUM's own estimate of the change time). The regressor sees this sample, the
+ * test's state after its residual, the residual r and the current size estimate f; it may take out of
+ * *r a part the fault moves through the generator's own integrators, computed from
+ * known signals (DS3 Test 2's SoC); false: no regressor at this sample.
+ * HD_SZ_OBSERVER: the test's observer estimates the fault itself (DS4, hd_ekf.h). */
+typedef bool (*hd_size_fn)(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r,
+                           hd_real f, hd_real *s);
+
+#define HD_SZ_LINEAR 0
+#define HD_SZ_RATIO 1
+#define HD_SZ_OBSERVER 2
+#define HD_SZ_QUADRATIC 3
+
+typedef struct {
+    int32_t fault;         /* HD_F_x */
+    int32_t test;          /* index of the test whose residual (or observer) estimates it */
+    int32_t form;          /* HD_SZ_x */
+    hd_size_fn regressor;  /* NULL for HD_SZ_OBSERVER */
+} hd_size_def;
+
 struct hd_system {
     int32_t n_tests;           /* 1 .. HD_MAX_TESTS */
     uint32_t faults;           /* fault bits of the system's faults */
     uint32_t sensors;          /* input bits of its sensor configuration (4.5) */
     const hd_test_def *tests;  /* n_tests entries */
+    int32_t n_sizes;           /* size estimators, 0 .. HD_N_FAULTS */
+    const hd_size_def *sizes;  /* n_sizes entries (NULL if none) */
 };
 typedef struct hd_system hd_system;
 

@@ -31,7 +31,7 @@ import numpy as np
 import pandas as pd
 
 from ..can import frames as fr
-from ..can.bus import bus_kind, frames_to_messages, messages_to_frames, send_all
+from ..can.bus import bus_kind, frame_io
 from ..can.codec import Codec
 from ..can.j1939 import SA_ECU
 from ..can.node import DEFAULT_DEADLINE, ECU_DELAY, CoreNode, NodeStats
@@ -122,8 +122,10 @@ class EcuRunner:
 
     def __init__(self, node: EcuNode, bus: can.BusABC, log_path: str | None = None,
                  out_path: str | None = None, stop: threading.Event | None = None,
-                 max_batch: int = 8192, idle_stop: float | None = None):
+                 max_batch: int = 8192, idle_stop: float | None = None,
+                 rt_priority: int | None = None):
         self.node = node
+        self.rt_priority = rt_priority  # SCHED_FIFO priority of the loop's thread (None: off)
         self.bus = bus
         self.log_path = log_path
         self.out_path = out_path
@@ -132,53 +134,68 @@ class EcuRunner:
         self.idle_stop = idle_stop
         self._rx: list[np.ndarray] = []
         self._tx: list[np.ndarray] = []
+        self._events: list[np.ndarray] = []  # rx and tx batches in the order they happened
+        self.stamps_backward = 0  # received frames stamped before the frame received before them
+        self._last_t = -math.inf
         self.received = 0
         self.latencies: list[float] = []   # wall s from a batch's arrival to its verdicts sent
         self.verdict_wall: list[float] = []  # per sample: monotonic wall time its verdict went out
         self.cpu_s = 0.0  # thread CPU time spent on the received frames: node + sending
+        # per batch, when a list: (wall when received, after the C node, after sending,
+        # samples completed, frames) on the monotonic clock
+        self.trace: list[tuple[float, float, float, int, int]] | None = None
         self.error: BaseException | None = None
         self._virtual = bus_kind(bus) == "virtual"
+        self.io = frame_io(bus)
         self.ros2 = False       # --frames ros2: the record's MCAP as ROS 2 can_msgs/Frame
         self.meta: dict | None = None  # provenance for the verdict file
 
     def run(self) -> None:
+        from .rt import normal_thread, quiet_gc, realtime_thread
+
         try:
-            self._loop()
+            rt = realtime_thread(self.rt_priority)
+            quiet_gc()
+            try:
+                self._loop()
+            finally:
+                if rt:
+                    normal_thread()
         except BaseException as e:  # noqa: BLE001 - reported by the caller
             self.error = e
         finally:
             self.close()
 
     def _loop(self) -> None:
-        bus, node = self.bus, self.node
+        io, node = self.io, self.node
         last_rx = time.monotonic()  # idle since listening began, until a frame comes
         while not self.stop.is_set():
-            msg = bus.recv(timeout=0.02)
-            if msg is None:
+            frames = io.recv(0.02, self.max_batch)
+            if not len(frames):
                 if self.idle_stop is not None and time.monotonic() - last_rx > self.idle_stop:
                     break
                 continue
             t_wall = time.monotonic()
             last_rx = t_wall
-            batch = [msg]
-            while len(batch) < self.max_batch:
-                m = bus.recv(timeout=0.0)
-                if m is None:
-                    break
-                batch.append(m)
-            frames = messages_to_frames(batch)
             frames["t"] = quantise_us(frames["t"])
             self.received += len(frames)
             self._rx.append(frames)
+            self._events.append(frames)
+            t = frames["t"]
+            self.stamps_backward += int(np.count_nonzero(np.diff(t) < 0)) + int(t[0] < self._last_t)
+            self._last_t = float(t[-1])
             n0 = node.stats.samples
             c0 = time.thread_time()
             out = node.handle(frames, math.nan if self._virtual else time.time())
+            t_step = time.monotonic()
             self._send(out)
             self.cpu_s += time.thread_time() - c0
             now = time.monotonic()
             self.verdict_wall.extend([now] * (node.stats.samples - n0))
             if len(out):
                 self.latencies.append(now - t_wall)
+            if self.trace is not None:
+                self.trace.append((t_wall, t_step, now, node.stats.samples - n0, len(frames)))
 
     def _send(self, out: np.ndarray) -> None:
         if not len(out):
@@ -187,7 +204,8 @@ class EcuRunner:
             out = out.copy()
             out["t"] = time.time()  # what the kernel would stamp; the record says when we sent
         self._tx.append(out)
-        send_all(self.bus, frames_to_messages(out))
+        self._events.append(out)
+        self.io.send(out)
 
     def close(self) -> None:
         if getattr(self, "_closed", False):
@@ -203,11 +221,16 @@ class EcuRunner:
             self.error = self.error or e
 
     def record(self) -> np.ndarray:
-        parts = [p for p in self._rx + self._tx if len(p)]
+        # On the virtual bus every stamp is bus time: the record in time order. On a real
+        # interface the received frames carry the kernel's stamps and the sent ones the
+        # wall clock after the node ran: the record in the order things happened, so a
+        # replay meets the frames in the order the node did even where the kernel's stamps
+        # step back (counted in stamps_backward).
+        parts = [p for p in (self._rx + self._tx if self._virtual else self._events) if len(p)]
         if not parts:
             return fr.empty(0)
         f = np.concatenate(parts)
-        return f[np.argsort(f["t"], kind="stable")]
+        return f[np.argsort(f["t"], kind="stable")] if self._virtual else f
 
     def write(self) -> None:
         """The record and the verdicts, each under a temporary name renamed when whole;
