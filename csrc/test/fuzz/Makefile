@@ -1,6 +1,8 @@
 # libFuzzer targets under ASan + UBSan (clang: `apt-get install clang libclang-rt-14-dev`).
 #   make run FUZZ_SECONDS=60   each target that long, corpus in corpus/<target>/
 #   make run FUZZ_RUNS=10000000  each target for that many executions instead
+#   New inputs go to build/new/<target>/ (the kept corpus stays as checked in);
+#   FUZZ_KEEP=1 adds them to corpus/<target>/ instead, to grow the kept corpus on purpose.
 #   make regress               every kept input (corpus/ and crashes/) once: fast, in CI
 # A crash leaves its input in crashes/<target>/; keep it there as a regression input.
 CLANG   ?= clang
@@ -29,10 +31,10 @@ $(BUILD)/%: %.c $(CORE) $(HDRS) | check-clang
 
 run: $(BINS)
 	@for t in $(TARGETS); do \
-	  mkdir -p corpus/$$t crashes/$$t; \
+	  mkdir -p corpus/$$t crashes/$$t $(BUILD)/new/$$t; \
 	  echo "fuzz: $$t for $(if $(FUZZ_RUNS),$(FUZZ_RUNS) executions,$(FUZZ_SECONDS) s)"; \
 	  ./$(BUILD)/$$t $(if $(FUZZ_RUNS),-runs=$(FUZZ_RUNS),-max_total_time=$(FUZZ_SECONDS)) -max_len=4096 -timeout=10 -rss_limit_mb=2048 \
-	    -artifact_prefix=crashes/$$t/ -print_final_stats=1 corpus/$$t 2> $(BUILD)/$$t.log \
+	    -artifact_prefix=crashes/$$t/ -print_final_stats=1 $(if $(FUZZ_KEEP),,$(BUILD)/new/$$t) corpus/$$t 2> $(BUILD)/$$t.log \
 	    || { tail -30 $(BUILD)/$$t.log; exit 1; }; \
 	  grep -E "stat::number_of_executed_units|stat::peak_rss_mb" $(BUILD)/$$t.log | tr '\n' ' '; echo; \
 	done
