@@ -1,5 +1,6 @@
 /* Pure-C tests of hd_node on the generated default matrix and calibration: the real-time
  * path an ECU team lifts (frames in, verdict and DM1 frames out, overruns counted). */
+#include "hd_test_frames.h"
 #include <string.h>
 #include "hd_check.h"
 #include "hd_can_default.h"
@@ -10,42 +11,10 @@ static hd_node nd;
 static hd_can_frame tx[4096];
 static hd_node_verdict vs[256];
 
-static uint32_t nibble_sum(uint64_t u, uint32_t pgn)
-{
-    uint32_t s = 0;
-    int i;
-    for (i = 0; i < 15; ++i) s += (uint32_t)((u >> (4 * i)) & 0xFu);
-    return (s + (pgn & 0xFFu) + ((pgn >> 8) & 0xFFu) + ((pgn >> 16) & 0xFFu)) & 0xFu;
-}
-
 /* one frame of message i at t, every signal at raw value r (plausible mid-range values) */
 static hd_can_frame frame_of(int32_t i, double t, uint64_t r, uint32_t cnt)
 {
-    const hd_can_message *m = &hd_can_default.msg[i];
-    hd_can_frame f;
-    uint64_t u = ~(uint64_t)0;
-    uint32_t k;
-    int b;
-    memset(&f, 0, sizeof f);
-    for (k = 0; k < m->nsig; ++k) {
-        const hd_can_signal *s = &hd_can_default.sig[m->sig0 + k];
-        uint64_t mask = s->length >= 64u ? ~(uint64_t)0 : (((uint64_t)1 << s->length) - 1u);
-        uint64_t v = r > s->raw_max ? s->raw_max / 2u : r;
-        u &= ~(mask << s->start);
-        u |= (v & mask) << s->start;
-    }
-    if (m->cnt_start != HD_CAN_NO_FIELD) {
-        u &= ~((uint64_t)0xF << m->cnt_start);
-        u |= (uint64_t)(cnt & 0xFu) << m->cnt_start;
-        u &= ~((uint64_t)0xF << m->crc_start);
-        u |= (uint64_t)nibble_sum(u, m->pgn) << m->crc_start;
-    }
-    f.t = t;
-    f.id = (0x18u << 24) | (m->pgn << 8) | 0x90u;
-    f.ext = 1;
-    f.dlc = m->dlc;
-    for (b = 0; b < 8; ++b) f.data[b] = (uint8_t)(u >> (8 * b));
-    return f;
+    return frame_with(i, t, r, cnt, 1);
 }
 
 static int32_t find_msg(uint32_t pgn)
