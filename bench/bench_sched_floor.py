@@ -1,0 +1,195 @@
+"""The scheduling floor of this machine: how late a SCHED_FIFO thread that does nothing
+else wakes on a 12.5 ms grid, per CPU, and how much CPU the hypervisor stole meanwhile.
+
+    python bench/bench_sched_floor.py [--seconds 60] [--cpus 0,1] [--priority 90]
+
+One process per CPU (bench/sched_floor.c, built here with the system's cc): pinned,
+mlockall, SCHED_FIFO, clock_nanosleep(TIMER_ABSTIME) on CLOCK_MONOTONIC, so one late
+wake-up does not shift the next. A wake-up more than a period late is a missed period
+of the machine itself: nothing in our code can meet a deadline the kernel does not
+wake it for. Beside it, /proc/stat's steal time (the time the hypervisor ran other
+guests on our vCPUs) is sampled once a second per CPU.
+
+bench/bench_hil.py runs this floor concurrently (``--floor``) and counts how many of
+its own late verdicts overlap a stall of the floor. As a module: :class:`Floor`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+SOURCE = HERE / "sched_floor.c"
+PERIOD_S = 0.0125
+STALL_MS = 1.0  # a wake-up this late is a stall of the machine (the floor's p99.9 is ~0.1 ms)
+
+
+def build(out_dir: str) -> str:
+    """Compile sched_floor.c into out_dir; the binary's path."""
+    cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
+    if not cc:
+        raise SystemExit("bench_sched_floor: no C compiler (cc/gcc) on PATH")
+    exe = os.path.join(out_dir, "sched_floor")
+    subprocess.run([cc, "-O2", "-std=gnu11", "-Wall", "-Wextra", "-Werror", str(SOURCE), "-o", exe],
+                   check=True)
+    return exe
+
+
+def read_steal() -> dict[str, int]:
+    """Steal ticks (USER_HZ) per /proc/stat line: 'cpu' (all) and 'cpu0', 'cpu1', ..."""
+    out = {}
+    try:
+        with open("/proc/stat") as f:
+            for line in f:
+                if not line.startswith("cpu"):
+                    break
+                p = line.split()
+                out[p[0]] = int(p[8]) if len(p) > 8 else 0
+    except OSError:
+        pass
+    return out
+
+
+@dataclass
+class FloorResult:
+    period_s: float
+    due: dict[int, np.ndarray]        # per CPU: due times, monotonic s
+    woke: dict[int, np.ndarray]       # per CPU: wake-up times, monotonic s
+    steal_t: np.ndarray               # monotonic s of each /proc/stat sample
+    steal: dict[str, np.ndarray]      # per /proc/stat line: steal ticks at each sample
+    errors: list[str] = field(default_factory=list)
+
+    def late_ms(self, cpu: int) -> np.ndarray:
+        return (self.woke[cpu] - self.due[cpu]) * 1e3
+
+    def stalls(self, cpu: int, min_ms: float = STALL_MS) -> np.ndarray:
+        """(due, woke) of the wake-ups later than min_ms: the intervals the machine kept a
+        SCHED_FIFO thread on that CPU from running."""
+        late = self.late_ms(cpu) > min_ms
+        return np.stack([self.due[cpu][late], self.woke[cpu][late]], axis=1)
+
+    def steal_ms(self, line: str = "cpu") -> float:
+        s = self.steal.get(line)
+        if s is None or len(s) < 2:
+            return float("nan")
+        return float(s[-1] - s[0]) * 1e3 / os.sysconf("SC_CLK_TCK")
+
+    def steal_max_ms_per_s(self, line: str) -> float:
+        s = self.steal.get(line)
+        if s is None or len(s) < 2:
+            return float("nan")
+        d = np.diff(s) * 1e3 / os.sysconf("SC_CLK_TCK") / np.maximum(np.diff(self.steal_t), 1e-9)
+        return float(d.max())
+
+    def lines(self) -> list[str]:
+        out = []
+        wall = float(self.steal_t[-1] - self.steal_t[0]) if len(self.steal_t) > 1 else float("nan")
+        per_ms = self.period_s * 1e3
+        for cpu in sorted(self.due):
+            lat = self.late_ms(cpu)
+            if not len(lat):
+                continue
+            big = np.sort(lat)[::-1][:5]
+            out.append(f"floor cpu{cpu}: {len(lat)} wake-ups every {per_ms:g} ms, late [ms] "
+                       f"p50 {np.percentile(lat, 50):.3f}  p99 {np.percentile(lat, 99):.3f}  "
+                       f"p99.9 {np.percentile(lat, 99.9):.3f}  max {lat.max():.3f}; "
+                       f"> {STALL_MS:g} ms: {int(np.count_nonzero(lat > STALL_MS))}, "
+                       f"> {per_ms:g} ms (missed periods): {int(np.count_nonzero(lat > per_ms))}; "
+                       f"worst {', '.join(f'{x:.1f}' for x in big)}")
+            line = f"cpu{cpu}"
+            out.append(f"  steal cpu{cpu}: {self.steal_ms(line):.0f} ms in {wall:.0f} s "
+                       f"({100 * self.steal_ms(line) / 1e3 / wall:.2f} %), worst second "
+                       f"{self.steal_max_ms_per_s(line):.0f} ms")
+        out.append(f"  steal all CPUs: {self.steal_ms('cpu'):.0f} ms in {wall:.0f} s")
+        out += [f"  floor error: {e}" for e in self.errors]
+        return out
+
+
+class Floor:
+    """The floor processes and the steal sampler, running until :meth:`wait`."""
+
+    def __init__(self, seconds: float, cpus=(0, 1), priority: int = 90, period_s: float = PERIOD_S,
+                 start: float | None = None):
+        self.period_s = period_s
+        self.count = max(1, int(round(seconds / period_s)))
+        self._dir = tempfile.mkdtemp(prefix="hd-floor-")
+        exe = build(self._dir)
+        t0 = start if start is not None else time.monotonic() + 0.2
+        self.start = t0
+        self._procs = {}
+        for cpu in cpus:
+            path = os.path.join(self._dir, f"cpu{cpu}.bin")
+            self._procs[int(cpu)] = (subprocess.Popen(
+                [exe, str(int(period_s * 1e9)), str(self.count), str(priority), str(cpu), path,
+                 str(int(t0 * 1e9))], stderr=subprocess.PIPE, text=True), path)
+        self._stop = threading.Event()
+        self._steal: list[tuple[float, dict[str, int]]] = [(time.monotonic(), read_steal())]
+        self._th = threading.Thread(target=self._sample, name="steal", daemon=True)
+        self._th.start()
+
+    def _sample(self) -> None:
+        while not self._stop.wait(1.0):
+            self._steal.append((time.monotonic(), read_steal()))
+
+    def wait(self) -> FloorResult:
+        due, woke, errors = {}, {}, []
+        for cpu, (p, path) in self._procs.items():
+            _, err = p.communicate()
+            if p.returncode != 0:
+                errors.append(f"cpu{cpu}: exit {p.returncode}: {err.strip()}")
+                continue
+            if err.strip():
+                errors.append(f"cpu{cpu}: {err.strip()}")
+            rec = np.fromfile(path, dtype=np.int64).reshape(-1, 2)
+            due[cpu], woke[cpu] = rec[:, 0] * 1e-9, rec[:, 1] * 1e-9
+        self._stop.set()
+        self._th.join()
+        self._steal.append((time.monotonic(), read_steal()))
+        shutil.rmtree(self._dir, ignore_errors=True)
+        names = sorted(set().union(*(s for _, s in self._steal)))
+        return FloorResult(self.period_s, due, woke, np.array([t for t, _ in self._steal]),
+                           {n: np.array([s.get(n, 0) for _, s in self._steal]) for n in names}, errors)
+
+
+def overlapping(windows: np.ndarray, stalls: np.ndarray) -> np.ndarray:
+    """Per window (start, end): does it overlap any stall (start, end)? Both (n, 2), s."""
+    if not len(windows) or not len(stalls):
+        return np.zeros(len(windows), dtype=bool)
+    order = np.argsort(stalls[:, 0])
+    s0, s1 = stalls[order, 0], np.maximum.accumulate(stalls[order, 1])
+    # the last stall starting before a window ends; it overlaps if it ends after the window starts
+    i = np.searchsorted(s0, windows[:, 1], side="left") - 1
+    return (i >= 0) & (s1[np.maximum(i, 0)] > windows[:, 0])
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=60.0)
+    ap.add_argument("--cpus", default=",".join(str(c) for c in sorted(os.sched_getaffinity(0))))
+    ap.add_argument("--priority", type=int, default=90, help="SCHED_FIFO priority (0 = normal)")
+    ap.add_argument("--period-ms", type=float, default=PERIOD_S * 1e3)
+    a = ap.parse_args(argv)
+    load0 = os.getloadavg()
+    f = Floor(a.seconds, [int(c) for c in a.cpus.split(",")], a.priority, a.period_ms * 1e-3)
+    r = f.wait()
+    load1 = os.getloadavg()
+    print(f"bench_sched_floor: {a.seconds:.0f} s, SCHED_FIFO {a.priority or 'off'}, "
+          f"load average before {load0[0]:.2f}, after {load1[0]:.2f} ({os.cpu_count()} cores)")
+    for line in r.lines():
+        print("  " + line)
+    return 1 if r.errors and not r.due else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
