@@ -133,6 +133,12 @@ def bus_kind(bus: can.BusABC) -> str:
     return type(bus).__name__.replace("Bus", "").lower()
 
 
+def carries_bus_time(bus: can.BusABC) -> bool:
+    """Do frames keep the sender's timestamps (bus time)? The in-process virtual bus and
+    the two-process loopback do; on a real interface the receiving kernel stamps them."""
+    return bus_kind(bus) in ("virtual", "loopback")
+
+
 def messages_to_frames(msgs: list[can.Message]) -> np.ndarray:
     """can.Message list -> FRAME_DTYPE array (error/remote frames kept as flags)."""
     n = len(msgs)
@@ -281,6 +287,8 @@ class SocketcanFrameIO(FrameIO):
 
 def frame_io(bus: can.BusABC) -> FrameIO:
     """The fastest faithful frame I/O for ``bus`` (see :class:`FrameIO`)."""
+    if bus_kind(bus) == "loopback":
+        return bus.io
     if bus_kind(bus) == "socketcan" and isinstance(getattr(bus, "socket", None), socket.socket) \
             and getattr(bus, "channel", "") and hasattr(socket, "CMSG_SPACE"):
         return SocketcanFrameIO(bus)

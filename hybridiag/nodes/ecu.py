@@ -31,7 +31,7 @@ import numpy as np
 import pandas as pd
 
 from ..can import frames as fr
-from ..can.bus import bus_kind, frame_io
+from ..can.bus import carries_bus_time, frame_io
 from ..can.codec import Codec
 from ..can.j1939 import SA_ECU
 from ..can.node import DEFAULT_DEADLINE, ECU_DELAY, CoreNode, NodeStats
@@ -145,7 +145,8 @@ class EcuRunner:
         # samples completed, frames) on the monotonic clock
         self.trace: list[tuple[float, float, float, int, int]] | None = None
         self.error: BaseException | None = None
-        self._virtual = bus_kind(bus) == "virtual"
+        self.ready = threading.Event()  # set when the loop listens
+        self._virtual = carries_bus_time(bus)  # virtual or loopback: frames keep bus time
         self.io = frame_io(bus)
         self.ros2 = False       # --frames ros2: the record's MCAP as ROS 2 can_msgs/Frame
         self.meta: dict | None = None  # provenance for the verdict file
@@ -169,6 +170,7 @@ class EcuRunner:
     def _loop(self) -> None:
         io, node = self.io, self.node
         last_rx = time.monotonic()  # idle since listening began, until a frame comes
+        self.ready.set()
         while not self.stop.is_set():
             frames = io.recv(0.02, self.max_batch)
             if not len(frames):

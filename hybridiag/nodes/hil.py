@@ -1,18 +1,25 @@
 """HIL run: the plant node and the ECU node on one bus.
 
 On the virtual bus both run in this process (two threads, two bus objects on one
-channel); on a real interface the plant is a second process (``hybridiag plant``) and
-the ECU runs here. The ECU's record of the bus goes to ``log``, its verdicts to ``out``.
+channel), or, with ``plant_process=True``, the plant in a forked child process on a
+loopback bus (hybridiag.can.loopback: a Unix socket pair carrying the same frames with
+their bus time), so that neither waits for the other's interpreter; on a real interface
+the plant is a second process (``hybridiag plant``) and the ECU runs here. The ECU's
+record of the bus goes to ``log``, its verdicts to ``out``.
 """
 
 from __future__ import annotations
 
+import math
+import os
+import pickle
+import struct
 import subprocess
 import sys
 import threading
 import time
 import uuid
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
@@ -42,6 +49,9 @@ class HilResult:
     ecu_cpu_s: float = 0.0        # CPU time of the ECU thread in handle + send (its thread clock)
     ecu_stats: object = None      # EcuStats of the node (overruns, late verdicts, ...)
     ecu_trace: list | None = None  # trace=True: EcuRunner.trace (per batch wall times)
+    due_times: list[float] = field(default_factory=list)  # per plant row: when it was due (monotonic)
+    process_cpu_s: float = math.nan  # CPU of this process (ECU, and the plant when a thread) in the run
+    plant_cpu_s: float = math.nan    # plant_process: CPU of the plant's process in the run
 
     @property
     def nothing_lost(self) -> bool:
@@ -74,13 +84,16 @@ def run_hil(cycle: str = "ftp75", system: str = "ds1", faults=(), seed: int = 0,
             window: int | None = None, bus: dict | None = None, ros2: bool = False,
             meta: dict | None = None, bus_timing: str = "burst",
             timing: dict | None = None, machine: str | None = None,
-            rt_priority: int | None = None, trace: bool = False) -> HilResult:
+            rt_priority: int | None = None, trace: bool = False, plant_process: bool = False,
+            plant_cpus=None, lock_memory: bool = False) -> HilResult:
     """``interface``/``channel`` and ``bus`` (more python-can keys: bitrate, fd, ...) are
     what the user gave; python-can merges them with its environment and config file
     (hybridiag.can.bus.resolve_config), and with no interface anywhere the run is on an
     in-process virtual bus of its own. ``rt_priority``: SCHED_FIFO for the ECU's
     receive/step thread and the plant's sending (hybridiag.nodes.rt); ``trace``: the
-    ECU keeps per-batch wall times (EcuRunner.trace)."""
+    ECU keeps per-batch wall times (EcuRunner.trace). ``plant_process`` (virtual bus only):
+    the plant in a forked process on a loopback bus, pinned to ``plant_cpus`` when given;
+    ``lock_memory``: mlockall in both processes (hybridiag.nodes.rt)."""
     codec = Codec.default()
     wall0 = time.monotonic()
     given = given_config(interface, channel, extra=bus)
@@ -98,7 +111,21 @@ def run_hil(cycle: str = "ftp75", system: str = "ds1", faults=(), seed: int = 0,
                                  bus_timing=bus_timing, machine=machine, **(timing or {}))
     node = EcuNode(system, codec=codec)
     node.on_verdicts = on_verdicts
-    ecu_bus = open_bus(**given)
+    if plant_process and interface != "virtual":
+        raise HybridiagError("plant_process: only on the virtual bus (a real interface has its own)")
+    if plant_process:
+        from ..can.loopback import LoopbackBus, socket_pair
+
+        ecu_end, plant_end = socket_pair()
+        child = _fork_plant(plant_end, ecu_end, frames, realtime, window, codec, rt_priority,
+                            plant_cpus, lock_memory)
+        ecu_bus = LoopbackBus(ecu_end)
+    else:
+        ecu_bus = open_bus(**given)
+    if lock_memory:
+        from .rt import lock_memory as _lock
+
+        _lock()
     stop = threading.Event()
     runner = EcuRunner(node, ecu_bus, log_path=log, out_path=out, stop=stop, rt_priority=rt_priority)
     runner.trace = [] if trace else None
@@ -109,14 +136,22 @@ def run_hil(cycle: str = "ftp75", system: str = "ds1", faults=(), seed: int = 0,
     plant_stats = None
     plant_sent = None
     send_times: list[float] = []
+    due_times: list[float] = []
+    cpu0 = None
+    plant_cpu = math.nan
     try:
-        if interface == "virtual":
+        runner.ready.wait(30.0)
+        cpu0 = time.process_time()
+        if plant_process:
+            plant_stats, send_times, due_times, plant_cpu = child.run(time.monotonic() + 0.05)
+            plant_sent = plant_stats.sent_per_message
+        elif interface == "virtual":
             plant_bus = open_bus(**given)
             try:
                 plant = PlantNode(frames, plant_bus, realtime=realtime, window=window, codec=codec,
                                   rt_priority=rt_priority)
                 plant_stats = plant.run()
-                send_times = plant.send_times
+                send_times, due_times = plant.send_times, plant.due_times
                 plant_sent = plant_stats.sent_per_message
             finally:
                 plant_bus.shutdown()
@@ -132,7 +167,13 @@ def run_hil(cycle: str = "ftp75", system: str = "ds1", faults=(), seed: int = 0,
     finally:
         stop.set()
         ecu_thread.join(timeout=30)
+        process_cpu = time.process_time() - cpu0 if cpu0 is not None else math.nan
         ecu_bus.shutdown()
+        if plant_process:
+            try:
+                child.close()
+            except HybridiagError:
+                pass
     if runner.error is not None:
         raise runner.error
     st = node.sampler.stats
@@ -140,7 +181,95 @@ def run_hil(cycle: str = "ftp75", system: str = "ds1", faults=(), seed: int = 0,
                      dict(plant_sent or {}), dict(st.lost), st.as_dict(), time.monotonic() - wall0,
                      runner.latencies, send_times, runner.verdict_wall,
                      plant_stats.deadline_misses if plant_stats else 0, runner.cpu_s, node.stats,
-                     runner.trace)
+                     runner.trace, due_times, process_cpu, plant_cpu)
+
+
+class _ForkedPlant:
+    """The plant node in a child process (os.fork: it has the frames already) on its end
+    of the loopback bus; it starts at the instant :meth:`run` hands it and sends back its
+    stats and wall times when done."""
+
+    def __init__(self, pid: int, go_w: int, res_r: int):
+        self.pid, self._go, self._res = pid, go_w, res_r
+
+    def run(self, start_at: float):
+        try:
+            os.write(self._go, struct.pack("d", start_at))
+        except BrokenPipeError:  # the child failed before it listened: its error follows
+            pass
+        return self._collect()
+
+    def close(self) -> None:
+        """Without :meth:`run` (the parent failed first): the child sees EOF and exits."""
+        if self._go is not None:
+            self._collect()
+
+    def _collect(self):
+        os.close(self._go)
+        self._go = None
+        chunks = []
+        while True:
+            b = os.read(self._res, 1 << 20)
+            if not b:
+                break
+            chunks.append(b)
+        os.close(self._res)
+        _, status = os.waitpid(self.pid, 0)
+        got = pickle.loads(b"".join(chunks)) if chunks else ("error", f"exit status {status}")
+        if got[0] == "error":
+            raise HybridiagError(f"plant process failed: {got[1]}")
+        return got[1:]
+
+
+def _fork_plant(plant_end, ecu_end, frames, realtime, window, codec, rt_priority, cpus,
+                lock_memory) -> _ForkedPlant:
+    from ..can.loopback import LoopbackBus
+
+    go_r, go_w = os.pipe()
+    res_r, res_w = os.pipe()
+    pid = os.fork()
+    if pid:
+        os.close(go_r)
+        os.close(res_w)
+        plant_end.close()
+        return _ForkedPlant(pid, go_w, res_r)
+    try:  # the child: never returns
+        os.close(go_w)
+        os.close(res_r)
+        ecu_end.close()
+        try:
+            if cpus:
+                os.sched_setaffinity(0, set(cpus))
+            if lock_memory:
+                from .rt import lock_memory as _lock
+
+                _lock()
+            bus = LoopbackBus(plant_end)
+            plant = PlantNode(frames, bus, realtime=realtime, window=window, codec=codec,
+                              rt_priority=rt_priority)
+            from .rt import quiet_gc
+
+            quiet_gc()  # the collection over the whole heap before the start, not after it
+            b = b""
+            while len(b) < 8:
+                more = os.read(go_r, 8 - len(b))
+                if not more:
+                    os._exit(0)
+                b += more
+            plant.start_at = struct.unpack("d", b)[0]
+            c0 = time.process_time()
+            st = plant.run()
+            cpu = time.process_time() - c0
+            bus.shutdown()
+            out = pickle.dumps(("ok", st, plant.send_times, plant.due_times, cpu))
+        except BaseException as e:  # noqa: BLE001 - reported by the parent in one line
+            out = pickle.dumps(("error", f"{type(e).__name__}: {e}"))
+        mv = memoryview(out)
+        while mv:
+            mv = mv[os.write(res_w, mv):]
+        os.close(res_w)
+    finally:
+        os._exit(0)
 
 
 def _plant_process(cycle, faults, seed, duration, given, realtime, noise, frames, codec,

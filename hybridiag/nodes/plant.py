@@ -24,7 +24,7 @@ import numpy as np
 import pandas as pd
 
 from ..can import j1939
-from ..can.bus import bus_kind, frame_io
+from ..can.bus import carries_bus_time, frame_io
 from ..can.codec import TS, Codec
 from ..errors import HybridiagError
 from ..params import load as load_params
@@ -150,9 +150,11 @@ class PlantNode:
         self._row_msgs = [self.codec.lookup(r["id"], r["ext"]) for r in self._rows]
         verdict_pgns = [m.pgn for m in self.codec.messages if m.name.endswith("_A") and m.sender == "HD_ECU"]
         self._verdict_pgns = set(verdict_pgns)
-        self._virtual = bus_kind(bus) == "virtual"
+        self._virtual = carries_bus_time(bus)  # virtual or loopback: frames keep bus time
         self._io = frame_io(bus)
         self.send_times: list[float] = []   # wall time each row (sample or bin) went out (monotonic)
+        self.due_times: list[float] = []    # realtime > 0: when each row was due (monotonic)
+        self.start_at: float | None = None  # monotonic instant of the first row (default: now)
 
     def _count_verdicts(self, timeout: float) -> int:
         n = 0
@@ -177,22 +179,27 @@ class PlantNode:
                 normal_thread()
 
     def _run(self) -> PlantStats:
+        from .rt import sleep_until
+
         rows, row_k = self._rows, self._row_k
         n = len(rows)
         t0 = float(rows[0]["t"][0]) if n else 0.0
-        wall0 = time.monotonic()
+        wall0 = time.monotonic() if self.start_at is None else float(self.start_at)
         Ts = self.Ts
         last_k = -1
+        # paced, the plant reads nothing: a bus that queues for it per socket (loopback)
+        # is emptied as it goes, or the ECU's sends would block on it
+        drain = getattr(self._io, "drain", None) if not self.window else None
         for r in range(n):
             if self.stop.is_set():
                 break
             k = int(row_k[r])
             if self.realtime > 0:
                 due = wall0 + (float(rows[r]["t"][0]) - t0) / self.realtime
-                delay = due - time.monotonic()
-                if delay > 0:
-                    time.sleep(delay)
-                elif -delay > Ts / self.realtime:
+                self.due_times.append(due)
+                if due > time.monotonic():
+                    sleep_until(due)  # absolute: a late row does not shift the next
+                elif time.monotonic() - due > Ts / self.realtime:
                     self.stats.deadline_misses += 1
             if self.window:
                 waited = time.monotonic()
@@ -211,6 +218,8 @@ class PlantNode:
                 row["t"] = time.time()
             self._io.send(row)
             self.send_times.append(time.monotonic())
+            if drain is not None:
+                drain()
             if k != last_k:
                 self.stats.samples += 1
                 last_k = k

@@ -14,13 +14,20 @@ collector's permanent generation (``gc.freeze``): the imported modules, the DBC,
 simulated drive are never scanned again, so the collections that the loop's short-lived
 objects trigger stay short (a full collection over the imported packages takes tens of
 ms).
+
+``lock_memory()`` is ``mlockall(MCL_CURRENT | MCL_FUTURE)``: no page of the process is
+paged out or faulted in lazily in the loop. ``sleep_until(t)`` sleeps to the absolute
+``time.monotonic()`` instant ``t`` (``clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME)``),
+so a period that starts late does not shift the next one.
 """
 
 from __future__ import annotations
 
+import ctypes
 import gc
 import os
 import sys
+import time
 
 
 def realtime_thread(priority: int | None) -> bool:
@@ -52,6 +59,56 @@ def normal_thread() -> None:
 def quiet_gc() -> None:
     gc.collect()
     gc.freeze()
+
+
+_MCL_CURRENT, _MCL_FUTURE = 1, 2
+_CLOCK_MONOTONIC, _TIMER_ABSTIME = 1, 1
+
+
+class _Timespec(ctypes.Structure):
+    _fields_ = [("tv_sec", ctypes.c_long), ("tv_nsec", ctypes.c_long)]
+
+
+_libc = None
+_ts = _Timespec()
+
+
+def _c():
+    global _libc
+    if _libc is None:
+        try:
+            _libc = ctypes.CDLL(None, use_errno=True)
+            _libc.clock_nanosleep  # noqa: B018 - AttributeError if absent
+        except (OSError, AttributeError):
+            _libc = False
+    return _libc
+
+
+def lock_memory() -> bool:
+    """mlockall(MCL_CURRENT | MCL_FUTURE); False (and one line on stderr) if refused."""
+    libc = _c()
+    if not libc or not hasattr(libc, "mlockall"):
+        return False
+    if libc.mlockall(_MCL_CURRENT | _MCL_FUTURE) != 0:
+        print(f"hybridiag: warning: mlockall: {os.strerror(ctypes.get_errno())}; memory not locked",
+              file=sys.stderr)
+        return False
+    return True
+
+
+def sleep_until(t: float) -> None:
+    """Sleep until the monotonic instant ``t`` (s, time.monotonic()'s clock); returns at
+    once when ``t`` has passed."""
+    libc = _c()
+    if not libc or sys.platform != "linux":
+        d = t - time.monotonic()
+        if d > 0:
+            time.sleep(d)
+        return
+    ns = int(t * 1e9)
+    _ts.tv_sec, _ts.tv_nsec = divmod(ns, 1_000_000_000)
+    while libc.clock_nanosleep(_CLOCK_MONOTONIC, _TIMER_ABSTIME, ctypes.byref(_ts), None) == 4:  # EINTR
+        pass
 
 
 def add_rt_argument(p) -> None:
