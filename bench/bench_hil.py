@@ -1,23 +1,38 @@
-"""HIL timing on the virtual bus with 80 Hz pacing: missed periods and the latency from a
-sample's frames to its verdict frames (p50/p99/p99.9/max), where it comes from, and the
-ECU's CPU per sample.
+"""HIL timing with 80 Hz pacing: missed periods, late verdicts, the latency from a sample's
+frames to its verdict frames (p50/p99/p99.9/max), where it comes from, the CPU per
+sample, and, beside it, the scheduling floor of the machine over the same minutes.
 
     python bench/bench_hil.py [--duration 60] [--system ds1] [--rt-priority 50]
-                              [--affinity 1] [--gc freeze|off] [--fast-duration 600]
+                              [--affinity 1] [--processes] [--plant-cpu 0] [--mlock]
+                              [--gc freeze|off] [--no-floor] [--fast-duration 600]
 
-The plant sends sample k at k*Ts/realtime wall seconds; the latency of sample k is the
-wall time from the plant having sent its frames to the ECU node having sent its verdict
-frames (one Python process, two threads: the plant's and the ECU's receive/step thread).
-It is split per batch the ECU read: bus (plant sent -> the ECU's read returned: the
-virtual bus's queue, the thread's wake-up, the GIL), node (the C node on the batch:
-sampler, hd_step, packing, the numpy around it) and send (python-can send of the verdict
-frames). A missed period is a verdict later than one period (12.5 ms / realtime) after
-its frames, or a plant sample sent more than a period late.
+The plant is due to send sample k at ``start + k*Ts`` on the monotonic clock (an
+absolute schedule, clock_nanosleep TIMER_ABSTIME; synchronous bursts, so one row is
+one sample); the ECU node answers each sample with its verdict frames. Per sample:
 
-``--rt-priority N`` runs both threads under SCHED_FIFO (hybridiag.nodes.rt; as ``hybridiag
-ecu/plant/hil --rt-priority``), ``--affinity CPUS`` pins the process, ``--gc off``
-disables the collector for the run (the nodes freeze the objects alive at their start in
-any case). The machine's load average is printed before and after: the cores are shared.
+- latency: the wall time from the plant having sent sample k's frames to the ECU having
+  sent its verdict frames;
+- late verdict: latency > one period (12.5 ms): the ECU itself was late;
+- missed period: sample k's verdict not sent by ``start + (k+1)*Ts``, the end of the
+  period its frames were due in, whoever was late (plant, bus or ECU): the period in
+  which an ECU's 12.5 ms task would have produced no verdict by its deadline;
+- plant late: sample k's frames sent more than a period after they were due.
+
+Default: the plant and ECU threads in one process on python-can's virtual bus.
+``--processes``: the plant in its own process on a loopback bus (hybridiag.can.loopback,
+a Unix socket pair carrying the same frames), pinned to ``--plant-cpu`` when given.
+``--rt-priority N``: SCHED_FIFO for the plant and ECU loops; ``--affinity CPUS`` pins
+the ECU's process (and the plant's, unless --plant-cpu); ``--mlock``: mlockall in both;
+``--gc off``: no collector during the run (the nodes freeze what is alive at their start
+in any case). The ECU's latency is split per batch it read: bus (plant sent -> the
+ECU's read returned), node (the C node on the batch) and send (verdict frames out).
+
+The floor (bench/bench_sched_floor.py, default on) runs concurrently: a C thread under
+SCHED_FIFO 90 on each CPU the HIL uses, waking on the same 12.5 ms grid and doing
+nothing else, plus /proc/stat steal time. A late verdict or missed period whose window
+(frames sent or due -> verdict sent) overlaps a wake-up of the floor on one of those
+CPUs more than 1 ms late is counted as the machine's: the kernel kept even that thread
+off its CPU then. The load average is printed before and after: the cores are shared.
 """
 
 from __future__ import annotations
@@ -25,11 +40,13 @@ from __future__ import annotations
 import argparse
 import gc
 import os
-import resource
 import sys
 import time
 
 import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import bench_sched_floor as floor_mod  # noqa: E402 - bench/ is no package
 
 
 def _pct(x: np.ndarray, qs=(50, 99, 99.9)) -> str:
@@ -43,6 +60,10 @@ def _load() -> str:
     return f"{a:.2f} {b:.2f} {c:.2f} (1/5/15 min, {os.cpu_count()} cores)"
 
 
+def _cpus(text: str | None) -> set[int]:
+    return {int(c) for c in text.split(",")} if text else set()
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=60.0)
@@ -50,43 +71,67 @@ def main(argv=None) -> int:
     ap.add_argument("--system", default="ds1")
     ap.add_argument("--cycle", default="ftp75")
     ap.add_argument("--rt-priority", type=int, default=None, metavar="N",
-                    help="SCHED_FIFO priority of the plant and ECU threads (default off)")
+                    help="SCHED_FIFO priority of the plant and ECU loops (default off)")
     ap.add_argument("--affinity", default=None, metavar="CPUS", help="pin the process, e.g. 1 or 0,1")
+    ap.add_argument("--processes", action="store_true",
+                    help="the plant in its own process on a loopback bus (default: two threads, virtual bus)")
+    ap.add_argument("--plant-cpu", default=None, metavar="CPUS", help="with --processes: pin the plant")
+    ap.add_argument("--mlock", action="store_true", help="mlockall in the ECU's (and plant's) process")
     ap.add_argument("--gc", choices=("freeze", "off"), default="freeze",
                     help="freeze: the nodes freeze what is alive at their start (default); "
                          "off: also disable the collector for the run")
+    ap.add_argument("--no-floor", action="store_true", help="do not run the scheduling floor beside")
+    ap.add_argument("--floor-priority", type=int, default=90)
     ap.add_argument("--fast-duration", type=float, default=600.0,
                     help="also run this many seconds as fast as possible (0 = skip)")
     a = ap.parse_args(argv)
+    if a.plant_cpu and not a.processes:
+        ap.error("--plant-cpu needs --processes")
     from hybridiag.can.codec import TS
     from hybridiag.nodes.hil import run_hil
 
     if a.affinity:
-        os.sched_setaffinity(0, {int(c) for c in a.affinity.split(",")})
+        os.sched_setaffinity(0, _cpus(a.affinity))
+    ecu_cpus = sorted(os.sched_getaffinity(0))
+    hil_cpus = sorted(set(ecu_cpus) | _cpus(a.plant_cpu))
     load0 = _load()
+    floor = None
+    if not a.no_floor:  # from before the simulation to after the run; cut to the run below
+        floor = floor_mod.Floor(a.duration / (a.realtime or 1.0) + 600.0, hil_cpus, a.floor_priority)
     if a.gc == "off":
         gc.disable()
-    ru0 = resource.getrusage(resource.RUSAGE_SELF)
     r = run_hil(a.cycle, a.system, faults=["f_em_R=-0.5@30"], duration=a.duration, realtime=a.realtime,
-                rt_priority=a.rt_priority, trace=True)
-    ru1 = resource.getrusage(resource.RUSAGE_SELF)
+                rt_priority=a.rt_priority, trace=True, plant_process=a.processes,
+                plant_cpus=_cpus(a.plant_cpu) or None, lock_memory=a.mlock)
     gc.enable()
+    fl = floor.stop() if floor is not None else None
     load1 = _load()
-    n = min(len(r.send_times), len(r.verdict_times))
+    period_s = TS / (a.realtime or 1.0)
+    period_ms = period_s * 1e3
+    n = min(len(r.send_times), len(r.verdict_times), len(r.due_times))
     send = np.array(r.send_times[:n])
-    lat = (np.array(r.verdict_times[:n]) - send) * 1e3
-    period_ms = TS * 1e3 / (a.realtime or 1.0)
-    late = int(np.count_nonzero(lat > period_ms))
+    due = np.array(r.due_times[:n])
+    verdict = np.array(r.verdict_times[:n])
+    lat = (verdict - send) * 1e3
+    is_late = lat > period_ms
+    is_missed = verdict > due + period_s
+    plant_late = int(np.count_nonzero(send - due > period_s))
     st = r.ecu_stats
     alarms = int(r.verdicts.filter(like="alarm_").to_numpy().any(axis=1).sum())
-    print(f"bench_hil: {a.cycle} {a.duration:.0f} s, {a.system}, realtime {a.realtime}, virtual bus, "
-          f"rt-priority {a.rt_priority or 'off'}, affinity {a.affinity or 'all'}, gc {a.gc}")
+    mode = (f"plant process{' on cpu ' + a.plant_cpu if a.plant_cpu else ''}, loopback bus"
+            if a.processes else "plant and ECU threads in one process, virtual bus")
+    print(f"bench_hil: {a.cycle} {a.duration:.0f} s, {a.system}, realtime {a.realtime}, {mode}, "
+          f"rt-priority {a.rt_priority or 'off'}, affinity {a.affinity or 'all'}, gc {a.gc}, "
+          f"mlock {'on' if a.mlock else 'off'}")
     print(f"  load average before {load0}; after {load1}")
     print(f"  samples {n}, {r.loss_text}, wall {r.wall_s:.1f} s")
     print(f"  latency frames -> verdict [ms]: {_pct(lat)}")
-    print(f"  missed periods: verdict later than {period_ms:.1f} ms: {late} "
-          f"({100 * late / max(n, 1):.3f} %), plant sample sent > 1 period late: {r.deadline_misses}")
+    print(f"  missed periods (verdict not out by the end of its frames' period): {int(is_missed.sum())} "
+          f"({100 * is_missed.mean() if n else 0:.3f} %); late verdicts (> {period_ms:.1f} ms after "
+          f"the frames): {int(is_late.sum())} ({100 * is_late.mean() if n else 0:.3f} %); "
+          f"plant samples sent > 1 period late: {plant_late}")
     tr = np.array(r.ecu_trace or [], dtype=np.float64).reshape(-1, 5)
+    bus = node = snd = None
     if len(tr):
         per = np.repeat(np.arange(len(tr)), tr[:, 3].astype(np.int64))[:n]  # batch of each sample
         m = len(per)
@@ -96,18 +141,41 @@ def main(argv=None) -> int:
         print(f"  where [ms]: bus (sent -> read returned) {_pct(bus)}")
         print(f"              node (C node on the batch)  {_pct(node)}")
         print(f"              send (verdict frames)       {_pct(snd)}")
+    if fl is not None and n:
+        w = fl.window(float(due[0]), float(verdict[-1]))
+        stalls = [w.stalls(c) for c in w.due]
+        stalls = np.concatenate(stalls) if stalls else np.zeros((0, 2))
+        late_win = np.stack([send, verdict], axis=1)[is_late]
+        miss_win = np.stack([due, verdict], axis=1)[is_missed]
+        late_m = int(floor_mod.overlapping(late_win, stalls).sum())
+        miss_m = int(floor_mod.overlapping(miss_win, stalls).sum())
+        print(f"  of these, while the floor on cpu {','.join(map(str, w.due))} woke > "
+              f"{floor_mod.STALL_MS:g} ms late (the machine's): missed periods {miss_m} of "
+              f"{int(is_missed.sum())}, late verdicts {late_m} of {int(is_late.sum())}")
+        for line in w.lines():
+            print("  " + line)
+    if len(tr) and n:
+        m = len(bus)
         worst = np.argsort(lat[:m])[-5:][::-1]
         print("  five worst: " + "; ".join(f"{lat[k]:.2f} = bus {bus[k]:.2f} + node {node[k]:.2f} + "
                                           f"send {snd[k]:.2f}" for k in worst))
-    cpu = (ru1.ru_utime + ru1.ru_stime) - (ru0.ru_utime + ru0.ru_stime)
-    print(f"  CPU per sample: ECU thread (receive + C node + send) "
-          f"{1e3 * r.ecu_cpu_s / max(st.samples, 1):.3f} ms; "
-          f"whole process incl. plant and simulation {1e3 * cpu / max(n, 1):.3f} ms")
-    print(f"  node: overruns {st.overruns}, late verdicts {st.late_verdicts}, alarms {alarms} samples, "
-          f"DTC {r.verdicts[f'dtc_{a.system}'].iloc[-1] if len(r.verdicts) else ''!r}")
+    samples = max(st.samples, 1)
+    cpu_line = (f"  CPU per sample: ECU thread: C node + send {1e3 * r.ecu_cpu_s / samples:.3f} ms, "
+                f"its whole loop (receive, record, node, send) {1e3 * r.ecu_loop_cpu_s / samples:.3f} ms; "
+                f"ECU process "
+                f"{1e3 * r.process_cpu_s / samples:.3f} ms")
+    if a.processes:
+        cpu_line += f"; plant process {1e3 * r.plant_cpu_s / samples:.3f} ms"
+    else:
+        cpu_line += " (plant thread included)"
+    print(cpu_line)
+    dtc = r.verdicts[f"dtc_{a.system}"].iloc[-1] if len(r.verdicts) else ""
+    print(f"  node: overruns {st.overruns}, late verdicts on bus time {st.late_verdicts}, "
+          f"alarms {alarms} samples, DTC {dtc!r}")
     if a.fast_duration:
         t0 = time.monotonic()
-        f = run_hil(a.cycle, a.system, faults=["f_em_R=-0.5@30"], duration=a.fast_duration, realtime=0.0)
+        f = run_hil(a.cycle, a.system, faults=["f_em_R=-0.5@30"], duration=a.fast_duration, realtime=0.0,
+                    plant_process=a.processes)
         k = len(f.verdicts)
         sent = sum(f.sent_per_message.values())
         print(f"  as fast as possible, {a.fast_duration:.0f} s of driving: {k} samples, {sent} plant frames "

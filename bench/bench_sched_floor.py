@@ -70,6 +70,15 @@ class FloorResult:
     steal: dict[str, np.ndarray]      # per /proc/stat line: steal ticks at each sample
     errors: list[str] = field(default_factory=list)
 
+    def window(self, t0: float, t1: float) -> FloorResult:
+        """The wake-ups due in [t0, t1] and the steal samples around it (monotonic s)."""
+        keep = {c: (d >= t0) & (d <= t1) for c, d in self.due.items()}
+        i0 = max(0, int(np.searchsorted(self.steal_t, t0, side="right")) - 1)
+        i1 = min(len(self.steal_t), int(np.searchsorted(self.steal_t, t1, side="left")) + 1)
+        return FloorResult(self.period_s, {c: d[keep[c]] for c, d in self.due.items()},
+                           {c: w[keep[c]] for c, w in self.woke.items()}, self.steal_t[i0:i1],
+                           {n: s[i0:i1] for n, s in self.steal.items()}, self.errors)
+
     def late_ms(self, cpu: int) -> np.ndarray:
         return (self.woke[cpu] - self.due[cpu]) * 1e3
 
@@ -142,11 +151,18 @@ class Floor:
         while not self._stop.wait(1.0):
             self._steal.append((time.monotonic(), read_steal()))
 
+    def stop(self) -> FloorResult:
+        """End the floor now (SIGTERM: each process writes its wake-ups so far)."""
+        for p, _ in self._procs.values():
+            if p.poll() is None:
+                p.terminate()
+        return self.wait()
+
     def wait(self) -> FloorResult:
         due, woke, errors = {}, {}, []
         for cpu, (p, path) in self._procs.items():
             _, err = p.communicate()
-            if p.returncode != 0:
+            if p.returncode not in (0, -15):
                 errors.append(f"cpu{cpu}: exit {p.returncode}: {err.strip()}")
                 continue
             if err.strip():

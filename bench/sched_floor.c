@@ -5,21 +5,31 @@
  *
  *   sched_floor PERIOD_NS COUNT PRIORITY CPU OUT_FILE [START_NS]
  *
- * OUT_FILE gets COUNT pairs of int64 (due_ns, woke_ns) on CLOCK_MONOTONIC, the clock
+ * OUT_FILE gets COUNT (or fewer, see below) pairs of int64 (due_ns, woke_ns) on CLOCK_MONOTONIC, the clock
  * Python's time.monotonic() reads, so a bench can put the floor beside its own times.
- * START_NS (CLOCK_MONOTONIC) is the first due time; default: 1 period from now.
+ * START_NS (CLOCK_MONOTONIC) is the first due time; default: 1 period from now. SIGTERM
+ * or SIGINT end the run early: the wake-ups so far are written.
  * PRIORITY 0 = stay SCHED_OTHER; CPU -1 = no pinning. Built by bench/bench_sched_floor.py;
  * bench code, not ECU code (it has stdio and a heap). Exit 2 bad usage, 3 refused.
  */
 #define _GNU_SOURCE
 #include <errno.h>
 #include <sched.h>
+#include <signal.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <sys/mman.h>
 #include <time.h>
+
+static volatile sig_atomic_t stop_now;
+
+static void on_term(int sig)
+{
+    (void)sig;
+    stop_now = 1;
+}
 
 static int64_t ns_of(const struct timespec *t) { return (int64_t)t->tv_sec * 1000000000LL + t->tv_nsec; }
 
@@ -71,20 +81,28 @@ int main(int argc, char **argv)
             return 3;
         }
     }
+    struct sigaction sa;
+    memset(&sa, 0, sizeof sa);
+    sa.sa_handler = on_term;
+    sigaction(SIGTERM, &sa, NULL);
+    sigaction(SIGINT, &sa, NULL);
     struct timespec now;
     clock_gettime(CLOCK_MONOTONIC, &now);
     int64_t due = argc > 6 ? strtoll(argv[6], NULL, 10) : ns_of(&now) + period;
-    for (long i = 0; i < count; i++) {
+    long n = 0;
+    for (; n < count && !stop_now; n++) {
         struct timespec t = ts_of(due);
-        while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &t, NULL) == EINTR) {
+        while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &t, NULL) == EINTR && !stop_now) {
         }
+        if (stop_now)
+            break;
         clock_gettime(CLOCK_MONOTONIC, &now);
-        rec[2 * i] = due;
-        rec[2 * i + 1] = ns_of(&now);
+        rec[2 * n] = due;
+        rec[2 * n + 1] = ns_of(&now);
         due += period;
     }
     FILE *f = fopen(argv[5], "wb");
-    if (f == NULL || fwrite(rec, sizeof *rec, (size_t)count * 2u, f) != (size_t)count * 2u) {
+    if (f == NULL || fwrite(rec, sizeof *rec, (size_t)n * 2u, f) != (size_t)n * 2u) {
         fprintf(stderr, "sched_floor: cannot write %s\n", argv[5]);
         return 3;
     }

@@ -141,6 +141,7 @@ class EcuRunner:
         self.latencies: list[float] = []   # wall s from a batch's arrival to its verdicts sent
         self.verdict_wall: list[float] = []  # per sample: monotonic wall time its verdict went out
         self.cpu_s = 0.0  # thread CPU time spent on the received frames: node + sending
+        self.loop_cpu_s = 0.0  # thread CPU time of the whole loop (waiting, receiving, recording too)
         # per batch, when a list: (wall when received, after the C node, after sending,
         # samples completed, frames) on the monotonic clock
         self.trace: list[tuple[float, float, float, int, int]] | None = None
@@ -171,6 +172,13 @@ class EcuRunner:
         io, node = self.io, self.node
         last_rx = time.monotonic()  # idle since listening began, until a frame comes
         self.ready.set()
+        loop0 = time.thread_time()
+        try:
+            self._loop_body(io, node, last_rx)
+        finally:
+            self.loop_cpu_s = time.thread_time() - loop0
+
+    def _loop_body(self, io, node, last_rx: float) -> None:
         while not self.stop.is_set():
             frames = io.recv(0.02, self.max_batch)
             if not len(frames):

@@ -52,6 +52,7 @@ class HilResult:
     due_times: list[float] = field(default_factory=list)  # per plant row: when it was due (monotonic)
     process_cpu_s: float = math.nan  # CPU of this process (ECU, and the plant when a thread) in the run
     plant_cpu_s: float = math.nan    # plant_process: CPU of the plant's process in the run
+    ecu_loop_cpu_s: float = math.nan  # CPU of the ECU thread's whole loop (EcuRunner.loop_cpu_s)
 
     @property
     def nothing_lost(self) -> bool:
@@ -143,7 +144,7 @@ def run_hil(cycle: str = "ftp75", system: str = "ds1", faults=(), seed: int = 0,
         runner.ready.wait(30.0)
         cpu0 = time.process_time()
         if plant_process:
-            plant_stats, send_times, due_times, plant_cpu = child.run(time.monotonic() + 0.05)
+            plant_stats, send_times, due_times, plant_cpu = child.run()
             plant_sent = plant_stats.sent_per_message
         elif interface == "virtual":
             plant_bus = open_bus(**given)
@@ -181,7 +182,7 @@ def run_hil(cycle: str = "ftp75", system: str = "ds1", faults=(), seed: int = 0,
                      dict(plant_sent or {}), dict(st.lost), st.as_dict(), time.monotonic() - wall0,
                      runner.latencies, send_times, runner.verdict_wall,
                      plant_stats.deadline_misses if plant_stats else 0, runner.cpu_s, node.stats,
-                     runner.trace, due_times, process_cpu, plant_cpu)
+                     runner.trace, due_times, process_cpu, plant_cpu, runner.loop_cpu_s)
 
 
 class _ForkedPlant:
@@ -192,22 +193,26 @@ class _ForkedPlant:
     def __init__(self, pid: int, go_w: int, res_r: int):
         self.pid, self._go, self._res = pid, go_w, res_r
 
-    def run(self, start_at: float):
-        try:
-            os.write(self._go, struct.pack("d", start_at))
-        except BrokenPipeError:  # the child failed before it listened: its error follows
-            pass
-        return self._collect()
+    def run(self, lead: float = 0.05):
+        """Wait until the child is ready, start it ``lead`` s from then; its results."""
+        first = os.read(self._res, 1)
+        if first == b"R":  # else it failed before it was ready: that byte begins its error
+            first = b""
+            try:
+                os.write(self._go, struct.pack("d", time.monotonic() + lead))
+            except BrokenPipeError:  # it failed meanwhile: its error follows
+                pass
+        return self._collect(first)
 
     def close(self) -> None:
         """Without :meth:`run` (the parent failed first): the child sees EOF and exits."""
         if self._go is not None:
             self._collect()
 
-    def _collect(self):
+    def _collect(self, first: bytes = b""):
         os.close(self._go)
         self._go = None
-        chunks = []
+        chunks = [first] if first else []
         while True:
             b = os.read(self._res, 1 << 20)
             if not b:
@@ -250,6 +255,7 @@ def _fork_plant(plant_end, ecu_end, frames, realtime, window, codec, rt_priority
             from .rt import quiet_gc
 
             quiet_gc()  # the collection over the whole heap before the start, not after it
+            os.write(res_w, b"R")  # ready: the parent picks the start instant now
             b = b""
             while len(b) < 8:
                 more = os.read(go_r, 8 - len(b))
