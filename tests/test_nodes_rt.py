@@ -54,3 +54,27 @@ def test_ecu_cli_refuses_a_bad_priority(capsys):
 
     assert main(["ecu", "--system", "ds1", "--rt-priority", "0"]) == 2
     assert "--rt-priority must be 1..99" in capsys.readouterr().err
+
+
+def test_sleep_until_is_absolute():
+    import time
+
+    t = time.monotonic()
+    rt.sleep_until(t - 1.0)                      # passed: returns at once
+    assert time.monotonic() - t < 0.05
+    due = time.monotonic() + 0.03
+    rt.sleep_until(due)
+    assert time.monotonic() >= due
+
+
+def test_lock_memory_in_a_process_of_its_own():
+    import subprocess
+    import sys
+
+    p = subprocess.run([sys.executable, "-c", "from hybridiag.nodes.rt import lock_memory; "
+                        "print(lock_memory())"], capture_output=True, text=True, timeout=60)
+    assert p.returncode == 0
+    out, err = p.stdout.strip(), p.stderr.strip()
+    assert out in ("True", "False")
+    assert (out == "True") == (not err)  # refused: one line says so
+    assert len(err.splitlines()) <= 1
