@@ -69,6 +69,7 @@ class FloorResult:
     steal_t: np.ndarray               # monotonic s of each /proc/stat sample
     steal: dict[str, np.ndarray]      # per /proc/stat line: steal ticks at each sample
     errors: list[str] = field(default_factory=list)
+    cpu_s: dict[int, float] = field(default_factory=dict)  # per CPU: the floor process's CPU time
 
     def window(self, t0: float, t1: float) -> FloorResult:
         """The wake-ups due in [t0, t1] and the steal samples around it (monotonic s)."""
@@ -77,7 +78,7 @@ class FloorResult:
         i1 = min(len(self.steal_t), int(np.searchsorted(self.steal_t, t1, side="left")) + 1)
         return FloorResult(self.period_s, {c: d[keep[c]] for c, d in self.due.items()},
                            {c: w[keep[c]] for c, w in self.woke.items()}, self.steal_t[i0:i1],
-                           {n: s[i0:i1] for n, s in self.steal.items()}, self.errors)
+                           {n: s[i0:i1] for n, s in self.steal.items()}, self.errors, {})
 
     def late_ms(self, cpu: int) -> np.ndarray:
         return (self.woke[cpu] - self.due[cpu]) * 1e3
@@ -116,10 +117,19 @@ class FloorResult:
                        f"> {STALL_MS:g} ms: {int(np.count_nonzero(lat > STALL_MS))}, "
                        f"> {per_ms:g} ms (missed periods): {int(np.count_nonzero(lat > per_ms))}; "
                        f"worst {', '.join(f'{x:.1f}' for x in big)}")
+            if cpu in self.cpu_s:  # the kernel's own cost of one timed wake-up on this machine
+                out.append(f"  CPU per wake-up of the floor on cpu{cpu}: "
+                           f"{1e6 * self.cpu_s[cpu] / len(self.due[cpu]):.0f} us")
             line = f"cpu{cpu}"
             out.append(f"  steal cpu{cpu}: {self.steal_ms(line):.0f} ms in {wall:.0f} s "
                        f"({100 * self.steal_ms(line) / 1e3 / wall:.2f} %), worst second "
                        f"{self.steal_max_ms_per_s(line):.0f} ms")
+        cpus = sorted(c for c in self.due if len(self.due[c]))
+        if len(cpus) > 1:  # a stall on every CPU at once is the whole VM held, not a task
+            base = self.stalls(cpus[0])
+            both = overlapping(base, np.concatenate([self.stalls(c) for c in cpus[1:]]))
+            out.append(f"  stalls (> {STALL_MS:g} ms) of cpu{cpus[0]} while another CPU's floor was "
+                       f"stalled too: {int(both.sum())} of {len(base)}")
         out.append(f"  steal all CPUs: {self.steal_ms('cpu'):.0f} ms in {wall:.0f} s")
         out += [f"  floor error: {e}" for e in self.errors]
         return out
@@ -142,14 +152,10 @@ class Floor:
             self._procs[int(cpu)] = (subprocess.Popen(
                 [exe, str(int(period_s * 1e9)), str(self.count), str(priority), str(cpu), path,
                  str(int(t0 * 1e9))], stderr=subprocess.PIPE, text=True), path)
-        self._stop = threading.Event()
-        self._steal: list[tuple[float, dict[str, int]]] = [(time.monotonic(), read_steal())]
-        self._th = threading.Thread(target=self._sample, name="steal", daemon=True)
-        self._th.start()
-
-    def _sample(self) -> None:
-        while not self._stop.wait(1.0):
-            self._steal.append((time.monotonic(), read_steal()))
+        # the steal sampler is a process of its own, not a thread: a thread of the bench's
+        # process would hold the GIL at normal priority while the HIL's ECU thread waits
+        self._steal_path = os.path.join(self._dir, "steal.txt")
+        self._sampler = subprocess.Popen([sys.executable, __file__, "--steal-to", self._steal_path])
 
     def stop(self) -> FloorResult:
         """End the floor now (SIGTERM: each process writes its wake-ups so far)."""
@@ -159,23 +165,32 @@ class Floor:
         return self.wait()
 
     def wait(self) -> FloorResult:
-        due, woke, errors = {}, {}, []
+        due, woke, errors, cpu_s = {}, {}, [], {}
         for cpu, (p, path) in self._procs.items():
             _, err = p.communicate()
             if p.returncode not in (0, -15):
                 errors.append(f"cpu{cpu}: exit {p.returncode}: {err.strip()}")
                 continue
-            if err.strip():
-                errors.append(f"cpu{cpu}: {err.strip()}")
+            for line in err.strip().splitlines():
+                if line.startswith("cpu_us "):
+                    cpu_s[cpu] = int(line.split()[1]) * 1e-6
+                else:
+                    errors.append(f"cpu{cpu}: {line}")
             rec = np.fromfile(path, dtype=np.int64).reshape(-1, 2)
             due[cpu], woke[cpu] = rec[:, 0] * 1e-9, rec[:, 1] * 1e-9
-        self._stop.set()
-        self._th.join()
-        self._steal.append((time.monotonic(), read_steal()))
+        self._sampler.terminate()
+        self._sampler.wait()
+        steal = []
+        with open(self._steal_path) as f:
+            for line in f:
+                p = line.split()
+                steal.append((float(p[0]), {k: int(v) for k, v in (x.split("=") for x in p[1:])}))
+        steal.append((time.monotonic(), read_steal()))
         shutil.rmtree(self._dir, ignore_errors=True)
-        names = sorted(set().union(*(s for _, s in self._steal)))
-        return FloorResult(self.period_s, due, woke, np.array([t for t, _ in self._steal]),
-                           {n: np.array([s.get(n, 0) for _, s in self._steal]) for n in names}, errors)
+        names = sorted(set().union(*(s for _, s in steal)))
+        return FloorResult(self.period_s, due, woke, np.array([t for t, _ in steal]),
+                           {n: np.array([s.get(n, 0) for _, s in steal]) for n in names}, errors,
+                           cpu_s)
 
 
 def overlapping(windows: np.ndarray, stalls: np.ndarray) -> np.ndarray:
@@ -189,7 +204,25 @@ def overlapping(windows: np.ndarray, stalls: np.ndarray) -> np.ndarray:
     return (i >= 0) & (s1[np.maximum(i, 0)] > windows[:, 0])
 
 
+def _sample_steal(path: str) -> int:
+    """The steal sampler's process: one line per second (monotonic s, name=ticks ...)
+    until SIGTERM."""
+    import signal
+
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    with open(path, "w", buffering=1) as f:
+        while True:
+            f.write(f"{time.monotonic()!r} " + " ".join(f"{k}={v}" for k, v in read_steal().items()) + "\n")
+            if stop.wait(1.0):
+                return 0
+
+
 def main(argv=None) -> int:
+    if argv is None:
+        argv = sys.argv[1:]
+    if argv[:1] == ["--steal-to"]:
+        return _sample_steal(argv[1])
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=60.0)
     ap.add_argument("--cpus", default=",".join(str(c) for c in sorted(os.sched_getaffinity(0))))

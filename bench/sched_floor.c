@@ -9,7 +9,7 @@
  * Python's time.monotonic() reads, so a bench can put the floor beside its own times.
  * START_NS (CLOCK_MONOTONIC) is the first due time; default: 1 period from now. SIGTERM
  * or SIGINT end the run early: the wake-ups so far are written.
- * PRIORITY 0 = stay SCHED_OTHER; CPU -1 = no pinning. Built by bench/bench_sched_floor.py;
+ * Its CPU time (user + system, us) goes to stderr as "cpu_us N". PRIORITY 0 = stay SCHED_OTHER; CPU -1 = no pinning. Built by bench/bench_sched_floor.py;
  * bench code, not ECU code (it has stdio and a heap). Exit 2 bad usage, 3 refused.
  */
 #define _GNU_SOURCE
@@ -21,6 +21,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/mman.h>
+#include <sys/resource.h>
 #include <time.h>
 
 static volatile sig_atomic_t stop_now;
@@ -101,6 +102,11 @@ int main(int argc, char **argv)
         rec[2 * n + 1] = ns_of(&now);
         due += period;
     }
+    struct rusage ru;
+    if (getrusage(RUSAGE_SELF, &ru) == 0) /* the CPU a wake-up costs here, on stderr */
+        fprintf(stderr, "cpu_us %lld\n",
+                (long long)(ru.ru_utime.tv_sec + ru.ru_stime.tv_sec) * 1000000LL +
+                    (long long)(ru.ru_utime.tv_usec + ru.ru_stime.tv_usec));
     FILE *f = fopen(argv[5], "wb");
     if (f == NULL || fwrite(rec, sizeof *rec, (size_t)n * 2u, f) != (size_t)n * 2u) {
         fprintf(stderr, "sched_floor: cannot write %s\n", argv[5]);
