@@ -27,6 +27,12 @@ int32_t hd_smp_init(hd_smp_state *st, const hd_smp_config *cfg, const hd_can_mat
         (cfg->n_slot < HD_SMP_MAX_SLOT && (cfg->hold >> (uint32_t)cfg->n_slot) != 0u)) {
         return HD_ERR_ARG;
     }
+    for (i = 0; i < cfg->n_in; ++i) {
+        if (!(cfg->cycle[i] >= 0.0 && cfg->cycle[i] <= 1e3) ||
+            (cfg->cycle[i] > 0.0 && !(cfg->sched_hold >= cfg->Ts && cfg->sched_hold <= 1e3))) {
+            return HD_ERR_ARG;
+        }
+    }
     (void)memset(st, 0, sizeof *st);
     for (i = 0; i < mx->n_msg; ++i) {
         const hd_can_message *m = &mx->msg[i];
@@ -136,6 +142,7 @@ static void emit(hd_smp_state *st, const hd_smp_config *cfg, hd_smp_out *out, in
     int32_t j;
     double b = (st->anchor + cfg->Ts / 2.0) + (double)ks * cfg->Ts; /* end of the window */
     uint32_t stale = 0, valid = st->value_ok;
+    bool off = false;
     if (t_close < b) {
         b = t_close;
     }
@@ -144,6 +151,12 @@ static void emit(hd_smp_state *st, const hd_smp_config *cfg, hd_smp_out *out, in
         if (!st->have_msg[j] || (b - st->t_last[j]) > cfg->timeout + 1e-9) {
             stale |= bit;
             valid &= ~st->slots_of[j];
+        } else if ((st->off_seen & bit) != 0u &&
+                   (b <= st->off_until[j] || (ks == st->k_open && (st->off_open & bit) != 0u))) {
+            valid &= ~st->slots_of[j]; /* its frames' times are not its values' ("Schedule") */
+            off = true;
+        } else {
+            /* on its schedule */
         }
         if (count && window != 0u && !(window & bit) && !(st->counted & bit)) {
             st->stats.lost[j] += 1; /* a window with input frames, none of this one's */
@@ -165,6 +178,9 @@ static void emit(hd_smp_state *st, const hd_smp_config *cfg, hd_smp_out *out, in
     out->stale[i] = stale;
     out->window[i] = window;
     st->stats.samples += 1;
+    if (off) {
+        st->stats.off_schedule_samples += 1;
+    }
 }
 
 int32_t hd_smp_flush(hd_smp_state *st, const hd_smp_config *cfg, hd_smp_out *out)
@@ -182,6 +198,7 @@ int32_t hd_smp_flush(hd_smp_state *st, const hd_smp_config *cfg, hd_smp_out *out
     emit(st, cfg, out, st->k_open, st->last_used_t, st->seen, false);
     st->k_open += 1;
     st->seen = 0;
+    st->off_open = 0u;
     return 1;
 }
 
@@ -194,6 +211,31 @@ static void restart(hd_smp_state *st)
     (void)memset(st->have_msg, 0, sizeof st->have_msg);
     (void)memset(st->have_prev, 0, sizeof st->have_prev);
     (void)memset(st->miss_k, 0, sizeof st->miss_k);
+    (void)memset(st->behind, 0, sizeof st->behind);
+    st->off_seen = 0u;
+    st->off_open = 0u;
+}
+
+/* "Schedule" in hd_sampler.h: message j's frame at t, n counter steps after the one
+ * before (1 without a counter); true when it is off its sender's schedule. */
+static void off_schedule(hd_smp_state *st, const hd_smp_config *cfg, int32_t j, double t, int64_t n)
+{
+    const double c = cfg->cycle[j];
+    double dt, nc, b0, b;
+    if (!(c > 0.0) || !st->have_msg[j]) {
+        return;
+    }
+    dt = t - st->t_last[j];
+    nc = (double)n * c;
+    b0 = st->behind[j];
+    b = b0 + dt - nc - c / 8.0;
+    st->behind[j] = b > 0.0 ? (b < 1e6 ? b : 1e6) : 0.0;
+    if ((dt < c / 2.0 && b0 >= c / 2.0) || (has_bit(st->counted, j) && dt > nc + c)) {
+        st->off_until[j] = t + cfg->sched_hold;
+        st->off_seen |= bit_of(j);
+        st->off_open |= bit_of(j);
+        st->stats.off_schedule_frames += 1;
+    }
 }
 
 /* x / 16 rounded half to even, for integers (numpy's round of the unwrapping step) */
@@ -225,7 +267,7 @@ int32_t hd_smp_feed(hd_smp_state *st, const hd_smp_config *cfg, const hd_can_mat
         uint32_t k_sig;
         uint64_t u;
         bool again;
-        int64_t kn, k, need;
+        int64_t kn, k, need, nsched;
         if (!(t == t) || !(t - t == 0.0)) { /* NaN or +-inf */
             st->stats.bad_time += 1;
             continue;
@@ -292,6 +334,7 @@ int32_t hd_smp_feed(hd_smp_state *st, const hd_smp_config *cfg, const hd_can_mat
             st->anchor = t;
             st->k_open = 0;
             st->seen = 0;
+            st->off_open = 0u;
         }
         st->stats.frames_in += 1;
         st->stats.frames_used += 1;
@@ -306,13 +349,16 @@ int32_t hd_smp_feed(hd_smp_state *st, const hd_smp_config *cfg, const hd_can_mat
             }
             st->k_open = k;
             st->seen = 0;
+            st->off_open = 0u;
         }
+        nsched = 1;
         if (has_bit(st->counted, j)) {
             if (st->have_msg[j]) {
                 int64_t d = (int64_t)(((cnt - st->last_cnt[j]) % 16 + 16) % 16);
                 int64_t nstep = d + 16 * div16_round_even((k - st->last_k[j]) - d);
                 if (nstep > 1) {
                     st->stats.lost[j] += nstep - 1;
+                    nsched = nstep;
                 }
             }
             st->last_cnt[j] = cnt;
@@ -322,6 +368,7 @@ int32_t hd_smp_feed(hd_smp_state *st, const hd_smp_config *cfg, const hd_can_mat
         } else {
             /* no counter, and no window skipped: nothing to take back */
         }
+        off_schedule(st, cfg, j, t, nsched);
         st->have_prev[j] = st->have_msg[j];
         st->t_prev[j] = st->t_last[j];
         st->have_msg[j] = true;
@@ -353,6 +400,7 @@ int32_t hd_smp_feed(hd_smp_state *st, const hd_smp_config *cfg, const hd_can_mat
             emit(st, cfg, out, st->k_open, t, st->seen, true);
             st->k_open += 1;
             st->seen = 0;
+            st->off_open = 0u;
         }
     }
     return n;

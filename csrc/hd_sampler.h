@@ -51,6 +51,25 @@
  *   1.5 Ts after it in time (a sender whose clock drifts or jitters across a window
  *   boundary leaves one window without its frame and puts two in the next).
  *
+ * - Schedule (cycle[j] = c > 0): a frame's receive time is the sample instant of its
+ *   values only while the message arrives on its sender's schedule. A receiver that
+ *   stalls (a loaded gateway, a guest VM, a receive task that falls behind) gets the
+ *   frames of the stall late and then clumped, faster than any sender sends them, and
+ *   a sample of those times mixes instants a stall apart. Per message, on each frame:
+ *       dt = t - t_last, n = its counter step (1 without a counter),
+ *       behind = max(0, behind + dt - n c - c/8)     (backlog; the c/8 leak forgets
+ *                                                     jitter and clock drift)
+ *   and the frame is off its schedule when it comes faster than its sender sends while
+ *   the message is behind (dt < c/2 and behind >= c/2 before this frame), or, with a
+ *   counter, later than the counter allows (dt > (n + 1) c: delayed, not lost). Its
+ *   message's signals are then invalid in every sample taken up to sched_hold after
+ *   such a frame (the sample that holds the frame included: sched_hold >= Ts), as for
+ *   a stale message, and counted (stats.off_schedule_*). Senders with jitter below c/2
+ *   and frame loss never trigger it (lost frames make the backlog no larger with a
+ *   counter, one cycle without); an as-fast-as-possible feed (every frame faster
+ *   than its cycle, never behind) neither, except for the frames that catch up a
+ *   stall in it.
+ *
  * Both closing rules look at the frame sequence only, so the same frames give the same
  * samples whether they come in one call, in chunks, or frame by frame. Work per frame
  * is bounded: one lookup, one decode, and at most max_gap / Ts + 2 samples emitted,
@@ -80,6 +99,8 @@ typedef struct {
     double align_tol;   /* s, 0 .. Ts: frames at most this far apart are back to back (one burst): see "Alignment" */
     double align_lag;   /* s, 0 .. timeout: tau is never earlier than the sample instant minus this */
     uint32_t hold;      /* bit per slot: a state that steps, held (not interpolated) at tau */
+    double cycle[HD_SMP_MAX_IN]; /* s, each input message's cycle time (DBC GenMsgCycleTime): see "Schedule"; 0 = not checked */
+    double sched_hold;  /* s, 0 .. timeout: a message off its schedule stays invalid this long after its last such frame */
 } hd_smp_config;
 
 /* Counts since hd_smp_init; read-only for the caller. */
@@ -95,6 +116,8 @@ typedef struct {
     int64_t late_frames;    /* put in a later window than their time says */
     int64_t restarts;       /* grid anchored anew after a gap */
     int64_t samples;
+    int64_t off_schedule_frames;  /* input frames received off their message's schedule ("Schedule") */
+    int64_t off_schedule_samples; /* samples with a message invalid for it */
     int64_t received[HD_SMP_MAX_IN];
     int64_t lost[HD_SMP_MAX_IN];
     int64_t invalid_values[HD_CAN_MAX_SIG]; /* decoded not-available/error raw values */
@@ -120,6 +143,10 @@ typedef struct {
     int32_t last_cnt[HD_SMP_MAX_IN];
     uint32_t slots_of[HD_SMP_MAX_IN]; /* from the matrix at init: slots of each input message */
     uint32_t counted;       /* from the matrix at init: input messages with a counter */
+    double behind[HD_SMP_MAX_IN];    /* s, how far each message's frames run behind its schedule */
+    double off_until[HD_SMP_MAX_IN]; /* s, its signals are invalid in samples taken up to this instant */
+    uint32_t off_seen;      /* input messages off their schedule since the grid was anchored */
+    uint32_t off_open;      /* input messages with a frame off its schedule in the open window */
     hd_smp_stats stats;
 } hd_smp_state;
 

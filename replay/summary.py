@@ -115,6 +115,9 @@ def text(info, summary: Summary, max_changes: int = 12) -> str:
         lines.append("  frames not used: " + ", ".join(extra))
     if s.get("late_frames", 0):
         lines.append(f"  {s['late_frames']} frames late (stamped before the sample they went to)")
+    if s.get("off_schedule_frames", 0):
+        lines.append(f"  {s['off_schedule_frames']} frames off their sender's schedule (received late, then "
+                     f"clumped): their signals invalid in {s.get('off_schedule_samples', 0)} samples")
     for sys_ in summary.systems.values():
         lines.append(f"  {sys_.system}: final dtc {sys_.final_dtc or '(none)'}; "
                      f"diagnosis at the end {sys_.final_diag or '(no alarm)'}")

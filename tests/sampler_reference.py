@@ -31,7 +31,8 @@ class Sampler:
     def __init__(self, codec: cd.Codec | None = None, Ts: float = cd.TS,
                  timeout: float | None = None, close_early: bool = True,
                  max_gap: float = DEFAULT_MAX_GAP, align: bool = True,
-                 align_tol: float | None = None, align_lag: float = 2 * cd.TS):
+                 align_tol: float | None = None, align_lag: float = 2 * cd.TS,
+                 schedule: bool = True, sched_hold: float = 2 * cd.TS):
         self.codec = codec or cd.Codec.default()
         self.max_gap = float(max_gap)
         self.Ts = float(Ts)
@@ -58,6 +59,15 @@ class Sampler:
         self.prev_t = {c: -np.inf for c in signals}
         self.last_cnt: dict[int, int] = {}
         self.last_msg_k: dict[int, int] = {}
+        # "Schedule" (csrc/hd_sampler.h): per message its cycle, backlog, and the state of
+        # its frames off schedule (until when its samples are invalid, since the anchor,
+        # the window of the last one)
+        self.cycle = {m.index: (float(m.cycle_s or 0.0) if schedule else 0.0) for m in self.inputs}
+        self.sched_hold = float(sched_hold)
+        self.behind: dict[int, float] = {m.index: 0.0 for m in self.inputs}
+        self.off_until: dict[int, float] = {m.index: 0.0 for m in self.inputs}
+        self.off_seen: dict[int, bool] = {m.index: False for m in self.inputs}
+        self.off_k: dict[int, int | None] = {m.index: None for m in self.inputs}
         self.nonempty: set[int] = set()                  # the last windows that had input frames
         self.last_frame_t = -np.inf
         self.stats = SamplerStats(lost={m.name: 0 for m in self.inputs},
@@ -101,6 +111,8 @@ class Sampler:
         self.prev_t = {c: -np.inf for c in self.prev_t}
         self.last_cnt.clear()
         self.last_msg_k.clear()
+        for i in self.behind:
+            self.behind[i], self.off_seen[i], self.off_k[i] = 0.0, False, None
         self.nonempty = set()
         return out
 
@@ -170,7 +182,9 @@ class Sampler:
                 hit = (wins[w] == ks) & (comp[w] < len(k))
                 t_close[hit] = t[comp[w[hit]]]
         wins = set(np.unique(k).tolist()) | self.nonempty
+        carried = {i: (self.off_until[i], self.off_seen[i], self.off_k[i]) for i in self.off_until}
         per_msg = self._per_message(dec, use, j, k, t, wins)
+        self._carried = carried
         self._count_missing(ks, k, j)
         self.nonempty = set(sorted(wins)[-2:])
         out = self._table(ks, per_msg, t_close)
@@ -258,6 +272,7 @@ class Sampler:
             kk = k[q]
             prev_k = self.last_msg_k.get(m.index)
             steps = np.diff(kk if prev_k is None else np.concatenate([[prev_k], kk]))
+            nsched = np.ones(len(steps), dtype=np.int64)   # counter steps per frame after the first
             if m.counter is not None:
                 # counter step d (mod 16), unwrapped by the window step: a gap of 16 frames
                 # or more would otherwise look like no gap at all
@@ -266,6 +281,7 @@ class Sampler:
                 d = np.diff(c if prev is None else np.concatenate([[prev], c])) % 16
                 nstep = d + 16 * np.round((steps - d) / 16.0).astype(np.int64)
                 self.stats.lost[m.name] += int(np.sum(np.maximum(nstep - 1, 0)))
+                nsched = np.where(nstep > 1, nstep, 1)
                 self.last_cnt[m.index] = int(c[-1])
             elif prev_k is not None or len(kk) > 1:
                 # a window skipped, not lost: the next frame two windows on, < 1.5 Ts later
@@ -276,8 +292,36 @@ class Sampler:
                 cur_k, cur_t = (kk, tt) if prev_k is not None else (kk[1:], tt[1:])
                 skip = (steps == 2) & np.isin(cur_k - 1, list(nonempty)) & (cur_t - prev_t < 1.5 * self.Ts)
                 self.stats.lost[m.name] -= int(np.count_nonzero(skip))
+            out[m.index] += (self._schedule(m, kk, t[q], nsched, prev_k is not None),)
             self.last_msg_k[m.index] = int(kk[-1])
         return out
+
+    def _schedule(self, m, kk: np.ndarray, tt: np.ndarray, nsched: np.ndarray, carried: bool):
+        """Per frame of message m (csrc/hd_sampler.h "Schedule"): off_until and off_seen after
+        it; the windows of its frames off schedule. nsched: counter steps of the frames after
+        the first one (the first one too when a frame was carried)."""
+        i, c = m.index, self.cycle[m.index]
+        n = len(tt)
+        ou, os_ = np.empty(n), np.zeros(n, dtype=bool)
+        off_k = []
+        prev_t = self.last_t[m.signals[0].name] if carried else None
+        steps = list(nsched) if carried else [None] + list(nsched)
+        for f in range(n):
+            if c > 0.0 and prev_t is not None:
+                dt = float(tt[f]) - prev_t
+                nc = float(steps[f]) * c
+                b0 = self.behind[i]
+                b = b0 + dt - nc - c / 8.0
+                self.behind[i] = (b if b < 1e6 else 1e6) if b > 0.0 else 0.0
+                if (dt < c / 2.0 and b0 >= c / 2.0) or (m.counter is not None and dt > nc + c):
+                    self.off_until[i] = float(tt[f]) + self.sched_hold
+                    self.off_seen[i] = True
+                    self.off_k[i] = int(kk[f])
+                    off_k.append(int(kk[f]))
+                    self.stats.off_schedule_frames += 1
+            prev_t = float(tt[f])
+            ou[f], os_[f] = self.off_until[i], self.off_seen[i]
+        return ou, os_, np.array(off_k, dtype=np.int64)
 
     def _table(self, ks: np.ndarray, per_msg: dict, t_close: np.ndarray) -> pd.DataFrame:
         n = len(ks)
@@ -295,28 +339,43 @@ class Sampler:
         # per message and sample: its last two frames (time, values), the carried ones
         # (from earlier chunks) in front of this chunk's
         msg: list[tuple] = []
+        carried = getattr(self, "_carried", None) or {
+            i: (self.off_until[i], self.off_seen[i], self.off_k[i]) for i in self.off_until}
+        self._carried = None
+        off_any = np.zeros(n, dtype=bool)
         for m in self.inputs:
             got = per_msg.get(m.index)
             first = m.signals[0].name  # a message's signals arrive, and go stale, together
-            kf, tf, vals = got if got is not None else (np.zeros(0, np.int64), np.zeros(0), {})
+            none = (np.zeros(0), np.zeros(0, dtype=bool), np.zeros(0, np.int64))
+            kf, tf, vals, sched = got if got is not None else (np.zeros(0, np.int64), np.zeros(0), {}, none)
+            cu, cs, ck = carried[m.index]
+            OU = np.concatenate([[cu, cu], sched[0]])
+            OS = np.concatenate([[cs, cs], sched[1]])
+            offk = np.concatenate([[ck] if ck is not None else [], sched[2]]).astype(np.int64)
             T = np.concatenate([[self.prev_t[first], self.last_t[first]], tf])
             V = {s.name: np.concatenate([[self.prev_v[s.name], self.last_v[s.name]],
                                          vals.get(s.name, np.zeros(0))]) for s in m.signals}
             e = (np.searchsorted(kf, ks, side="right") - 1) + 2 if n else np.zeros(0, np.int64)
             tl, tp = T[e], T[e - 1]
             stale = (b - tl) > self.timeout + 1e-9 if n else np.zeros(0, dtype=bool)
-            msg.append((m, tl, tp, {c: (v[e], v[e - 1]) for c, v in V.items()}, stale))
+            if n:
+                off = ~stale & OS[e] & ((b <= OU[e]) | np.isin(ks, offk))
+                off_any |= off
+            else:
+                off = np.zeros(0, dtype=bool)
+            msg.append((m, tl, tp, {c: (v[e], v[e - 1]) for c, v in V.items()}, stale, off))
             for c, v in V.items():
                 self.last_v[c], self.prev_v[c] = float(v[-1]), float(v[-2])
                 self.last_t[c], self.prev_t[c] = float(T[-1]), float(T[-2])
         # the common instant (csrc/hd_sampler.h "Alignment")
-        fresh_t = [np.where(st, np.inf, tl) for _, tl, _, _, st in msg]
+        self.stats.off_schedule_samples += int(np.count_nonzero(off_any))
+        fresh_t = [np.where(st, np.inf, tl) for _, tl, _, _, st, _ in msg]
         tau = np.min(fresh_t, axis=0) if n else np.zeros(0)
         any_fresh = np.isfinite(tau)
         tau = np.where(tau < b - self.align_lag, b - self.align_lag, tau)
         # the burst at tau: last frames that follow tau one after another <= align_tol apart
         if n:
-            cand = np.sort(np.array([np.where(~st & (tl >= tau), tl, np.inf) for _, tl, _, _, st in msg]),
+            cand = np.sort(np.array([np.where(~st & (tl >= tau), tl, np.inf) for _, tl, _, _, st, _ in msg]),
                            axis=0)
             with np.errstate(invalid="ignore"):  # inf - inf: no message there, not in the burst
                 gap = cand - np.vstack([tau[None, :], cand[:-1]])
@@ -325,7 +384,7 @@ class Sampler:
         else:
             edge = np.zeros(0)
         cols: dict[str, np.ndarray] = {}
-        for m, tl, tp, vals, stale in msg:
+        for m, tl, tp, vals, stale, off in msg:
             burst = (tl >= tau) & (tl <= edge)
             use = (any_fresh & ~stale & np.isfinite(tp) & (tl > tau) & ~burst & (tp < tl)
                    if self.align and n else np.zeros(n, dtype=bool))
@@ -342,7 +401,7 @@ class Sampler:
                 else:
                     v[ok] = vp[ok] + w[ok] * (vl[ok] - vp[ok])
                 if n:
-                    v[stale] = np.nan
+                    v[stale | off] = np.nan
                     self._count_stale(c, stale, data["t"])
                 cols[c] = v
         self.stats.samples += n

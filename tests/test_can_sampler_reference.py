@@ -64,11 +64,27 @@ def _perturb(f, mode, rng):
         f["t"] += phase[m] + rng.uniform(0, 3e-3, n) + np.arange(n) * 1e-7   # and a drift
         f = np.delete(f, rng.choice(n, n // 100, replace=False))
         f = f[np.argsort(f["t"], kind="stable")]
+    elif mode == "stalls":                               # a receiver that stalls: late, then clumped
+        f = _stall(f, rng)
     elif mode == "duplicates":
         dup = f[rng.choice(n, n // 100, replace=False)].copy()
         dup["t"] += rng.uniform(0, 1e-3, len(dup))
         f = np.concatenate([f, dup])
         f = f[np.argsort(f["t"], kind="stable")]
+    return f
+
+
+def _stall(f, rng, n_stalls=40):
+    """A receiver stalled n_stalls times for 20-400 ms: the frames of a stall are stamped
+    when it ends, back to back in their order (20 us apart), so bursts split mid-way."""
+    f = f.copy()
+    t = f["t"].copy()
+    for s0 in np.sort(rng.uniform(t[0], t[-1], n_stalls)):
+        end = s0 + rng.uniform(0.02, 0.4)
+        held = np.flatnonzero((t >= s0) & (t < end))
+        t[held] = end + np.arange(len(held)) * 2e-5
+        t = np.maximum.accumulate(t)
+    f["t"] = t
     return f
 
 
@@ -81,7 +97,7 @@ def frames():
 
 
 @pytest.mark.parametrize("mode", ["clean", "drops", "jitter", "compressed", "pauses", "garbage",
-                                  "duplicates", "senders"])
+                                  "duplicates", "senders", "stalls"])
 @pytest.mark.parametrize("close_early", [True, False])
 def test_c_sampler_equals_the_reference_model(frames, mode, close_early):
     rng = np.random.default_rng(zlib.crc32(f"{mode} {close_early}".encode()))
@@ -90,6 +106,10 @@ def test_c_sampler_equals_the_reference_model(frames, mode, close_early):
     assert len(a) > (10 if mode == "compressed" and not close_early else 1000)  # no grid: few windows
     pd.testing.assert_frame_equal(a, b, check_exact=True)
     assert sa == sb
+    if mode in ("stalls", "pauses"):                # the schedule rule is exercised
+        assert sa["off_schedule_frames"] > 0 and sa["off_schedule_samples"] > 0
+    elif mode in ("clean", "drops", "senders", "compressed"):  # and leaves these alone
+        assert sa["off_schedule_frames"] == 0
 
 
 @pytest.mark.parametrize("mode", ["senders", "drops"])

@@ -169,9 +169,84 @@ static void test_alignment(const hd_smp_config *base)
     }
 }
 
+/* Schedule (hd_sampler.h): bursts every Ts with up to 3 ms of jitter per frame and one
+ * burst in 50 lost keep every sample valid; a receiver that stalls 100 ms and then gets
+ * the held frames back to back makes them off schedule: their messages' signals are
+ * invalid from the stall's end for sched_hold, and valid again afterwards. */
+static void test_schedule(const hd_smp_config *base)
+{
+    hd_smp_config c = *base;
+    static hd_can_frame f[400 * HD_CAN_DEFAULT_N_IN];
+    hd_smp_state st;
+    hd_smp_out o;
+    int32_t i, j, n = 0, k;
+    const uint32_t all = (1u << (uint32_t)c.n_slot) - 1u;
+    uint32_t seed = 7u;
+    for (j = 0; j < HD_SMP_MAX_IN; ++j) c.cycle[j] = j < c.n_in ? c.Ts : 0.0;
+    c.sched_hold = 2.0 * c.Ts;
+    for (i = 0; i < 400; ++i) {
+        if (i % 50 == 25) continue; /* a lost burst */
+        for (j = 0; j < c.n_in; ++j) {
+            seed = seed * 1103515245u + 12345u;
+            f[n++] = frame_of(inputs[j], 0.00625 + 0.0125 * i + 3e-4 * j + 3e-3 * (double)(seed >> 16) / 65536.0,
+                              100, (uint32_t)i & 15u);
+        }
+    }
+    /* in time order (the jitter may swap two frames of one burst, never of one message) */
+    for (i = 1; i < n; ++i) {
+        hd_can_frame x = f[i];
+        for (j = i - 1; j >= 0 && f[j].t > x.t; --j) f[j + 1] = f[j];
+        f[j + 1] = x;
+    }
+    CHECK(hd_smp_init(&st, &c, &hd_can_default) == HD_OK);
+    o = out_with(CAP);
+    CHECK(hd_smp_feed(&st, &c, &hd_can_default, f, n, &o) == n);
+    CHECK(st.stats.off_schedule_frames == 0 && st.stats.off_schedule_samples == 0);
+    for (k = 0; k < o.n; ++k) CHECK(o.stale[k] != 0u || o.valid[k] == all);
+
+    /* the stall: the frames of [1.0, 1.1) s come at 1.1 s, 20 us apart */
+    n = 0;
+    for (i = 0; i < 200; ++i) {
+        for (j = 0; j < c.n_in; ++j) f[n++] = frame_of(inputs[j], 0.00625 + 0.0125 * i + 3e-4 * j, 100, (uint32_t)i & 15u);
+    }
+    {
+        double end = 1.1, t = end;
+        for (i = 0; i < n; ++i) {
+            if (f[i].t >= 1.0 && f[i].t < end) {
+                f[i].t = t;
+                t += 2e-5;
+            } else if (f[i].t >= end && f[i].t < t) {
+                f[i].t = t; /* still back to back */
+                t += 2e-5;
+            }
+        }
+    }
+    CHECK(hd_smp_init(&st, &c, &hd_can_default) == HD_OK);
+    o = out_with(CAP);
+    CHECK(hd_smp_feed(&st, &c, &hd_can_default, f, n, &o) == n);
+    CHECK(st.stats.off_schedule_frames > 50);
+    CHECK(st.stats.off_schedule_samples > 0 && st.stats.off_schedule_samples < 20);
+    for (k = 0; k < o.n; ++k) {
+        const bool on = o.t_close[k] < 1.0999 || o.t_close[k] > 1.1 + 0.0125 * 12.0;
+        if (on) CHECK(o.valid[k] == all);
+    }
+    CHECK(o.valid[o.n - 1] == all);
+    /* without the cycle times, nothing is checked */
+    for (j = 0; j < HD_SMP_MAX_IN; ++j) c.cycle[j] = 0.0;
+    CHECK(hd_smp_init(&st, &c, &hd_can_default) == HD_OK);
+    o = out_with(CAP);
+    CHECK(hd_smp_feed(&st, &c, &hd_can_default, f, n, &o) == n);
+    CHECK(st.stats.off_schedule_frames == 0);
+    /* a cycle needs sched_hold >= Ts */
+    c.cycle[0] = c.Ts;
+    c.sched_hold = c.Ts / 2.0;
+    CHECK(hd_smp_init(&st, &c, &hd_can_default) == HD_ERR_ARG);
+}
+
 int main(void)
 {
-    hd_smp_config cfg = {0.0125, 5 * 0.0125, 60.0, 1, HD_CAN_DEFAULT_N_IN, HD_CAN_DEFAULT_N_SLOT, 0.0, 0, 0.0, 0.0, 0u};
+    hd_smp_config cfg = {0.0125, 5 * 0.0125, 60.0, 1, HD_CAN_DEFAULT_N_IN, HD_CAN_DEFAULT_N_SLOT, 0.0, 0, 0.0, 0.0, 0u,
+                         {0.0}, 0.0};
     hd_smp_state st;
     hd_smp_out o;
     hd_can_frame f[64];
@@ -266,5 +341,6 @@ int main(void)
     CHECK(o.n == 1 && st.stats.restarts == 1 && o.k[0] == 0);
     CHECK(hd_smp_flush(&st, &cfg, &o) == 0);
     test_alignment(&cfg);
+    test_schedule(&cfg);
     DONE("test_sampler");
 }

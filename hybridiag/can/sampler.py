@@ -42,6 +42,10 @@ DEFAULT_ALIGN_LAG = 2 * cd.TS  # s: the common instant is never older than this 
 # s: input frames at most this far apart were sent back to back (one sender's messages, a
 # plant's burst: 0.26-0.32 ms per 8-byte frame at 500 kbit/s) and are taken as one instant
 DEFAULT_ALIGN_TOL = 1.5 * cd.STAGGER
+# s: a message whose frames came off its sender's schedule (csrc/hd_sampler.h "Schedule")
+# is invalid this long after the last such frame: its next frame on schedule, and one more
+# for the alignment's frame before it
+DEFAULT_SCHED_HOLD = 2 * cd.TS
 _MIN_CAP = 1 << 15      # samples the output buffers hold at least
 
 
@@ -58,6 +62,8 @@ class SamplerStats:
     error_frames: int = 0
     late_frames: int = 0           # stamped before their window (time went back, or after early close)
     samples: int = 0
+    off_schedule_frames: int = 0   # frames received off their sender's schedule (a stalled receiver)
+    off_schedule_samples: int = 0  # samples with a message invalid for it
     received: dict[str, int] = field(default_factory=dict)      # used frames per input message
     lost: dict[str, int] = field(default_factory=dict)          # per message, from counter/time gaps
     invalid_values: dict[str, int] = field(default_factory=dict)  # NA/error raw values per signal
@@ -69,7 +75,8 @@ class SamplerStats:
 
 
 _COUNTS = ("frames_in", "frames_used", "frames_other", "unknown_ids", "bad_dlc", "bad_checksum",
-           "bad_time", "restarts", "error_frames", "late_frames", "samples")
+           "bad_time", "restarts", "error_frames", "late_frames", "samples", "off_schedule_frames",
+           "off_schedule_samples")
 
 
 class Sampler:
@@ -79,7 +86,8 @@ class Sampler:
                  timeout: float | None = None, close_early: bool = True,
                  max_gap: float = DEFAULT_MAX_GAP, grace: float = DEFAULT_GRACE,
                  align: bool = True, align_tol: float | None = None,
-                 align_lag: float = DEFAULT_ALIGN_LAG):
+                 align_lag: float = DEFAULT_ALIGN_LAG, schedule: bool = True,
+                 sched_hold: float = DEFAULT_SCHED_HOLD):
         from .._core import load_core
 
         self._ffi, self._lib = load_core("float")
@@ -105,6 +113,9 @@ class Sampler:
             "align_tol": float(DEFAULT_ALIGN_TOL if align_tol is None else align_tol),
             "align_lag": min(float(align_lag), self.timeout),
             "hold": sum(1 << i for i, c in enumerate(self.columns) if c in STEPPED),
+            # the DBC's cycle time of each input message: the schedule its frames keep
+            "cycle": [float(m.cycle_s or 0.0) if schedule else 0.0 for m in self.inputs],
+            "sched_hold": float(sched_hold),
         })
         self._st = ffi.new("hd_smp_state *")
         rc = self._lib.hd_smp_init(self._st, self._cfg, self._mx)

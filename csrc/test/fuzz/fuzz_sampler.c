@@ -74,6 +74,10 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     cfg.align_tol = (how0 & 8u) != 0u ? (double)n_in * 3e-4 : 0.0;
     cfg.align_lag = cfg.timeout < 2.0 * TS ? cfg.timeout : 2.0 * TS;
     cfg.hold = (how0 & 16u) != 0u ? 1u : 0u;
+    for (i = 0; i < HD_SMP_MAX_IN; ++i) {
+        cfg.cycle[i] = (how0 & 32u) != 0u ? TS : 0.0; /* the schedule rule, or none */
+    }
+    cfg.sched_hold = 2.0 * TS;
     FZ_REQUIRE(hd_smp_init(&sa, &cfg, mx) == HD_OK && hd_smp_init(&sb, &cfg, mx) == HD_OK);
 
     while (n < MAX_FRAMES && b.n > 0) {
