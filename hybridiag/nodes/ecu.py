@@ -50,6 +50,7 @@ class EcuStats:
     overruns: int = 0        # samples not computed (the queue between the C tasks was full)
     late_verdicts: int = 0   # verdicts computed more than a period after their closing frame
     gap_steps: int = 0       # all-invalid steps after an overrun or a time gap
+    off_schedule: int = 0    # samples with inputs invalid: their frames came off schedule (a stall)
 
 
 class EcuNode:
@@ -92,7 +93,8 @@ class EcuNode:
         c: NodeStats = self.core.stats
         return EcuStats(samples=c.samples, frames_sent=c.frames_tx, dm1_sent=c.dm1_sent,
                         dm11_received=c.dm11_received, sent_per_message=self.core.verdict_frames(),
-                        overruns=c.overruns, late_verdicts=c.late_verdicts, gap_steps=c.gap_steps)
+                        overruns=c.overruns, late_verdicts=c.late_verdicts, gap_steps=c.gap_steps,
+                        off_schedule=self.sampler.stats.off_schedule_samples)
 
     def verdict_table(self) -> pd.DataFrame:
         recs = [r for r in self._records if len(r)]

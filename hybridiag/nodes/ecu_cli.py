@@ -77,5 +77,6 @@ def run(args: argparse.Namespace) -> int:
               f"{st.error_frames} error frames, {sum(st.lost.values())} lost, "
               f"{node.stats.dm1_sent} DM1, {node.stats.dm11_received} DM11, "
               f"{node.stats.overruns} overruns, {node.stats.late_verdicts} late verdicts, "
+              f"{st.off_schedule_frames} frames off schedule ({st.off_schedule_samples} samples invalid), "
               f"{runner.stamps_backward} stamps out of order", file=sys.stderr)
     return 0
