@@ -280,7 +280,9 @@ def _dtc_time(table, system: str) -> float:
 
 def _faithful(info: dict, live, off, n_frames: int) -> str:
     """Why the guest's bus was not the log (empty: it was): frames the guest dropped, or
-    stalls of every input beyond the timeout (all tests invalid where replay has them)."""
+    stalls of every input beyond the timeout (all tests invalid where replay has them).
+    Frames off their schedule (csrc/hd_sampler.h "Schedule": late, then clumped) are no
+    reason: the node invalidates what they carry and must still keep up and raise no alarm."""
     import re
 
     m = re.search(r"(\d+) frames used", " ".join(info["summary"]))
@@ -337,6 +339,9 @@ def check_canplayer_drives_into_the_ecu_keep_up_and_end_as_offline_replay(vcan_r
         assert want == fault
         rec = _frames_of(files[f"{system}.rec.log"], tmp_path, "rec.log")
         _equal_but_last(live, _node_on(rec, system))
+        # a stalled guest may leave the fault unconfirmed (its inputs invalid), never
+        # confirm another one
+        assert live[f"dtc_{system}"].iloc[-1] in ("", want), (system, info)
         if why:
             unjudged.append(f"{system}: {why}")
             continue
