@@ -28,6 +28,9 @@
  * - a verdict computed more than cfg.deadline after the frame that closed its sample:
  *   counted (stats.late_verdicts); it is still exact, as the samples depend on frame
  *   times only;
+ * - the receiver stalled (frames late, then clumped faster than their DBC cycle, with
+ *   cfg.smp.cycle set): their signals are invalid for cfg.smp.sched_hold, counted
+ *   (nd.smp.stats.off_schedule_frames/_samples; hd_sampler.h "Schedule");
  * - frames lost, late for their window, stale, not available or malformed: counted by
  *   the sampler (nd.smp.stats); the tests that need their signals are invalid.
  * Timing never raises an alarm: it only ever makes tests invalid.
