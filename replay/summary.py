@@ -158,6 +158,7 @@ def row(info, summary: Summary) -> dict:
         "log": r.path, "frames": r.frames,
         "samples": sum(g.samples for g in info.segments),
         "unknown_ids": s.get("unknown_ids", 0), "lost": sum(s.get("lost", {}).values()),
+        "off_schedule": s.get("off_schedule_samples", 0),
         "skipped": r.n_skipped, "stopped_early": "yes" if r.error else "",
     }
     for sys_ in summary.systems.values():
