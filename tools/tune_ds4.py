@@ -6,12 +6,19 @@
    400 s, simulated once with the map machine (cached under out/ds4_tune/).
 2. For each candidate observer setting (process noise Q per observer, lag tau_r of the
    residual) the C observers run over every drive (hybridiag.observers).
-3. Per test: nu = the QUANTILE of the fault-free lagged |r| (so E{s} < 0 fault-free),
-   J = MARGIN x the largest fault-free CUSUM T of the tuning drives.
+3. Per test: nu = the QUANTILE of the fault-free lagged |r| over the samples where the
+   test is valid, J = MARGIN x the largest fault-free CUSUM T of the tuning drives. The
+   CUSUM holds while the test is invalid, as the runtime's does. 4.1.2's rule E{s} =
+   E{|r|} - nu < 0 is checked as a mean per fault-free tuning drive: a candidate with
+   E{|r|} >= nu on any of them is rejected (docs/tuning.md).
 4. Candidates are ranked by (missed signature alarms, non-signature alarms at the end of
    the drive, mean detection time) on the faulty tuning drives.
 
-    python tools/tune_ds4.py [--seeds 100-102] [--write]
+    python tools/tune_ds4.py [--seeds 100-102] [--bus-timing real] [--write]
+
+--bus-timing real|burst tunes on what the ECU samples from the bus (each drive's frames
+with that timing, senders on their own clocks from the seed, through the C sampler), as
+tools/tune_cusum.py does; none: the plant's own samples.
 
 --write puts the chosen Q, tau_r ([observers]), nu and J ([diagnosis.ds4], in % as the
 C residual is 100 x the change of the estimate) into hybridiag/data/params.toml and
@@ -63,16 +70,30 @@ def parse_seeds(text: str) -> list[int]:
 
 
 def _sim(job):
-    cycle, seed, fault = job
+    cycle, seed, fault, bus = job
     dur = DURATION[cycle]
-    path = CACHE / f"{cycle}{'' if dur is None else f'_{dur:g}s'}_{seed}_{fault or 'none'}.parquet"
+    via = "" if bus is None else f"_bus{bus}"
+    path = CACHE / f"{cycle}{'' if dur is None else f'_{dur:g}s'}_{seed}_{fault or 'none'}{via}.parquet"
     if not path.exists():
         from hybridiag.sim.simulate import simulate
 
         faults = [f"{fault}={FAULTS[fault]}@{T0}"] if fault else []
         d = simulate(cycle, faults=faults, seed=seed, machine="map", duration=dur)
+        if bus is not None:  # as the ECU samples it: frames with this timing, the C sampler
+            from hybridiag.nodes.plant import sample_drive
+
+            d = sample_drive(d, seed, bus)
         d[COLS].to_parquet(path)
-    return job, path
+    return job[:3], path
+
+
+def active(df: pd.DataFrame, c) -> np.ndarray:
+    """Samples where DS4's tests are valid and their CUSUM updates (csrc/hd_ds4.c): every
+    input present, U_b_sens_a >= U_b_min and |w_em_sens| >= w_min."""
+    x = df[["T_em_req", "w_em_sens", "U_b_sens_a", "T_em_sens", "I_b_sens"]].to_numpy(dtype=float)
+    ok = np.all(np.isfinite(x), axis=1)
+    with np.errstate(invalid="ignore"):
+        return ok & (x[:, 2] >= float(c.U_b_min)) & (np.abs(x[:, 1]) >= float(c.w_min))
 
 
 def _cusum_1(a: np.ndarray) -> np.ndarray:
@@ -118,21 +139,27 @@ def evaluate(drives: dict, Q: tuple, tau_r: float, quantile: float):
 
     c = calib(Q, tau_r, None)
     res = {key: run_observers(df, calib=c) for key, df in drives.items()}
-    ff = [r for (cy, s, f), (r, x) in res.items() if f is None]
-    allff = np.concatenate(ff)
+    act = {key: active(df, c) for key, df in drives.items()}
+    ff = [(r, act[k]) for k, (r, x) in res.items() if k[2] is None]
+    allff = np.concatenate([r[a] for r, a in ff])
     nu = np.quantile(np.abs(allff), quantile, axis=0)
+    # 4.1.2: E{s} = E{|r|} - nu < 0, as a mean per fault-free tuning drive
+    mean_abs = np.max([np.abs(r[a]).mean(axis=0) for r, a in ff], axis=0)
     Tmax = np.zeros(3)
-    for r in ff:
+    for r, a in ff:
         for j in range(3):
-            Tmax[j] = max(Tmax[j], _cusum_1(np.abs(r[:, j]) - nu[j]).max())
+            Tmax[j] = max(Tmax[j], _cusum_1(np.where(a, np.abs(r[:, j]) - nu[j], 0.0)).max())
     J = MARGIN * np.maximum(Tmax, nu * 80.0)  # at least 1 s worth of nu
     missed = wrong = wrong_dtc = 0
     det, est_err = [], []
-    for (_cy, _s, f), (r, x) in res.items():
+    for key, (r, x) in res.items():
+        f = key[2]
         if f is None:
             continue
         k0 = int(round(T0 / 0.0125))
-        alarms = np.column_stack([_cusum_1(np.abs(r[:, j]) - nu[j]) > J[j] for j in range(3)])
+        a = act[key]
+        alarms = np.column_stack([_cusum_1(np.where(a, np.abs(r[:, j]) - nu[j], 0.0)) > J[j]
+                                  for j in range(3)])
         dtc = first_dtc(alarms)
         wrong_dtc += int(dtc != f)
         for j in range(3):
@@ -147,14 +174,16 @@ def evaluate(drives: dict, Q: tuple, tau_r: float, quantile: float):
                 wrong += int(alarm[-80 * 60:].any())  # still alarmed in the last minute
         jf = list(FAULTS).index(f)
         est_err.append(abs(x[-1, jf] - FAULTS[f]) / abs(FAULTS[f]))
-    return {"Q": Q, "tau_r": tau_r, "q": quantile, "nu": nu, "J": J, "missed": missed,
+    return {"Q": Q, "tau_r": tau_r, "q": quantile, "nu": nu, "J": J, "mean_abs_r_free": mean_abs,
+            "mean_rule": bool(np.all(nu > mean_abs)), "Tmax_free": Tmax, "missed": missed,
             "wrong": wrong, "wrong_dtc": wrong_dtc, "det_mean": float(np.mean(det)) if det else math.inf,
             "est_err_max": float(np.max(est_err))}
 
 
-def write(best: dict, seeds: list[int]) -> None:
+def write(best: dict, seeds: list[int], bus: str | None = None) -> None:
     text = PARAMS.read_text()
-    tag = f"tuned by tools/tune_ds4.py (4.1.2 procedure, seeds {seeds[0]}-{seeds[-1]}, both cycles)"
+    via = f", through the bus with {bus} timing" if bus else ""
+    tag = f"tuned by tools/tune_ds4.py (4.1.2 procedure, seeds {seeds[0]}-{seeds[-1]}, both cycles{via})"
 
     def sub(key, value, unit, origin, section="[observers]"):
         nonlocal text
@@ -184,12 +213,17 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", default="100-102")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--write", action="store_true")
+    ap.add_argument("--bus-timing", choices=("real", "burst", "none"), default="none",
+                    help="tune on the drives as the ECU samples them from the CAN bus with this "
+                         "timing (nodes.plant.sample_drive: frames + the C sampler); none: the "
+                         "plant's samples (default)")
     a = ap.parse_args(argv)
+    bus = None if a.bus_timing == "none" else a.bus_timing
     seeds = parse_seeds(a.seeds)
     if min(seeds) < 100:
         raise SystemExit("tune_ds4: tuning seeds start at 100 (0-9 are evaluation seeds)")
     CACHE.mkdir(parents=True, exist_ok=True)
-    jobs = [(c, s, f) for c in CYCLES for s in seeds for f in (None, *FAULTS)]
+    jobs = [(c, s, f, bus) for c in CYCLES for s in seeds for f in (None, *FAULTS)]
     with ProcessPoolExecutor(a.jobs) as ex:
         paths = dict(ex.map(_sim, jobs))
     drives = {k: pd.read_parquet(p) for k, p in paths.items()}
@@ -199,12 +233,17 @@ def main(argv=None) -> int:
         rows.append(e)
         print(f"Q {Q:.0e} tau_r {tau:4.1f} q {q}: missed {e['missed']:2d} wrong {e['wrong']:2d} "
               f"wrong DTC {e['wrong_dtc']:2d} "
-              f"det {e['det_mean']:6.1f} s  est err max {100 * e['est_err_max']:.1f} %", flush=True)
+              f"det {e['det_mean']:6.1f} s  est err max {100 * e['est_err_max']:.1f} %  "
+              f"max mean|r|/nu {np.max(e['mean_abs_r_free'] / e['nu']):.2f}", flush=True)
+    rows = [e for e in rows if e["mean_rule"]]
+    if not rows:
+        raise SystemExit("tune_ds4: no candidate nu exceeds the mean |r| of every fault-free tuning drive")
     best = min(rows, key=lambda e: (e["missed"] + e["wrong"] + e["wrong_dtc"], e["est_err_max"] > 0.05,
                                     e["det_mean"]))
-    print(f"best: Q {best['Q'][0]:.0e} tau_r {best['tau_r']} q {best['q']} nu {best['nu']} J {best['J']}")
+    print(f"best: Q {best['Q'][0]:.0e} tau_r {best['tau_r']} q {best['q']} nu {best['nu']} J {best['J']} "
+          f"max fault-free T {best['Tmax_free']} max fault-free mean |r| {best['mean_abs_r_free']}")
     if a.write:
-        write(best, seeds)
+        write(best, seeds, bus)
     return 0
 
 
