@@ -55,23 +55,5 @@ bool hd_ds2i_t4(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool fi
     return true;
 }
 
-/* Fault size regressors: Tests 1 and 2 are DS2's, and so are their regressors. */
-bool hd_ds2i_s_em_R(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s)
-{
-    return hd_ds2_s_em_R(cal, c, ts, r, f, s);
-}
-
-bool hd_ds2i_s_pe(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s)
-{
-    return hd_ds2_s_pe(cal, c, ts, r, f, s);
-}
-
-bool hd_ds2i_s_b_sc(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s)
-{
-    return hd_ds2_s_b_sc(cal, c, ts, r, f, s);
-}
-
-bool hd_ds2i_s_em_U_sens(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s)
-{
-    return hd_ds2_s_em_U_sens(cal, c, ts, r, f, s);
-}
+/* Fault size regressors: Tests 1 and 2 are DS2's, and so are their regressors; the
+ * declaration's [sizes] names DS2's (hd_ds2_s_<fault>), so none is defined here. */

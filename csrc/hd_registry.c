@@ -151,13 +151,13 @@ static const hd_test_def ds2i_tests[4] = {
 };
 static const hd_size_def ds2i_sizes[4] = {
     /* f_em_R from t2: s = I_em^2 R_em / U_b (DS2) */
-    {HD_F_EM_R, 1, HD_SZ_LINEAR, hd_ds2i_s_em_R},
+    {HD_F_EM_R, 1, HD_SZ_LINEAR, hd_ds2_s_em_R},
     /* f_pe from t1: s = -U_em,ctrl (DS2) */
-    {HD_F_PE, 0, HD_SZ_LINEAR, hd_ds2i_s_pe},
+    {HD_F_PE, 0, HD_SZ_LINEAR, hd_ds2_s_pe},
     /* f_b_sc from t2: s = I_b,sens - r (DS2) */
-    {HD_F_B_SC, 1, HD_SZ_RATIO, hd_ds2i_s_b_sc},
+    {HD_F_B_SC, 1, HD_SZ_RATIO, hd_ds2_s_b_sc},
     /* f_em_U_sens from t1: s = -1 (DS2) */
-    {HD_F_EM_U_SENS, 0, HD_SZ_LINEAR, hd_ds2i_s_em_U_sens},
+    {HD_F_EM_U_SENS, 0, HD_SZ_LINEAR, hd_ds2_s_em_U_sens},
 };
 
 /* Diagnosis system 4 (6.4-6.5, (6.19)-(6.29), Table 6.1) */

@@ -50,10 +50,6 @@ bool hd_ds2i_t1(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool fi
 bool hd_ds2i_t2(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r);
 bool hd_ds2i_t3(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r);
 bool hd_ds2i_t4(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r);
-bool hd_ds2i_s_em_R(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s);
-bool hd_ds2i_s_pe(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s);
-bool hd_ds2i_s_b_sc(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s);
-bool hd_ds2i_s_em_U_sens(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s);
 
 /* ds4: Diagnosis system 4 (6.4-6.5, (6.19)-(6.29), Table 6.1), csrc/hd_ds4.c */
 bool hd_ds4_t1(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r);

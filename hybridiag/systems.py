@@ -59,6 +59,9 @@ class SizeSpec:
     test: str                    # the test whose residual (or observer) estimates it
     form: str                    # key of SIZE_FORMS
     how: str                     # one line: the regressor s
+    regressor: str = ""          # the C regressor the table calls: hd_<sys>_s_<fault> of its own
+    #                              system, or another system's it names (ds2i uses DS2's); "" observer
+    own: bool = True             # this system's csrc/hd_<sys>.c defines the regressor
 
 
 @dataclass(frozen=True)
@@ -131,9 +134,16 @@ def _test(name: str, d: dict, system_faults: tuple[str, ...], where: str) -> Tes
     )
 
 
+def regressor_name(system: str, fault: str) -> str:
+    """The C fault size regressor a system defines for a fault: hd_ds1_s_em_R for f_em_R."""
+    return f"hd_{system}_s_{fault[2:]}"
+
+
 def _sizes(d, system_faults: tuple[str, ...], tests: tuple[TestSpec, ...],
-           where: str) -> tuple[SizeSpec, ...]:
-    """[sizes]: fault = { test = "tN", form = "linear" | "ratio" | "observer", how = ".." }."""
+           where: str, system: str = "") -> tuple[SizeSpec, ...]:
+    """[sizes]: fault = { test = "tN", form = "linear" | "ratio" | "observer", how = "..",
+    regressor = "hd_<other>_s_<fault>" (optional: another system's regressor of the same
+    fault and form, which load_dir checks; default this system's own) }."""
     where = f"{where} [sizes]"
     if not isinstance(d, dict):
         raise InputError(f"{where}: must be a table of fault = {{ test, form }}")
@@ -142,8 +152,9 @@ def _sizes(d, system_faults: tuple[str, ...], tests: tuple[TestSpec, ...],
     for fault, v in d.items():
         if fault not in system_faults:
             raise InputError(f"{where}: {fault} is not a fault of the system")
-        if not isinstance(v, dict) or set(v) - {"test", "form", "how"}:
-            raise InputError(f"{where}: {fault} must be {{ test = \"tN\", form = .., how = .. }}")
+        if not isinstance(v, dict) or set(v) - {"test", "form", "how", "regressor"}:
+            raise InputError(f"{where}: {fault} must be {{ test = \"tN\", form = .., how = .., "
+                             "regressor = .. }")
         t = by_name.get(v.get("test"))
         if t is None:
             raise InputError(f"{where}: {fault}: test must be one of {', '.join(by_name)}")
@@ -153,7 +164,17 @@ def _sizes(d, system_faults: tuple[str, ...], tests: tuple[TestSpec, ...],
         form = v.get("form")
         if form not in SIZE_FORMS:
             raise InputError(f"{where}: {fault}: form must be one of {', '.join(SIZE_FORMS)}")
-        out.append(SizeSpec(fault, t.name, form, str(v.get("how", ""))))
+        own = regressor_name(system, fault)
+        reg = v.get("regressor", own)
+        if form == "observer":
+            if "regressor" in v:
+                raise InputError(f"{where}: {fault}: an observer's estimate has no regressor")
+            reg = ""
+        elif not isinstance(reg, str) or not re.fullmatch(rf"hd_[a-z][a-z0-9_]*_s_{re.escape(fault[2:])}",
+                                                            reg):
+            raise InputError(f"{where}: {fault}: regressor must name a regressor of {fault}, "
+                             f"hd_<system>_s_{fault[2:]}")
+        out.append(SizeSpec(fault, t.name, form, str(v.get("how", "")), reg, reg == own))
     if sum(z.form == "quadratic" for z in out) > 1:
         raise InputError(f"{where}: at most one quadratic estimator per system (hd_size_quad)")
     return tuple(sorted(out, key=lambda z: FAULTS.index(z.fault)))
@@ -194,7 +215,7 @@ def load_file(path: Path) -> SystemSpec:
     if not isinstance(estimates, bool):
         raise InputError(f"{where}: estimates must be true or false")
     test_specs = tuple(_test(t, v if isinstance(v, dict) else {}, faults, where) for t, v in tests.items())
-    sizes = _sizes(d.get("sizes", {}), faults, test_specs, where)
+    sizes = _sizes(d.get("sizes", {}), faults, test_specs, where, name)
     size_pgn = d.get("size_pgn")
     if sizes and (isinstance(size_pgn, bool) or not isinstance(size_pgn, int)
                   or not 0xFF00 <= size_pgn <= 0xFFFF):
@@ -220,6 +241,13 @@ def load_dir(directory: Path) -> tuple[SystemSpec, ...]:
     if [s.id for s in specs] != list(range(1, len(specs) + 1)):
         raise InputError(f"{directory}: system ids must be 1..{len(specs)}, each once: "
                          + ", ".join(f"{s.name}={s.id}" for s in specs))
+    # a regressor another system names must be one that system defines, of the same form
+    defined = {z.regressor: z.form for s in specs for z in s.sizes if z.own and z.regressor}
+    for s in specs:
+        for z in s.sizes:
+            if z.regressor and not z.own and defined.get(z.regressor) != z.form:
+                raise InputError(f"{s.path} [sizes]: {z.fault}: no system defines a {z.form} regressor "
+                                 f"{z.regressor}")
     seen: dict[int, str] = {}
     for s in specs:
         for pgn in s.can_pgns + s.size_pgns:

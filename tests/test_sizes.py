@@ -39,6 +39,7 @@ def test_every_declared_estimator_is_compiled():
     ('f_em_k = { test = "t1", form = "linear" }', "not a fault of the system"),
     ('f_pe = { test = "t9", form = "linear" }', "test must be one of"),
     ('f_pe = { test = "t1", form = "cubic" }', "form must be one of"),
+    ('f_pe = { test = "t1", form = "linear", regressor = "hd_ds2_s_em_R" }', "regressor must name"),
 ])
 def test_bad_size_declarations_are_one_line_errors(tmp_path, bad, match):
     text = systems.spec("ds1").path.read_text().split("\n[sizes]\n")[0] + "\n[sizes]\n" + bad + "\n"
@@ -46,6 +47,30 @@ def test_bad_size_declarations_are_one_line_errors(tmp_path, bad, match):
     p.write_text(text)
     with pytest.raises(InputError, match=match):
         systems.load_file(p)
+
+
+def _copy_systems(tmp_path):
+    for f in systems.default_dir().glob("*.toml"):
+        (tmp_path / f.name).write_text(f.read_text())
+    return tmp_path
+
+
+def test_a_named_regressor_is_another_systems_of_the_same_form(tmp_path):
+    """ds2i's Tests 1-2 are DS2's: its [sizes] name DS2's regressors, so the generated
+    registry calls those and declares no ds2i regressor (no forwarding functions)."""
+    ds2i = systems.spec("ds2i")
+    assert all(z.regressor == f"hd_ds2_s_{z.fault[2:]}" and not z.own for z in ds2i.sizes)
+    registry = (systems.default_dir().parents[2] / "csrc" / "hd_registry.h").read_text()
+    assert "hd_ds2i_s_" not in registry and "bool hd_ds2_s_em_R(" in registry
+    d = _copy_systems(tmp_path)
+    p = d / "ds2i.toml"
+    p.write_text(p.read_text().replace('regressor = "hd_ds2_s_b_sc"', 'regressor = "hd_ds9_s_b_sc"'))
+    with pytest.raises(InputError, match="no system defines a ratio regressor hd_ds9_s_b_sc"):
+        systems.load_dir(d)
+    p.write_text(ds2i.path.read_text().replace('form = "ratio", regressor = "hd_ds2_s_b_sc"',
+                                               'form = "linear", regressor = "hd_ds2_s_b_sc"'))
+    with pytest.raises(InputError, match="no system defines a linear regressor hd_ds2_s_b_sc"):
+        systems.load_dir(d)
 
 
 def test_sizes_need_their_pgn(tmp_path):

@@ -42,10 +42,6 @@ def c_fault(name: str) -> str:
     return "HD_F_" + name[2:].upper()  # f_em_ka -> HD_F_EM_KA
 
 
-def size_fn(system: str, fault: str) -> str:
-    return f"hd_{system}_s_{fault[2:]}"  # f_em_R -> hd_ds1_s_em_R
-
-
 def c_system(name: str) -> str:
     return "HD_SYS_" + name.upper()
 
@@ -102,8 +98,8 @@ def render_registry_h(specs) -> str:
             if t.track:
                 lines.append(f"void hd_{s.name}_{t.name}_track({args});")
         for z in s.sizes:
-            if z.form != "observer":
-                lines.append(f"bool {size_fn(s.name, z.fault)}(const hd_calib *cal, const hd_ctx *c, "
+            if z.own and z.regressor:  # one it names of another system is declared there
+                lines.append(f"bool {z.regressor}(const hd_calib *cal, const hd_ctx *c, "
                              "const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s);")
         lines.append("")
     lines += ["/* The test tables, index HD_SYS_x - 1. */",
@@ -136,7 +132,7 @@ def render_registry_c(specs) -> str:
         if s.sizes:
             lines += [f"static const hd_size_def {s.name}_sizes[{len(s.sizes)}] = {{"]
             for z in s.sizes:
-                fn = "NULL" if z.form == "observer" else size_fn(s.name, z.fault)
+                fn = z.regressor or "NULL"
                 what = f": {z.how}" if z.how else ""
                 lines += [f"    /* {z.fault} from {z.test}{what} */",
                           f"    {{{c_fault(z.fault)}, {s.test_names.index(z.test)}, "
