@@ -115,7 +115,7 @@ const hd_calib hd_calib_default = {
         {{(hd_real)1.283, (hd_real)102.7}, {(hd_real)13.76, (hd_real)1426.0}, {(hd_real)3.857, (hd_real)514.2}, {(hd_real)290.3, (hd_real)35370.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}},
         {{(hd_real)1.283, (hd_real)102.7}, {(hd_real)3.867, (hd_real)418.8}, {(hd_real)15.62, (hd_real)6177.0}, {(hd_real)15.61, (hd_real)5942.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}},
         {{(hd_real)1.34, (hd_real)107.2}, {(hd_real)1.28, (hd_real)126.6}, {(hd_real)13.08, (hd_real)9559.0}, {(hd_real)13.18, (hd_real)10060.0}, {(hd_real)20.73, (hd_real)3392.0}, {(hd_real)163.1, (hd_real)15780.0}, {(hd_real)0.05875, (hd_real)32.72}},
-        {{(hd_real)1.283, (hd_real)102.7}, {(hd_real)3.867, (hd_real)418.8}, {(hd_real)0.5343, (hd_real)469.6}, {(hd_real)0.5362, (hd_real)893.7}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}},
+        {{(hd_real)1.283, (hd_real)102.7}, {(hd_real)3.867, (hd_real)418.8}, {(hd_real)0.6787, (hd_real)54.3}, {(hd_real)0.682, (hd_real)54.56}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}},
         {{(hd_real)0.0002461, (hd_real)0.07893}, {(hd_real)0.0004725, (hd_real)0.5799}, {(hd_real)0.000239, (hd_real)0.06516}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}}},
     /* .debounce_sys_n: diagnosis.debounce_<sys> (else diagnosis.debounce) / Ts, per system */
     {80, 80, 80, 80, 2400},
