@@ -115,6 +115,9 @@ def text(info, summary: Summary, max_changes: int = 12) -> str:
         lines.append("  frames not used: " + ", ".join(extra))
     if s.get("late_frames", 0):
         lines.append(f"  {s['late_frames']} frames late (stamped before the sample they went to)")
+    if s.get("off_schedule_frames", 0):
+        lines.append(f"  {s['off_schedule_frames']} frames off their sender's schedule (received late, then "
+                     f"clumped): their signals invalid in {s.get('off_schedule_samples', 0)} samples")
     for sys_ in summary.systems.values():
         lines.append(f"  {sys_.system}: final dtc {sys_.final_dtc or '(none)'}; "
                      f"diagnosis at the end {sys_.final_diag or '(no alarm)'}")
@@ -155,6 +158,7 @@ def row(info, summary: Summary) -> dict:
         "log": r.path, "frames": r.frames,
         "samples": sum(g.samples for g in info.segments),
         "unknown_ids": s.get("unknown_ids", 0), "lost": sum(s.get("lost", {}).values()),
+        "off_schedule": s.get("off_schedule_samples", 0),
         "skipped": r.n_skipped, "stopped_early": "yes" if r.error else "",
     }
     for sys_ in summary.systems.values():
