@@ -22,7 +22,6 @@ import shutil
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -155,7 +154,8 @@ class Floor:
         # the steal sampler is a process of its own, not a thread: a thread of the bench's
         # process would hold the GIL at normal priority while the HIL's ECU thread waits
         self._steal_path = os.path.join(self._dir, "steal.txt")
-        self._sampler = subprocess.Popen([sys.executable, __file__, "--steal-to", self._steal_path])
+        self._steal0 = (time.monotonic(), read_steal())
+        self._sampler = subprocess.Popen([sys.executable, "-c", _SAMPLER, self._steal_path])
 
     def stop(self) -> FloorResult:
         """End the floor now (SIGTERM: each process writes its wake-ups so far)."""
@@ -180,8 +180,8 @@ class Floor:
             due[cpu], woke[cpu] = rec[:, 0] * 1e-9, rec[:, 1] * 1e-9
         self._sampler.terminate()
         self._sampler.wait()
-        steal = []
-        with open(self._steal_path) as f:
+        steal = [self._steal0]
+        with open(self._steal_path) if os.path.exists(self._steal_path) else open(os.devnull) as f:
             for line in f:
                 p = line.split()
                 steal.append((float(p[0]), {k: int(v) for k, v in (x.split("=") for x in p[1:])}))
@@ -204,25 +204,23 @@ def overlapping(windows: np.ndarray, stalls: np.ndarray) -> np.ndarray:
     return (i >= 0) & (s1[np.maximum(i, 0)] > windows[:, 0])
 
 
-def _sample_steal(path: str) -> int:
-    """The steal sampler's process: one line per second (monotonic s, name=ticks ...)
-    until SIGTERM."""
-    import signal
-
-    stop = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    with open(path, "w", buffering=1) as f:
-        while True:
-            f.write(f"{time.monotonic()!r} " + " ".join(f"{k}={v}" for k, v in read_steal().items()) + "\n")
-            if stop.wait(1.0):
-                return 0
+# the steal sampler's process: one line per second (monotonic s, name=ticks ...) until SIGTERM
+_SAMPLER = """
+import signal, sys, threading, time
+stop = threading.Event()
+signal.signal(signal.SIGTERM, lambda *_: stop.set())
+with open(sys.argv[1], "w", buffering=1) as out:
+    while True:
+        with open("/proc/stat") as f:
+            cells = [line.split() for line in f if line.startswith("cpu")]
+        line = " ".join(c[0] + "=" + c[8] for c in cells if len(c) > 8)
+        out.write(repr(time.monotonic()) + " " + line + "\\n")
+        if stop.wait(1.0):
+            break
+"""
 
 
 def main(argv=None) -> int:
-    if argv is None:
-        argv = sys.argv[1:]
-    if argv[:1] == ["--steal-to"]:
-        return _sample_steal(argv[1])
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=60.0)
     ap.add_argument("--cpus", default=",".join(str(c) for c in sorted(os.sched_getaffinity(0))))
