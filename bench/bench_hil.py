@@ -29,10 +29,11 @@ ECU's read returned), node (the C node on the batch) and send (verdict frames ou
 
 The floor (bench/bench_sched_floor.py, default on) runs concurrently: a C thread under
 SCHED_FIFO 90 on each CPU the HIL uses, waking on the same 12.5 ms grid and doing
-nothing else, plus /proc/stat steal time. A late verdict or missed period whose window
-(frames sent or due -> verdict sent) overlaps a wake-up of the floor on one of those
-CPUs more than 1 ms late is counted as the machine's: the kernel kept even that thread
-off its CPU then. The load average is printed before and after: the cores are shared.
+nothing else, plus /proc/stat steal time. A late verdict whose window (frames sent ->
+verdict sent) overlaps a wake-up of the floor on the ECU's CPU more than 1 ms late, or
+a missed period whose window (frames due -> verdict sent) overlaps one on any CPU of the
+HIL, is counted as the machine's: the kernel kept even that thread off its CPU then.
+The load average is printed before and after: the cores are shared.
 """
 
 from __future__ import annotations
@@ -143,15 +144,20 @@ def main(argv=None) -> int:
         print(f"              send (verdict frames)       {_pct(snd)}")
     if fl is not None and n:
         w = fl.window(float(due[0]), float(verdict[-1]))
-        stalls = [w.stalls(c) for c in w.due]
-        stalls = np.concatenate(stalls) if stalls else np.zeros((0, 2))
+        def stalls_on(cpus):
+            got = [w.stalls(c) for c in cpus if c in w.due]
+            return np.concatenate(got) if got else np.zeros((0, 2))
+
         late_win = np.stack([send, verdict], axis=1)[is_late]
         miss_win = np.stack([due, verdict], axis=1)[is_missed]
-        late_m = int(floor_mod.overlapping(late_win, stalls).sum())
-        miss_m = int(floor_mod.overlapping(miss_win, stalls).sum())
-        print(f"  of these, while the floor on cpu {','.join(map(str, w.due))} woke > "
-              f"{floor_mod.STALL_MS:g} ms late (the machine's): missed periods {miss_m} of "
-              f"{int(is_missed.sum())}, late verdicts {late_m} of {int(is_late.sum())}")
+        # a late verdict is the ECU's: the floor on the ECU's CPUs; a missed period may be
+        # the plant's too: the floor on every CPU of the HIL
+        late_m = int(floor_mod.overlapping(late_win, stalls_on(ecu_cpus)).sum())
+        miss_m = int(floor_mod.overlapping(miss_win, stalls_on(hil_cpus)).sum())
+        print(f"  of these, while the floor woke > {floor_mod.STALL_MS:g} ms late (the machine's): "
+              f"missed periods {miss_m} of {int(is_missed.sum())} (floor on cpu "
+              f"{','.join(map(str, hil_cpus))}), late verdicts {late_m} of {int(is_late.sum())} "
+              f"(floor on the ECU's cpu {','.join(map(str, ecu_cpus))})")
         for line in w.lines():
             print("  " + line)
     if len(tr) and n:
