@@ -47,7 +47,8 @@ int32_t hd_calib_check(const hd_calib *cal)
     }
     for (i = 0; i < HD_N_SYSTEMS; i++) {
         for (j = 0; j < HD_MAX_TESTS; j++) {
-            ok = ok && in(cal->cusum[i][j].nu, 0.0, 1e9) && in(cal->cusum[i][j].J, 1e-3, 1e12);
+            ok = ok && in(cal->cusum[i][j].nu, 0.0, 1e9) && in(cal->cusum[i][j].J, 1e-3, 1e12) &&
+                 in(cal->w_gb_min[i][j], 0.0, 1e4);
         }
     }
     return ok ? HD_OK : HD_ERR_CALIB;

@@ -80,6 +80,12 @@ typedef struct {
     hd_real in_slew[HD_N_INPUTS];
     /* CUSUM nu and J per system (index HD_SYS_x - 1) and test (Tables 4.3, 4.5, 4.7) */
     hd_cusum_cfg cusum[HD_N_SYSTEMS][HD_MAX_TESTS];
+    /* the regime validity of each test (a departure from 4.6, docs/tuning.md "The regime
+     * rule"): the test is valid only while the lagged gearbox speed w_gb of Fig 4.5 has
+     * |w_gb| >= w_gb_min = u_f v_min / r_w, v_min the vehicle speed below which the tuning
+     * drives showed E{|r|} >= nu; rad/s, 0..1e4, 0 = no minimum. Per system (index
+     * HD_SYS_x - 1) and test. */
+    hd_real w_gb_min[HD_N_SYSTEMS][HD_MAX_TESTS];
     /* samples a fault must be diagnosed alone to become a DTC, per system (index
      * HD_SYS_x - 1), >= 1: debounce_n unless params gives diagnosis.debounce_<sys> */
     int32_t debounce_sys_n[HD_N_SYSTEMS];
@@ -98,6 +104,7 @@ typedef struct {
  *   ratios 1e-2..1e2, eta_pos and eta_neg 0.1..10, T_gbl0 -1e4..1e4, T_gbl1 -1e3..1e3,
  *   m_v0 1..1e6, r_w 1e-2..10, C_r 0..1, C_d 0..10, A_f 0..100, u_f 1e-2..1e2,
  *   k_roll_low 0..1e9, alpha_f 1e-3..1e3, U_em_min 1e-3..1e4, cusum nu 0..1e9, J 1e-3..1e12,
+ *   w_gb_min 0..1e4,
  *   lag_settle_n 0..1e6, in_min < in_max within -1e7..1e7, in_slew 0..1e7. */
 int32_t hd_calib_check(const hd_calib *cal);
 

@@ -117,6 +117,13 @@ const hd_calib hd_calib_default = {
         {{(hd_real)1.34, (hd_real)107.2}, {(hd_real)1.28, (hd_real)126.6}, {(hd_real)13.08, (hd_real)9559.0}, {(hd_real)13.18, (hd_real)10060.0}, {(hd_real)20.73, (hd_real)3392.0}, {(hd_real)163.1, (hd_real)15780.0}, {(hd_real)0.05875, (hd_real)32.72}},
         {{(hd_real)1.283, (hd_real)102.7}, {(hd_real)3.867, (hd_real)418.8}, {(hd_real)0.5343, (hd_real)469.6}, {(hd_real)0.5362, (hd_real)893.7}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}},
         {{(hd_real)0.0002461, (hd_real)0.07893}, {(hd_real)0.0004725, (hd_real)0.5799}, {(hd_real)0.000239, (hd_real)0.06516}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}}},
+    /* .w_gb_min: chassis.u_f diagnosis.v_min / chassis.r_w, rad/s, per system and test (0: no minimum) */
+    {
+        {(hd_real)0.0, (hd_real)0.0, (hd_real)0.0, (hd_real)0.0, (hd_real)0.0, (hd_real)0.0, (hd_real)0.0},
+        {(hd_real)0.0, (hd_real)0.0, (hd_real)0.0, (hd_real)0.0, (hd_real)0.0, (hd_real)0.0, (hd_real)0.0},
+        {(hd_real)0.0, (hd_real)0.0, (hd_real)0.0, (hd_real)0.0, (hd_real)0.0, (hd_real)0.0, (hd_real)0.0},
+        {(hd_real)0.0, (hd_real)0.0, (hd_real)0.0, (hd_real)0.0, (hd_real)0.0, (hd_real)0.0, (hd_real)0.0},
+        {(hd_real)0.0, (hd_real)0.0, (hd_real)0.0, (hd_real)0.0, (hd_real)0.0, (hd_real)0.0, (hd_real)0.0}},
     /* .debounce_sys_n: diagnosis.debounce_<sys> (else diagnosis.debounce) / Ts, per system */
     {80, 80, 80, 80, 2400},
     /* .ds4: the chapter 6 map and observers (tools/gen_ds4_calib.py) */

@@ -315,6 +315,11 @@ static void run_tests(hd_state *st, const hd_ctx *c, hd_output *out)
         if ((def->flags & HD_TF_MIN_GEAR) != 0u) {
             valid = valid && c->gear >= cal->ds1_t2_min_gear;
         }
+        if (cal->w_gb_min[st->system - 1][i] > (hd_real)0) {
+            /* the regime rule (a departure, hd_calib.h): below v_min the tuning drives
+             * showed E{|r|} >= nu, where (4.1) only climbs */
+            valid = valid && c->w_lp_ok && hd_fabs(c->w_gb_lp) >= cal->w_gb_min[st->system - 1][i];
+        }
         valid = valid && def->residual(cal, c, ts, first, &r);
         if (def->track != NULL) {
             def->track(cal, c, ts); /* after the residual: it used the tracked value of k-1 */

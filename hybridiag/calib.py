@@ -27,6 +27,8 @@ def as_dict(ffi, cal) -> dict[str, Any]:
         v = getattr(cal, name)
         if name == "cusum":
             out[name] = [[{"nu": float(c.nu), "J": float(c.J)} for c in row] for row in v]
+        elif name == "w_gb_min":
+            out[name] = [[float(x) for x in row] for row in v]
         elif isinstance(v, (int, float)):
             out[name] = v
         else:
@@ -47,7 +49,8 @@ def build(ffi, lib, system_index: int, overrides: Mapping[str, Any] | None):
 
     overrides: field name -> value (arrays as sequences of the right length), and
     ``"cusum"``: test name ('t1'...) -> {"nu": .., "J": ..} for the system at
-    ``system_index`` (0 = ds1). Unknown names raise InputError; ranges are checked by
+    ``system_index`` (0 = ds1); ``"w_gb_min"``: test name -> the regime validity's
+    gearbox speed (rad/s, 0 = none) for that system. Unknown names raise InputError; ranges are checked by
     hd_init when the Diagnoser starts.
     """
     cal = ffi.new("hd_calib *")
@@ -67,6 +70,12 @@ def build(ffi, lib, system_index: int, overrides: Mapping[str, Any] | None):
                     raise InputError(f"calib['cusum'][{test!r}] must be {{'nu': .., 'J': ..}}")
                 for q, x in nuj.items():
                     setattr(cal.cusum[system_index][i], q, _number(x, f"cusum.{test}.{q}"))
+        elif key == "w_gb_min":
+            if not isinstance(value, Mapping):
+                raise InputError("calib['w_gb_min'] must map test names to a gearbox speed, rad/s")
+            for test, x in value.items():
+                cal.w_gb_min[system_index][_test_index(test, int(lib.HD_MAX_TESTS))] = _number(
+                    x, f"w_gb_min.{test}")
         elif key in names:
             cur = getattr(cal, key)
             if isinstance(cur, (int, float)):

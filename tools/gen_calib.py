@@ -79,6 +79,28 @@ def _cusum_rows(p: dict, specs) -> list[str]:
     return rows
 
 
+def _w_gb_min_rows(p: dict, specs) -> list[str]:
+    """The regime validity [diagnosis.v_min] (<sys>_<test> = vehicle speed, m/s) as the
+    lagged gearbox speed u_f v_min / r_w per system and test (0: no minimum). Only a test
+    that reads w_gb_sens may have one: the speed is that sensor's."""
+    vmin = p["diagnosis"].get("v_min", {})
+    known = {f"{s.name}_{t.name}": t for s in specs for t in s.tests}
+    for key, e in vmin.items():
+        if key not in known:
+            raise SystemExit(f"gen_calib: [diagnosis.v_min] {key}: no such system_test")
+        if "w_gb_sens" not in known[key].needs:
+            raise SystemExit(f"gen_calib: [diagnosis.v_min] {key}: the test does not read w_gb_sens")
+        if not (isinstance(e, dict) and float(e["value"]) >= 0 and e.get("unit") == "m/s"):
+            raise SystemExit(f"gen_calib: [diagnosis.v_min] {key} must be {{ value >= 0, unit = \"m/s\" }}")
+    k = float(p["chassis"]["u_f"]) / float(p["chassis"]["r_w"])
+    rows = []
+    for s in specs:
+        row = [c_real(k * float(vmin[f"{s.name}_t{i + 1}"]["value"]) if f"{s.name}_t{i + 1}" in vmin else 0.0)
+               for i in range(registry.max_tests(specs))]
+        rows.append("{" + ", ".join(row) + "}")
+    return rows
+
+
 def _input_rules(p: dict) -> tuple[list[float], list[float], list[float]]:
     """in_min, in_max, in_slew in the order of the input vector (signals.DIAG_INPUTS)."""
     from hybridiag.signals import DIAG_INPUTS
@@ -166,6 +188,8 @@ def build_fields(p: dict, specs=None) -> list[tuple[str, str, str]]:
         (arr(slew), "in_slew", "inputs.slew (0: no spike check)"),
         ("{\n        " + ",\n        ".join(cus) + "}", "cusum",
          f"diagnosis.{specs[0].name}..{specs[-1].name} nu, J (unused slots: 0, 1)"),
+        ("{\n        " + ",\n        ".join(_w_gb_min_rows(p, specs)) + "}", "w_gb_min",
+         "chassis.u_f diagnosis.v_min / chassis.r_w, rad/s, per system and test (0: no minimum)"),
         ("{" + ", ".join(str(max(1, _samples(dg.get(f"debounce_{s.name}", dg["debounce"]), Ts)))
                          for s in specs) + "}", "debounce_sys_n",
          "diagnosis.debounce_<sys> (else diagnosis.debounce) / Ts, per system"),

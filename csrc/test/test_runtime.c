@@ -54,8 +54,11 @@ int main(void)
     CHECK(hd_run(&st, ins, outs, 50) == 50);
 
     /* clutch settling and hold-off: DS2 T3 needs the clutch engaged for settle_n samples
-     * (3 s), then holds its CUSUM for holdoff_n samples (10 s) */
-    CHECK(hd_init(&st, &hd_calib_default, HD_SYS_DS2) == HD_OK);
+     * (3 s), then holds its CUSUM for holdoff_n samples (10 s); the scenario's gearbox
+     * speed (10..20 rad/s) lies above a regime validity of 5 rad/s */
+    bad = hd_calib_default;
+    bad.w_gb_min[HD_SYS_DS2 - 1][2] = (hd_real)5;
+    CHECK(hd_init(&st, &bad, HD_SYS_DS2) == HD_OK);
     seed = 5u;
     {
         int32_t closed = -1, valid_at = -1, moved_at = -1;
@@ -76,6 +79,23 @@ int main(void)
         CHECK(valid_at == closed + hd_calib_default.settle_n);
         CHECK(moved_at == valid_at + hd_calib_default.holdoff_n); /* the CUSUM moves at the first sample it may */
     }
+    /* the regime validity (w_gb_min): above the scenario's speed DS2 T3 is never valid,
+     * T1 (no minimum) is; a negative minimum is out of range */
+    bad.w_gb_min[HD_SYS_DS2 - 1][2] = (hd_real)25;
+    CHECK(hd_init(&st, &bad, HD_SYS_DS2) == HD_OK);
+    seed = 5u;
+    {
+        int32_t t3_valid = 0, t1_valid = 0;
+        for (k = 0; k < 80 * 25; k++) {
+            scenario(k, &seed, &in);
+            hd_step(&st, &in, &out);
+            t3_valid += (out.valid & 4u) != 0u ? 1 : 0;
+            t1_valid += (out.valid & 1u) != 0u ? 1 : 0;
+        }
+        CHECK(t3_valid == 0 && t1_valid > 80 * 20);
+    }
+    bad.w_gb_min[HD_SYS_DS2 - 1][2] = (hd_real)-1;
+    CHECK(hd_init(&st, &bad, HD_SYS_DS2) == HD_ERR_CALIB);
 
     /* DTC: DS1 T1 and T4 alarm together -> f_em_U_sens alone -> confirmed after
      * debounce_n samples, latched, cleared by hd_clear_dtc */
