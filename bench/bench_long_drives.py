@@ -1,17 +1,20 @@
 """Fault-free long drives on fresh seeds: no false alarm, no DTC, for ds1, ds2, ds3.
 
-    nice -n 10 python bench/bench_long_drives.py [--seeds 40-49] [--soak-seeds 40-42]
-                                                 [--highway-seeds 43,44] [--bus-timing real]
-                                                 [--jobs 2]
+    nice -n 10 python bench/bench_long_drives.py [--seeds 60-69] [--soak-seeds 72,73]
+                                                 [--highway-seeds 70,71] [--wltc-seeds 74-79]
+                                                 [--bus-timing real] [--jobs 2]
 
 Drives (noise on, no fault):
 - ``4xftp75``: FTP75 four times back to back (each from standstill to standstill,
   7 500 s), one drive per seed of --seeds;
 - ``longhaul10h``: the first 10 h of the held-out ``longhaul`` cycle (7.0 h of driving,
   stops up to 2 h), one per seed of --soak-seeds;
-- ``highway10h``: the ``highway`` cycle repeated up to 10 h, one per --highway-seeds.
-The seeds default to 40-49, which no tuning (1000-1009, ds4 100-102) and no evaluation
-(0-9) uses. The CUSUM parameters are params.toml's: nothing here is tuned.
+- ``highway10h``: the ``highway`` cycle repeated up to 10 h, one per --highway-seeds;
+- ``4xwltc``: the held-out ``wltc`` cycle four times back to back (7 204 s), one per
+  --wltc-seeds.
+The seeds default to 60-79, which no tuning (1000-1009, ds4 100-102, DS3 T7 100-129) and
+no evaluation (0-9, DS3 20-29) uses; 40-49 are spent (they decided a design). The CUSUM
+parameters are params.toml's: nothing here is tuned.
 --bus-timing real|burst puts each drive on the CAN bus first (the plant's frames with that
 timing through the C sampler, tools/tune_cusum.py's through_bus), as the ECU sees it;
 none diagnoses the plant's own samples.
@@ -67,6 +70,8 @@ def drive(name: str) -> tuple[object, float | None]:
         return "longhaul", TEN_HOURS
     if name == "highway10h":
         return repeated("highway", 7), TEN_HOURS
+    if name == "4xwltc":
+        return repeated("wltc", 4), None
     raise ValueError(name)
 
 
@@ -145,9 +150,10 @@ def table(results: list[dict]) -> str:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--seeds", default="40-49", help="seeds of the 4 x FTP75 drives")
-    ap.add_argument("--soak-seeds", default="40-42", help="seeds of the 10 h longhaul drives")
-    ap.add_argument("--highway-seeds", default="43,44", help="seeds of the 10 h repeated-highway drives")
+    ap.add_argument("--seeds", default="60-69", help="seeds of the 4 x FTP75 drives")
+    ap.add_argument("--soak-seeds", default="72,73", help="seeds of the 10 h longhaul drives")
+    ap.add_argument("--highway-seeds", default="70,71", help="seeds of the 10 h repeated-highway drives")
+    ap.add_argument("--wltc-seeds", default="74-79", help="seeds of the 4 x WLTC (held-out) drives")
     ap.add_argument("--bus-timing", choices=("real", "burst", "none"), default="real",
                     help="through the CAN bus with this timing first (default real), or none")
     ap.add_argument("--jobs", type=int, default=2)
@@ -156,9 +162,12 @@ def main(argv=None) -> int:
     jobs = [("longhaul10h", s, bt) for s in parse_seeds(a.soak_seeds)]
     jobs += [("highway10h", s, bt) for s in parse_seeds(a.highway_seeds)]
     jobs += [("4xftp75", s, bt) for s in parse_seeds(a.seeds)]
-    used = {s for _, s, _ in jobs} & (set(range(10)) | set(range(100, 103)) | set(range(1000, 1010)))
+    jobs += [("4xwltc", s, bt) for s in parse_seeds(a.wltc_seeds)]
+    taken = (set(range(10)) | set(range(20, 30)) | set(range(40, 50)) | set(range(100, 130))
+             | set(range(1000, 1010)))
+    used = {s for _, s, _ in jobs} & taken
     if used:
-        raise SystemExit(f"seeds {sorted(used)} are evaluation or tuning seeds: use fresh ones")
+        raise SystemExit(f"seeds {sorted(used)} are evaluation, tuning or spent seeds: use fresh ones")
     t0 = time.time()
     results = []
     with ProcessPoolExecutor(max(1, a.jobs)) as ex:
@@ -168,7 +177,7 @@ def main(argv=None) -> int:
             print(f"{r['drive']} seed {r['seed']}: {r['t_end']:.0f} s, CPU {r['cpu']:.1f} s "
                   f"(simulation {r['cpu_sim']:.1f} s), peak {r['hwm_gb']:.2f} GB, "
                   f"SoC {r['soc'][0]:.3f}-{r['soc'][1]:.3f}, first alarms {bad or 'none'}", flush=True)
-    order = {"4xftp75": 0, "longhaul10h": 1, "highway10h": 2}
+    order = {"4xftp75": 0, "longhaul10h": 1, "highway10h": 2, "4xwltc": 3}
     results.sort(key=lambda r: (order[r["drive"]], r["seed"]))
     print()
     print(table(results))

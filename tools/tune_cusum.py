@@ -271,6 +271,13 @@ def tune_system(system: str, drives: dict, Ts: float, holdoff_n: int,
     labels = [f"q{q:g}" for q in QUANTILES] + [f"{k:g}x q{QUANTILES[-1]:g}" for k in STRETCH]
     speed = {k: vehicle_speed(_frame(drives[k])) for k in free + faulty}
     min_n = int(round(MIN_BIN_S / Ts))
+    above_memo: dict[float, dict] = {}
+
+    def above(vq: float) -> dict:
+        """{drive: speed >= vq}, shared by the tests and candidates that need it"""
+        if vq not in above_memo:
+            above_memo[vq] = {k: speed[k] >= vq for k in speed}
+        return above_memo[vq]
 
     # the regime validity: start with none for the tuned tests; a round runs the core with
     # the current v_min, and the next round takes the v_min the chosen candidates need
@@ -284,15 +291,24 @@ def tune_system(system: str, drives: dict, Ts: float, holdoff_n: int,
         # 1. per test and candidate: nu, the v_min the regime rule needs at that nu, the mean rule
         cand: dict[str, list] = {t: [] for t in tests}
         for t in tests:
+            rabs = {k: np.abs(base[k][f"r_{system}_{t}"].to_numpy(dtype=float)) for k in free}
+            memo: dict[float, tuple] = {}
+
+            def at(vq: float, t=t, rabs=rabs, memo=memo, base=base):
+                """(samples where the CUSUM updates with v_min = vq, candidates, regime table)"""
+                if vq not in memo:
+                    lim = {k: None if vq == v_cur[t] else above(vq)[k] for k in free}
+                    fin = {k: cusum_active(base[k], system, t, holdoff_n, lim[k]) & np.isfinite(rabs[k])
+                           for k in free}
+                    rs = [rabs[k][fin[k]] for k in free]
+                    memo[vq] = (fin, _candidates(rs), regime_table(rs, [speed[k][fin[k]] for k in free]))
+                return memo[vq]
+
             for qi in range(len(labels)):
                 vq, nu, ok = v_cur[t], 0.0, True
                 for _ in range(len(SPEED_EDGES)):
-                    also = {k: None if vq == v_cur[t] else speed[k] >= vq for k in free}
-                    acts = {k: cusum_active(base[k], system, t, holdoff_n, also[k]) for k in free}
-                    rabs = {k: np.abs(base[k][f"r_{system}_{t}"].to_numpy(dtype=float)) for k in free}
-                    fin = {k: acts[k] & np.isfinite(rabs[k]) for k in free}
-                    nu = max(_candidates([rabs[k][fin[k]] for k in free])[qi], 1e-6)
-                    table = regime_table([rabs[k][fin[k]] for k in free], [speed[k][fin[k]] for k in free])
+                    fin, cs, table = at(vq)
+                    nu = max(cs[qi], 1e-6)
                     vn = regime_v_min(table, nu, min_n, may_limit[t])
                     if vn is None:
                         ok = False
@@ -303,7 +319,7 @@ def tune_system(system: str, drives: dict, Ts: float, holdoff_n: int,
                 means = [float(np.mean(rabs[k][fin[k]])) for k in free if fin[k].any()]
                 mean = max(means, default=0.0)
                 # 4.1.2: E{s} = E{|r|} - nu < 0 on every tuning drive, and in every regime
-                also_all = {k: None if vq == v_cur[t] else speed[k] >= vq for k in free + faulty}
+                also_all = {k: None if vq == v_cur[t] else above(vq)[k] for k in free + faulty}
                 cand[t].append({"ok": ok and nu > mean, "nu": nu, "v_min": vq, "table": table, "mean": mean,
                                 "also": also_all})
         # 2.-3. per candidate index: J from the fault-free drives, then the faulty drives
@@ -392,7 +408,7 @@ def _write_v_min(text: str, system: str, test: str, v_min: float, seeds: list[in
               f"{drives}{via}): the lowest speed from which every speed bin up to the highest checked one "
               f"holds >= {MIN_BIN_S:g} s "
               "of CUSUM-active tuning data with E{|r|} < nu; 0 = every checked bin from standstill holds")
-    line = f'{system}_{test} = {{ value = {v_min:g}, unit = "m/s", origin = "{origin}" }}'
+    line = f'{system}_{test} = {{ value = {float(v_min)!r}, unit = "m/s", origin = "{origin}" }}'
     head = re.search(r"^\[diagnosis\.v_min\]\n", text, re.M)
     if head is None:
         raise SystemExit(f"{PARAMS} has no [diagnosis.v_min] table")
@@ -481,12 +497,15 @@ def main(argv=None) -> int:
     Ts = float(p["timing"]["Ts"])
     holdoff_n = int(round(float(p["diagnosis"]["cusum_holdoff"]) / Ts))
     results = {}
+    only = a.tests.split(",") if a.tests else None
     for system in systems:
-        only = a.tests.split(",") if a.tests else None
         missing = sorted(set(only or ()) - set(Diagnoser(system).tests))
         if missing:
             raise SystemExit(f"{system} has no test(s) {', '.join(missing)}")
-        results[system] = tune_system(system, drives, Ts, holdoff_n, only, a.fast)
+    with ProcessPoolExecutor(min(a.jobs, len(systems))) as ex:  # one system per worker
+        futs = {s: ex.submit(tune_system, s, drives, Ts, holdoff_n, only, a.fast) for s in systems}
+    for system in systems:
+        results[system] = futs[system].result()
         rows = [{"test": t, **{k: x for k, x in c.items() if k not in ("regime", "Tmax_by_reps")}}
                 for t, c in results[system].items()]
         print(f"\n{system}:\n" + pd.DataFrame(rows).to_string(index=False), flush=True)
