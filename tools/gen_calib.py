@@ -90,12 +90,12 @@ def _w_gb_min_rows(p: dict, specs) -> list[str]:
             raise SystemExit(f"gen_calib: [diagnosis.v_min] {key}: no such system_test")
         if "w_gb_sens" not in known[key].needs:
             raise SystemExit(f"gen_calib: [diagnosis.v_min] {key}: the test does not read w_gb_sens")
-        if not (isinstance(e, dict) and float(e["value"]) >= 0 and e.get("unit") == "m/s"):
-            raise SystemExit(f"gen_calib: [diagnosis.v_min] {key} must be {{ value >= 0, unit = \"m/s\" }}")
+        if not (isinstance(e, (int, float)) and not isinstance(e, bool) and 0 <= float(e) <= 100):
+            raise SystemExit(f"gen_calib: [diagnosis.v_min] {key} must be a speed of 0..100 m/s")
     k = float(p["chassis"]["u_f"]) / float(p["chassis"]["r_w"])
     rows = []
     for s in specs:
-        row = [c_real(k * float(vmin[f"{s.name}_t{i + 1}"]["value"]) if f"{s.name}_t{i + 1}" in vmin else 0.0)
+        row = [c_real(k * float(vmin[f"{s.name}_t{i + 1}"]) if f"{s.name}_t{i + 1}" in vmin else 0.0)
                for i in range(registry.max_tests(specs))]
         rows.append("{" + ", ".join(row) + "}")
     return rows

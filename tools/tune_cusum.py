@@ -240,7 +240,7 @@ def shipped_v_min(system: str) -> dict[str, float]:
     vm = params.load()["diagnosis"].get("v_min", {})
     from hybridiag.runtime import Diagnoser
 
-    return {t: float(vm[f"{system}_{t}"]["value"]) if f"{system}_{t}" in vm else 0.0
+    return {t: float(vm[f"{system}_{t}"]) if f"{system}_{t}" in vm else 0.0
             for t in Diagnoser(system).tests}
 
 
