@@ -135,6 +135,8 @@ def text(info, summary: Summary, max_changes: int = 12) -> str:
     if len(info.segments) > 1 or info.time_jumps:
         lines.append(f"  {len(info.time_jumps)} time jump(s), replay restarted after each: " + ", ".join(
             f"{b:+.1f} s at {a:.2f}" for a, b in info.time_jumps[:6]))
+    if r.note:
+        lines.append(f"  note: {r.note}")
     if r.skipped:
         lines.append("  skipped: " + ", ".join(f"{n} {k}" for k, n in sorted(r.skipped.items())))
         lines += [f"    {e}" for e in r.examples]

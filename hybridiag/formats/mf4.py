@@ -13,6 +13,10 @@ them. Needs the ``mdf`` extra (``pip install hybridiag[mdf]``).
 
 from __future__ import annotations
 
+import contextlib
+import gc
+import logging
+import sys
 from collections.abc import Iterator
 
 import numpy as np
@@ -20,10 +24,10 @@ import numpy as np
 from hybridiag.can.frames import FLAG_ERROR, FLAG_FD, FLAG_REMOTE, empty
 from hybridiag.errors import InputError
 
+from .mf4_blocks import KINDS, REQUIRED, Damaged, Mdf4, Unsupported
 from .report import ReadReport
 
 RECORDS = 500_000  # records per asammdf call of a single group (the memory bound)
-KINDS = ("CAN_DataFrame", "CAN_RemoteFrame", "CAN_ErrorFrame")
 
 
 def _asammdf():
@@ -55,18 +59,16 @@ def _groups(mdf) -> list[tuple[int, str]]:
     return out
 
 
-def _frames(sig, kind: str, start: float) -> np.ndarray:
-    """One block of a group's records as frames (python-can's per-field rules)."""
-    s = sig.samples
-    names = s.dtype.names or ()
-    n = len(s)
+def _frames(cols: dict[str, np.ndarray], t: np.ndarray, kind: str, start: float,
+            width: int | None = None) -> np.ndarray:
+    """One block of a group's records as frames (python-can's per-field rules): ``cols``
+    holds the structure's fields by short name ("ID", "DataBytes", ...; absent = not in
+    the file), ``t`` the group's time channel, ``width`` the bytes of DataBytes in the
+    file when ``cols`` holds fewer."""
+    n = len(t)
     out = empty(n)
-    out["t"] = sig.timestamps.astype(np.float64) + start
-
-    def col(field):
-        name = f"{kind}.{field}"
-        return s[name] if name in names else None
-
+    out["t"] = t.astype(np.float64) + start
+    col = cols.get
     ide = col("IDE")
     out["ext"] = 1 if ide is None else (ide != 0)
     ch = col("BusChannel")
@@ -89,14 +91,12 @@ def _frames(sig, kind: str, start: float) -> np.ndarray:
         rtr = col("RTR")
         if rtr is not None:
             flags |= np.where(rtr != 0, FLAG_REMOTE, 0).astype(np.uint8)
-        if ident is None:
-            out["ext"] = 1 if ide is None else out["ext"]
         if length is None or data is None:
             out["flags"] = flags
             return out
     out["flags"] = flags
     data = np.asarray(data, dtype=np.uint8).reshape(n, -1)
-    dlc = np.minimum(length.astype(np.int64), data.shape[1])
+    dlc = np.minimum(length.astype(np.int64), width or data.shape[1])
     out["dlc"] = np.minimum(dlc, 255)
     k = min(8, data.shape[1])
     keep = np.arange(k)[None, :] < dlc[:, None]
@@ -104,11 +104,77 @@ def _frames(sig, kind: str, start: float) -> np.ndarray:
     return out
 
 
+def _merge(parts: list[np.ndarray]) -> np.ndarray:
+    """Several groups' frames in one time order, as python-can's heapq.merge orders them
+    (earlier groups first among equal times)."""
+    if all(np.all(p["t"][1:] >= p["t"][:-1]) for p in parts):
+        allf = np.concatenate(parts)
+        return allf[np.argsort(allf["t"], kind="stable")]
+    import heapq  # a group out of time order: heapq's own interleaving, frame by frame
+
+    allf = np.concatenate(parts)
+    starts = np.cumsum([0] + [p.size for p in parts])
+    keyed = [list(zip(p["t"].tolist(), range(starts[g], starts[g + 1]))) for g, p in enumerate(parts)]
+    return allf[np.array([i for _, i in heapq.merge(*keyed, key=lambda x: x[0])], dtype=np.int64)]
+
+
 def read(path: str, report: ReadReport) -> Iterator[np.ndarray]:
-    asammdf = _asammdf()
+    """The raw block reader (mf4_blocks); a file it does not take goes to asammdf, with
+    the reason in ``report.note``; damaged blocks are one line, damaged data after the
+    first frames stops the read (``report.error``) with what came before delivered."""
     report.format = "mf4"
     try:
-        mdf = asammdf.MDF(path)
+        f = Mdf4(path)
+    except Unsupported as e:
+        report.note = f"read through asammdf ({e})"
+        yield from _read_asammdf(path, report)
+        return
+    except Damaged as e:
+        raise InputError(f"{path}: damaged MDF file ({e})") from None
+    except OSError as e:
+        raise InputError(f"{path}: cannot read ({e.strerror or e})") from None
+    with f:
+        if not f.groups:
+            report.skip("MDF channel groups without CAN bus logging", f.n_groups)
+            return
+        def frames(g):
+            width = g.fields["DataBytes"].size if "DataBytes" in g.fields else None
+            for _, cols in f.records(g):
+                yield _frames(cols, cols.pop("t"), g.kind, f.start, width)
+
+        try:
+            if len(f.groups) == 1:
+                yield from frames(f.groups[0])
+                return
+            parts = [a for g in f.groups for a in frames(g)]
+        except Damaged as e:
+            report.error = f"damaged MDF data ({e})"
+            return
+        yield _merge(parts)
+
+
+@contextlib.contextmanager
+def _quiet():
+    """asammdf logs a traceback when a damaged file fails its bus-logging pass, and its
+    half-built MDF object prints another when collected: the caller's one-line error
+    says it instead."""
+    log = logging.getLogger("asammdf")
+    level, hook = log.level, sys.unraisablehook
+    log.setLevel(logging.CRITICAL + 1)
+    sys.unraisablehook = lambda _: None
+    try:
+        yield
+    finally:
+        gc.collect()
+        log.setLevel(level)
+        sys.unraisablehook = hook
+
+
+def _read_asammdf(path: str, report: ReadReport) -> Iterator[np.ndarray]:
+    asammdf = _asammdf()
+    try:
+        with _quiet():
+            mdf = asammdf.MDF(path)
     except Exception as e:  # noqa: BLE001 - asammdf raises many kinds on a bad file
         raise InputError(f"{path}: not a readable MDF file ({type(e).__name__}: {e})") from None
     try:
@@ -128,17 +194,30 @@ def read(path: str, report: ReadReport) -> Iterator[np.ndarray]:
                 except Exception as e:  # noqa: BLE001 - a damaged data block: keep what came before
                     report.error = f"damaged data from record {off} on ({type(e).__name__}: {e})"
                     return
-                yield _frames(sig, kind, start)
+                yield _frames(*_signal_columns(sig, kind, path), kind, start)
             return
         # several groups: merged by time, earlier groups first among equal times (heapq)
         try:
-            parts = [_frames(mdf.get(kind, gi, raw=False), kind, start) for gi, kind in groups]
+            parts = [_frames(*_signal_columns(mdf.get(kind, gi, raw=False), kind, path), kind, start)
+                     for gi, kind in groups]
+        except InputError:
+            raise
         except Exception as e:  # noqa: BLE001 - a damaged data block
             raise InputError(f"{path}: damaged MDF data ({type(e).__name__}: {e})") from None
-        allf = np.concatenate(parts)
-        yield allf[np.argsort(allf["t"], kind="stable")]
+        yield _merge(parts)
     finally:
         mdf.close()
+
+
+def _signal_columns(sig, kind: str, path: str) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """An asammdf structure signal as (fields by short name, time channel)."""
+    s = sig.samples
+    pre = kind + "."
+    cols = {name[len(pre):]: s[name] for name in (s.dtype.names or ()) if name.startswith(pre)}
+    missing = [f for f in REQUIRED[kind] if f not in cols]
+    if missing:
+        raise InputError(f"{path}: {kind} group without {', '.join(kind + '.' + f for f in missing)}")
+    return cols, sig.timestamps
 
 
 def _dtypes():

@@ -21,6 +21,7 @@ class ReadReport:
     skipped: dict[str, int] = field(default_factory=dict)
     examples: list[str] = field(default_factory=list)
     error: str | None = None
+    note: str | None = None  # how the file was read, when not the usual way (one line)
 
     def skip(self, reason: str, n: int = 1, example: str | None = None) -> None:
         if n <= 0:
@@ -39,6 +40,8 @@ class ReadReport:
             parts.append(
                 "skipped " + ", ".join(f"{n} {why}" for why, n in sorted(self.skipped.items()))
             )
+        if self.note:
+            parts.append(self.note)
         if self.error:
             parts.append(f"stopped early: {self.error}")
         return "; ".join(parts)
