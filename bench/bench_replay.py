@@ -18,9 +18,11 @@ log (the drive repeated with shifted times) streamed with peak RSS under 1 GiB a
 verdicts identical to an unchunked in-memory run. Run it under ``nice`` on a quiet
 machine: CPU time still grows when other processes share the caches.
 
-    .venv/bin/python bench/bench_replay.py [--work DIR] [--systems all,ds1] [--quick] [--strict]
+    .venv/bin/python bench/bench_replay.py [--work DIR] [--systems all,ds1] [--formats log,mf4]
+                                           [--quick] [--strict]
 
-``--quick`` uses 10 minutes of the drive instead of 1.5 h (a smoke run of the script).
+``--quick`` uses 10 minutes of the drive instead of 1.5 h (a smoke run of the script);
+``--formats`` measures only those formats (the 1 h and 10 h MCAP checks need ``mcap``).
 """
 
 from __future__ import annotations
@@ -122,12 +124,12 @@ def ours(log: Path, system: str, out: Path, extra: tuple[str, ...] = ()) -> list
             "--out", str(out), *extra]
 
 
-def prepare(work: Path, quick: bool) -> tuple[np.ndarray, dict[str, Path]]:
+def prepare(work: Path, quick: bool, formats=FORMATS) -> tuple[np.ndarray, dict[str, Path]]:
     from hybridiag.can.codec import Codec
     from hybridiag.formats.writers import write_frames
 
     tag = "quick" if quick else "full"
-    paths = {fmt: work / f"highway_{tag}.{fmt}" for fmt in FORMATS}
+    paths = {fmt: work / f"highway_{tag}.{fmt}" for fmt in formats}
     frames_file = work / f"highway_{tag}.frames.npy"
     if frames_file.exists():
         frames = np.load(frames_file)
@@ -171,6 +173,8 @@ def main() -> int:
     ap.add_argument("--work", default=os.environ.get("HYBRIDIAG_BENCH_DIR", default_work))
     ap.add_argument("--systems", default="all,ds1",
                     help="comma-separated --system values to measure (default all,ds1)")
+    ap.add_argument("--formats", default=",".join(FORMATS),
+                    help=f"comma-separated formats to measure (default {','.join(FORMATS)})")
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--strict", action="store_true",
                     help="exit 1 when a check fails (by default a benchmark only measures)")
@@ -178,24 +182,24 @@ def main() -> int:
     systems = [x for x in args.systems.split(",") if x]
     work = Path(args.work)
     work.mkdir(parents=True, exist_ok=True)
-    frames, paths = prepare(work, args.quick)
+    formats = tuple(f for f in FORMATS if f in args.formats.split(","))
+    frames, paths = prepare(work, args.quick, formats)
     n = frames.size
     hours = float(frames["t"][-1] - frames["t"][0]) / 3600.0
     base_py = work / "baseline.py"
     base_py.write_text(BASELINE)
     out = work / "results.parquet"
-    formats = FORMATS
     (work / "baseline_ros2.py").write_text(BASELINE_ROS2)
     (work / "baseline_mf4.py").write_text(BASELINE_MF4)
 
     # inputs of the 1 h and 10 h runs, written before anything is timed
     one_h = work / f"highway_1h{'_quick' if args.quick else ''}.mcap"
-    if not one_h.exists():
+    if "mcap" in formats and not one_h.exists():
         from hybridiag.formats.writers import write_frames
 
         write_frames(frames[frames["t"] - frames["t"][0] < 3600.0], one_h)
     ten_h = work / f"highway_10h{'_quick' if args.quick else ''}.mcap"
-    if not ten_h.exists():
+    if "mcap" in formats and not ten_h.exists():
         from hybridiag.formats.results_mcap import McapOut
 
         with McapOut(ten_h) as m:
@@ -238,23 +242,30 @@ def main() -> int:
         for system in systems:
             c = ours_cpu[system, fmt]
             same = "-" if b is None else f"{b / c:.1f}x"
-            line += f" | {c:7.2f} {n / c:9.3g} {same:>7} {base['log'] / c:8.1f}x"
+            vs_log = f"{base['log'] / c:8.1f}x" if "log" in base else f"{'-':>9}"
+            line += f" | {c:7.2f} {n / c:9.3g} {same:>7} {vs_log}"
         print(line)
 
     checks = []
     for system in systems:
-        cpu_1h, _, _ = timed(ours(one_h, system, out))
-        mcap = ours_cpu[system, "mcap"]
         tag = f"--system {system}:"
-        checks += [
-            (f"{tag} MCAP >= 15x faster than the baseline on candump: {base['log'] / mcap:.1f}x",
-             base["log"] / mcap >= 15),
-        ]
+        if "mcap" in formats and "log" in base:
+            mcap = ours_cpu[system, "mcap"]
+            checks.append(
+                (f"{tag} MCAP >= 15x faster than the baseline on candump: {base['log'] / mcap:.1f}x",
+                 base["log"] / mcap >= 15))
         for f in base:
             x = base[f] / ours_cpu[system, f]
             checks.append((f"{tag} {f} >= 10x faster than its baseline: {x:.1f}x", x >= 10))
-        checks.append(
-            (f"{tag} {hours_1h:.1f} h from MCAP in <= 1 s: {cpu_1h:.2f} s", cpu_1h <= 1.0))
+        if "mcap" in formats:
+            cpu_1h, _, _ = timed(ours(one_h, system, out))
+            checks.append(
+                (f"{tag} {hours_1h:.1f} h from MCAP in <= 1 s: {cpu_1h:.2f} s", cpu_1h <= 1.0))
+    if "mcap" not in formats:
+        print()
+        for text, ok in checks:
+            print(f"[{'PASS' if ok else 'FAIL'}] {text}")
+        return 1 if args.strict and not all(ok for _, ok in checks) else 0
 
     # 10 h, streamed by the CLI, against an unchunked in-memory run
     import pandas as pd

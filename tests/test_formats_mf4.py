@@ -38,8 +38,9 @@ def python_can_file(frames, path, compression=2):
     return path
 
 
-def asammdf_file(frames, path, dtype, compression, start=None, kind="CAN_DataFrame"):
-    """Bus logging written with asammdf's own API: one structure group of ``dtype``."""
+def asammdf_file(frames, path, dtype, compression, start=None, kind="CAN_DataFrame", garbage=False):
+    """Bus logging written with asammdf's own API: one structure group of ``dtype``
+    (``garbage``: random bytes past each frame's DataLength, which a reader must drop)."""
     from asammdf import MDF, Signal
     from asammdf.blocks.v4_blocks import SourceInformation
     from asammdf.blocks.v4_constants import BUS_TYPE_CAN, SOURCE_BUS
@@ -53,7 +54,12 @@ def asammdf_file(frames, path, dtype, compression, start=None, kind="CAN_DataFra
         if f"{kind}.{field}" in names:
             rec[f"{kind}.{field}"] = value
     if f"{kind}.DataBytes" in names:
-        rec[f"{kind}.DataBytes"][:, :8] = frames["data"]
+        width = rec[f"{kind}.DataBytes"].shape[1]
+        if garbage:
+            rec[f"{kind}.DataBytes"] = np.random.default_rng(5).integers(1, 256, (frames.size, width))
+        rec[f"{kind}.DataBytes"][:, :min(8, width)] = frames["data"][:, :width]
+        if garbage:  # a length past the field's width too
+            rec[f"{kind}.DataLength"][::97] = width + 3
     if f"{kind}.Dir" in names and rec[f"{kind}.Dir"].dtype.kind == "S":
         rec[f"{kind}.Dir"] = b"Rx"
     with MDF(version="4.10") as mdf:
@@ -111,6 +117,19 @@ def test_asammdf_writer_other_layout(tmp_path, compression):
     path = asammdf_file(frames, tmp_path / "b.mf4", dtype, compression)
     got = assert_raw_equals_python_can(path)
     assert (got["ext"] == 1).all()
+
+
+@pytest.mark.parametrize("width", [4, 8, 64])
+def test_bytes_past_the_length_are_dropped(tmp_path, width):
+    """Random bytes past DataLength (and DataLength past the field) in the file: frames
+    as python-can makes them, data zero past the length."""
+    dtype = np.dtype([("CAN_DataFrame.ID", "<u4"), ("CAN_DataFrame.IDE", "u1"),
+                      ("CAN_DataFrame.DataLength", "u1"), ("CAN_DataFrame.DataBytes", f"({width},)u1")])
+    frames = synthetic(1500, special=False)
+    path = asammdf_file(frames, tmp_path / "g.mf4", dtype, 2, garbage=True)
+    got = assert_raw_equals_python_can(path)
+    past = np.arange(8)[None, :] >= np.minimum(got["dlc"], 8)[:, None]
+    assert (got["data"][past] == 0).all() and (got["dlc"][::97] == width).all()
 
 
 def test_local_time_header_in_another_time_zone(tmp_path, monkeypatch):
@@ -293,6 +312,28 @@ def test_damaged_files_are_one_line_or_a_prefix(tmp_path):
             continue
         if what.startswith("truncated"):
             assert frames_equal(got, intact[:got.size]), what
+
+
+def test_a_damaged_block_keeps_the_frames_before_it(tmp_path):
+    """Bits flipped in the second of two DZ blocks: the first block's frames are
+    delivered, the damage is reported where reading stopped."""
+    from can.io.mf4 import STD_DTYPE
+
+    frames = synthetic(60_000, special=False)
+    path = asammdf_file(frames, tmp_path / "a.mf4", STD_DTYPE, 2)
+    intact, _ = ours(path)
+    with Mdf4(str(path)) as f:
+        blocks = list(f._data_blocks(f.groups[0].data))
+    assert len(blocks) == 2
+    buf = bytearray(path.read_bytes())
+    second = blocks[1][1] + 24  # the compressed bytes after the DZ header
+    for i in range(200, 240):
+        buf[second + i] ^= 0x5A
+    path.write_bytes(bytes(buf))
+    got, report = ours(path)
+    assert report.error and "damaged MDF data" in report.error and "DZ block" in report.error
+    assert 0 < got.size < intact.size
+    assert frames_equal(got, intact[:got.size])
 
 
 def test_no_asammdf_import_on_the_raw_path(tmp_path):

@@ -21,13 +21,14 @@ from collections.abc import Iterator
 
 import numpy as np
 
-from hybridiag.can.frames import FLAG_ERROR, FLAG_FD, FLAG_REMOTE, empty
+from hybridiag.can.frames import FLAG_ERROR, FLAG_FD, FLAG_REMOTE, FRAME_DTYPE, empty
 from hybridiag.errors import InputError
 
 from .mf4_blocks import KINDS, REQUIRED, Damaged, Mdf4, Unsupported
 from .report import ReadReport
 
 RECORDS = 500_000  # records per asammdf call of a single group (the memory bound)
+CHUNK = 200_000    # frames per chunk of the block reader (registry.DEFAULT_CHUNK: no re-chunking)
 
 
 def _asammdf():
@@ -60,27 +61,30 @@ def _groups(mdf) -> list[tuple[int, str]]:
 
 
 def _frames(cols: dict[str, np.ndarray], t: np.ndarray, kind: str, start: float,
-            width: int | None = None) -> np.ndarray:
+            width: int | None = None, out: np.ndarray | None = None) -> np.ndarray:
     """One block of a group's records as frames (python-can's per-field rules): ``cols``
     holds the structure's fields by short name ("ID", "DataBytes", ...; absent = not in
     the file), ``t`` the group's time channel, ``width`` the bytes of DataBytes in the
-    file when ``cols`` holds fewer."""
+    file when ``cols`` holds fewer; written into ``out`` (zeroed frames) when given."""
     n = len(t)
-    out = empty(n)
+    out = empty(n) if out is None else out
     out["t"] = t.astype(np.float64) + start
     col = cols.get
     ide = col("IDE")
     out["ext"] = 1 if ide is None else (ide != 0)
     ch = col("BusChannel")
     if ch is not None:
-        out["channel"] = np.clip(ch.astype(np.int64), 0, 255)
+        out["channel"] = ch if ch.dtype == np.uint8 else np.clip(ch.astype(np.int64), 0, 255)
     flags = np.zeros(n, dtype=np.uint8)
     edl = col("EDL")
     if edl is not None:
-        flags |= np.where(edl != 0, FLAG_FD, 0).astype(np.uint8)
+        flags |= (edl != 0).view(np.uint8) * np.uint8(FLAG_FD)
     ident = col("ID")
     if ident is not None:
-        out["id"] = ident.astype(np.uint64) & 0x1FFFFFFF
+        if ident.dtype == np.uint32:
+            out["id"] = ident & np.uint32(0x1FFFFFFF)
+        else:
+            out["id"] = ident.astype(np.uint64) & 0x1FFFFFFF
     if kind == "CAN_RemoteFrame":
         out["dlc"] = np.minimum(col("DLC").astype(np.int64), 255)
         out["flags"] = flags | FLAG_REMOTE
@@ -90,18 +94,32 @@ def _frames(cols: dict[str, np.ndarray], t: np.ndarray, kind: str, start: float,
         flags |= FLAG_ERROR
         rtr = col("RTR")
         if rtr is not None:
-            flags |= np.where(rtr != 0, FLAG_REMOTE, 0).astype(np.uint8)
+            flags |= (rtr != 0).view(np.uint8) * np.uint8(FLAG_REMOTE)
         if length is None or data is None:
             out["flags"] = flags
             return out
     out["flags"] = flags
     data = np.asarray(data, dtype=np.uint8).reshape(n, -1)
-    dlc = np.minimum(length.astype(np.int64), width or data.shape[1])
-    out["dlc"] = np.minimum(dlc, 255)
-    k = min(8, data.shape[1])
-    keep = np.arange(k)[None, :] < dlc[:, None]
-    out["data"][:, :k] = np.where(keep, data[:, :k], 0)
+    if length.dtype == np.uint8:  # the usual 8-bit DataLength: no wider copy
+        dlc = np.minimum(length, np.uint8(min(width or data.shape[1], 255)))
+    else:
+        dlc = np.minimum(np.minimum(length.astype(np.int64), width or data.shape[1]), 255)
+    out["dlc"] = dlc
+    # the bytes past the length are zero, whatever the file holds there
+    keep = np.minimum(dlc, 8)
+    if data.shape[1] >= 8:  # all 8 bytes of a frame as one little-endian uint64
+        words = np.ascontiguousarray(data[:, :8]).view("<u8")[:, 0]
+        at = _DATA_AT
+        out.view(np.uint8).reshape(n, -1)[:, at:at + 8].view("<u8")[:, 0] = words & _KEEP64[keep]
+    else:
+        k = data.shape[1]
+        out["data"][:, :k] = np.where(np.arange(k)[None, :] < keep[:, None], data, 0)
     return out
+
+
+# a mask of the first k bytes of 8, k = 0..8, as little-endian uint64 words
+_KEEP64 = np.array([(1 << (8 * k)) - 1 for k in range(9)], dtype="<u8")
+_DATA_AT = FRAME_DTYPE.fields["data"][1]  # byte offset of a frame's data
 
 
 def _merge(parts: list[np.ndarray]) -> np.ndarray:
@@ -138,9 +156,27 @@ def read(path: str, report: ReadReport) -> Iterator[np.ndarray]:
             report.skip("MDF channel groups without CAN bus logging", f.n_groups)
             return
         def frames(g):
+            """The group's frames in chunks of up to CHUNK, each block's frames written
+            straight into its place (no re-chunking copy after)."""
             width = g.fields["DataBytes"].size if "DataBytes" in g.fields else None
-            for _, cols in f.records(g):
-                yield _frames(cols, cols.pop("t"), g.kind, f.start, width)
+            buf, fill = empty(CHUNK), 0
+            try:
+                for _, cols in f.records(g):
+                    t = cols.pop("t")
+                    if fill and fill + t.size > buf.size:
+                        yield buf[:fill]
+                        buf, fill = empty(CHUNK), 0
+                    if t.size > buf.size:
+                        yield _frames(cols, t, g.kind, f.start, width)
+                        continue
+                    _frames(cols, t, g.kind, f.start, width, out=buf[fill:fill + t.size])
+                    fill += t.size
+            except Damaged:
+                if fill:  # the frames before the damage are delivered
+                    yield buf[:fill]
+                raise
+            if fill:
+                yield buf[:fill]
 
         try:
             if len(f.groups) == 1:
