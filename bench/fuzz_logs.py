@@ -145,6 +145,8 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=60.0)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--formats", default="",
+                    help="comma-separated keys to mutate only, e.g. .mf4,.log.gz (default: all)")
     args = ap.parse_args()
     rng = random.Random(args.seed)
     keep = ROOT / "out" / "fuzz_logs"
@@ -154,7 +156,7 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as td:
         d = Path(td)
         files = _write_drive(d)
-        names = sorted(files)
+        names = sorted(k for k in files if not args.formats or k in args.formats.split(","))
         worker = _Worker()
         t_end = time.monotonic() + args.seconds
         while time.monotonic() < t_end:

@@ -208,11 +208,14 @@ def _quiet():
 
 def _read_asammdf(path: str, report: ReadReport) -> Iterator[np.ndarray]:
     asammdf = _asammdf()
-    try:
-        with _quiet():
-            mdf = asammdf.MDF(path)
-    except Exception as e:  # noqa: BLE001 - asammdf raises many kinds on a bad file
-        raise InputError(f"{path}: not a readable MDF file ({type(e).__name__}: {e})") from None
+    with _quiet():
+        try:
+            mdf, why = asammdf.MDF(path), None
+        except Exception as e:  # noqa: BLE001 - asammdf raises many kinds on a bad file
+            mdf, why = None, f"{type(e).__name__}: {e}"  # (the traceback is freed here, so
+            # the half-built object is collected under _quiet)
+    if mdf is None:
+        raise InputError(f"{path}: not a readable MDF file ({why})")
     try:
         if not hasattr(mdf, "groups") or int(str(mdf.version)[0]) < 4:
             raise InputError(f"{path}: MDF version {mdf.version}: bus logging needs MDF 4")

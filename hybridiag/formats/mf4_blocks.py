@@ -269,7 +269,7 @@ class Mdf4:
                 raise Unsupported(f"{kind} has overlapping fields ({name})")
             end = p[4] + p[5] // 8
         if end > pp[4] + (pp[5] + 7) // 8:
-            raise Unsupported(f"{kind}'s fields run past the structure")
+            raise Damaged(f"{kind}'s fields run past the structure")
         fields = {}
         for name, links, p in comps:
             short = name[len(kind) + 1:] if name.startswith(kind + ".") else None
