@@ -1,4 +1,5 @@
-"""ASAM MDF 4 bus logging (``.mf4``): CAN frames read and written through asammdf.
+"""ASAM MDF 4 bus logging (``.mf4``): CAN frames read by the block reader, written
+through asammdf.
 
 What loggers (Vector, CSS, Kvaser), asammdf and python-can's MF4Writer store: channel
 groups flagged as bus events with a CAN source, one per frame kind (``CAN_DataFrame``,
@@ -6,8 +7,10 @@ groups flagged as bus events with a CAN source, one per frame kind (``CAN_DataFr
 ``.IDE``, ``.DLC``/``.DataLength``, ``.DataBytes``, ``.BusChannel``... Groups are picked
 and fields interpreted as python-can's MF4Reader does (times: the group's time channel
 + the header's start time; absent ``.IDE`` means extended, as python-can's Message
-defaults), but each group comes out of asammdf as whole arrays, decoded with numpy:
-no Python object per frame. Several groups are merged by time as python-can merges
+defaults). The records come from :mod:`.mf4_blocks` (the file's blocks read with numpy,
+no asammdf); a file it does not take is read through asammdf instead, group by group
+as whole arrays, with the reason in the read report. Either way the fields become
+frames in :func:`_frames`, and several groups are merged by time as python-can merges
 them. Needs the ``mdf`` extra (``pip install hybridiag[mdf]``).
 """
 
