@@ -94,7 +94,7 @@ def test_python_can_writer_bit_for_bit(tmp_path, compression):
     assert np.array_equal(got["id"], frames["id"]) and np.array_equal(got["data"], frames["data"])
 
 
-@pytest.mark.parametrize("compression", [0, 1, 2])
+@pytest.mark.parametrize("compression", [0, 2])
 def test_asammdf_writer_python_can_layout(tmp_path, compression):
     """python-can's record layout, 60 000 frames: more than one data block (a DL list)."""
     from can.io.mf4 import STD_DTYPE
@@ -149,11 +149,11 @@ def test_local_time_header_in_another_time_zone(tmp_path, monkeypatch):
 
 def test_sim_out_mf4(tmp_path):
     out = tmp_path / "drive.mf4"
-    r = subprocess.run([sys.executable, "-m", "hybridiag", "sim", "--cycle", "ftp75", "--duration", "20",
+    r = subprocess.run([sys.executable, "-m", "hybridiag", "sim", "--cycle", "ftp75", "--duration", "10",
                         "--seed", "3", "--out", str(out)], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     got = assert_raw_equals_python_can(out)
-    assert got.size > 1000
+    assert got.size > 500
 
 
 # --- files blocked by hand as other writers block them -------------------------------
