@@ -38,7 +38,8 @@ def python_can_file(frames, path, compression=2):
     return path
 
 
-def asammdf_file(frames, path, dtype, compression, start=None, kind="CAN_DataFrame", garbage=False):
+def asammdf_file(frames, path, dtype, compression, start=None, kind="CAN_DataFrame", garbage=False,
+                 version="4.10"):
     """Bus logging written with asammdf's own API: one structure group of ``dtype``
     (``garbage``: random bytes past each frame's DataLength, which a reader must drop)."""
     from asammdf import MDF, Signal
@@ -62,7 +63,7 @@ def asammdf_file(frames, path, dtype, compression, start=None, kind="CAN_DataFra
             rec[f"{kind}.DataLength"][::97] = width + 3
     if f"{kind}.Dir" in names and rec[f"{kind}.Dir"].dtype.kind == "S":
         rec[f"{kind}.Dir"] = b"Rx"
-    with MDF(version="4.10") as mdf:
+    with MDF(version=version) as mdf:
         mdf.header.start_time = start
         t = frames["t"] - frames["t"][0] + 0.001
         mdf.append(Signal(name=kind, samples=rec, timestamps=t,
@@ -94,13 +95,14 @@ def test_python_can_writer_bit_for_bit(tmp_path, compression):
     assert np.array_equal(got["id"], frames["id"]) and np.array_equal(got["data"], frames["data"])
 
 
-@pytest.mark.parametrize("compression", [0, 2])
-def test_asammdf_writer_python_can_layout(tmp_path, compression):
-    """python-can's record layout, 60 000 frames: more than one data block (a DL list)."""
+@pytest.mark.parametrize(("version", "compression"), [("4.10", 0), ("4.20", 2)])
+def test_asammdf_writer_python_can_layout(tmp_path, version, compression):
+    """python-can's record layout, 60 000 frames: more than one data block (a DL list;
+    an HL header over it when compressed)."""
     from can.io.mf4 import STD_DTYPE
 
     frames = synthetic(60_000, special=False)
-    path = asammdf_file(frames, tmp_path / "a.mf4", STD_DTYPE, compression)
+    path = asammdf_file(frames, tmp_path / "a.mf4", STD_DTYPE, compression, version=version)
     with Mdf4(str(path)) as f:
         assert len(list(f._data_blocks(f.groups[0].data))) >= 2
     assert_raw_equals_python_can(path)
