@@ -39,7 +39,7 @@ def python_can_file(frames, path, compression=2):
 
 
 def asammdf_file(frames, path, dtype, compression, start=None, kind="CAN_DataFrame", garbage=False,
-                 version="4.10"):
+                 version="4.10", invalid=None):
     """Bus logging written with asammdf's own API: one structure group of ``dtype``
     (``garbage``: random bytes past each frame's DataLength, which a reader must drop)."""
     from asammdf import MDF, Signal
@@ -66,7 +66,7 @@ def asammdf_file(frames, path, dtype, compression, start=None, kind="CAN_DataFra
     with MDF(version=version) as mdf:
         mdf.header.start_time = start
         t = frames["t"] - frames["t"][0] + 0.001
-        mdf.append(Signal(name=kind, samples=rec, timestamps=t,
+        mdf.append(Signal(name=kind, samples=rec, timestamps=t, invalidation_bits=invalid,
                           source=SourceInformation(source_type=SOURCE_BUS, bus_type=BUS_TYPE_CAN)))
         mdf.save(path, compression=compression, overwrite=True)
     return path
@@ -106,6 +106,20 @@ def test_asammdf_writer_python_can_layout(tmp_path, version, compression):
     with Mdf4(str(path)) as f:
         assert len(list(f._data_blocks(f.groups[0].data))) >= 2
     assert_raw_equals_python_can(path)
+
+
+@pytest.mark.parametrize("compression", [0, 2])
+def test_records_marked_invalid_are_dropped_as_asammdf_drops_them(tmp_path, compression):
+    """Invalidation bits: python-can (asammdf's get) leaves out the records whose
+    structure is marked invalid, and so does the block reader."""
+    from can.io.mf4 import STD_DTYPE
+
+    frames = synthetic(3000, special=False)
+    invalid = np.zeros(frames.size, bool)
+    invalid[::7] = True
+    path = asammdf_file(frames, tmp_path / "i.mf4", STD_DTYPE, compression, invalid=invalid)
+    got = assert_raw_equals_python_can(path)
+    assert got.size == (~invalid).sum()
 
 
 @pytest.mark.parametrize("compression", [0, 2])

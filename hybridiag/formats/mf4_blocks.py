@@ -57,6 +57,7 @@ _HD = struct.Struct("<QhhBBB")
 # MDF 4 constants (ASAM MDF 4.1 tables: cg_flags, cn_type, cn_data_type, si_type, ...)
 CG_VLSD, CG_BUS_EVENT, CG_REMOTE_MASTER = 1, 2, 8
 CN_VALUE, CN_MASTER, CN_VIRTUAL_MASTER = 0, 2, 3
+CN_ALL_INVALID, CN_INVALIDATION_PRESENT = 1, 2  # cn_flags
 DT_UINT_LE, DT_SINT_LE, DT_REAL_LE, DT_BYTES = 0, 2, 4, 10
 SOURCE_BUS, BUS_CAN = 2, 2
 CC_NONE, CC_LINEAR = 0, 1
@@ -95,6 +96,7 @@ class BusGroup:
     time: Field | None     # the master channel; None = a virtual master or none
     time_lin: tuple[float, float] | None  # (a, b) of a linear conversion of the time
     fields: dict[str, Field]
+    invalid: tuple[int, int] | None = None  # (byte, bit mask) of the structure's invalidation bit
 
 
 class Mdf4:
@@ -254,6 +256,12 @@ class Mdf4:
         if len(parent) != 1 or not parent[0][2][1]:
             raise Unsupported(f"{kind} is not one structure channel")
         pl, pp = parent[0][2], parent[0][3]
+        invalid = None
+        if pp[6] & (CN_ALL_INVALID | CN_INVALIDATION_PRESENT):
+            # asammdf (so python-can) drops the records whose structure is marked invalid
+            if pp[7] // 8 >= inval:
+                raise Damaged(f"{kind}'s invalidation bit {pp[7]} lies past the record")
+            invalid = (rec_id_size + nbytes + pp[7] // 8, 1 << (pp[7] % 8))
         comps = list(self._chain_params(pl[1]))
         names = [n for n, _, _ in comps]
         if len(set(names)) != len(names):
@@ -270,6 +278,11 @@ class Mdf4:
             end = p[4] + p[5] // 8
         if end > pp[4] + (pp[5] + 7) // 8:
             raise Damaged(f"{kind}'s fields run past the structure")
+        # asammdf reads a structure whose fields fill it whole as one record view (only the
+        # structure's invalidation bit counts); any other field by field, each with its own
+        if end - pp[4] != pp[5] / 8 and any(p[6] & (CN_ALL_INVALID | CN_INVALIDATION_PRESENT)
+                                             for _, _, p in comps):
+            raise Unsupported(f"invalidation bits on the fields of {kind}")
         fields = {}
         for name, links, p in comps:
             short = name[len(kind) + 1:] if name.startswith(kind + ".") else None
@@ -283,7 +296,7 @@ class Mdf4:
             raise Damaged(f"{kind} group without {', '.join(kind + '.' + f for f in missing)}")
         return BusGroup(kind=kind, cycles=cycles, stride=rec_id_size + nbytes + inval,
                         rec_id_size=rec_id_size, record_id=record_id, data=data, time=time,
-                        time_lin=lin, fields=fields)
+                        time_lin=lin, fields=fields, invalid=invalid)
 
     def _chain_params(self, addr: int) -> Iterator[tuple[str, tuple[int, ...], tuple]]:
         m = self._m
@@ -414,14 +427,20 @@ class Mdf4:
         for mat in self._matrices(g):
             if left <= 0:
                 break
+            take = min(mat.shape[0], left)
+            if take == 0:
+                continue
+            mat = mat[:take]
             if g.rec_id_size:
                 ids = _take(mat, Field(0, g.rec_id_size, f"<u{g.rec_id_size}"))
                 if np.any(ids != g.record_id):
                     raise Damaged(f"{g.kind}: records of another group in a sorted data group")
-            take = min(mat.shape[0], left)
-            if take == 0:
-                continue
-            yield done, self._columns(g, mat[:take], done)
+            cols = self._columns(g, mat, done)
+            if g.invalid is not None:
+                keep = (mat[:, g.invalid[0]] & g.invalid[1]) == 0
+                if not keep.all():
+                    cols = {k: v[keep] for k, v in cols.items()}
+            yield done, cols
             done += take
             left -= take
         if left > 0:
