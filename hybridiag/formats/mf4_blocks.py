@@ -256,6 +256,8 @@ class Mdf4:
         if len(parent) != 1 or not parent[0][2][1]:
             raise Unsupported(f"{kind} is not one structure channel")
         pl, pp = parent[0][2], parent[0][3]
+        if pl[4] and self._linear(pl[4], kind) not in (None, (1.0, 0.0)):
+            raise Unsupported(f"conversion on {kind}")
         invalid = None
         if pp[6] & (CN_ALL_INVALID | CN_INVALIDATION_PRESENT):
             # asammdf (so python-can) drops the records whose structure is marked invalid
