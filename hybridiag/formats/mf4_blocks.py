@@ -252,6 +252,8 @@ class Mdf4:
             lin = self._linear(links[4], "time channel")
             if p[0] == CN_MASTER:
                 time = self._field(p, rec_id_size, nbytes, "time channel", time_ok=True)
+                if time.dtype == "bytes":
+                    raise Unsupported("a byte-array time channel")
         parent = [c for c in top if c[0] == kind]
         if len(parent) != 1 or not parent[0][2][1]:
             raise Unsupported(f"{kind} is not one structure channel")
@@ -293,6 +295,8 @@ class Mdf4:
             if links[4] and self._linear(links[4], name) not in (None, (1.0, 0.0)):
                 raise Unsupported(f"conversion on {name}")
             fields[short] = self._field(p, rec_id_size, nbytes, name)
+            if (fields[short].dtype == "bytes") != (short == "DataBytes"):
+                raise Unsupported(f"{name}: data type {p[2]}")
         missing = [f for f in REQUIRED[kind] if f not in fields]
         if missing:
             raise Damaged(f"{kind} group without {', '.join(kind + '.' + f for f in missing)}")
