@@ -47,6 +47,13 @@ COUNTS = [
     # the thesis's 79 MSOs and 74 with an integral, loop-free residual equation, but
     # not its 2162 nor DS1's 65 (50), and against Table 4.4 (DS1 T3 gets f_em,ka)
     ("ds2", {"em_form": "literal", "T_gbl_speed": "w_mj"}, (79, 2330, 74, 40)),
+    ("ds2", {"clutch_direct": True}, (66, 1843, 61, 46)),
+    ("ds2", {"fuel_ode": False}, (66, 1833, 61, 46)),
+    # the same with the lists' forms (one equation each for the filter, w_e = w_mj and the
+    # fuel integral): 5.4.1's 79 / 2162 / 74 exactly; DS1 50, not 65
+    ("ds1", model.VARIANTS["thesis-ch5"], (50, 1226, 49, 32)),
+    ("ds2", model.VARIANTS["thesis-ch5"], (79, 2162, 74, 40)),
+    ("ds3", model.VARIANTS["thesis-ch5"], (14, 394, 12, 6)),
 ]
 
 
@@ -127,3 +134,69 @@ def test_one_current_sensor_already_has_redundancy():
     m = model.build(["I_em_sens"])
     ms = analysis.msos(m)
     assert len(ms) == 1 and {"em_I", "ch_dw", "ch_dw_d"} <= {m.equations[i].name for i in ms[0]}
+
+
+def _ch5_tests(m):
+    """DS2 Tests 3 and 4 in the thesis-ch5 variant: (4.6) with A.3.4's T_em in Test 3,
+    (B.1)'s T_em = I_em k_a and (4.9) in Test 4 (which then needs w_e = w_mj for T_gb,l)."""
+    from hybridiag.structure.thesis_tests import _BATTERY, _DRIVELINE
+
+    drv = [e for e in _DRIVELINE if e != "fuel_d"]
+    t3 = [*drv, "s_w_e_sens", "em_T", "em_filt", "pe", "mj_wem", "gb_w"]
+    t4 = [*drv, "cl_w", "s_w_e_sens", "em_I", "em_P", "em_filt", "s_U_em_sens", *_BATTERY, "s_I_b_sens"]
+    return [frozenset(m.index(e) for e in t) for t in (t3, t4)]
+
+
+def test_thesis_ch5_variant_gives_5_4_1():
+    """79 MSOs, 2162 candidate residual generators, 74 with an integral, loop-free residual
+    equation and five without; MSOs 15-79 hold (5.10), 14 do not; DS2 T3 and T4 (28 and 33
+    equations: 'two of approximately 30') have exactly (5.11) and (5.12) as ICDS residual
+    equations, with Table 4.6's faults."""
+    m = model.build_system("ds2", **model.VARIANTS["thesis-ch5"])
+    ms = analysis.msos(m)
+    sweeps = [analysis.sweep(m, s) for s in ms]
+    assert (len(ms), sum(map(len, ms))) == (79, 2162)
+    assert sum(any(g.integral_no_loop for g in sw) for sw in sweeps) == 74
+    assert sum(m.index("ch_dw") not in s for s in ms) == 14
+    t3, t4 = _ch5_tests(m)
+    assert t3 in ms and t4 in ms and (len(t3), len(t4)) == (28, 33)
+    assert analysis.faults_of(m, t3) == ("f_em_ka", "f_em_R", "f_pe")
+    assert analysis.faults_of(m, t4) == ("f_em_ka", "f_b_sc", "f_em_U_sens")
+    for t in (t3, t4):
+        ok = sorted(m.equations[g.residual].name for g in analysis.sweep(m, t) if g.integral_no_loop)
+        assert ok == ["ch_w", "s_w_gb_sens"]
+
+
+@pytest.mark.parametrize("system,broken", [("ds1", ["t3"]), ("ds2", ["t2"]), ("ds3", ["t2"])])
+def test_thesis_ch5_variant_breaks_the_tables_where_i_em_meets_i_b(system, broken):
+    """A.3.4 computes I_em = T_em/k_a: every set that relates the current sensor (or the
+    battery) to the EM speed then holds f_em_ka, against Tables 4.4 T3, 4.6 T2, 4.8 T2."""
+    import json
+    from importlib import resources
+
+    gen = json.loads((resources.files("hybridiag") / "data" / "signatures.json").read_text())
+    m = model.build_system(system, **model.VARIANTS["thesis-ch5"])
+    sig = {(frozenset(analysis.sensors_of(m, s)), frozenset(analysis.faults_of(m, s)))
+           for s in analysis.msos(m)}
+    from hybridiag.structure.thesis_tests import THESIS_TESTS
+
+    off = [t for t in THESIS_TESTS[system]
+           if (frozenset(gen["systems"][system]["tests"][t]["sensors"]),
+               frozenset(gen["systems"][system]["tests"][t]["faults"])) not in sig]
+    assert off == broken
+    for t in broken:
+        sens = frozenset(gen["systems"][system]["tests"][t]["sensors"])
+        want = set(gen["systems"][system]["tests"][t]["faults"])
+        assert any(se == sens and set(f) == want | {"f_em_ka"} for se, f in sig)
+
+
+def test_ds1_count_moves_only_with_the_em_form_and_u_gb():
+    """The speed the maps read, the filter, the clutch and the fuel integral leave DS1's 60
+    (no engine-speed sensor: w_e, w_c and w_mj are one chain)."""
+    import itertools
+
+    for tgl, eng, filt, cl, fuel in itertools.product(("w_e", "w_mj"), ("w_e", "w_mj"), (True, False),
+                                                      (False, True), (True, False)):
+        m = model.build_system("ds1", T_gbl_speed=tgl, engine_speed=eng, filter_ode=filt,
+                               clutch_direct=cl, fuel_ode=fuel)
+        assert len(analysis.msos(m)) == 60

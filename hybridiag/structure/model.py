@@ -26,6 +26,16 @@ The modelling choices that move the MSO counts are options of :func:`build`
   engaged.
 - ``filter_ode`` (default True): U~_em = U_em/(tau_em s + 1) as a state equation plus its
   differential constraint; False: one (static) equation between U_em and U~_em.
+- ``clutch_direct`` (default False): the engaged clutch as (2.41) w_c = w_e and A.3.7
+  w_c = w_mj with the clutch speed w_c its own unknown; True: one equation w_e = w_mj,
+  as the lists of B.2-B.5 write it.
+- ``fuel_ode`` (default True): the fuel flow (2.29) and its integral (2.30) as two
+  equations with d/dt m_f_r = d_m_f_r; False: one equation m_f_r = integral of
+  ice_ctrl w_e/(4 pi q_LHV), the integration fixed as (5.9) says the MCDS does.
+
+:data:`VARIANTS` names the combinations docs/structure.md reports ("thesis-ch5" gives
+chapter 5's 79 MSOs, 2162 candidate residual generators and 74 MSOs with an integral,
+loop-free residual equation for DS2's sensors, but not Table 4.4-4.8's signatures).
 """
 
 from __future__ import annotations
@@ -121,7 +131,8 @@ def _E(name, ref, component, text, unknowns, known=(), faults=(), diff=None, not
 
 def model_equations(*, u_gb_unknown: bool = True, T_gbl_speed: str = "w_e",
                     em_form: str = "split", filter_ode: bool = True,
-                    engine_speed: str = "w_e") -> list[Equation]:
+                    engine_speed: str = "w_e", clutch_direct: bool = False,
+                    fuel_ode: bool = True) -> list[Equation]:
     """The truck's equations without sensors (clutch engaged, a gear selected)."""
     if T_gbl_speed not in ("w_e", "w_mj"):
         raise InputError(f"T_gbl_speed must be w_e or w_mj, not '{T_gbl_speed}'")
@@ -175,20 +186,29 @@ def model_equations(*, u_gb_unknown: bool = True, T_gbl_speed: str = "w_e",
     we = engine_speed
     add(_E("ice_pme", "(2.37)", "engine", f"p_me0f = k1 (k2 + k3 S^2 {we}^2) Pi_bl sqrt(k4/B)",
            ["p_me0f", we], not_unique=[we]))
-    add(_E("ice_mf", "(2.29)", "engine", f"d_m_f_r = ice_ctrl {we}/(4 pi q_LHV)",
-           ["d_m_f_r", we], ["ice_ctrl"], not_unique=[we]))
-    add(_E("fuel_d", "(2.30)", "fuel tank", "d/dt m_f_r = d_m_f_r",
-           ["m_f_r", "d_m_f_r"], diff=("m_f_r", "d_m_f_r")))
+    if fuel_ode:
+        add(_E("ice_mf", "(2.29)", "engine", f"d_m_f_r = ice_ctrl {we}/(4 pi q_LHV)",
+               ["d_m_f_r", we], ["ice_ctrl"], not_unique=[we]))
+        add(_E("fuel_d", "(2.30)", "fuel tank", "d/dt m_f_r = d_m_f_r",
+               ["m_f_r", "d_m_f_r"], diff=("m_f_r", "d_m_f_r")))
+    else:
+        add(_E("ice_mf", "(2.29)-(2.30), (5.9)", "engine",
+               f"m_f_r = integral of ice_ctrl {we}/(4 pi q_LHV)", ["m_f_r", we], ["ice_ctrl"],
+               not_unique=[we]))
 
     # Clutch, engaged (2.39)-(2.41), A.3.6.
     add(_E("cl_T", "(2.40)", "clutch", "T_c = T_e", ["T_c", "T_e"]))
-    add(_E("cl_w", "(2.41)", "clutch", "w_c = w_e", ["w_c", "w_e"]))
+    if clutch_direct:
+        add(_E("cl_w", "B.2-B.5", "clutch", "w_e = w_mj", ["w_e", "w_mj"]))
+    else:
+        add(_E("cl_w", "(2.41)", "clutch", "w_c = w_e", ["w_c", "w_e"]))
 
     # Mechanical joint (2.42)-(2.43), A.3.7.
     add(_E("mj_T", "(2.42)", "mechanical joint", "T_mj = u_em T_em + T_c", ["T_mj", "T_em", "T_c"]))
     add(_E("mj_J", "(2.43)", "mechanical joint", "J_mj = J_em u_em^2 + J_c + J_e", ["J_mj"]))
     add(_E("mj_wem", "A.3.7", "mechanical joint", "w_em = u_em w_mj", ["w_em", "w_mj"]))
-    add(_E("mj_wc", "A.3.7", "mechanical joint", "w_c = w_mj", ["w_c", "w_mj"]))
+    if not clutch_direct:
+        add(_E("mj_wc", "A.3.7", "mechanical joint", "w_c = w_mj", ["w_c", "w_mj"]))
 
     # Gearbox, gearbox_manual1 (2.44)-(2.45), A.3.8.
     if u_gb_unknown:
@@ -221,6 +241,19 @@ def model_equations(*, u_gb_unknown: bool = True, T_gbl_speed: str = "w_e",
     add(_E("ch_dw_d", "(5.2)", "chassis", "d/dt w_w = d_w_w", ["w_w", "d_w_w"], diff=("w_w", "d_w_w")))
     add(_E("ch_w", "(5.12)", "chassis", "w_w = w_gb/u_f", ["w_w", "w_gb"]))
     return eqs
+
+
+# Named combinations of the options above (docs/structure.md, "Counts").
+VARIANTS: dict[str, dict] = {
+    # the residual generators' forms of 4.6 and App. B: Tables 4.4/4.6/4.8 exactly
+    "default": {},
+    # A.3.4's EM as printed, the gearbox loss map on its own input shaft, and the forms
+    # the lists of 4.6/App. B write (one equation for the filter, for w_e = w_mj, for the
+    # fuel integral (5.9)): 79 / 2162 / 74 for DS2's sensors as 5.4.1, DS1 50 (not 65),
+    # and DS1 T3, DS2 T2, DS3 T2 react to f_em_ka against Tables 4.4/4.6/4.8
+    "thesis-ch5": {"em_form": "literal", "T_gbl_speed": "w_mj", "filter_ode": False,
+                   "clutch_direct": True, "fuel_ode": False},
+}
 
 
 def sensor_equation(sensor: str, fault: str | None) -> Equation:

@@ -21,6 +21,9 @@ VARIANTS: dict[str, dict] = {
     "filter_static": {"filter_ode": False},
     "engine_maps_on_w_mj": {"engine_speed": "w_mj"},
     "em_literal_and_T_gbl_on_w_mj": {"em_form": "literal", "T_gbl_speed": "w_mj"},
+    "clutch_direct": {"clutch_direct": True},
+    "fuel_static": {"fuel_ode": False},
+    "thesis-ch5": model.VARIANTS["thesis-ch5"],
 }
 
 
