@@ -33,15 +33,22 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--plot", metavar="FILE", help="figure: MSO sizes and ICDS-feasible residual "
                    "equations (as Fig 5.1) and the isolability matrix (.png, .pdf, .svg)")
     p.add_argument("--json", metavar="FILE", help="everything above as JSON")
-    p.add_argument("--T-gbl-speed", dest="T_gbl_speed", choices=("w_e", "w_mj"), default="w_e",
+    p.add_argument("--variant", choices=sorted(smodel.VARIANTS), default="default",
+                   help="a named modelling variant (docs/structure.md); the switches below "
+                   "change it further")
+    p.add_argument("--T-gbl-speed", dest="T_gbl_speed", choices=("w_e", "w_mj"),
                    help="the speed the gearbox loss map reads (A.3.8: w_e)")
-    p.add_argument("--engine-speed", dest="engine_speed", choices=("w_e", "w_mj"), default="w_e",
+    p.add_argument("--engine-speed", dest="engine_speed", choices=("w_e", "w_mj"),
                    help="the speed the engine's friction and fuel maps read (A.3.2: w_e)")
-    p.add_argument("--em-form", choices=("split", "literal"), default="split",
+    p.add_argument("--em-form", choices=("split", "literal"),
                    help="EM equations: (4.10a)/(B.1)/(4.10b) (split) or A.3.4 as printed (literal)")
     p.add_argument("--u-gb-known", action="store_true", help="treat u_gb = f(gear) as a known signal")
     p.add_argument("--filter-static", action="store_true",
                    help="U~_em = U_em/(tau s + 1) as one static equation instead of a state")
+    p.add_argument("--clutch-direct", action="store_true",
+                   help="the engaged clutch as one equation w_e = w_mj (B.2-B.5), no w_c")
+    p.add_argument("--fuel-static", action="store_true",
+                   help="the fuel flow and its integral as one equation (5.9)")
     p.add_argument("--check-toolbox", action="store_true",
                    help="compare MSOs and sweep with the Fault Diagnosis Toolbox (hybridiag[design])")
 
@@ -51,8 +58,16 @@ def _split(s: str | None) -> list[str] | None:
 
 
 def _build(args) -> smodel.Model:
-    opts = {"T_gbl_speed": args.T_gbl_speed, "em_form": args.em_form, "engine_speed": args.engine_speed,
-            "u_gb_unknown": not args.u_gb_known, "filter_ode": not args.filter_static}
+    opts = dict(smodel.VARIANTS[args.variant])
+    for key in ("T_gbl_speed", "em_form", "engine_speed"):
+        if getattr(args, key):
+            opts[key] = getattr(args, key)
+    for flag, key in (("u_gb_known", "u_gb_unknown"), ("filter_static", "filter_ode"),
+                      ("fuel_static", "fuel_ode")):
+        if getattr(args, flag):
+            opts[key] = False
+    if args.clutch_direct:
+        opts["clutch_direct"] = True
     if args.system:
         if args.faults:
             raise InputError("--faults goes with --sensors; --system uses the system's own faults")
@@ -65,6 +80,15 @@ def _build(args) -> smodel.Model:
             if f not in FAULTS:
                 raise InputError(f"unknown fault '{f}' (choose from {', '.join(FAULTS)})")
     return smodel.build(_split(args.sensors), faults, **opts)
+
+
+def _describe(o: dict) -> str:
+    return (f"T_gb,l on {o.get('T_gbl_speed', 'w_e')}, engine maps on {o.get('engine_speed', 'w_e')}, "
+            f"EM {o.get('em_form', 'split')}, "
+            f"u_gb {'an unknown' if o.get('u_gb_unknown', True) else 'known'}, "
+            f"filter {'a state' if o.get('filter_ode', True) else 'static'}, "
+            f"clutch {'w_e = w_mj' if o.get('clutch_direct') else 'through w_c'}, "
+            f"fuel {'flow + integral' if o.get('fuel_ode', True) else 'one equation'}")
 
 
 def _table(d: Design) -> list[str]:
@@ -202,12 +226,11 @@ def run(args: argparse.Namespace) -> int:
     what = f"system {args.system}" if args.system else "sensors"
     out = [f"{what}: {', '.join(m.sensors)}", f"faults: {', '.join(m.faults)}",
            f"model: {len(m.equations)} equations ({len(m.sensors)} sensor equations), "
-           f"{len(m.unknowns)} unknowns; T_gb,l on {args.T_gbl_speed}, engine maps on {args.engine_speed}, "
-           f"EM {args.em_form}, "
-           f"u_gb {'known' if args.u_gb_known else 'an unknown'}",
+           f"{len(m.unknowns)} unknowns; variant {args.variant}: {_describe(m.options)}",
            f"MSOs: {len(d.msos)} (sizes {min((r.size for r in d.msos), default=0)}.."
            f"{max((r.size for r in d.msos), default=0)}), {d.candidates} candidate residual generators, "
-           f"{d.icds_feasible} MSOs with an ICDS-feasible residual equation ({dt:.2f} s)"]
+           f"{d.integral_no_loop} MSOs with an integral, loop-free residual equation, "
+           f"{d.icds_feasible} with an ICDS-feasible one (every step unique besides) ({dt:.2f} s)"]
     if args.mso is not None:
         out += _mso_detail(d, args.mso, args.residual)
     else:

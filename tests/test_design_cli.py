@@ -50,3 +50,16 @@ def test_bad_input_is_one_line(tmp_path, capsys):
         assert main(["design", *args]) == 2
         err = capsys.readouterr().err
         assert msg in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_variant_thesis_ch5_gives_the_counts_of_5_4_1(capsys):
+    """`--variant thesis-ch5` (docs/structure.md): 79 MSOs, 2162 candidate residual
+    generators, 74 with an integral, loop-free residual equation for DS2's sensors."""
+    assert main(["design", "--system", "ds2", "--variant", "thesis-ch5"]) == 0
+    out = capsys.readouterr().out
+    assert ("MSOs: 79 (sizes 2..34), 2162 candidate residual generators, 74 MSOs with an "
+            "integral, loop-free residual equation") in out
+    assert "EM literal" in out and "clutch w_e = w_mj" in out
+    # a switch changes the variant further: the split EM form leaves 74 MSOs
+    assert main(["design", "--system", "ds2", "--variant", "thesis-ch5", "--em-form", "split"]) == 0
+    assert "MSOs: 74 (" in capsys.readouterr().out

@@ -52,6 +52,11 @@ class Design:
         return sum(m.size for m in self.msos)
 
     @property
+    def integral_no_loop(self) -> int:
+        """MSOs with a residual equation of integral causality and no algebraic loop."""
+        return sum(1 for m in self.msos if any(g.integral_no_loop for g in m.generators))
+
+    @property
     def icds_feasible(self) -> int:
         return sum(1 for m in self.msos if m.icds_residuals(self.model))
 
