@@ -16,8 +16,10 @@ Sweeps the space docs/structure.md argues from the thesis text, one model at a t
 The forms of the filter, the clutch and the fuel integral (``filter_ode``, ``clutch_direct``,
 ``fuel_ode``) change MSO sizes, never the counts (tests/test_structure_model.py), so they
 are left at the default here. Per model it prints the counts for DS1, DS2 and DS3 and which
-thesis tests (Tables 4.4/4.6/4.8) have no MSO with their sensors and signature. About two
-minutes on one core; run it under nice.
+thesis tests (Tables 4.4/4.6/4.8) have no MSO with their sensors and signature. The blocks with
+four or five EM equations have hundreds of MSOs: all of it took 13 minutes on a loaded
+2-core machine (the two three-equation blocks of docs/structure.md: --em a+B1+b,lit+B1+b,
+about 20 s); run it under nice.
 
 usage: nice -n 10 python bench/structure_variants.py [--em a+B1+b,lit+B1+b]
 """

@@ -12,7 +12,8 @@ from hybridiag.structure import analysis, model, toolbox  # noqa: E402
 
 @pytest.mark.parametrize("system,options", [("ds1", {}), ("ds2", {}), ("ds3", {}),
                                             ("ds2", {"T_gbl_speed": "w_mj"}),
-                                            ("ds1", {"em_form": "literal"})])
+                                            ("ds1", {"em_form": "literal"}),
+                                            ("ds2", model.VARIANTS["thesis-ch5"])])
 def test_same_msos_and_sweep_as_the_toolbox(system, options):
     m = model.build_system(system, **options)
     c = toolbox.compare(m, analysis.msos(m))
