@@ -193,8 +193,10 @@ def plot(d: Design, out: str, title: str) -> None:
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(13, 4.8), gridspec_kw={"width_ratios": [1.6, 1]})
     k = [r.number for r in d.msos]
     a1.bar(k, [r.size for r in d.msos], color="0.75", label="equations in the MSO")
+    a1.bar(k, [sum(g.integral_no_loop for g in r.generators) for r in d.msos], color="0.45",
+           label="integral, loop-free residual equations")
     a1.bar(k, [len(r.icds_residuals(m)) for r in d.msos], color="k",
-           label="ICDS-feasible residual equations")
+           label="ICDS-feasible (every step unique besides)")
     a1.set_xlabel("MSO")
     a1.set_ylabel("equations")
     a1.set_title(f"{len(d.msos)} MSOs, {d.candidates} candidate residual generators")

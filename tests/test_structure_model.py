@@ -157,7 +157,8 @@ def test_thesis_ch5_variant_gives_5_4_1():
     sweeps = [analysis.sweep(m, s) for s in ms]
     assert (len(ms), sum(map(len, ms))) == (79, 2162)
     assert sum(any(g.integral_no_loop for g in sw) for sw in sweeps) == 74
-    assert sum(m.index("ch_dw") not in s for s in ms) == 14
+    # in our order (size, then equation index) as in Fig 5.1: "MSOs 15-79 include (5.10)"
+    assert [m.index("ch_dw") in s for s in ms] == [False] * 14 + [True] * 65
     t3, t4 = _ch5_tests(m)
     assert t3 in ms and t4 in ms and (len(t3), len(t4)) == (28, 33)
     assert analysis.faults_of(m, t3) == ("f_em_ka", "f_em_R", "f_pe")
@@ -200,3 +201,17 @@ def test_ds1_count_moves_only_with_the_em_form_and_u_gb():
         m = model.build_system("ds1", T_gbl_speed=tgl, engine_speed=eng, filter_ode=filt,
                                clutch_direct=cl, fuel_ode=fuel)
         assert len(analysis.msos(m)) == 60
+
+
+def test_thesis_ch5_variant_cannot_isolate_f_em_r_from_f_em_ka():
+    """With A.3.4's I_em = T_em/k_a every MSO that reacts to f_em_R also reacts to f_em_ka:
+    not even all MSOs together isolate them, against 4.5/4.8's 'full fault isolability is
+    achieved using the three sensor configurations'. The default isolates every fault."""
+    for system in ("ds1", "ds2", "ds3"):
+        for variant, want in (("default", True), ("thesis-ch5", False)):
+            m = model.build_system(system, **model.VARIANTS[variant])
+            im = analysis.isolability(m, analysis.msos(m))
+            i, j = m.faults.index("f_em_R"), m.faults.index("f_em_ka")
+            assert im[i][j] is not want
+            assert all(not im[a][b] for a in range(len(m.faults)) for b in range(len(m.faults))
+                       if a != b) is want
