@@ -1,4 +1,5 @@
-"""ASAM MDF 4 bus logging (``.mf4``): CAN frames read and written through asammdf.
+"""ASAM MDF 4 bus logging (``.mf4``): CAN frames read by the block reader, written
+through asammdf.
 
 What loggers (Vector, CSS, Kvaser), asammdf and python-can's MF4Writer store: channel
 groups flagged as bus events with a CAN source, one per frame kind (``CAN_DataFrame``,
@@ -6,24 +7,31 @@ groups flagged as bus events with a CAN source, one per frame kind (``CAN_DataFr
 ``.IDE``, ``.DLC``/``.DataLength``, ``.DataBytes``, ``.BusChannel``... Groups are picked
 and fields interpreted as python-can's MF4Reader does (times: the group's time channel
 + the header's start time; absent ``.IDE`` means extended, as python-can's Message
-defaults), but each group comes out of asammdf as whole arrays, decoded with numpy:
-no Python object per frame. Several groups are merged by time as python-can merges
+defaults). The records come from :mod:`.mf4_blocks` (the file's blocks read with numpy,
+no asammdf); a file it does not take is read through asammdf instead, group by group
+as whole arrays, with the reason in the read report. Either way the fields become
+frames in :func:`_frames`, and several groups are merged by time as python-can merges
 them. Needs the ``mdf`` extra (``pip install hybridiag[mdf]``).
 """
 
 from __future__ import annotations
 
+import contextlib
+import gc
+import logging
+import sys
 from collections.abc import Iterator
 
 import numpy as np
 
-from hybridiag.can.frames import FLAG_ERROR, FLAG_FD, FLAG_REMOTE, empty
+from hybridiag.can.frames import FLAG_ERROR, FLAG_FD, FLAG_REMOTE, FRAME_DTYPE, empty
 from hybridiag.errors import InputError
 
+from .mf4_blocks import KINDS, REQUIRED, Damaged, Mdf4, Unsupported
 from .report import ReadReport
 
 RECORDS = 500_000  # records per asammdf call of a single group (the memory bound)
-KINDS = ("CAN_DataFrame", "CAN_RemoteFrame", "CAN_ErrorFrame")
+CHUNK = 200_000    # frames per chunk of the block reader (registry.DEFAULT_CHUNK: no re-chunking)
 
 
 def _asammdf():
@@ -55,30 +63,31 @@ def _groups(mdf) -> list[tuple[int, str]]:
     return out
 
 
-def _frames(sig, kind: str, start: float) -> np.ndarray:
-    """One block of a group's records as frames (python-can's per-field rules)."""
-    s = sig.samples
-    names = s.dtype.names or ()
-    n = len(s)
-    out = empty(n)
-    out["t"] = sig.timestamps.astype(np.float64) + start
-
-    def col(field):
-        name = f"{kind}.{field}"
-        return s[name] if name in names else None
-
+def _frames(cols: dict[str, np.ndarray], t: np.ndarray, kind: str, start: float,
+            width: int | None = None, out: np.ndarray | None = None) -> np.ndarray:
+    """One block of a group's records as frames (python-can's per-field rules): ``cols``
+    holds the structure's fields by short name ("ID", "DataBytes", ...; absent = not in
+    the file), ``t`` the group's time channel, ``width`` the bytes of DataBytes in the
+    file when ``cols`` holds fewer; written into ``out`` (zeroed frames) when given."""
+    n = len(t)
+    out = empty(n) if out is None else out
+    out["t"] = t.astype(np.float64) + start
+    col = cols.get
     ide = col("IDE")
     out["ext"] = 1 if ide is None else (ide != 0)
     ch = col("BusChannel")
     if ch is not None:
-        out["channel"] = np.clip(ch.astype(np.int64), 0, 255)
+        out["channel"] = ch if ch.dtype == np.uint8 else np.clip(ch.astype(np.int64), 0, 255)
     flags = np.zeros(n, dtype=np.uint8)
     edl = col("EDL")
     if edl is not None:
-        flags |= np.where(edl != 0, FLAG_FD, 0).astype(np.uint8)
+        flags |= (edl != 0).view(np.uint8) * np.uint8(FLAG_FD)
     ident = col("ID")
     if ident is not None:
-        out["id"] = ident.astype(np.uint64) & 0x1FFFFFFF
+        if ident.dtype == np.uint32:
+            out["id"] = ident & np.uint32(0x1FFFFFFF)
+        else:
+            out["id"] = ident.astype(np.uint64) & 0x1FFFFFFF
     if kind == "CAN_RemoteFrame":
         out["dlc"] = np.minimum(col("DLC").astype(np.int64), 255)
         out["flags"] = flags | FLAG_REMOTE
@@ -88,29 +97,128 @@ def _frames(sig, kind: str, start: float) -> np.ndarray:
         flags |= FLAG_ERROR
         rtr = col("RTR")
         if rtr is not None:
-            flags |= np.where(rtr != 0, FLAG_REMOTE, 0).astype(np.uint8)
-        if ident is None:
-            out["ext"] = 1 if ide is None else out["ext"]
+            flags |= (rtr != 0).view(np.uint8) * np.uint8(FLAG_REMOTE)
         if length is None or data is None:
             out["flags"] = flags
             return out
     out["flags"] = flags
     data = np.asarray(data, dtype=np.uint8).reshape(n, -1)
-    dlc = np.minimum(length.astype(np.int64), data.shape[1])
-    out["dlc"] = np.minimum(dlc, 255)
-    k = min(8, data.shape[1])
-    keep = np.arange(k)[None, :] < dlc[:, None]
-    out["data"][:, :k] = np.where(keep, data[:, :k], 0)
+    if length.dtype == np.uint8:  # the usual 8-bit DataLength: no wider copy
+        dlc = np.minimum(length, np.uint8(min(width or data.shape[1], 255)))
+    else:
+        dlc = np.minimum(np.minimum(length.astype(np.int64), width or data.shape[1]), 255)
+    out["dlc"] = dlc
+    # the bytes past the length are zero, whatever the file holds there
+    keep = np.minimum(dlc, 8)
+    if data.shape[1] >= 8:  # all 8 bytes of a frame as one little-endian uint64
+        words = np.ascontiguousarray(data[:, :8]).view("<u8")[:, 0]
+        at = _DATA_AT
+        out.view(np.uint8).reshape(n, -1)[:, at:at + 8].view("<u8")[:, 0] = words & _KEEP64[keep]
+    else:
+        k = data.shape[1]
+        out["data"][:, :k] = np.where(np.arange(k)[None, :] < keep[:, None], data, 0)
     return out
 
 
+# a mask of the first k bytes of 8, k = 0..8, as little-endian uint64 words
+_KEEP64 = np.array([(1 << (8 * k)) - 1 for k in range(9)], dtype="<u8")
+_DATA_AT = FRAME_DTYPE.fields["data"][1]  # byte offset of a frame's data
+
+
+def _merge(parts: list[np.ndarray]) -> np.ndarray:
+    """Several groups' frames in one time order, as python-can's heapq.merge orders them
+    (earlier groups first among equal times)."""
+    if all(np.all(p["t"][1:] >= p["t"][:-1]) for p in parts):
+        allf = np.concatenate(parts)
+        return allf[np.argsort(allf["t"], kind="stable")]
+    import heapq  # a group out of time order: heapq's own interleaving, frame by frame
+
+    allf = np.concatenate(parts)
+    starts = np.cumsum([0] + [p.size for p in parts])
+    keyed = [list(zip(p["t"].tolist(), range(starts[g], starts[g + 1]))) for g, p in enumerate(parts)]
+    return allf[np.array([i for _, i in heapq.merge(*keyed, key=lambda x: x[0])], dtype=np.int64)]
+
+
 def read(path: str, report: ReadReport) -> Iterator[np.ndarray]:
-    asammdf = _asammdf()
+    """The raw block reader (mf4_blocks); a file it does not take goes to asammdf, with
+    the reason in ``report.note``; damaged blocks are one line, damaged data after the
+    first frames stops the read (``report.error``) with what came before delivered."""
     report.format = "mf4"
     try:
-        mdf = asammdf.MDF(path)
-    except Exception as e:  # noqa: BLE001 - asammdf raises many kinds on a bad file
-        raise InputError(f"{path}: not a readable MDF file ({type(e).__name__}: {e})") from None
+        f = Mdf4(path)
+    except Unsupported as e:
+        report.note = f"read through asammdf ({e})"
+        yield from _read_asammdf(path, report)
+        return
+    except Damaged as e:
+        raise InputError(f"{path}: damaged MDF file ({e})") from None
+    except OSError as e:
+        raise InputError(f"{path}: cannot read ({e.strerror or e})") from None
+    with f:
+        if not f.groups:
+            report.skip("MDF channel groups without CAN bus logging", f.n_groups)
+            return
+        def frames(g):
+            """The group's frames in chunks of up to CHUNK, each block's frames written
+            straight into its place (no re-chunking copy after)."""
+            width = g.fields["DataBytes"].size if "DataBytes" in g.fields else None
+            buf, fill = empty(CHUNK), 0
+            try:
+                for _, cols in f.records(g):
+                    t = cols.pop("t")
+                    if fill and fill + t.size > buf.size:
+                        yield buf[:fill]
+                        buf, fill = empty(CHUNK), 0
+                    if t.size > buf.size:
+                        yield _frames(cols, t, g.kind, f.start, width)
+                        continue
+                    _frames(cols, t, g.kind, f.start, width, out=buf[fill:fill + t.size])
+                    fill += t.size
+            except Damaged:
+                if fill:  # the frames before the damage are delivered
+                    yield buf[:fill]
+                raise
+            if fill:
+                yield buf[:fill]
+
+        try:
+            if len(f.groups) == 1:
+                yield from frames(f.groups[0])
+                return
+            parts = [a for g in f.groups for a in frames(g)]
+        except Damaged as e:
+            report.error = f"damaged MDF data ({e})"
+            return
+        yield _merge(parts)
+
+
+@contextlib.contextmanager
+def _quiet():
+    """asammdf logs a traceback when a damaged file fails its bus-logging pass, and its
+    half-built MDF object prints another when collected: the caller's one-line error
+    says it instead."""
+    log = logging.getLogger("asammdf")
+    level, hook = log.level, sys.unraisablehook
+    log.setLevel(logging.CRITICAL + 1)
+    sys.unraisablehook = lambda _: None
+    try:
+        yield
+    finally:
+        gc.collect()
+        log.setLevel(level)
+        sys.unraisablehook = hook
+
+
+def _read_asammdf(path: str, report: ReadReport) -> Iterator[np.ndarray]:
+    asammdf = _asammdf()
+    with _quiet():
+        try:
+            mdf, why = asammdf.MDF(path), None
+        except Exception as e:  # noqa: BLE001 - asammdf raises many kinds on a bad file
+            mdf, why = None, f"{type(e).__name__}: {e}"  # (the traceback is freed here, so
+            # the half-built object is collected under _quiet)
+    if mdf is None:
+        raise InputError(f"{path}: not a readable MDF file ({why})")
     try:
         if not hasattr(mdf, "groups") or int(str(mdf.version)[0]) < 4:
             raise InputError(f"{path}: MDF version {mdf.version}: bus logging needs MDF 4")
@@ -128,17 +236,30 @@ def read(path: str, report: ReadReport) -> Iterator[np.ndarray]:
                 except Exception as e:  # noqa: BLE001 - a damaged data block: keep what came before
                     report.error = f"damaged data from record {off} on ({type(e).__name__}: {e})"
                     return
-                yield _frames(sig, kind, start)
+                yield _frames(*_signal_columns(sig, kind, path), kind, start)
             return
         # several groups: merged by time, earlier groups first among equal times (heapq)
         try:
-            parts = [_frames(mdf.get(kind, gi, raw=False), kind, start) for gi, kind in groups]
+            parts = [_frames(*_signal_columns(mdf.get(kind, gi, raw=False), kind, path), kind, start)
+                     for gi, kind in groups]
+        except InputError:
+            raise
         except Exception as e:  # noqa: BLE001 - a damaged data block
             raise InputError(f"{path}: damaged MDF data ({type(e).__name__}: {e})") from None
-        allf = np.concatenate(parts)
-        yield allf[np.argsort(allf["t"], kind="stable")]
+        yield _merge(parts)
     finally:
         mdf.close()
+
+
+def _signal_columns(sig, kind: str, path: str) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """An asammdf structure signal as (fields by short name, time channel)."""
+    s = sig.samples
+    pre = kind + "."
+    cols = {name[len(pre):]: s[name] for name in (s.dtype.names or ()) if name.startswith(pre)}
+    missing = [f for f in REQUIRED[kind] if f not in cols]
+    if missing:
+        raise InputError(f"{path}: {kind} group without {', '.join(kind + '.' + f for f in missing)}")
+    return cols, sig.timestamps
 
 
 def _dtypes():
