@@ -80,11 +80,12 @@ typedef struct {
     hd_real in_slew[HD_N_INPUTS];
     /* CUSUM nu and J per system (index HD_SYS_x - 1) and test (Tables 4.3, 4.5, 4.7) */
     hd_cusum_cfg cusum[HD_N_SYSTEMS][HD_MAX_TESTS];
-    /* the regime validity of each test (a departure from 4.6, docs/tuning.md "The regime
-     * rule"): the test is valid only while the lagged gearbox speed w_gb of Fig 4.5 has
-     * |w_gb| >= w_gb_min = u_f v_min / r_w, v_min the vehicle speed below which the tuning
-     * drives showed E{|r|} >= nu; rad/s, 0..1e4, 0 = no minimum. Per system (index
-     * HD_SYS_x - 1) and test. */
+    /* the regime validity of each test (a departure from 4.6, whose conditions are gear,
+     * clutch and |U~_em|; docs/tuning.md "The regime rule"): the test is valid only while
+     * the lagged gearbox speed w_gb of Fig 4.5 has |w_gb| >= w_gb_min = u_f v_min / r_w,
+     * v_min the vehicle speed below which the fault-free tuning drives either show
+     * E{|r|} >= nu (4.1.2's E{s} < 0 fails: T only climbs) or hold too few samples to
+     * check it; rad/s, 0..1e4, 0 = no minimum. Per system (index HD_SYS_x - 1) and test. */
     hd_real w_gb_min[HD_N_SYSTEMS][HD_MAX_TESTS];
     /* samples a fault must be diagnosed alone to become a DTC, per system (index
      * HD_SYS_x - 1), >= 1: debounce_n unless params gives diagnosis.debounce_<sys> */

@@ -316,8 +316,8 @@ static void run_tests(hd_state *st, const hd_ctx *c, hd_output *out)
             valid = valid && c->gear >= cal->ds1_t2_min_gear;
         }
         if (cal->w_gb_min[st->system - 1][i] > (hd_real)0) {
-            /* the regime rule (a departure, hd_calib.h): below v_min the tuning drives
-             * showed E{|r|} >= nu, where (4.1) only climbs */
+            /* the regime validity (a departure from 4.6, hd_calib.h): below v_min the
+             * tuning drives cannot show E{|r|} < nu, and (4.1) may only climb there */
             valid = valid && c->w_lp_ok && hd_fabs(c->w_gb_lp) >= cal->w_gb_min[st->system - 1][i];
         }
         valid = valid && def->residual(cal, c, ts, first, &r);

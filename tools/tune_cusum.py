@@ -10,11 +10,16 @@
 
 As code, per test:
 1. Fault-free drives on the TUNING seeds (never the evaluation seeds 0..9 of the
-   campaign): the distribution of |r| over the samples where the CUSUM updates gives
+   campaign), as long as the long drives judged (FREE_DRIVES: 4 x FTP75, 2 x highway):
+   the distribution of |r| over the samples where the CUSUM updates gives
    candidate offsets nu_q = quantile_q(|r|) for q in QUANTILES. A quantile is not a
    mean: 4.1.2's rule E{s} = E{|r|} - nu < 0 is checked as a mean per tuning drive, and
    a candidate with E{|r|} >= nu on any fault-free tuning drive is rejected (else T
-   climbs on every long fault-free drive, only slower or faster).
+   climbs on every long fault-free drive, only slower or faster). The regime rule checks
+   it per vehicle-speed bin too (SPEED_EDGES; bins with MIN_BIN_S of data): a test that
+   reads w_gb_sens gets the minimum speed v_min from which every bin is checked and holds
+   (nu and v_min iterated to a fixed point, the core rerun with the new v_min until none
+   changes); any other test must hold in every checked bin.
 2. For each candidate, J(nu) = MARGIN x the largest T of the fault-free tuning drives
    (never below J_FLOOR_S seconds' worth of nu), so no fault-free tuning drive alarms.
 3. Faulty drives (every fault of the system at 400 s, tuning seeds): rank candidates
@@ -24,15 +29,17 @@ The residuals do not depend on nu and J, so the drives are simulated and diagnos
 once; each candidate is one more pass of the C core with that calibration.
 
     python tools/tune_cusum.py [--systems ds1,ds2,ds3] [--seeds 1000-1009] [--bus-timing real]
-                               [--tests t7] [--fast] [--write]
+                               [--free-drives 4xftp75,2xhighway] [--cache DIR] [--tests t7]
+                               [--fast] [--write]
 
 --bus-timing real|burst tunes on what the ECU samples from the bus (the plant's frames
 with that timing through the C sampler), not on the plant's own samples: with real
 timing the senders' skew is part of every fault-free residual.
 
---write puts the chosen values into hybridiag/data/params.toml (with their origin) and
-regenerates the C calibration; docs/tuning.md records a run. --tests t7 tunes (and writes)
-only the named tests; the others keep params.toml's values while the candidates are tried.
+--write puts the chosen values (nu, J and [diagnosis.v_min]) into
+hybridiag/data/params.toml (with their origin) and regenerates the C calibration;
+docs/tuning.md records a run. --tests t7 tunes (and writes) only the named tests; the
+others keep params.toml's values while the candidates are tried.
 """
 
 from __future__ import annotations
