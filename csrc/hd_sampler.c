@@ -218,12 +218,12 @@ static void restart(hd_smp_state *st)
 
 /* "Schedule" in hd_sampler.h: message j's frame at t, n counter steps after the one
  * before (1 without a counter); true when it is off its sender's schedule. */
-static void off_schedule(hd_smp_state *st, const hd_smp_config *cfg, int32_t j, double t, int64_t n)
+static bool off_schedule(hd_smp_state *st, const hd_smp_config *cfg, int32_t j, double t, int64_t n)
 {
     const double c = cfg->cycle[j];
     double dt, nc, b0, b;
     if (!(c > 0.0) || !st->have_msg[j]) {
-        return;
+        return false;
     }
     dt = t - st->t_last[j];
     nc = (double)n * c;
@@ -233,9 +233,10 @@ static void off_schedule(hd_smp_state *st, const hd_smp_config *cfg, int32_t j, 
     if ((dt < c / 2.0 && b0 >= c / 2.0) || (has_bit(st->counted, j) && dt > nc + c)) {
         st->off_until[j] = t + cfg->sched_hold;
         st->off_seen |= bit_of(j);
-        st->off_open |= bit_of(j);
         st->stats.off_schedule_frames += 1;
+        return true;
     }
+    return false;
 }
 
 /* x / 16 rounded half to even, for integers (numpy's round of the unwrapping step) */
@@ -266,7 +267,7 @@ int32_t hd_smp_feed(hd_smp_state *st, const hd_smp_config *cfg, const hd_can_mat
         int32_t msg, cnt, status, j;
         uint32_t k_sig;
         uint64_t u;
-        bool again;
+        bool again, off;
         int64_t kn, k, need, nsched;
         if (!(t == t) || !(t - t == 0.0)) { /* NaN or +-inf */
             st->stats.bad_time += 1;
@@ -342,6 +343,16 @@ int32_t hd_smp_feed(hd_smp_state *st, const hd_smp_config *cfg, const hd_can_mat
         if (k > kn) {
             st->stats.late_frames += 1;
         }
+        nsched = 1;
+        if (has_bit(st->counted, j) && st->have_msg[j]) {
+            int64_t d = (int64_t)(((cnt - st->last_cnt[j]) % 16 + 16) % 16);
+            int64_t nstep = d + 16 * div16_round_even((k - st->last_k[j]) - d);
+            nsched = nstep > 1 ? nstep : 1;
+        }
+        /* before the windows it closes: those samples are taken when it comes, so a
+         * frame off its schedule makes its message invalid in them too (a stall's
+         * windows, which hold its message's values from before the stall) */
+        off = off_schedule(st, cfg, j, t, nsched);
         if (k > st->k_open) { /* a frame of a later window closes the open one */
             int64_t ks;
             for (ks = st->k_open; ks < k; ++ks) {
@@ -351,15 +362,12 @@ int32_t hd_smp_feed(hd_smp_state *st, const hd_smp_config *cfg, const hd_can_mat
             st->seen = 0;
             st->off_open = 0u;
         }
-        nsched = 1;
+        if (off) {
+            st->off_open |= bit_of(j);
+        }
         if (has_bit(st->counted, j)) {
-            if (st->have_msg[j]) {
-                int64_t d = (int64_t)(((cnt - st->last_cnt[j]) % 16 + 16) % 16);
-                int64_t nstep = d + 16 * div16_round_even((k - st->last_k[j]) - d);
-                if (nstep > 1) {
-                    st->stats.lost[j] += nstep - 1;
-                    nsched = nstep;
-                }
+            if (st->have_msg[j] && nsched > 1) {
+                st->stats.lost[j] += nsched - 1;
             }
             st->last_cnt[j] = cnt;
         } else if (st->have_msg[j] && k - st->last_k[j] == 2 && st->miss_k[j] == k - 1 &&
@@ -368,7 +376,6 @@ int32_t hd_smp_feed(hd_smp_state *st, const hd_smp_config *cfg, const hd_can_mat
         } else {
             /* no counter, and no window skipped: nothing to take back */
         }
-        off_schedule(st, cfg, j, t, nsched);
         st->have_prev[j] = st->have_msg[j];
         st->t_prev[j] = st->t_last[j];
         st->have_msg[j] = true;
@@ -396,7 +403,10 @@ int32_t hd_smp_feed(hd_smp_state *st, const hd_smp_config *cfg, const hd_can_mat
         st->seen |= bit_of(j);
         st->have_used = true;
         st->last_used_t = t;
-        if (cfg->close_early && st->seen == full) { /* every input is in: close now */
+        if (cfg->close_early && st->seen == full && st->off_open == 0u) {
+            /* every input is in: close now; not while the window holds frames off their
+             * schedule (a stall's clump: one sample per clumped burst would run the grid
+             * ahead of time) */
             emit(st, cfg, out, st->k_open, t, st->seen, true);
             st->k_open += 1;
             st->seen = 0;

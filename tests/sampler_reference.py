@@ -155,9 +155,24 @@ class Sampler:
         if self.anchor is None:
             self.anchor = float(t[0])
         kn = np.floor((t - self.anchor) / self.Ts + 0.5).astype(np.int64)
-        k = np.maximum.accumulate(np.maximum(kn, self.k_open))
+        k = k0 = np.maximum.accumulate(np.maximum(kn, self.k_open))
+        off = np.zeros(len(k), dtype=bool)
+        # the open window carried from the last chunk already holds a frame off schedule
+        open_off = bool(self.seen) and any(w == self.k_open for w in self.off_k.values())
         if self.close_early:
-            k = self._close_early(k, j)
+            # a window holding frames off schedule does not close early, and which frames
+            # are off depends (through the counter's unwrapping) on the windows: iterate
+            # to the windows that agree with the frames they make off schedule
+            for _ in range(100):
+                k = self._close_early(k0, j, off, open_off)
+                new = self._off_frames(dec, use, k, t)
+                if np.array_equal(new, off):
+                    break
+                off = new
+            else:
+                raise RuntimeError("the windows and the frames off schedule do not settle")
+        else:
+            off = self._off_frames(dec, use, k, t)
         st.late_frames += int(np.count_nonzero(k > kn))
         # which windows closed: all before the last one; the last one if complete
         k_last = int(k[-1])
@@ -165,29 +180,36 @@ class Sampler:
         mask_last = int(np.bitwise_or.reduce(np.left_shift(1, j[in_last])))
         if k_last == self.k_open:
             mask_last |= self.seen
-        complete = self.close_early and mask_last == self._full
+        complete = self.close_early and bool(self._completion(k, j, off, open_off)[1][-1] < len(k))
         k_end = k_last + 1 if (complete or flush) else k_last
         ks = np.arange(self.k_open, k_end, dtype=np.int64)
         # closing time of each sample: the frame that completed it, else the first frame of
         # a later window, else (flush) the last frame
         t_close = np.full(len(ks), t[-1])
+        # per sample, the input (-1: none) whose frame off schedule closed it: its message
+        # is invalid in it (csrc/hd_sampler.h "Schedule")
+        closed_off = np.full(len(ks), -1, dtype=np.int64)
         if len(ks):
             nxt = np.searchsorted(k, ks, side="right")
             has_next = nxt < len(k)
             t_close[has_next] = t[nxt[has_next]]
+            by_next = has_next.copy()
             if self.close_early:
-                wins, comp = self._completion(k, j)
+                wins, comp = self._completion(k, j, off, open_off)
                 w = np.searchsorted(wins, ks)
                 w = np.minimum(w, len(wins) - 1)
                 hit = (wins[w] == ks) & (comp[w] < len(k))
                 t_close[hit] = t[comp[w[hit]]]
+                by_next &= ~hit
+            at = nxt[by_next]
+            closed_off[by_next] = np.where(off[at], j[at], -1)
         wins = set(np.unique(k).tolist()) | self.nonempty
         carried = {i: (self.off_until[i], self.off_seen[i], self.off_k[i]) for i in self.off_until}
         per_msg = self._per_message(dec, use, j, k, t, wins)
         self._carried = carried
         self._count_missing(ks, k, j)
         self.nonempty = set(sorted(wins)[-2:])
-        out = self._table(ks, per_msg, t_close)
+        out = self._table(ks, per_msg, t_close, closed_off)
         self.k_open = k_end
         self.seen = 0 if k_end > k_last else mask_last
         self.last_frame_t = float(t[-1])
@@ -213,9 +235,12 @@ class Sampler:
         for jj, m in plain:
             self.stats.lost[m.name] += int(np.count_nonzero((masks != 0) & (((masks >> jj) & 1) == 0)))
 
-    def _completion(self, k: np.ndarray, j: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _completion(self, k: np.ndarray, j: np.ndarray, off: np.ndarray, open_off: bool
+                    ) -> tuple[np.ndarray, np.ndarray]:
         """Windows present in ``k`` and, per window, the position of the frame that completed
-        its set of inputs (``len(k)`` if it never did)."""
+        its set of inputs and closed it (``len(k)`` if it never did: it never had all of
+        them, or a frame off schedule came in it first (``off``; ``open_off``: the open
+        window's frames of earlier chunks had one))."""
         M, n = len(self.inputs), len(k)
         k0 = k[0]
         key = (k - k0) * M + j
@@ -237,13 +262,20 @@ class Sampler:
         comp = np.full(len(wins), n, dtype=np.int64)
         done = count == M
         comp[done] = last_first[done]
+        first_off = np.full(len(wins), n, dtype=np.int64)
+        at = np.flatnonzero(off)
+        if len(at):
+            np.minimum.at(first_off, np.searchsorted(wins, k[at]), at)
+        comp[first_off <= comp] = n
+        if wins[0] == self.k_open and self.seen and open_off:
+            comp[0] = n
         return wins, comp
 
-    def _close_early(self, k: np.ndarray, j: np.ndarray) -> np.ndarray:
-        """Move frames that come after their window's set is complete into the next window."""
+    def _close_early(self, k: np.ndarray, j: np.ndarray, off: np.ndarray, open_off: bool) -> np.ndarray:
+        """Move frames that come after their window closed early into the next window."""
         idx = np.arange(len(k))
         while True:
-            wins, comp = self._completion(k, j)
+            wins, comp = self._completion(k, j, off, open_off)
             shift = idx > comp[np.searchsorted(wins, k)]
             if not shift.any():
                 return k
@@ -271,18 +303,10 @@ class Sampler:
             # run compresses it)
             kk = k[q]
             prev_k = self.last_msg_k.get(m.index)
-            steps = np.diff(kk if prev_k is None else np.concatenate([[prev_k], kk]))
-            nsched = np.ones(len(steps), dtype=np.int64)   # counter steps per frame after the first
+            steps, nstep, nsched = self._steps(m, dec, kk)
             if m.counter is not None:
-                # counter step d (mod 16), unwrapped by the window step: a gap of 16 frames
-                # or more would otherwise look like no gap at all
-                c = dec.counter[m.index].astype(np.int64)
-                prev = self.last_cnt.get(m.index)
-                d = np.diff(c if prev is None else np.concatenate([[prev], c])) % 16
-                nstep = d + 16 * np.round((steps - d) / 16.0).astype(np.int64)
                 self.stats.lost[m.name] += int(np.sum(np.maximum(nstep - 1, 0)))
-                nsched = np.where(nstep > 1, nstep, 1)
-                self.last_cnt[m.index] = int(c[-1])
+                self.last_cnt[m.index] = int(dec.counter[m.index][-1])
             elif prev_k is not None or len(kk) > 1:
                 # a window skipped, not lost: the next frame two windows on, < 1.5 Ts later
                 # (the window between had input frames, so it was counted as missing)
@@ -292,38 +316,77 @@ class Sampler:
                 cur_k, cur_t = (kk, tt) if prev_k is not None else (kk[1:], tt[1:])
                 skip = (steps == 2) & np.isin(cur_k - 1, list(nonempty)) & (cur_t - prev_t < 1.5 * self.Ts)
                 self.stats.lost[m.name] -= int(np.count_nonzero(skip))
-            out[m.index] += (self._schedule(m, kk, t[q], nsched, prev_k is not None),)
+            out[m.index] += (self._schedule(m, kk, t[q], nsched, prev_k is not None)[:3],)
             self.last_msg_k[m.index] = int(kk[-1])
         return out
 
-    def _schedule(self, m, kk: np.ndarray, tt: np.ndarray, nsched: np.ndarray, carried: bool):
+    def _steps(self, m, dec: cd.Decoded, kk: np.ndarray):
+        """Message m's frames in windows kk: window steps, counter steps (None without a
+        counter) and the counter steps the schedule counts (1 without a counter), of every
+        frame after the first (the first too when a frame was carried)."""
+        prev_k = self.last_msg_k.get(m.index)
+        steps = np.diff(kk if prev_k is None else np.concatenate([[prev_k], kk]))
+        nsched = np.ones(len(steps), dtype=np.int64)
+        nstep = None
+        if m.counter is not None:
+            # counter step d (mod 16), unwrapped by the window step: a gap of 16 frames
+            # or more would otherwise look like no gap at all
+            c = dec.counter[m.index].astype(np.int64)
+            prev = self.last_cnt.get(m.index)
+            d = np.diff(c if prev is None else np.concatenate([[prev], c])) % 16
+            nstep = d + 16 * np.round((steps - d) / 16.0).astype(np.int64)
+            nsched = np.where(nstep > 1, nstep, 1)
+        return steps, nstep, nsched
+
+    def _off_frames(self, dec: cd.Decoded, use: np.ndarray, k: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """Per used frame: off its message's schedule, were the frames in windows k (no
+        state changes)."""
+        off = np.zeros(len(use), dtype=bool)
+        pos_in_use = np.full(len(dec.status), -1, dtype=np.int64)
+        pos_in_use[use] = np.arange(len(use))
+        for m in self.inputs:
+            p = dec.pos.get(m.index)
+            if p is None or len(p) == 0:
+                continue
+            q = pos_in_use[p]
+            q = q[q >= 0]
+            _, _, nsched = self._steps(m, dec, k[q])
+            off[q] = self._schedule(m, k[q], t[q], nsched, m.index in self.last_msg_k, commit=False)[3]
+        return off
+
+    def _schedule(self, m, kk: np.ndarray, tt: np.ndarray, nsched: np.ndarray, carried: bool,
+                  commit: bool = True):
         """Per frame of message m (csrc/hd_sampler.h "Schedule"): off_until and off_seen after
-        it; the windows of its frames off schedule. nsched: counter steps of the frames after
-        the first one (the first one too when a frame was carried)."""
+        it; the windows of its frames off schedule; whether it is off schedule. nsched:
+        counter steps of the frames after the first one (the first one too when a frame was
+        carried). commit: keep the message's new state."""
         i, c = m.index, self.cycle[m.index]
         n = len(tt)
-        ou, os_ = np.empty(n), np.zeros(n, dtype=bool)
+        ou, os_, is_off = np.empty(n), np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
         off_k = []
+        behind, until, seen, last_k = self.behind[i], self.off_until[i], self.off_seen[i], self.off_k[i]
         prev_t = self.last_t[m.signals[0].name] if carried else None
         steps = list(nsched) if carried else [None] + list(nsched)
         for f in range(n):
             if c > 0.0 and prev_t is not None:
                 dt = float(tt[f]) - prev_t
                 nc = float(steps[f]) * c
-                b0 = self.behind[i]
+                b0 = behind
                 b = b0 + dt - nc - c / 8.0
-                self.behind[i] = (b if b < 1e6 else 1e6) if b > 0.0 else 0.0
+                behind = (b if b < 1e6 else 1e6) if b > 0.0 else 0.0
                 if (dt < c / 2.0 and b0 >= c / 2.0) or (m.counter is not None and dt > nc + c):
-                    self.off_until[i] = float(tt[f]) + self.sched_hold
-                    self.off_seen[i] = True
-                    self.off_k[i] = int(kk[f])
+                    until, seen, last_k = float(tt[f]) + self.sched_hold, True, int(kk[f])
                     off_k.append(int(kk[f]))
-                    self.stats.off_schedule_frames += 1
+                    is_off[f] = True
             prev_t = float(tt[f])
-            ou[f], os_[f] = self.off_until[i], self.off_seen[i]
-        return ou, os_, np.array(off_k, dtype=np.int64)
+            ou[f], os_[f] = until, seen
+        if commit:
+            self.behind[i], self.off_until[i], self.off_seen[i], self.off_k[i] = behind, until, seen, last_k
+            self.stats.off_schedule_frames += len(off_k)
+        return ou, os_, np.array(off_k, dtype=np.int64), is_off
 
-    def _table(self, ks: np.ndarray, per_msg: dict, t_close: np.ndarray) -> pd.DataFrame:
+    def _table(self, ks: np.ndarray, per_msg: dict, t_close: np.ndarray,
+               closed_off: np.ndarray | None = None) -> pd.DataFrame:
         n = len(ks)
         data: dict[str, np.ndarray] = {}
         if n:
@@ -360,6 +423,8 @@ class Sampler:
             stale = (b - tl) > self.timeout + 1e-9 if n else np.zeros(0, dtype=bool)
             if n:
                 off = ~stale & OS[e] & ((b <= OU[e]) | np.isin(ks, offk))
+                if closed_off is not None:
+                    off |= ~stale & (closed_off == self._input_pos[m.index])
                 off_any |= off
             else:
                 off = np.zeros(0, dtype=bool)

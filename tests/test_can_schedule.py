@@ -5,7 +5,8 @@ On the record of a stalled vcan-vm guest (tests/data/README.md) the sampler with
 rule alarms on DS1 long before the fault; with it no test alarms before the onset and
 f_em_R is still isolated after it. On a simulated drive, receiver stalls that split a
 burst at the largest torque steps raise DS1 T3/T4 at least fourfold without the rule and not at
-all with it. A bus that keeps time (real timing with 1 % loss, bursts) keeps every
+all with it. Through the stalls the sample grid keeps time (a window holding frames off
+schedule does not close early, so a clump is not one sample per burst). A bus that keeps time (real timing with 1 % loss, bursts) keeps every
 sample as it is.
 """
 
@@ -35,6 +36,15 @@ def _run(frames, **kw):
     return Diagnoser("ds1").run(tab), s.stats
 
 
+def _keeps_time(frames, res) -> None:
+    """The grid keeps time through the stalls: one sample per Ts of the input frames' span
+    (a window that closed early on each clumped burst would run it ahead)."""
+    inputs = [m.frame_id for m in cd.Codec.default().plant_messages()]
+    t = frames["t"][np.isin(frames["id"], inputs)]
+    periods = (float(t[-1]) - float(t[0])) / cd.TS
+    assert abs((len(res) - 1) - periods) <= 1e-3 * periods
+
+
 def _alarms(res) -> tuple[np.ndarray, np.ndarray]:
     t = res["t"].to_numpy() - float(res["t"].iloc[0])
     return t, res.filter(like="alarm_").to_numpy().any(axis=1)
@@ -49,14 +59,16 @@ def test_the_stalled_guests_record_raises_no_alarm_before_the_fault():
     res, stats = _run(frames)
     assert not _alarms(res)[1].any()
     assert res.filter(like="Tn_").to_numpy().max() < 0.5
-    assert stats.off_schedule_frames > 5000 and 1000 < stats.off_schedule_samples < len(res)
+    assert stats.off_schedule_frames > 5000 and 500 < stats.off_schedule_samples < len(res)
+    _keeps_time(frames, res)
     # the node (the same C sampler inside hd_node) in the record's order, and its statistics
     node = EcuNode("ds1")
     node.handle(frames)
     node.flush()
     live = node.verdict_table()
     assert not live.filter(like="alarm_").to_numpy().any()
-    assert node.stats.off_schedule == node.sampler.stats.off_schedule_samples > 1000
+    _keeps_time(frames, live)
+    assert node.stats.off_schedule == node.sampler.stats.off_schedule_samples > 500
 
 
 def test_the_stalled_guests_record_still_isolates_the_fault_where_its_input_is_good():
@@ -64,6 +76,7 @@ def test_the_stalled_guests_record_still_isolates_the_fault_where_its_input_is_g
     res, stats = _run(frames)
     t, alarm = _alarms(res)
     assert stats.off_schedule_samples > 100
+    _keeps_time(frames, res)
     assert alarm.any() and 4.0 < t[alarm][0] < 5.0
     assert res["diag_ds1"].iloc[-1] == "f_em_R"
 
@@ -119,6 +132,7 @@ def test_stalls_that_split_bursts_at_torque_steps_raise_no_test(drive):
     assert not a[ta < onset].any()
     # each stall costs its messages a few samples (the clump and sched_hold after it)
     assert 0 < stats.off_schedule_samples <= 6 * len(at)
+    _keeps_time(stalled, res)
     # and the fault is isolated as on the clean bus
     tc, c = _alarms(clean)
     assert abs(ta[a][0] - tc[c][0]) < 0.5 and res["diag_ds1"].iloc[-1] == clean["diag_ds1"].iloc[-1]
