@@ -4,10 +4,10 @@
 On the record of a stalled vcan-vm guest (tests/data/README.md) the sampler without the
 rule alarms on DS1 long before the fault; with it no test alarms before the onset and
 f_em_R is still isolated after it. On a simulated drive, receiver stalls that split a
-burst at the largest torque steps raise DS1 T3/T4 at least fourfold without the rule and not at
-all with it. Through the stalls the sample grid keeps time (a window holding frames off
-schedule does not close early, so a clump is not one sample per burst). A bus that keeps time (real timing with 1 % loss, bursts) keeps every
-sample as it is.
+burst at the largest torque steps raise DS1 T3/T4 at least fourfold without the rule and
+not at all with it. Through the stalls the sample grid keeps time (a window holding
+frames off schedule does not close early, so a clump is not one sample per burst). A bus
+that keeps time (real timing with 1 % loss, bursts) keeps every sample as it is.
 """
 
 from __future__ import annotations
