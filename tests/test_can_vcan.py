@@ -278,6 +278,24 @@ def _dtc_time(table, system: str) -> float:
     return float(t[on][0]) if on.any() else float("nan")
 
 
+def _keeps_time(live, rec) -> str:
+    """Whether the node's grid kept the time of what it received: one sample per Ts of
+    its record's input frames, within 0.1 %, stalls, clumps and dropped frames included.
+    Empty when it did; the reason when it could not be judged (a silence of every input
+    beyond NODE_MAX_GAP anchors the node's grid anew, by design)."""
+    from hybridiag.can import codec as cd
+    from hybridiag.can.node import NODE_MAX_GAP
+
+    t = rec["t"][np.isin(rec["id"], [m.frame_id for m in cd.Codec.default().plant_messages()])]
+    gap = float(np.max(np.abs(np.diff(t)))) if len(t) > 1 else 0.0
+    if gap > NODE_MAX_GAP:
+        return f"an input silence of {gap:.2f} s re-anchored the node's grid"
+    periods = (float(t[-1]) - float(t[0])) / cd.TS
+    # the node closes its last window at quiet bus, which the record's span may not show
+    assert abs((len(live) - 1) - periods) <= 1e-3 * periods + 1, (len(live), periods)
+    return ""
+
+
 def _faithful(info: dict, live, off, n_frames: int) -> str:
     """Why the guest's bus was not the log (empty: it was): frames the guest dropped, or
     stalls of every input beyond the timeout (all tests invalid where replay has them).
@@ -339,6 +357,10 @@ def check_canplayer_drives_into_the_ecu_keep_up_and_end_as_offline_replay(vcan_r
         assert want == fault
         rec = _frames_of(files[f"{system}.rec.log"], tmp_path, "rec.log")
         _equal_but_last(live, _node_on(rec, system))
+        # the grid keeps the received frames' time whatever the guest did to them
+        anchored = _keeps_time(live, rec)
+        if anchored:
+            unjudged.append(f"{system}: {anchored}")
         # a stalled guest may leave the fault unconfirmed (its inputs invalid), never
         # confirm another one
         assert live[f"dtc_{system}"].iloc[-1] in ("", want), (system, info)
