@@ -8,8 +8,9 @@
  *   with the plant's sample time t_k = a - Ts/2 + k Ts. A frame never goes to a window
  *   before the open one (it is then "late").
  * - A window closes when a frame of a later window arrives, or earlier, as soon as every
- *   input message has been received in it (close_early); a frame of that window that
- *   comes after it belongs to the next one.
+ *   input message has been received in it (close_early) unless it holds a frame off its
+ *   schedule (below: a stall's clump closes once, so the grid keeps time); a frame of
+ *   that window that comes after it belongs to the next one.
  * - Grace (grace > 0): a frame up to `grace` after the open window's end still belongs
  *   to it when its message has not been received in it yet (and another has): a burst
  *   spread by the bus, by the senders' jitter or by a logger's pacing stays one sample.
@@ -63,8 +64,10 @@
  *   the message is behind (dt < c/2 and behind >= c/2 before this frame), or, with a
  *   counter, later than the counter allows (dt > (n + 1) c: delayed, not lost). Its
  *   message's signals are then invalid in every sample taken up to sched_hold after
- *   such a frame (the sample that holds the frame included: sched_hold >= Ts), as for
- *   a stale message, and counted (stats.off_schedule_*). Senders with jitter below c/2
+ *   such a frame (the sample that holds the frame included: sched_hold >= Ts), and
+ *   in the samples it closes (taken when it comes: a stall's windows, which hold the
+ *   message's values from before the stall), as for a stale message, and counted
+ *   (stats.off_schedule_*). Senders with jitter below c/2
  *   and frame loss never trigger it (lost frames make the backlog no larger with a
  *   counter, one cycle without); an as-fast-as-possible feed (every frame faster
  *   than its cycle, never behind) neither, except for the frames that catch up a
