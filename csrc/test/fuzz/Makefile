@@ -14,7 +14,7 @@ CFLAGS  := -std=c99 -O2 -g -ffp-contract=off -Wall -Wextra -Werror -I../.. -I..
 SAN     := -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined \
            -fno-sanitize-coverage=trace-cmp
 CORE    := $(wildcard ../../*.c)
-HDRS    := $(wildcard ../../*.h) $(wildcard *.h) ../scenario.h
+HDRS    := $(wildcard ../../*.h) $(wildcard *.h) ../scenario.h ../hd_test_frames.h
 TARGETS := fuzz_step fuzz_sampler fuzz_calib
 BUILD   := build
 BINS    := $(addprefix $(BUILD)/,$(TARGETS))

@@ -1,8 +1,10 @@
 /* libFuzzer target: the CAN decode and the sampler on arbitrary frames.
  *
  * The fuzzer's bytes give a timing (timeout, max_gap, close_early) and a frame stream:
- * times stepping by arbitrary amounts (back, forward, huge, NaN), ids of the default
- * matrix or arbitrary, any DLC, flags and payload. The stream goes through one sampler
+ * times stepping by arbitrary amounts (back, forward, huge, NaN), and frames of the
+ * default matrix (hd_test_frames.h: any raw values, counter and checksum filled in, so
+ * the counters, the schedule rule and alignment see frames they use), those with any
+ * DLC and payload, or arbitrary ids, DLC, flags and payload. The stream goes through one sampler
  * in one call and through a second one in chunks of arbitrary sizes with a small output
  * that fills up. Properties: both give the same samples, bit for bit, and the same
  * counts (chunking never matters); sample times go back only at a restart;
@@ -12,6 +14,7 @@
 #include "fuzz_common.h"
 #include "hd_can_default.h"
 #include "hd_sampler.h"
+#include "hd_test_frames.h"
 
 #define MAX_FRAMES 512
 #define TS 0.0125
@@ -93,21 +96,26 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             if (!isfinite(t)) t = 1000.0;
             t += (double)step * 1e-5;
         }
-        memset(f, 0, sizeof *f);
-        f->t = t;
         if (how & 0x20u) {
-            const hd_can_message *m = &mx->msg[fz_u8(&b) % (uint32_t)mx->n_msg];
-            f->id = (0x18u << 24) | (m->pgn << 8) | fz_u8(&b);
-            f->ext = 1;
-            f->dlc = (how & 0x40u) ? fz_u8(&b) : m->dlc;
+            int32_t mi = (int32_t)(fz_u8(&b) % (uint32_t)mx->n_msg);
+            uint64_t raw;
+            uint8_t cnt = fz_u8(&b);
+            fz_take(&b, &raw, sizeof raw);
+            *f = frame_with(mi, t, raw, cnt, (cnt & 0x10u) != 0u);
+            if (how & 0x40u) { /* the same id, any DLC and payload */
+                f->dlc = fz_u8(&b);
+                fz_take(&b, f->data, 8);
+            }
         } else {
+            memset(f, 0, sizeof *f);
+            f->t = t;
             f->id = fz_u32(&b);
             f->ext = fz_u8(&b);
             f->dlc = fz_u8(&b);
+            fz_take(&b, f->data, 8);
         }
         f->flags = (how & 0x80u) ? fz_u8(&b) : 0u;
         f->channel = 0;
-        fz_take(&b, f->data, 8);
     }
 
     /* A: all frames in one call, an output that holds everything */
