@@ -327,6 +327,9 @@ def run(args: argparse.Namespace) -> int:
     check_output(out, TABLE_SUFFIXES, "--out")
     if args.plot:
         _plot_dir(args.plot)
+    from .nodes.options import warn_timing
+
+    warn_timing(systems, getattr(args, "bus_timing", "none"))
     jobs = plan(systems, cycles, range(args.seed_base, args.seed_base + args.seeds), faults,
                 args.duration, args.plot,
                 None if getattr(args, "bus_timing", "none") == "none" else args.bus_timing)

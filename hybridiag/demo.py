@@ -35,7 +35,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from .can import dm1
     from .nodes.hil import run_hil
-    from .nodes.options import timing_options
+    from .nodes.options import timing_options, warn_timing
     from .plots import plot_test_quantities
 
     try:
@@ -51,6 +51,7 @@ def run(args: argparse.Namespace) -> int:
     tl = Timeline(args.system)
     t0 = time.monotonic()
     mode, kw = timing_options(args)
+    warn_timing([args.system], mode)
     r = run_hil(args.cycle, args.system, [args.fault], args.seed, args.duration, "virtual", None, 0.0,
                 log, out, on_verdicts=tl, bus_timing=mode, timing=kw)
     wall = time.monotonic() - t0

@@ -77,6 +77,7 @@ class SystemSpec:
     path: Path
     machine: str = "dc"          # the electric machine its model is: "dc" (ch. 4-5) or "map" (ch. 6)
     estimates: bool = False      # its tests report an estimate of their fault (est_<sys>_<t>)
+    synchronous: bool = False    # valid on synchronous samples only (not through a real-timing bus)
     sizes: tuple[SizeSpec, ...] = ()  # fault size estimators (size_<sys>_<fault>), FAULTS order
     size_pgn: int | None = None  # first PGN of its size frames (HD_<SYS>_S1 ..)
 
@@ -188,7 +189,7 @@ def load_file(path: Path) -> SystemSpec:
     except (OSError, tomllib.TOMLDecodeError) as e:
         raise InputError(f"{where}: {e}") from None
     unknown = set(d) - {"name", "id", "title", "source", "sensors", "faults", "can_pgn", "tests",
-                        "machine", "estimates", "sizes", "size_pgn"}
+                        "machine", "estimates", "sizes", "size_pgn", "synchronous"}
     if unknown:
         raise InputError(f"{where}: unknown key(s) {', '.join(sorted(unknown))}")
     name = d.get("name")
@@ -214,6 +215,9 @@ def load_file(path: Path) -> SystemSpec:
     estimates = d.get("estimates", False)
     if not isinstance(estimates, bool):
         raise InputError(f"{where}: estimates must be true or false")
+    synchronous = d.get("synchronous", False)
+    if not isinstance(synchronous, bool):
+        raise InputError(f"{where}: synchronous must be true or false")
     test_specs = tuple(_test(t, v if isinstance(v, dict) else {}, faults, where) for t, v in tests.items())
     sizes = _sizes(d.get("sizes", {}), faults, test_specs, where, name)
     size_pgn = d.get("size_pgn")
@@ -221,7 +225,8 @@ def load_file(path: Path) -> SystemSpec:
                   or not 0xFF00 <= size_pgn <= 0xFFFF):
         raise InputError(f"{where}: a system with [sizes] needs size_pgn, a proprietary B PGN 0xFF00..0xFFFF")
     spec = SystemSpec(
-        machine=machine, estimates=estimates, sizes=sizes, size_pgn=size_pgn if sizes else None,
+        machine=machine, estimates=estimates, synchronous=synchronous, sizes=sizes,
+        size_pgn=size_pgn if sizes else None,
         name=name, id=sid, title=str(d.get("title", name)), source=str(d.get("source", "")),
         sensors=_names(d.get("sensors"), DIAG_INPUTS, "sensors", where),
         faults=faults, can_pgn=pgn,

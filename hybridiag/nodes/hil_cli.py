@@ -16,6 +16,7 @@ from .options import (
     check_paths,
     check_realtime,
     timing_options,
+    warn_timing,
 )
 from .rt import add_rt_argument, check_rt
 
@@ -50,6 +51,7 @@ def run(args: argparse.Namespace) -> int:
                       extra={"cycle": args.cycle, "faults": faults, "seed": args.seed,
                              "noise": not args.no_noise})
     mode, kw = timing_options(args)
+    warn_timing([args.system], mode)
     r = run_hil(args.cycle, args.system, args.fault, args.seed, args.duration, interface, channel,
                 args.realtime, args.log, args.out, noise=not args.no_noise, bus=given,
                 ros2=args.frames == "ros2", meta=meta, bus_timing=mode, timing=kw,

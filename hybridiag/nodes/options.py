@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 
 def add_bus_arguments(p: argparse.ArgumentParser) -> None:
@@ -84,6 +85,21 @@ def add_timing_arguments(p: argparse.ArgumentParser) -> None:
                    help="probability that a frame is lost (default 0)")
     g.add_argument("--sender-stop", action="append", default=[], metavar="SENDER@T",
                    help="an ECU that falls silent at T s (engine, tcu, bms, inverter, ems; repeatable)")
+
+
+def warn_timing(systems, mode: str | None, out=None) -> bool:
+    """One line on stderr for each system declared valid on synchronous samples only
+    (``synchronous = true``: ds4) that is about to run on frames with real bus timing."""
+    from ..systems import spec
+
+    if mode != "real":
+        return False
+    bad = [s for s in systems if spec(s).synchronous]
+    for s in bad:
+        print(f"hybridiag: warning: {s} is tuned for and valid on synchronous samples only; with "
+              f"--bus-timing real its tests false-alarm and it isolates no fault (docs/ch6.md); "
+              f"use --bus-timing burst", file=out or sys.stderr)
+    return bool(bad)
 
 
 def timing_options(args: argparse.Namespace) -> tuple[str, dict]:

@@ -12,6 +12,7 @@ from .options import (
     bus_config,
     check_realtime,
     timing_options,
+    warn_timing,
 )
 from .rt import add_rt_argument, check_rt
 
@@ -34,6 +35,9 @@ def run(args: argparse.Namespace) -> int:
     check_realtime(args.realtime)
     check_rt(args.rt_priority)
     mode, kw = timing_options(args)
+    from ..systems import all_specs
+
+    warn_timing([s.name for s in all_specs() if s.machine == (args.machine or "dc")], mode)
     df, frames = simulate_frames(args.cycle, args.fault, args.seed, args.duration, noise=not args.no_noise,
                                  bus_timing=mode, machine=args.machine, **kw)
     bus = open_bus(**bus_config(args))
