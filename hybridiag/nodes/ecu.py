@@ -31,7 +31,7 @@ import numpy as np
 import pandas as pd
 
 from ..can import frames as fr
-from ..can.bus import bus_kind, frame_io
+from ..can.bus import carries_bus_time, frame_io
 from ..can.codec import Codec
 from ..can.j1939 import SA_ECU
 from ..can.node import DEFAULT_DEADLINE, ECU_DELAY, CoreNode, NodeStats
@@ -143,11 +143,13 @@ class EcuRunner:
         self.latencies: list[float] = []   # wall s from a batch's arrival to its verdicts sent
         self.verdict_wall: list[float] = []  # per sample: monotonic wall time its verdict went out
         self.cpu_s = 0.0  # thread CPU time spent on the received frames: node + sending
+        self.loop_cpu_s = 0.0  # thread CPU time of the whole loop (waiting, receiving, recording too)
         # per batch, when a list: (wall when received, after the C node, after sending,
         # samples completed, frames) on the monotonic clock
         self.trace: list[tuple[float, float, float, int, int]] | None = None
         self.error: BaseException | None = None
-        self._virtual = bus_kind(bus) == "virtual"
+        self.ready = threading.Event()  # set when the loop listens
+        self._virtual = carries_bus_time(bus)  # virtual or loopback: frames keep bus time
         self.io = frame_io(bus)
         self.ros2 = False       # --frames ros2: the record's MCAP as ROS 2 can_msgs/Frame
         self.meta: dict | None = None  # provenance for the verdict file
@@ -171,6 +173,14 @@ class EcuRunner:
     def _loop(self) -> None:
         io, node = self.io, self.node
         last_rx = time.monotonic()  # idle since listening began, until a frame comes
+        self.ready.set()
+        loop0 = time.thread_time()
+        try:
+            self._loop_body(io, node, last_rx)
+        finally:
+            self.loop_cpu_s = time.thread_time() - loop0
+
+    def _loop_body(self, io, node, last_rx: float) -> None:
         while not self.stop.is_set():
             frames = io.recv(0.02, self.max_batch)
             if not len(frames):
