@@ -231,6 +231,8 @@ static void test_schedule(const hd_smp_config *base)
         if (on) CHECK(o.valid[k] == all);
     }
     CHECK(o.valid[o.n - 1] == all);
+    /* the grid keeps time through it: the clump closes one window, not one per burst */
+    CHECK(o.n == 200 && o.k[o.n - 1] == 199);
     /* without the cycle times, nothing is checked */
     for (j = 0; j < HD_SMP_MAX_IN; ++j) c.cycle[j] = 0.0;
     CHECK(hd_smp_init(&st, &c, &hd_can_default) == HD_OK);
