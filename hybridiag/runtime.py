@@ -233,6 +233,30 @@ class Diagnoser:
         inp["valid"] = valid
         return inp
 
+    def _pack_block(self, block: np.ndarray, names) -> np.ndarray:
+        """As :meth:`_pack`, from a (samples x columns) float64 block whose columns are
+        ``names``: one pass over the block when its first columns are DIAG_INPUTS in
+        order and hd_input holds them back to back (the sampler's and the core's layout),
+        else column by column. The same records either way."""
+        n = block.shape[0]
+        m = len(DIAG_INPUTS)
+        real = np.dtype(self._real)
+        dense = tuple(names[:m]) == DIAG_INPUTS and block.shape[1] >= m and all(
+            self._in_dtype.fields[x][1] == i * real.itemsize for i, x in enumerate(DIAG_INPUTS))
+        if not dense:
+            return self._pack({x: block[:, i] for i, x in enumerate(names) if x in DIAG_INPUTS}, n)
+        x = block[:, :m]
+        inp = np.zeros(n, dtype=self._in_dtype)
+        raw = inp.view(np.uint8).reshape(n, self._in_dtype.itemsize)
+        ok = np.isfinite(x)
+        with np.errstate(over="ignore", invalid="ignore"):
+            # cast on assignment as _pack does; overflow to inf: the core rejects it
+            raw[:, :m * real.itemsize].view(real)[:] = np.where(ok, x, 0.0)
+        bits = np.zeros((n, 4), dtype=np.uint8)
+        bits[:, :(m + 7) // 8] = np.packbits(ok, axis=1, bitorder="little")
+        inp["valid"] = bits.view("<u4")[:, 0]
+        return inp
+
     def _run_packed(self, inp: np.ndarray) -> np.ndarray:
         n = len(inp)
         out = np.zeros(n, dtype=self._out_dtype)

@@ -194,8 +194,8 @@ def _run_one(log: str, opt: Options, many: bool) -> tuple[str, dict]:
         print(f"replaying standard input (candump -L), {', '.join(systems)}: the verdict "
               "timeline as it happens", flush=True)
     bar = None
-    if opt.progress and not live:
-        from tqdm import tqdm
+    if opt.progress and not live and sys.stderr.isatty():  # tqdm(disable=None) shows
+        from tqdm import tqdm                                # nothing elsewhere: no import
 
         bar = tqdm(unit=" frames", unit_scale=True, desc=os.path.basename(log), leave=False,
                    disable=None, file=sys.stderr)

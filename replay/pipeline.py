@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from hybridiag.can.sampler import DEFAULT_MAX_GAP
+from hybridiag.can.sampler import BLOCK, DEFAULT_MAX_GAP
 from hybridiag.errors import InputError
 from hybridiag.formats.registry import DEFAULT_CHUNK, read_frames
 from hybridiag.formats.report import ReadReport
@@ -120,9 +120,9 @@ class _Segment:
         self.info = info
         self.seg: Segment | None = None
 
-    def run(self, frames: np.ndarray | None) -> Iterator[tuple[Inputs, Verdicts]]:
-        """(inputs, verdicts) of the samples these frames complete (None: end of stream),
-        in batches of bounded size."""
+    def run(self, frames: list[np.ndarray] | None) -> Iterator[tuple[Inputs, Verdicts]]:
+        """(inputs, verdicts) of the samples these frames (pieces in order) complete
+        (None: end of stream), in batches of bounded size."""
         s = self.sampler
         for table in ([s.flush_arrays()] if frames is None else s.feed_arrays(frames)):
             if len(table["t"]):
@@ -142,8 +142,9 @@ class _Segment:
         for c in DIAG_INPUTS:
             cols[c] = table[c] if c in table else np.full(len(t), np.nan)
         inputs = Inputs(cols)
-        # what Diagnoser.run does, with the C inputs packed once for all systems
-        packed = self.diags[0]._pack(cols, len(t))
+        # what Diagnoser.run does, with the C inputs packed once for all systems, from the
+        # sampler's block of slots
+        packed = self.diags[0]._pack_block(table[BLOCK], s.columns)
         verdicts = Verdicts(t, [(d, d._run_packed(packed)) for d in self.diags])
         if self.seg is None:
             self.seg = Segment(float(t[0]), float(t[-1]))
@@ -334,9 +335,12 @@ def _time_outliers(t: np.ndarray, prev: np.ndarray, jumps: np.ndarray, max_gap: 
     return out
 
 
-def _fed(seg: _Segment, frames: np.ndarray):
-    if frames.size:
-        yield from seg.run(frames)
+def _fed(seg: _Segment, frames: np.ndarray | list[np.ndarray]):
+    """Feed frames (an array, or pieces in order) to the segment."""
+    pieces = [frames] if isinstance(frames, np.ndarray) else frames
+    pieces = [p for p in pieces if p.size]
+    if pieces:
+        yield from seg.run(pieces)
 
 
 class _Reorder:
@@ -356,7 +360,10 @@ class _Reorder:
         self.pending: np.ndarray | None = None
         self.run_max = -np.inf
 
-    def push(self, frames: np.ndarray) -> np.ndarray:
+    def push(self, frames: np.ndarray) -> list[np.ndarray]:
+        """The frames now in order, as pieces to feed one after the other (in-order
+        frames are not copied: the held-back tail and the new chunk's head are handed on
+        as they are, where concatenating them copied every frame once more)."""
         t = frames["t"]
         if t[0] >= self.run_max and (t[1:] >= t[:-1]).all():
             late = 0  # the usual case, checked without a running maximum
@@ -366,12 +373,25 @@ class _Reorder:
             late = int(np.count_nonzero(t < rm[:-1]))
             self.run_max = float(rm[-1])
         self.info.reordered += late
-        p = frames if self.pending is None else np.concatenate((self.pending, frames))
-        if late or (self.pending is not None and self.pending.size and t[0] < self.pending["t"][-1]):
-            p = p[np.argsort(p["t"], kind="stable")]
+        pend = self.pending
+        if pend is not None and not pend.size:
+            pend = None
+        hold = float(t[-1]) - self.HOLD_S
+        if not late and (pend is None or t[0] >= pend["t"][-1]):
+            # in order across the edge too: cut in the new frames if the held tail goes
+            # out whole, else in the tail (a chunk shorter than HOLD_S)
+            if pend is None or pend["t"][-1] <= hold:
+                cut = int(np.searchsorted(t, hold, side="right"))
+                self.pending = frames[cut:]
+                return [p for p in (pend, frames[:cut]) if p is not None and p.size]
+            cut = int(np.searchsorted(pend["t"], hold, side="right"))
+            self.pending = np.concatenate((pend[cut:], frames))
+            return [pend[:cut]] if cut else []
+        p = frames if pend is None else np.concatenate((pend, frames))
+        p = p[np.argsort(p["t"], kind="stable")]
         cut = int(np.searchsorted(p["t"], p["t"][-1] - self.HOLD_S, side="right"))
         self.pending = p[cut:]
-        return p[:cut]
+        return [p[:cut]]
 
     def flush(self) -> np.ndarray:
         p = self.pending

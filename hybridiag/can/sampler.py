@@ -47,6 +47,8 @@ DEFAULT_ALIGN_TOL = 1.5 * cd.STAGGER
 # for the alignment's frame before it
 DEFAULT_SCHED_HOLD = 2 * cd.TS
 _MIN_CAP = 1 << 15      # samples the output buffers hold at least
+# key of the (samples x slots) value block in feed_arrays' tables (no signal's name)
+BLOCK = ":block"
 
 
 @dataclass
@@ -140,8 +142,9 @@ class Sampler:
         for p in self._feed_parts(frames):
             yield self._table([p])
 
-    def feed_arrays(self, frames: np.ndarray) -> Iterator[dict[str, np.ndarray]]:
-        """As :meth:`feed_batches`, each batch as the table's columns (no pandas)."""
+    def feed_arrays(self, frames: np.ndarray | list[np.ndarray]) -> Iterator[dict[str, np.ndarray]]:
+        """As :meth:`feed_batches`, each batch as the table's columns (no pandas);
+        ``frames`` may be a list of arrays in time order, fed as one."""
         for p in self._feed_parts(frames):
             yield self._columns([p])
 
@@ -151,20 +154,28 @@ class Sampler:
         self._lib.hd_smp_flush(self._st, self._cfg, self._out)
         return self._columns([self._take()])
 
-    def _feed_parts(self, frames: np.ndarray) -> Iterator[dict[str, np.ndarray]]:
-        f = np.ascontiguousarray(frames, dtype=fr.FRAME_DTYPE)
-        n = len(f)
-        if n == 0:
-            return
-        cf = self._ffi.from_buffer("hd_can_frame[]", f)
-        done = 0
-        while done < n:
-            self._out.n = 0
-            got = self._lib.hd_smp_feed(self._st, self._cfg, self._mx, cf + done, n - done, self._out)
-            if got < 0:  # an empty output could not take one frame's samples: make it larger
-                self._grow(2 * int(self._out.cap))
+    def _feed_parts(self, frames: np.ndarray | list[np.ndarray]) -> Iterator[dict[str, np.ndarray]]:
+        """The samples of a frame array (or of several in order, as if joined: they fill
+        one output batch without being copied together), a batch whenever the output
+        is full."""
+        self._out.n = 0
+        for piece in ([frames] if isinstance(frames, np.ndarray) else frames):
+            f = np.ascontiguousarray(piece, dtype=fr.FRAME_DTYPE)
+            n = len(f)
+            if n == 0:
                 continue
-            done += got
+            cf = self._ffi.from_buffer("hd_can_frame[]", f)
+            done = 0
+            while done < n:
+                got = self._lib.hd_smp_feed(self._st, self._cfg, self._mx, cf + done, n - done, self._out)
+                if got < 0:  # an empty output could not take one frame's samples: make it larger
+                    self._grow(2 * int(self._out.cap))
+                    continue
+                done += got
+                if done < n:  # the output is full: hand it on
+                    yield self._take()
+                    self._out.n = 0
+        if self._out.n:
             yield self._take()
 
     def flush(self) -> pd.DataFrame:
@@ -237,7 +248,9 @@ class Sampler:
     def _table(self, parts: list[dict[str, np.ndarray]]) -> pd.DataFrame:
         import pandas as pd
 
-        return pd.DataFrame(self._columns(parts))
+        data = self._columns(parts)
+        del data[BLOCK]
+        return pd.DataFrame(data)
 
     def _columns(self, parts: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
         """``t``, ``t_close`` and a column per slot (NaN where not valid)."""
@@ -246,6 +259,7 @@ class Sampler:
         if not parts:
             data = {"t": np.zeros(0), "t_close": np.zeros(0)}
             data.update({c: np.zeros(0) for c in self.columns})
+            data[BLOCK] = np.zeros((0, ns))
             return data
         p = parts[0] if len(parts) == 1 else {k: np.concatenate([q[k] for q in parts]) for k in parts[0]}
         value = p["value"][:, :ns]
@@ -254,6 +268,7 @@ class Sampler:
         self._count_stale(p["stale"], p["t"])
         data = {"t": p["t"], "t_close": p["t_close"]}
         data.update({c: value[:, i] for i, c in enumerate(self.columns)})
+        data[BLOCK] = value  # the slots as one (samples x slots) block, for the C inputs
         return data
 
     def _count_stale(self, stale_bits: np.ndarray, t: np.ndarray) -> None:

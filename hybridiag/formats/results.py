@@ -51,13 +51,26 @@ def arrow_of(a: np.ndarray):
 
 
 def arrow_strings(names: list[str], codes: np.ndarray):
-    """``names[codes]`` as an Arrow large_string array (no pandas; see :func:`arrow_of`)."""
+    """``names[codes]`` as an Arrow large_string array, built from its buffers with numpy
+    (no pandas, see :func:`arrow_of`; and no Arrow ``take``, whose import of
+    pyarrow.compute alone costs more than all of a replay's strings)."""
     raw = [x.encode() for x in names]
-    off = np.zeros(len(raw) + 1, dtype=np.int64)
-    off[1:] = np.cumsum([len(x) for x in raw])
-    uniq = pa.Array.from_buffers(pa.large_string(), len(raw),
-                                 [None, pa.py_buffer(off), pa.py_buffer(b"".join(raw))])
-    return uniq.take(arrow_of(np.asarray(codes, dtype=np.int32)))
+    codes = np.asarray(codes, dtype=np.intp)
+    n = codes.size
+    size = np.array([len(x) for x in raw], dtype=np.int64)
+    off = np.zeros(n + 1, dtype=np.int64)
+    if n and size.any():
+        np.cumsum(size[codes], out=off[1:])
+        start = np.zeros(len(raw), dtype=np.int64)
+        start[1:] = np.cumsum(size)[:-1]
+        # byte j of the result is byte (j - off[i]) of names[codes[i]] for its sample i
+        each = size[codes]
+        first = np.repeat(start[codes] - off[:-1], each)
+        data = np.frombuffer(b"".join(raw), dtype=np.uint8)[first + np.arange(int(off[-1]))]
+    else:
+        data = np.zeros(0, dtype=np.uint8)
+    return pa.Array.from_buffers(pa.large_string(), n,
+                                 [None, pa.py_buffer(off), pa.py_buffer(data)])
 
 
 def check_out(path: str) -> str:
@@ -171,7 +184,7 @@ class ResultsWriter:
                     self.path, self._schema, compression="snappy", use_dictionary=strings,
                     write_statistics=["t"],
                 )
-            self._pq.write_table(table.cast(self._schema))
+            self._pq.write_table(self._conform(table))
         elif self.suffix == ".csv":
             # pyarrow's C++ CSV writer: pandas' to_csv takes ~10x longer on long logs
             import pyarrow.csv as pacsv
@@ -181,7 +194,7 @@ class ResultsWriter:
             if self._csv is None:
                 self._schema = table.schema
                 self._csv = pacsv.CSVWriter(self.path, self._schema)
-            self._csv.write_table(table.cast(self._schema))
+            self._csv.write_table(self._conform(table))
         else:
             from .results_mcap import DiagLog, McapOut
 
@@ -201,6 +214,13 @@ class ResultsWriter:
                 if "/signals" not in self._ch:
                     self._ch["/signals"] = self._mcap.channel("/signals", inputs, title="hybridiag.Signals")
                 self._mcap.rows(self._ch["/signals"], inputs, t0=t0_log)
+
+    def _conform(self, table):
+        """The table in the file's schema; cast only when it differs (Table.cast imports
+        pyarrow.compute, a tenth of a replay's CPU, for chunks that already match)."""
+        if table.schema.equals(self._schema, check_metadata=False):
+            return table
+        return table.cast(self._schema)
 
     def _arrow(self, verdicts: pd.DataFrame, real: type | None = None):
         """The verdicts as an Arrow table, column by column (no pandas conversion threads).
