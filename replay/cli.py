@@ -195,7 +195,7 @@ def _run_one(log: str, opt: Options, many: bool) -> tuple[str, dict]:
               "timeline as it happens", flush=True)
     bar = None
     if opt.progress and not live and sys.stderr.isatty():  # tqdm(disable=None) shows
-        from tqdm import tqdm                                # nothing elsewhere: no import
+        from tqdm import tqdm  # nothing elsewhere: no import
 
         bar = tqdm(unit=" frames", unit_scale=True, desc=os.path.basename(log), leave=False,
                    disable=None, file=sys.stderr)
