@@ -262,9 +262,10 @@ class Sampler:
             data[BLOCK] = np.zeros((0, ns))
             return data
         p = parts[0] if len(parts) == 1 else {k: np.concatenate([q[k] for q in parts]) for k in parts[0]}
-        value = p["value"][:, :ns]
-        ok = ((p["valid"][:, None] >> np.arange(ns, dtype=np.uint32)) & 1).astype(bool)
-        value = np.where(ok, value, np.nan)
+        value = p["value"][:, :ns]  # the batch's own copy (_take): made NaN in place
+        bits = np.unpackbits(p["valid"].astype("<u4", copy=False).view(np.uint8).reshape(-1, 4),
+                             axis=1, bitorder="little")[:, :ns]
+        np.copyto(value, np.nan, where=bits == 0)
         self._count_stale(p["stale"], p["t"])
         data = {"t": p["t"], "t_close": p["t_close"]}
         data.update({c: value[:, i] for i, c in enumerate(self.columns)})
