@@ -29,6 +29,10 @@ if TYPE_CHECKING:
 from .registry import RESULT_SUFFIXES, check_output
 
 REAL_PREFIXES = ("r_", "T_", "Tn_")
+# parquet rows per row group (a replay's chunks are ~20 000 samples): parquet's cost per
+# column chunk made 20 000-row groups take ~1.4x the time of 100 000-row ones; held
+# until written, ~0.1 GB with all five systems
+ROW_GROUP_ROWS = 100_000
 
 _ARROW_TYPES = {np.dtype(k): v for k, v in (
     (np.float32, pa.float32()), (np.float64, pa.float64()), (np.int8, pa.int8()),
@@ -162,6 +166,8 @@ class ResultsWriter:
         self._ch: dict[str, int] = {}
         self._schema = None
         self._log = None
+        self._rows: list = []  # parquet: tables held for the next row group
+        self._n_rows = 0
 
     def write(self, inputs: pd.DataFrame | None, verdicts: pd.DataFrame, t0_log: float = 0.0) -> None:
         if self.meta and "units" not in self.meta:
@@ -184,7 +190,10 @@ class ResultsWriter:
                     self.path, self._schema, compression="snappy", use_dictionary=strings,
                     write_statistics=["t"],
                 )
-            self._pq.write_table(self._conform(table))
+            self._rows.append(self._conform(table))
+            self._n_rows += table.num_rows
+            if self._n_rows >= ROW_GROUP_ROWS:
+                self._write_rows()
         elif self.suffix == ".csv":
             # pyarrow's C++ CSV writer: pandas' to_csv takes ~10x longer on long logs
             import pyarrow.csv as pacsv
@@ -215,6 +224,13 @@ class ResultsWriter:
                     self._ch["/signals"] = self._mcap.channel("/signals", inputs, title="hybridiag.Signals")
                 self._mcap.rows(self._ch["/signals"], inputs, t0=t0_log)
 
+    def _write_rows(self) -> None:
+        """The held tables as one row group (their chunks are not joined: no copy)."""
+        if self._rows:
+            table = self._rows[0] if len(self._rows) == 1 else pa.concat_tables(self._rows)
+            self._pq.write_table(table, row_group_size=max(table.num_rows, 1))
+        self._rows, self._n_rows = [], 0
+
     def _conform(self, table):
         """The table in the file's schema; cast only when it differs (Table.cast imports
         pyarrow.compute, a tenth of a replay's CPU, for chunks that already match)."""
@@ -243,6 +259,8 @@ class ResultsWriter:
         return pa.table(cols)
 
     def close(self) -> None:
+        if self._pq is not None:
+            self._write_rows()
         pq, csv, mc = self._pq, self._csv, self._mcap
         self._pq = self._csv = self._mcap = None
         if pq is not None:
