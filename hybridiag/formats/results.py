@@ -29,6 +29,10 @@ if TYPE_CHECKING:
 from .registry import RESULT_SUFFIXES, check_output
 
 REAL_PREFIXES = ("r_", "T_", "Tn_")
+# parquet rows per row group (a replay's chunks are ~20 000 samples): parquet's cost per
+# column chunk made 20 000-row groups take ~1.4x the time of 100 000-row ones; held
+# until written, ~0.1 GB with all five systems
+ROW_GROUP_ROWS = 100_000
 
 _ARROW_TYPES = {np.dtype(k): v for k, v in (
     (np.float32, pa.float32()), (np.float64, pa.float64()), (np.int8, pa.int8()),
@@ -51,13 +55,26 @@ def arrow_of(a: np.ndarray):
 
 
 def arrow_strings(names: list[str], codes: np.ndarray):
-    """``names[codes]`` as an Arrow large_string array (no pandas; see :func:`arrow_of`)."""
+    """``names[codes]`` as an Arrow large_string array, built from its buffers with numpy
+    (no pandas, see :func:`arrow_of`; and no Arrow ``take``, whose import of
+    pyarrow.compute alone costs more than all of a replay's strings)."""
     raw = [x.encode() for x in names]
-    off = np.zeros(len(raw) + 1, dtype=np.int64)
-    off[1:] = np.cumsum([len(x) for x in raw])
-    uniq = pa.Array.from_buffers(pa.large_string(), len(raw),
-                                 [None, pa.py_buffer(off), pa.py_buffer(b"".join(raw))])
-    return uniq.take(arrow_of(np.asarray(codes, dtype=np.int32)))
+    codes = np.asarray(codes, dtype=np.intp)
+    n = codes.size
+    size = np.array([len(x) for x in raw], dtype=np.int64)
+    off = np.zeros(n + 1, dtype=np.int64)
+    if n and size.any():
+        np.cumsum(size[codes], out=off[1:])
+        start = np.zeros(len(raw), dtype=np.int64)
+        start[1:] = np.cumsum(size)[:-1]
+        # byte j of the result is byte (j - off[i]) of names[codes[i]] for its sample i
+        each = size[codes]
+        first = np.repeat(start[codes] - off[:-1], each)
+        data = np.frombuffer(b"".join(raw), dtype=np.uint8)[first + np.arange(int(off[-1]))]
+    else:
+        data = np.zeros(0, dtype=np.uint8)
+    return pa.Array.from_buffers(pa.large_string(), n,
+                                 [None, pa.py_buffer(off), pa.py_buffer(data)])
 
 
 def check_out(path: str) -> str:
@@ -149,6 +166,8 @@ class ResultsWriter:
         self._ch: dict[str, int] = {}
         self._schema = None
         self._log = None
+        self._rows: list = []  # parquet: tables held for the next row group
+        self._n_rows = 0
 
     def write(self, inputs: pd.DataFrame | None, verdicts: pd.DataFrame, t0_log: float = 0.0) -> None:
         if self.meta and "units" not in self.meta:
@@ -171,7 +190,10 @@ class ResultsWriter:
                     self.path, self._schema, compression="snappy", use_dictionary=strings,
                     write_statistics=["t"],
                 )
-            self._pq.write_table(table.cast(self._schema))
+            self._rows.append(self._conform(table))
+            self._n_rows += table.num_rows
+            if self._n_rows >= ROW_GROUP_ROWS:
+                self._write_rows()
         elif self.suffix == ".csv":
             # pyarrow's C++ CSV writer: pandas' to_csv takes ~10x longer on long logs
             import pyarrow.csv as pacsv
@@ -181,7 +203,7 @@ class ResultsWriter:
             if self._csv is None:
                 self._schema = table.schema
                 self._csv = pacsv.CSVWriter(self.path, self._schema)
-            self._csv.write_table(table.cast(self._schema))
+            self._csv.write_table(self._conform(table))
         else:
             from .results_mcap import DiagLog, McapOut
 
@@ -201,6 +223,20 @@ class ResultsWriter:
                 if "/signals" not in self._ch:
                     self._ch["/signals"] = self._mcap.channel("/signals", inputs, title="hybridiag.Signals")
                 self._mcap.rows(self._ch["/signals"], inputs, t0=t0_log)
+
+    def _write_rows(self) -> None:
+        """The held tables as one row group (their chunks are not joined: no copy)."""
+        if self._rows:
+            table = self._rows[0] if len(self._rows) == 1 else pa.concat_tables(self._rows)
+            self._pq.write_table(table, row_group_size=max(table.num_rows, 1))
+        self._rows, self._n_rows = [], 0
+
+    def _conform(self, table):
+        """The table in the file's schema; cast only when it differs (Table.cast imports
+        pyarrow.compute, a tenth of a replay's CPU, for chunks that already match)."""
+        if table.schema.equals(self._schema, check_metadata=False):
+            return table
+        return table.cast(self._schema)
 
     def _arrow(self, verdicts: pd.DataFrame, real: type | None = None):
         """The verdicts as an Arrow table, column by column (no pandas conversion threads).
@@ -223,6 +259,8 @@ class ResultsWriter:
         return pa.table(cols)
 
     def close(self) -> None:
+        if self._pq is not None:
+            self._write_rows()
         pq, csv, mc = self._pq, self._csv, self._mcap
         self._pq = self._csv = self._mcap = None
         if pq is not None:
