@@ -50,7 +50,7 @@ def jobs(a):
     from hybridiag.campaign import plan
 
     faults = a.faults.split(",") if a.faults else None
-    return plan(SYSTEMS, a.cycles.split(","), parse_seeds(a.seeds), faults, a.duration)
+    return plan(a.systems.split(","), a.cycles.split(","), parse_seeds(a.seeds), faults, a.duration)
 
 
 def path_of(job, mode: str) -> Path:
@@ -134,6 +134,7 @@ def check(job) -> None:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("what", choices=("simulate", "diagnose"))
+    ap.add_argument("--systems", default=",".join(SYSTEMS))
     ap.add_argument("--seeds", default="0-9")
     ap.add_argument("--cycles", default="ftp75,highway")
     ap.add_argument("--faults", default=None, help="only these faults, e.g. none")
