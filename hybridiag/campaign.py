@@ -6,8 +6,8 @@ campaign costs one simulation per drive, not one per system.
 
 Row semantics (issue 3; times in seconds after the onset):
 - ``detected``: some test alarms at or after the onset;
-- ``isolated``: ``dtc_<sys>`` confirms exactly the injected fault and never another
-  (for a fault-free run: it never confirms anything);
+- ``isolated``: ``dtc_<sys>`` confirms exactly the injected fault, at or after the onset,
+  and never another (for a fault-free run: it never confirms anything);
 - ``diagnosis``: ``dtc_<sys>`` at the end of the drive;
 - ``false_alarms``: alarm onsets (rising edges, any test) before the onset, or all of
   them in a fault-free run;
@@ -143,12 +143,13 @@ def evaluate(verdicts: pd.DataFrame, system: str, fault: str, t0: float,
         row["detected"] = True
         row["t_detect"] = float(first_alarm - t0)
     if confirmed == {fault}:
-        row["isolated"] = True
         named = np.flatnonzero(np.char.find(dtc.astype(str), fault) >= 0)
         # dtc entries are '|'-joined names; make sure we matched a whole name
         for i in named:
             if fault in dtc[i].split("|"):
-                row["t_isolate"] = float(t[i] - t0)
+                # a DTC confirmed before the onset is a false one, not an isolation
+                row["isolated"] = bool(t[i] >= t0)
+                row["t_isolate"] = float(t[i] - t0) if t[i] >= t0 else math.nan
                 break
     return row
 

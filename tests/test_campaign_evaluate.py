@@ -48,3 +48,10 @@ def test_fault_free_counts_every_alarm_onset():
     row = evaluate(v, "dsx", "none", 400.0, SIG)
     assert row["false_alarms"] == 3 and row["detected"]
     assert row["isolated"]  # nothing confirmed
+
+
+def test_a_dtc_confirmed_before_the_onset_is_no_isolation():
+    v = verdicts([1, 1, 1, 1, 1, 1], [0, 0, 0, 0, 0, 0], ["", "f_a", "f_a", "f_a", "f_a", "f_a"])
+    row = evaluate(v, "dsx", "f_a", 3.0, SIG)
+    assert row["detected"] and not row["isolated"] and math.isnan(row["t_isolate"])
+    assert row["false_alarms"] == 1 and row["diagnosis"] == "f_a"
