@@ -94,20 +94,52 @@ class Verdicts:
         self._blocks: dict[tuple[int, str], np.ndarray] = {}
         self._frame = None
 
+    def _rows(self, d, out) -> np.ndarray | None:
+        """The records as (4-byte words x samples), each word of every record one
+        contiguous row: one transposing pass, after which every field is read from its
+        rows (a strided read per field streamed all the records once per field). None
+        when a field is not made of 4-byte words (a double-precision core)."""
+        key = (id(d), ":rows")
+        if key not in self._blocks:
+            dt = out.dtype
+            ok = dt.itemsize % 4 == 0 and all(
+                (f[0].base if f[0].subdtype else f[0]).itemsize == 4 and f[1] % 4 == 0
+                for f in (dt.fields[x] for x in dt.names))
+            self._blocks[key] = np.ascontiguousarray(
+                out.view(np.uint32).reshape(len(out), dt.itemsize // 4).T) if ok else None
+        return self._blocks[key]
+
+    def _field(self, d, out, q: str, width: int = 1) -> np.ndarray:
+        """Field q of every record: (width x samples) rows, or the samples for width 1."""
+        rows = self._rows(d, out)
+        f = out.dtype.fields[q]
+        if rows is None:
+            x = out[q]
+            return np.ascontiguousarray(x[:, :width].T) if f[0].subdtype else x
+        w = f[1] // 4
+        if not f[0].subdtype:
+            return rows[w].view(f[0])
+        return rows[w:w + width].view(f[0].base)
+
     def _block(self, q: str, d, out) -> np.ndarray:
-        """One quantity of one system as (tests x samples), each test's row contiguous:
-        one transposing pass over the records instead of a strided gather per column."""
+        """One quantity of one system as (tests x samples), each test's row contiguous
+        (read from the records' rows, see :meth:`_rows`)."""
         key = (id(d), q)
         b = self._blocks.get(key)
         if b is None:
             m = d._n
-            if q == "size":
-                b = d._size_block(out)  # float64, NaN where the core has no estimate
+            if q == "size":  # float64, NaN where the core has no estimate (Diagnoser._size_block)
+                nf = out.dtype.fields["size"][0].shape[0]
+                size, ok = self._field(d, out, "size", nf), self._field(d, out, "size_ok")
+                b = np.empty((len(d._size_bits), len(out)), dtype=np.float64)
+                for k, j in enumerate(d._size_bits):
+                    bit = (ok >> np.uint32(j)) & np.uint32(1)
+                    b[k] = np.where(bit != 0, size[j].astype(np.float64), np.nan)
             elif q in ("valid", "alarm"):
-                bits = out[q]
+                bits = self._field(d, out, q)
                 b = ((bits[None, :] >> np.arange(m, dtype=np.uint32)[:, None]) & np.uint32(1)).astype(bool)
             else:
-                b = np.ascontiguousarray(out[q][:, :m].T)
+                b = self._field(d, out, q, m)
             self._blocks[key] = b
         return b
 
@@ -151,7 +183,8 @@ class Verdicts:
         got = self._names.get(name)
         if got is None:
             q, d, out = self._cols[name]
-            masks, status = (out["diag"], out["diag_status"]) if q == "diag" else (out["dtc"], None)
+            masks, status = ((self._field(d, out, "diag"), self._field(d, out, "diag_status"))
+                             if q == "diag" else (self._field(d, out, "dtc"), None))
             keys, lengths = d._name_runs(masks, status)
             uniq, code = np.unique(keys, return_inverse=True)
             names = [d._fault_names(int(k) // 4, int(k) % 4) for k in uniq]
