@@ -46,4 +46,7 @@ def test_a_fault_moves_the_test_whose_mso_holds_it(fault, moved, kept):
         return np.nanmax(np.abs(r))
 
     assert peak(v, moved) > 2.5 * peak(free, moved)
-    assert peak(v, kept) == pytest.approx(peak(free, kept), abs=0.02)
+    # the fault must not raise the other test: the drive itself changes a little with the
+    # fault (other valid stretches above v_min, other re-initialisation errors (5.14)),
+    # so its peak may move down, never up by more than noise-free rounding
+    assert peak(v, kept) <= peak(free, kept) + 0.02
