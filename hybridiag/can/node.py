@@ -60,7 +60,7 @@ class CoreNode:
 
     def __init__(self, system: str, codec: cd.Codec | None = None, sa: int = SA_ECU,
                  timeout: float | None = None, calib=None, deadline: float = DEFAULT_DEADLINE,
-                 max_gap: float = NODE_MAX_GAP):
+                 max_gap: float = NODE_MAX_GAP, schedule: bool = True):
         from .._core import load_core
         from ..errors import InputError
 
@@ -73,7 +73,9 @@ class CoreNode:
         self.out_msgs = self.codec.diag_messages(system)
         if not self.out_msgs:
             raise InputError(f"the DBC has no diagnosis frames for {system}")
-        self.sampler = Sampler(self.codec, timeout=self.timeout, max_gap=max_gap)
+        # schedule=False: no sender schedule to check (csrc/hd_sampler.h "Schedule"), as in
+        # a lockstep HIL whose plant sends each window when the last one's verdicts came
+        self.sampler = Sampler(self.codec, timeout=self.timeout, max_gap=max_gap, schedule=schedule)
         self._mx = self.sampler._mx  # one matrix for both
         rows = matrix.rows(self.codec)
         index = {r.name: i for i, r in enumerate(rows)}

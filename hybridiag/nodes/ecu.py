@@ -58,7 +58,7 @@ class EcuNode:
 
     def __init__(self, system: str, diagnoser=None, codec: Codec | None = None,
                  sa: int = SA_ECU, timeout: float | None = None, keep_verdicts: bool = True,
-                 deadline: float = DEFAULT_DEADLINE):
+                 deadline: float = DEFAULT_DEADLINE, schedule: bool = True):
         if diagnoser is None:
             from .. import Diagnoser
 
@@ -69,7 +69,7 @@ class EcuNode:
         self.diag = diagnoser
         self.codec = codec or Codec.default()
         self.core = CoreNode(system, self.codec, sa=sa, timeout=timeout, calib=diagnoser._cal,
-                             deadline=deadline)
+                             deadline=deadline, schedule=schedule)
         self.sampler = self.core.sampler
         self.sa = sa
         self.out_msgs = self.core.out_msgs

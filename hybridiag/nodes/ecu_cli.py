@@ -27,6 +27,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="stop once no frame has come for S seconds, counted from the start too "
                         "(default: run until stopped)")
     add_rt_argument(p)
+    p.add_argument("--no-schedule", action="store_true",
+                   help="do not check the input frames against their DBC cycle times (for a lockstep "
+                        "plant, `hybridiag plant --realtime 0`, whose frames keep no sender schedule)")
     p.add_argument("-q", "--quiet", action="store_true", help="no summary line at the end")
 
 
@@ -46,7 +49,7 @@ def run(args: argparse.Namespace) -> int:
         in_range(args.idle_stop, "--idle-stop", 0.0, 1e6, lo_open=True, unit="s")
     check_rt(args.rt_priority)
     given = bus_config(args)
-    node = EcuNode(args.system, timeout=args.timeout)
+    node = EcuNode(args.system, timeout=args.timeout, schedule=not args.no_schedule)
     bus = open_bus(**given)
     stop = threading.Event()
 

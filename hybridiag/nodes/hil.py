@@ -110,7 +110,12 @@ def run_hil(cycle: str = "ftp75", system: str = "ds1", faults=(), seed: int = 0,
     machine = machine or spec(system).machine  # ds4's model is the map machine
     df, frames = simulate_frames(cycle, faults, seed, duration, noise=noise, codec=codec,
                                  bus_timing=bus_timing, machine=machine, **(timing or {}))
-    node = EcuNode(system, codec=codec)
+    # lockstep (realtime 0) on a real interface: the plant sends each window as soon as the
+    # ECU answered the last, and the receiving kernel stamps the frames, so they keep no
+    # sender's schedule; the sampler's schedule rule would hold every window open for the
+    # next one's frames, which the plant sends only after this window's verdicts
+    lockstep_real = not realtime and interface != "virtual"
+    node = EcuNode(system, codec=codec, schedule=not lockstep_real)
     node.on_verdicts = on_verdicts
     if plant_process and interface != "virtual":
         raise HybridiagError("plant_process: only on the virtual bus (a real interface has its own)")
