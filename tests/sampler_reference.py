@@ -281,11 +281,8 @@ class Sampler:
                 return k
             k = np.maximum.accumulate(k + shift)
 
-    def _per_message(self, dec: cd.Decoded, use: np.ndarray, j: np.ndarray, k: np.ndarray,
-                     t: np.ndarray, nonempty: set[int]
-                     ) -> dict[int, tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]]:
-        """Per input message: (window, time, values) of its used frames; counts lost frames."""
-        out = {}
+    def _used_frames(self, dec: cd.Decoded, use: np.ndarray):
+        """Per input message with frames: (message, positions of its frames in ``use``)."""
         pos_in_use = np.full(len(dec.status), -1, dtype=np.int64)
         pos_in_use[use] = np.arange(len(use))
         for m in self.inputs:
@@ -293,7 +290,14 @@ class Sampler:
             if p is None or len(p) == 0:
                 continue
             q = pos_in_use[p]
-            q = q[q >= 0]
+            yield m, q[q >= 0]
+
+    def _per_message(self, dec: cd.Decoded, use: np.ndarray, j: np.ndarray, k: np.ndarray,
+                     t: np.ndarray, nonempty: set[int]
+                     ) -> dict[int, tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]]:
+        """Per input message: (window, time, values) of its used frames; counts lost frames."""
+        out = {}
+        for m, q in self._used_frames(dec, use):
             vals = {name: v for name, v in dec.values[m.index].items()}
             out[m.index] = (k[q], t[q], vals)
             self.stats.received[m.name] += len(q)
@@ -342,14 +346,7 @@ class Sampler:
         """Per used frame: off its message's schedule, were the frames in windows k (no
         state changes)."""
         off = np.zeros(len(use), dtype=bool)
-        pos_in_use = np.full(len(dec.status), -1, dtype=np.int64)
-        pos_in_use[use] = np.arange(len(use))
-        for m in self.inputs:
-            p = dec.pos.get(m.index)
-            if p is None or len(p) == 0:
-                continue
-            q = pos_in_use[p]
-            q = q[q >= 0]
+        for m, q in self._used_frames(dec, use):
             _, _, nsched = self._steps(m, dec, k[q])
             off[q] = self._schedule(m, k[q], t[q], nsched, m.index in self.last_msg_k, commit=False)[3]
         return off

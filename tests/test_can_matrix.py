@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import numpy as np
 import pytest
+from tool_modules import load_tool
 
 from hybridiag import _hdcore
 from hybridiag.can import codec as cd
@@ -18,10 +18,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def test_generated_can_table_is_up_to_date(tmp_path):
-    spec = importlib.util.spec_from_file_location("gen_can", ROOT / "tools" / "gen_can.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    for f in mod.generate(tmp_path):
+    for f in load_tool("gen_can").generate(tmp_path):
         assert f.read_text() == (ROOT / "csrc" / f.name).read_text(), \
             f"csrc/{f.name} is stale: run tools/gen_can.py"
 

@@ -6,13 +6,13 @@ through the Diagnoser, next to the package's systems, and gets its CAN frames.""
 
 from __future__ import annotations
 
-import importlib.util
 import shutil
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
+from tool_modules import load_tool
 
 from hybridiag import Diagnoser, systems
 from hybridiag._build_core import build
@@ -27,10 +27,7 @@ NU, J = 1.0, 10.0
 
 
 def _tool(name: str):
-    spec = importlib.util.spec_from_file_location(name, ROOT / "tools" / f"{name}.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_tool(name)
 
 
 @pytest.fixture(scope="module")

@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-import importlib.util
 import math
 from pathlib import Path
+
+from tool_modules import load_tool
 
 import hybridiag
 from hybridiag import params, systems
@@ -13,10 +14,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def _gen():
-    spec = importlib.util.spec_from_file_location("gen_calib", ROOT / "tools" / "gen_calib.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_tool("gen_calib")
 
 
 def test_generated_calibration_is_up_to_date(tmp_path):

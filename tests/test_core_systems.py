@@ -3,10 +3,10 @@ declarations, the compiled core reports them, and a bad declaration is a one-lin
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import pytest
+from tool_modules import load_tool
 
 from hybridiag import InputError, systems
 from hybridiag._core import load_core
@@ -18,10 +18,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def _gen():
-    spec = importlib.util.spec_from_file_location("gen_systems", ROOT / "tools" / "gen_systems.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_tool("gen_systems")
 
 
 def test_generated_tables_are_up_to_date(tmp_path):

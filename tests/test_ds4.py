@@ -1,7 +1,6 @@
 """Chapter 6: the map-based PMSM (sim/pmsm.py), its loss map, and Diagnosis system 4
 (csrc/hd_ekf.c, hd_ds4.c) through Python."""
 
-import importlib.util
 import math
 from pathlib import Path
 
@@ -10,6 +9,7 @@ import pytest
 from hybridiag.sim import simulate
 from hybridiag.sim.machines import make_machine, with_machine
 from hybridiag.sim.pmsm import PMSMMap, load_map
+from tool_modules import load_tool
 
 from hybridiag.errors import InputError
 from hybridiag.observers import diagnose_ds4, run_observers
@@ -21,10 +21,7 @@ EM = P["em_map"]
 
 
 def _tool(name):
-    spec = importlib.util.spec_from_file_location(name, ROOT / "tools" / f"{name}.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_tool(name)
 
 
 def test_map_file_is_what_the_generator_makes():

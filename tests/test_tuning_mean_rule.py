@@ -9,30 +9,21 @@ saw: through the bus with the timing its origin names (tune_cusum --bus-timing),
 the plant's own samples.
 """
 
-import importlib.util
 import re
-from pathlib import Path
 
 import numpy as np
 import pytest
 from hybridiag.sim import simulate
+from tool_modules import load_tool
 
 from hybridiag import params
 from hybridiag.runtime import Diagnoser
 from hybridiag.systems import SYSTEMS
 
-ROOT = Path(__file__).resolve().parent.parent
 P = params.load()
 
 
-def _tuner():
-    spec = importlib.util.spec_from_file_location("tune_cusum", ROOT / "tools" / "tune_cusum.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-TUNER = _tuner()
+TUNER = load_tool("tune_cusum")
 RAW = params.load_raw()  # with origins
 TUNED = [(s, t) for s in SYSTEMS for t, v in RAW["diagnosis"].get(s, {}).items()
          if isinstance(v, dict) and "tune_cusum" in str(v.get("origin", ""))]

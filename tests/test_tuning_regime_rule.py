@@ -11,32 +11,23 @@ CUSUM updates below v_min. A 1 m/s creep (not a tuning drive) shows what the val
 keeps out: without it DS3 T3's mean |r| there is above nu and it alarms.
 """
 
-import importlib.util
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 from hybridiag.sim import simulate
+from tool_modules import load_tool
 
 from hybridiag import params
 from hybridiag.runtime import Diagnoser
 
-ROOT = Path(__file__).resolve().parent.parent
 P = params.load()
 TS = float(P["timing"]["Ts"])
 HOLDOFF_N = int(round(float(P["diagnosis"]["cusum_holdoff"]) / TS))
 MIN_BIN_N = int(round(20.0 / TS))
 
 
-def _tuner():
-    spec = importlib.util.spec_from_file_location("tune_cusum", ROOT / "tools" / "tune_cusum.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-TUNER = _tuner()
+TUNER = load_tool("tune_cusum")
 SYSTEMS = ("ds1", "ds2", "ds3")
 V_MIN = {s: TUNER.shipped_v_min(s) for s in SYSTEMS}
 
