@@ -376,10 +376,12 @@ void hd_step(hd_state *st, const hd_input *in, hd_output *out)
     run_tests(st, &c, out);
 }
 
-int32_t hd_step_all(hd_state *const st[], int32_t n, const hd_input *in, hd_output out[])
+/* The states of hd_step_all / hd_run_all: HD_OK, or HD_ERR_ARG for NULL pointers, n out
+ * of 1 .. HD_N_SYSTEMS or calibrations that differ. */
+static int32_t check_all(hd_state *const st[], int32_t n)
 {
     int32_t i, rc = HD_OK;
-    if (st == NULL || in == NULL || out == NULL || n < 1 || n > HD_N_SYSTEMS) {
+    if (st == NULL || n < 1 || n > HD_N_SYSTEMS) {
         rc = HD_ERR_ARG;
     } else {
         for (i = 0; i < n; i++) {
@@ -388,21 +390,127 @@ int32_t hd_step_all(hd_state *const st[], int32_t n, const hd_input *in, hd_outp
             }
         }
     }
-    if (rc == HD_OK) {
-        hd_ctx c;
-        hd_memo memo; /* sin(alpha), T_e: the same for every system at this sample */
-        memo.sin_ok = false;
-        memo.T_e_ok = false;
-        memo.sz_ts = NULL;
-        c.memo = &memo;
-        load_inputs(st[0], in, &c);
-        front_end(st[0], &c);
-        for (i = 0; i < n; i++) {
-            if (i > 0) {
-                st[i]->front = st[0]->front; /* as if it had computed its own front end */
-            }
-            run_tests(st[i], &c, &out[i]);
+    return rc;
+}
+
+/* One sample of every system: the front end once, in st[0], then each system's tests;
+ * the verdict of st[i] goes to out[i][k]. */
+static void step_all(hd_state *const st[], int32_t n, const hd_input *in, hd_output *const out[], int32_t k)
+{
+    int32_t i;
+    hd_ctx c;
+    hd_memo memo; /* sin(alpha), T_e: the same for every system at this sample */
+    memo.sin_ok = false;
+    memo.T_e_ok = false;
+    memo.sz_ts = NULL;
+    c.memo = &memo;
+    load_inputs(st[0], in, &c);
+    front_end(st[0], &c);
+    for (i = 0; i < n; i++) {
+        if (i > 0) {
+            st[i]->front = st[0]->front; /* as if it had computed its own front end */
         }
+        run_tests(st[i], &c, &out[i][k]);
+    }
+}
+
+int32_t hd_step_all(hd_state *const st[], int32_t n, const hd_input *in, hd_output out[])
+{
+    int32_t i, rc = check_all(st, n);
+    if (in == NULL || out == NULL) {
+        rc = HD_ERR_ARG;
+    }
+    if (rc == HD_OK) {
+        hd_output *o[HD_N_SYSTEMS];
+        for (i = 0; i < n; i++) {
+            o[i] = &out[i];
+        }
+        step_all(st, n, in, o, 0);
+    }
+    return rc;
+}
+
+int32_t hd_run_all(hd_state *const st[], int32_t n_sys, const hd_input *in, hd_output *const out[], int32_t n)
+{
+    int32_t i, k, rc = check_all(st, n_sys);
+    if (in == NULL || out == NULL || n < 0) {
+        rc = HD_ERR_ARG;
+    } else if (rc == HD_OK) {
+        for (i = 0; i < n_sys; i++) {
+            if (out[i] == NULL) {
+                rc = HD_ERR_ARG;
+            }
+        }
+    } else {
+        /* rc says why */
+    }
+    if (rc == HD_OK) {
+        for (k = 0; k < n; k++) {
+            step_all(st, n_sys, &in[k], out, k);
+        }
+        rc = n;
+    }
+    return rc;
+}
+
+/* One row of n values per quantity (hd_runtime.h hd_run_all_columns). */
+static void put_real(hd_real *rows, size_t *row, size_t n, size_t k, hd_real v)
+{
+    rows[*row * n + k] = v;
+    *row += 1u;
+}
+
+static void put_word(uint32_t *rows, size_t *row, size_t n, size_t k, uint32_t v)
+{
+    rows[*row * n + k] = v;
+    *row += 1u;
+}
+
+int32_t hd_run_all_columns(hd_state *const st[], int32_t n_sys, const hd_input *in, int32_t n, hd_real *reals,
+                           uint32_t *words)
+{
+    int32_t i, j, k, rc = check_all(st, n_sys);
+    if (in == NULL || reals == NULL || words == NULL || n < 0) {
+        rc = HD_ERR_ARG;
+    }
+    if (rc == HD_OK) {
+        const size_t nn = (size_t)n;
+        hd_output o[HD_N_SYSTEMS];
+        hd_output *op[HD_N_SYSTEMS];
+        for (i = 0; i < n_sys; i++) {
+            op[i] = &o[i];
+        }
+        for (k = 0; k < n; k++) {
+            const size_t kk = (size_t)k;
+            size_t rr = 0u, rw = 0u;
+            step_all(st, n_sys, &in[k], op, 0);
+            for (i = 0; i < n_sys; i++) {
+                const hd_output *v = &o[i];
+                const int32_t m = st[i]->sys->n_tests;
+                for (j = 0; j < m; j++) {
+                    put_real(reals, &rr, nn, kk, v->r[j]);
+                }
+                for (j = 0; j < m; j++) {
+                    put_real(reals, &rr, nn, kk, v->T[j]);
+                }
+                for (j = 0; j < m; j++) {
+                    put_real(reals, &rr, nn, kk, v->Tn[j]);
+                }
+                for (j = 0; j < m; j++) {
+                    put_real(reals, &rr, nn, kk, v->est[j]);
+                }
+                for (j = 0; j < HD_N_FAULTS; j++) {
+                    put_real(reals, &rr, nn, kk, v->size[j]);
+                }
+                put_word(words, &rw, nn, kk, v->valid);
+                put_word(words, &rw, nn, kk, v->alarm);
+                put_word(words, &rw, nn, kk, v->diag);
+                put_word(words, &rw, nn, kk, (uint32_t)v->diag_status);
+                put_word(words, &rw, nn, kk, v->dtc);
+                put_word(words, &rw, nn, kk, v->size_ok);
+            }
+        }
+        rc = n;
     }
     return rc;
 }

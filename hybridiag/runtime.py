@@ -80,7 +80,10 @@ class Diagnoser:
         self.system = system
         self.precision = "double" if ffi.sizeof("hd_real") == 8 else "float"
         self._st = ffi.new("hd_state *")
-        self._cal = build(ffi, lib, sid - 1, calib)  # kept alive with self
+        # the default calibration is the library's own const struct, shared by every
+        # Diagnoser without overrides (systems stepped together need one, hd_step_all);
+        # overrides go into a copy kept alive with self
+        self._cal = lib.hd_calib_default_ptr() if not calib else build(ffi, lib, sid - 1, calib)
         rc = lib.hd_init(self._st, self._cal, sid)
         if rc == lib.HD_ERR_CALIB:
             raise InputError(f"calibration out of its ranges (csrc/hd_calib.h) for {system}")
@@ -269,6 +272,56 @@ class Diagnoser:
             if rc != n:
                 raise HybridiagError(f"hd_run failed (code {rc})")
         return out
+
+    @staticmethod
+    def _run_all(diags: list[Diagnoser], inp: np.ndarray) -> list[np.ndarray]:
+        """The records of :meth:`_run_packed` of each of ``diags`` on the same inputs, by
+        one ``hd_run_all`` (the front end computed once per sample for all of them) when
+        they share core and calibration, else each by its own ``hd_run``: the same
+        records either way. Only for Diagnosers made together and only ever stepped
+        together (the front end of the first stands for all)."""
+        d0 = diags[0]
+        ffi, lib = d0._ffi, d0._lib
+        n = len(inp)
+        if len(diags) == 1 or n == 0 or len(diags) > int(lib.HD_N_SYSTEMS) or any(
+                d._lib is not lib or d._cal != d0._cal for d in diags):
+            return [d._run_packed(inp) for d in diags]
+        if n > 2**31 - 1:
+            raise InputError("too many samples in one call (split the log)")
+        outs = [np.zeros(n, dtype=d._out_dtype) for d in diags]
+        states = ffi.new("hd_state *[]", [d._st for d in diags])
+        records = ffi.new("hd_output *[]", [ffi.from_buffer("hd_output[]", o) for o in outs])
+        rc = lib.hd_run_all(states, len(diags), ffi.from_buffer("hd_input[]", inp), records, n)
+        if rc != n:
+            raise HybridiagError(f"hd_run_all failed (code {rc})")
+        return outs
+
+    @staticmethod
+    def _run_all_columns(diags: list[Diagnoser], inp: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]] | None:
+        """As :meth:`_run_all`, the verdicts written by the core straight into rows of
+        columns (``hd_run_all_columns``: no record copied out and transposed): per
+        Diagnoser (its ``hd_real`` rows r, T, Tn, est of each test, then size of each
+        fault; its uint32 rows valid, alarm, diag, diag_status, dtc, size_ok), each row
+        the samples' values. None where :meth:`_run_all` would step them one by one."""
+        d0 = diags[0]
+        ffi, lib = d0._ffi, d0._lib
+        n = len(inp)
+        if len(diags) > int(lib.HD_N_SYSTEMS) or any(d._lib is not lib or d._cal != d0._cal for d in diags):
+            return None
+        if n > 2**31 - 1:
+            raise InputError("too many samples in one call (split the log)")
+        nf = len(FAULTS)
+        sizes = [4 * d._n + nf for d in diags]
+        reals = np.empty((sum(sizes), n), dtype=d0._real)  # the core writes every element
+        words = np.empty((6 * len(diags), n), dtype=np.uint32)
+        if n:
+            states = ffi.new("hd_state *[]", [d._st for d in diags])
+            rc = lib.hd_run_all_columns(states, len(diags), ffi.from_buffer("hd_input[]", inp), n,
+                                        ffi.from_buffer("hd_real[]", reals), ffi.from_buffer("uint32_t[]", words))
+            if rc != n:
+                raise HybridiagError(f"hd_run_all_columns failed (code {rc})")
+        ends = np.cumsum(sizes)
+        return [(reals[e - k:e], words[6 * i:6 * i + 6]) for i, (k, e) in enumerate(zip(sizes, ends))]
 
     def _fault_names(self, mask: int, status: int) -> str:
         if status == self._diag_none:

@@ -72,11 +72,73 @@ class Inputs:
         return pd.DataFrame(self._cols)
 
 
+class Fields:
+    """One system's verdicts of a chunk, field by field: from the rows of columns the
+    core wrote (``Diagnoser._run_all_columns``), or from its ``hd_output`` records
+    (transposed once into rows of 4-byte words: a strided read per field streamed all
+    the records once per field)."""
+
+    _WORDS = ("valid", "alarm", "diag", "diag_status", "dtc", "size_ok")
+
+    def __init__(self, d, records: np.ndarray | None = None,
+                 columns: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+        self._d, self._records, self._columns = d, records, columns
+        self._word_rows: np.ndarray | None = None
+        self.n = len(records) if records is not None else columns[1].shape[1]
+
+    def field(self, q: str, width: int = 1) -> np.ndarray:
+        """Field q of every sample: (width x samples) rows, or the samples for width 1."""
+        if self._columns is not None:
+            reals, words = self._columns
+            m = self._d._n
+            if q in self._WORDS:
+                w = words[self._WORDS.index(q)]
+                return w.view(np.int32) if q == "diag_status" else w
+            at = 4 * m if q == "size" else ("r", "T", "Tn", "est").index(q) * m
+            return reals[at:at + width]
+        out = self._records
+        rows = self._rows()
+        f = out.dtype.fields[q]
+        if rows is None:
+            x = out[q]
+            return np.ascontiguousarray(x[:, :width].T) if f[0].subdtype else x
+        w = f[1] // 4
+        if not f[0].subdtype:
+            return rows[w].view(f[0])
+        return rows[w:w + width].view(f[0].base)
+
+    def _rows(self) -> np.ndarray | None:
+        """The records as (4-byte words x samples); None when a field is not made of
+        4-byte words (a double-precision core)."""
+        if self._word_rows is None:
+            out = self._records
+            dt = out.dtype
+            ok = dt.itemsize % 4 == 0 and all(
+                (f[0].base if f[0].subdtype else f[0]).itemsize == 4 and f[1] % 4 == 0
+                for f in (dt.fields[x] for x in dt.names))
+            self._word_rows = np.ascontiguousarray(
+                out.view(np.uint32).reshape(len(out), dt.itemsize // 4).T) if ok else False
+        return self._word_rows if self._word_rows is not False else None
+
+    def records(self) -> np.ndarray:
+        """The ``hd_output`` records (made from the columns when they came as columns)."""
+        if self._records is None:
+            d, m = self._d, self._d._n
+            out = np.zeros(self.n, dtype=d._out_dtype)
+            for q in ("r", "T", "Tn", "est"):
+                out[q][:, :m] = self.field(q, m).T
+            out["size"] = self.field("size", out.dtype.fields["size"][0].shape[0]).T
+            for q in self._WORDS:
+                out[q] = self.field(q)
+            self._records = out
+        return self._records
+
+
 class Verdicts:
     """The verdicts of a chunk: ``t``, then each system's columns in Diagnoser order."""
 
     def __init__(self, t: np.ndarray, parts) -> None:
-        """``parts``: (Diagnoser, its hd_output records for these samples) per system."""
+        """``parts``: (Diagnoser, its :class:`Fields` for these samples) per system."""
         self._t = t
         self._parts = parts
         self._cols: dict[str, tuple] = {"t": ("t",)}
@@ -94,52 +156,24 @@ class Verdicts:
         self._blocks: dict[tuple[int, str], np.ndarray] = {}
         self._frame = None
 
-    def _rows(self, d, out) -> np.ndarray | None:
-        """The records as (4-byte words x samples), each word of every record one
-        contiguous row: one transposing pass, after which every field is read from its
-        rows (a strided read per field streamed all the records once per field). None
-        when a field is not made of 4-byte words (a double-precision core)."""
-        key = (id(d), ":rows")
-        if key not in self._blocks:
-            dt = out.dtype
-            ok = dt.itemsize % 4 == 0 and all(
-                (f[0].base if f[0].subdtype else f[0]).itemsize == 4 and f[1] % 4 == 0
-                for f in (dt.fields[x] for x in dt.names))
-            self._blocks[key] = np.ascontiguousarray(
-                out.view(np.uint32).reshape(len(out), dt.itemsize // 4).T) if ok else None
-        return self._blocks[key]
-
-    def _field(self, d, out, q: str, width: int = 1) -> np.ndarray:
-        """Field q of every record: (width x samples) rows, or the samples for width 1."""
-        rows = self._rows(d, out)
-        f = out.dtype.fields[q]
-        if rows is None:
-            x = out[q]
-            return np.ascontiguousarray(x[:, :width].T) if f[0].subdtype else x
-        w = f[1] // 4
-        if not f[0].subdtype:
-            return rows[w].view(f[0])
-        return rows[w:w + width].view(f[0].base)
-
     def _block(self, q: str, d, out) -> np.ndarray:
-        """One quantity of one system as (tests x samples), each test's row contiguous
-        (read from the records' rows, see :meth:`_rows`)."""
+        """One quantity of one system as (tests x samples), each test's row contiguous."""
         key = (id(d), q)
         b = self._blocks.get(key)
         if b is None:
             m = d._n
             if q == "size":  # float64, NaN where the core has no estimate (Diagnoser._size_block)
-                nf = out.dtype.fields["size"][0].shape[0]
-                size, ok = self._field(d, out, "size", nf), self._field(d, out, "size_ok")
-                b = np.empty((len(d._size_bits), len(out)), dtype=np.float64)
+                nf = d._out_dtype.fields["size"][0].shape[0]
+                size, ok = out.field("size", nf), out.field("size_ok")
+                b = np.empty((len(d._size_bits), out.n), dtype=np.float64)
                 for k, j in enumerate(d._size_bits):
                     bit = (ok >> np.uint32(j)) & np.uint32(1)
                     b[k] = np.where(bit != 0, size[j].astype(np.float64), np.nan)
             elif q in ("valid", "alarm"):
-                bits = self._field(d, out, q)
+                bits = out.field(q)
                 b = ((bits[None, :] >> np.arange(m, dtype=np.uint32)[:, None]) & np.uint32(1)).astype(bool)
             else:
-                b = self._field(d, out, q, m)
+                b = out.field(q, m)
             self._blocks[key] = b
         return b
 
@@ -183,8 +217,8 @@ class Verdicts:
         got = self._names.get(name)
         if got is None:
             q, d, out = self._cols[name]
-            masks, status = ((self._field(d, out, "diag"), self._field(d, out, "diag_status"))
-                             if q == "diag" else (self._field(d, out, "dtc"), None))
+            masks, status = ((out.field("diag"), out.field("diag_status"))
+                             if q == "diag" else (out.field("dtc"), None))
             keys, lengths = d._name_runs(masks, status)
             uniq, code = np.unique(keys, return_inverse=True)
             names = [d._fault_names(int(k) // 4, int(k) % 4) for k in uniq]
@@ -209,7 +243,7 @@ class Verdicts:
         if self._frame is None:
             import pandas as pd
 
-            outs = [d._unpack(out) for d, out in self._parts]
+            outs = [d._unpack(out.records()) for d, out in self._parts]
             outs[0].insert(0, "t", self._t)
             self._frame = outs[0] if len(outs) == 1 else pd.concat(outs, axis=1)
         return self._frame

@@ -28,8 +28,9 @@ from hybridiag.can.sampler import BLOCK, DEFAULT_MAX_GAP
 from hybridiag.errors import InputError
 from hybridiag.formats.registry import DEFAULT_CHUNK, read_frames
 from hybridiag.formats.report import ReadReport
+from hybridiag.runtime import Diagnoser
 
-from .columns import Inputs, Verdicts
+from .columns import Fields, Inputs, Verdicts
 
 if TYPE_CHECKING:  # tables are made on demand (stream(columnar=False), replay())
     import pandas as pd
@@ -111,7 +112,6 @@ class _Segment:
     """One sampler + one Diagnoser per system, from a restart to the next."""
 
     def __init__(self, codec, systems, offset: float | None, info: ReplayInfo, max_gap: float) -> None:
-        from hybridiag import Diagnoser
         from hybridiag.can.sampler import Sampler
 
         self.sampler = Sampler(codec, max_gap=max_gap)
@@ -143,9 +143,13 @@ class _Segment:
             cols[c] = table[c] if c in table else np.full(len(t), np.nan)
         inputs = Inputs(cols)
         # what Diagnoser.run does, with the C inputs packed once for all systems, from the
-        # sampler's block of slots
+        # sampler's block of slots, every system stepped in one call (one front end per
+        # sample) and its verdicts written as columns
         packed = self.diags[0]._pack_block(table[BLOCK], s.columns)
-        verdicts = Verdicts(t, [(d, d._run_packed(packed)) for d in self.diags])
+        rows = Diagnoser._run_all_columns(self.diags, packed)
+        parts = [Fields(d, columns=c) for d, c in zip(self.diags, rows)] if rows is not None else \
+            [Fields(d, records=o) for d, o in zip(self.diags, Diagnoser._run_all(self.diags, packed))]
+        verdicts = Verdicts(t, list(zip(self.diags, parts)))
         if self.seg is None:
             self.seg = Segment(float(t[0]), float(t[-1]))
             info.segments.append(self.seg)

@@ -177,5 +177,77 @@ int main(void)
         CHECK(hd_init(&all[1], &other, 2) == HD_OK);
         CHECK(hd_step_all(ptr, 2, &in, oa) == HD_ERR_ARG); /* calibrations differ */
     }
+    /* hd_run_all and hd_run_all_columns == hd_step on each system over a stretch of
+     * samples, every record and every column value bit for bit; and their argument checks */
+    {
+        enum { N = 900 };
+        static hd_state one[HD_N_SYSTEMS], all[HD_N_SYSTEMS], cols[HD_N_SYSTEMS];
+        static hd_input ins[N];
+        static hd_output ref[HD_N_SYSTEMS][N], got[HD_N_SYSTEMS][N];
+        static hd_real reals[HD_N_SYSTEMS * (4 * HD_MAX_TESTS + HD_N_FAULTS)][N];
+        static uint32_t words[HD_N_SYSTEMS * 6][N];
+        hd_state *pa[HD_N_SYSTEMS], *pc[HD_N_SYSTEMS];
+        hd_output *po[HD_N_SYSTEMS];
+        int32_t s, j, differ = 0;
+        size_t rr = 0u, rw = 0u;
+        unsigned int sd = 11u;
+        for (s = 0; s < HD_N_SYSTEMS; s++) {
+            CHECK(hd_init(&one[s], &hd_calib_default, s + 1) == HD_OK);
+            CHECK(hd_init(&all[s], &hd_calib_default, s + 1) == HD_OK);
+            CHECK(hd_init(&cols[s], &hd_calib_default, s + 1) == HD_OK);
+            pa[s] = &all[s];
+            pc[s] = &cols[s];
+            po[s] = got[s];
+        }
+        for (k = 0; k < N; k++) {
+            scenario(k, &sd, &ins[k]);
+            if (k % 89 == 0) {
+                ins[k].valid &= ~(1u << (uint32_t)(k % HD_N_INPUTS));
+            }
+            for (s = 0; s < HD_N_SYSTEMS; s++) {
+                hd_step(&one[s], &ins[k], &ref[s][k]);
+            }
+        }
+        CHECK(hd_run_all(pa, HD_N_SYSTEMS, ins, po, N) == N);
+        CHECK(hd_run_all_columns(pc, HD_N_SYSTEMS, ins, N, &reals[0][0], &words[0][0]) == N);
+        for (s = 0; s < HD_N_SYSTEMS; s++) {
+            int32_t m = 0;
+            uint32_t fm, sig[HD_MAX_TESTS];
+            CHECK(hd_system_info(s + 1, &m, &fm, sig) == HD_OK);
+            differ += memcmp(ref[s], got[s], sizeof ref[s]) != 0;
+            differ += memcmp(&one[s], &all[s], sizeof one[s]) != 0;
+            differ += memcmp(&one[s], &cols[s], sizeof one[s]) != 0;
+            for (k = 0; k < N; k++) {
+                const hd_output *o = &ref[s][k];
+                for (j = 0; j < m; j++) {
+                    differ += memcmp(&reals[rr + (size_t)j][k], &o->r[j], sizeof o->r[j]) != 0;
+                    differ += memcmp(&reals[rr + (size_t)(m + j)][k], &o->T[j], sizeof o->T[j]) != 0;
+                    differ += memcmp(&reals[rr + (size_t)(2 * m + j)][k], &o->Tn[j], sizeof o->Tn[j]) != 0;
+                    differ += memcmp(&reals[rr + (size_t)(3 * m + j)][k], &o->est[j], sizeof o->est[j]) != 0;
+                }
+                for (j = 0; j < HD_N_FAULTS; j++) {
+                    differ += memcmp(&reals[rr + (size_t)(4 * m + j)][k], &o->size[j], sizeof o->size[j]) != 0;
+                }
+                differ += words[rw][k] != o->valid;
+                differ += words[rw + 1u][k] != o->alarm;
+                differ += words[rw + 2u][k] != o->diag;
+                differ += words[rw + 3u][k] != (uint32_t)o->diag_status;
+                differ += words[rw + 4u][k] != o->dtc;
+                differ += words[rw + 5u][k] != o->size_ok;
+            }
+            rr += (size_t)(4 * m + HD_N_FAULTS);
+            rw += 6u;
+        }
+        CHECK(differ == 0);
+        CHECK(hd_run_all(pa, HD_N_SYSTEMS, ins, po, 0) == 0);
+        CHECK(hd_run_all(pa, HD_N_SYSTEMS, ins, po, -1) == HD_ERR_ARG);
+        CHECK(hd_run_all(pa, 0, ins, po, N) == HD_ERR_ARG);
+        CHECK(hd_run_all(pa, HD_N_SYSTEMS, NULL, po, N) == HD_ERR_ARG);
+        po[1] = NULL;
+        CHECK(hd_run_all(pa, HD_N_SYSTEMS, ins, po, N) == HD_ERR_ARG);
+        CHECK(hd_run_all_columns(pc, HD_N_SYSTEMS, ins, -1, &reals[0][0], &words[0][0]) == HD_ERR_ARG);
+        CHECK(hd_run_all_columns(pc, HD_N_SYSTEMS + 1, ins, N, &reals[0][0], &words[0][0]) == HD_ERR_ARG);
+        CHECK(hd_run_all_columns(pc, HD_N_SYSTEMS, ins, N, NULL, &words[0][0]) == HD_ERR_ARG);
+    }
     DONE("test_runtime");
 }
