@@ -297,7 +297,8 @@ class Diagnoser:
         return outs
 
     @staticmethod
-    def _run_all_columns(diags: list[Diagnoser], inp: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]] | None:
+    def _run_all_columns(diags: list[Diagnoser],
+                         inp: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]] | None:
         """As :meth:`_run_all`, the verdicts written by the core straight into rows of
         columns (``hd_run_all_columns``: no record copied out and transposed): per
         Diagnoser (its ``hd_real`` rows r, T, Tn, est of each test, then size of each
@@ -317,7 +318,8 @@ class Diagnoser:
         if n:
             states = ffi.new("hd_state *[]", [d._st for d in diags])
             rc = lib.hd_run_all_columns(states, len(diags), ffi.from_buffer("hd_input[]", inp), n,
-                                        ffi.from_buffer("hd_real[]", reals), ffi.from_buffer("uint32_t[]", words))
+                                        ffi.from_buffer("hd_real[]", reals),
+                                        ffi.from_buffer("uint32_t[]", words))
             if rc != n:
                 raise HybridiagError(f"hd_run_all_columns failed (code {rc})")
         ends = np.cumsum(sizes)
