@@ -165,10 +165,9 @@ class Verdicts:
             if q == "size":  # float64, NaN where the core has no estimate (Diagnoser._size_block)
                 nf = d._out_dtype.fields["size"][0].shape[0]
                 size, ok = out.field("size", nf), out.field("size_ok")
-                b = np.empty((len(d._size_bits), out.n), dtype=np.float64)
-                for k, j in enumerate(d._size_bits):
-                    bit = (ok >> np.uint32(j)) & np.uint32(1)
-                    b[k] = np.where(bit != 0, size[j].astype(np.float64), np.nan)
+                bits = np.array(d._size_bits, dtype=np.intp)
+                b = size[bits].astype(np.float64)
+                b[(ok[None, :] & (np.uint32(1) << bits.astype(np.uint32))[:, None]) == 0] = np.nan
             elif q in ("valid", "alarm"):
                 bits = out.field(q)
                 b = ((bits[None, :] >> np.arange(m, dtype=np.uint32)[:, None]) & np.uint32(1)).astype(bool)
@@ -209,7 +208,7 @@ class Verdicts:
         col = Column(lambda dt, name=name: self._name_values(name), _OBJ, n,
                      arrow=lambda name=name: self._name_arrow(name))
         col._last = lambda i, name=name: self._runs(name)[0][self._runs(name)[1][i]]
-        col.name_codes = lambda name=name: self._runs(name)  # (names, code per sample)
+        col.name_codes = lambda name=name: self._runs(name)[:2]  # (names, code per sample)
         return col
 
     # the diagnosis and DTC as fault names: a few distinct values, named once per run
@@ -222,13 +221,14 @@ class Verdicts:
             keys, lengths = d._name_runs(masks, status)
             uniq, code = np.unique(keys, return_inverse=True)
             names = [d._fault_names(int(k) // 4, int(k) % 4) for k in uniq]
-            got = self._names[name] = (names, np.repeat(code.astype(np.int32), lengths))
+            code = code.astype(np.int32)
+            got = self._names[name] = (names, np.repeat(code, lengths), (code, lengths))
         return got
 
     def _name_values(self, name: str) -> np.ndarray:
         if len(self._t) == 0:
             return np.empty(0, dtype=object)
-        names, codes = self._runs(name)
+        names, codes, _ = self._runs(name)
         return np.array(names, dtype=object)[codes]
 
     def _name_arrow(self, name: str):
@@ -236,7 +236,8 @@ class Verdicts:
 
         if len(self._t) == 0:
             return arrow_strings([], np.zeros(0, dtype=np.int32))
-        return arrow_strings(*self._runs(name))
+        names, codes, runs = self._runs(name)
+        return arrow_strings(names, codes, runs)
 
     def to_pandas(self) -> pd.DataFrame:
         """The table Diagnoser._unpack makes, each system's joined, ``t`` first."""

@@ -54,27 +54,37 @@ def arrow_of(a: np.ndarray):
     return pa.array(a)
 
 
-def arrow_strings(names: list[str], codes: np.ndarray):
+def arrow_strings(names: list[str], codes: np.ndarray, runs: tuple[np.ndarray, np.ndarray] | None = None):
     """``names[codes]`` as an Arrow large_string array, built from its buffers with numpy
     (no pandas, see :func:`arrow_of`; and no Arrow ``take``, whose import of
-    pyarrow.compute alone costs more than all of a replay's strings)."""
+    pyarrow.compute alone costs more than all of a replay's strings). ``runs``: the same
+    codes as (code, length) of each run of equal codes, when known: the bytes are then
+    each run's name repeated, instead of gathered byte by byte."""
     raw = [x.encode() for x in names]
     codes = np.asarray(codes, dtype=np.intp)
     n = codes.size
     size = np.array([len(x) for x in raw], dtype=np.int64)
     off = np.zeros(n + 1, dtype=np.int64)
     if n and size.any():
-        np.cumsum(size[codes], out=off[1:])
-        start = np.zeros(len(raw), dtype=np.int64)
-        start[1:] = np.cumsum(size)[:-1]
-        # byte j of the result is byte (j - off[i]) of names[codes[i]] for its sample i
         each = size[codes]
-        first = np.repeat(start[codes] - off[:-1], each)
-        data = np.frombuffer(b"".join(raw), dtype=np.uint8)[first + np.arange(int(off[-1]))]
+        np.cumsum(each, out=off[1:])
+        if runs is not None and len(runs[0]) <= RUNS_JOINED:
+            data = np.frombuffer(b"".join(raw[int(c)] * int(k) for c, k in zip(*runs)), dtype=np.uint8)
+        else:
+            start = np.zeros(len(raw), dtype=np.int64)
+            start[1:] = np.cumsum(size)[:-1]
+            # byte j of the result is byte (j - off[i]) of names[codes[i]] for its sample i
+            first = np.repeat(start[codes] - off[:-1], each)
+            data = np.frombuffer(b"".join(raw), dtype=np.uint8)[first + np.arange(int(off[-1]))]
     else:
         data = np.zeros(0, dtype=np.uint8)
     return pa.Array.from_buffers(pa.large_string(), n,
                                  [None, pa.py_buffer(off), pa.py_buffer(data)])
+
+
+# runs of one name up to this many per chunk are joined as bytes (a Python step per run);
+# a diagnosis that flickers more often is gathered byte by byte
+RUNS_JOINED = 2000
 
 
 def check_out(path: str) -> str:
