@@ -167,6 +167,21 @@ def repeated(frames: np.ndarray, hours: float):
         k += 1
 
 
+def _compile_bytecode() -> None:
+    """Write the project's .pyc files before anything is timed, as an installed package
+    has them (pip compiles them at install): under PYTHONDONTWRITEBYTECODE a source tree
+    would compile its ~40 modules in every timed process (~0.05 s of CPU each)."""
+    import compileall
+
+    import hybridiag
+    import hybridiag.replay
+    import hybridiag.sim
+
+    for pkg in (hybridiag, hybridiag.replay, hybridiag.sim):
+        for d in pkg.__path__:
+            compileall.compile_dir(d, quiet=1)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     default_work = os.path.join(tempfile.gettempdir(), "hybridiag-bench-replay")
@@ -206,6 +221,7 @@ def main() -> int:
             m.frames(repeated(frames, 1.0 if args.quick else 10.0))
     hours_1h = min(1.0, hours)
 
+    _compile_bytecode()
     base: dict[str, float] = {}
     for fmt in formats:
         if fmt == "mcap":

@@ -18,6 +18,12 @@ from .errors import HybridiagError
 # (about 50 ms at numpy's import, on every command). The user's own setting wins.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
+# Settings of numpy a command wants from its start (before numpy is imported). replay
+# streams chunks of a few MB that live for one chunk: numpy's madvise(MADV_HUGEPAGE) on
+# every array of 4 MB and more made each of them fault in 2 MB pages (zeroed, compacted
+# on a busy machine) for no gain (the MF4 replay of the 1.5 h drive: 0.05-0.1 s of CPU).
+_ENV = {"replay": {"NUMPY_MADVISE_HUGEPAGE": "0"}}
+
 # name -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
     "sim": ("hybridiag.nodes.sim_cli", "simulate the truck on a cycle, to a table or a CAN log"),
@@ -74,6 +80,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     name = argv[0]
     module_name, help_ = COMMANDS[name]
+    for key, value in _ENV.get(name, {}).items():
+        os.environ.setdefault(key, value)
     try:
         module = importlib.import_module(module_name)
         parser = _Parser(prog=f"hybridiag {name}", description=help_)

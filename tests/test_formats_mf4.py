@@ -367,3 +367,64 @@ def test_asammdf_path_reads_what_the_block_reader_reads(tmp_path):
     a, _ = ours(path)
     b = np.concatenate(list(mf4._read_asammdf(str(path), ReadReport(str(path)))))
     assert frames_equal(a, b)
+
+
+def _both_ways(path, monkeypatch):
+    """The frames (or the damage) of a file read by the C records reader and by numpy."""
+    got = []
+    for use_c in (True, False):
+        monkeypatch.setattr(mf4, "USE_C", use_c)
+        got.append(ours(path))
+    monkeypatch.undo()
+    return got
+
+
+def test_c_records_reader_is_numpys_bit_for_bit(tmp_path, monkeypatch):
+    """hybridiag/_ext/hd_mf4.c makes the frames mf4._frames makes, byte for byte, on the
+    layouts above: python-can's three groups, other field orders and sizes, bytes past
+    the length, invalidation bits, transposed blocks of other widths, record ids, and a
+    record id of another group (the same damage, the same frames before it)."""
+    from can.io.mf4 import STD_DTYPE
+
+    assert mf4._cparse.lib is not None, "make ext builds the extension"
+    frames = synthetic(3000)
+    files = [python_can_file(frames, tmp_path / "pc.mf4", 2)]
+    for width in (4, 64):
+        dtype = np.dtype([("CAN_DataFrame.ID", "<u4"), ("CAN_DataFrame.IDE", "u1"),
+                          ("CAN_DataFrame.DataLength", "u1"),
+                          ("CAN_DataFrame.DataBytes", f"({width},)u1")])
+        files.append(asammdf_file(synthetic(1500, special=False), tmp_path / f"g{width}.mf4",
+                                  dtype, 2, garbage=True))
+    dtype = np.dtype([("CAN_DataFrame.DataBytes", "(8,)u1"), ("CAN_DataFrame.Dir", "S2"),
+                      ("CAN_DataFrame.BusChannel", "<u2"), ("CAN_DataFrame.ID", "<u4"),
+                      ("CAN_DataFrame.DataLength", "<u2")])
+    files.append(asammdf_file(synthetic(2000, special=False), tmp_path / "o.mf4", dtype, 0))
+    invalid = np.zeros(4000, bool)
+    invalid[::7] = True
+    files.append(asammdf_file(synthetic(4000, special=False), tmp_path / "i.mf4", STD_DTYPE, 2,
+                              invalid=invalid))
+    src = python_can_file(synthetic(1500, special=False), tmp_path / "src.mf4", compression=0)
+    buf = bytearray(src.read_bytes())
+    dg, cg, raw = _data_group(buf)
+    half = len(raw) // 2 + 5
+    blocks = [_dz(raw[:half], 7), _dz(raw[half:], 84 * 3)]
+    dz, addr = _relink(bytearray(buf), dg, blocks + [_block(b"##DL", [0, 0, 0],
+                                                           struct.pack("<BxxxI2Q", 0, 2, 0, half))], 2)
+    struct.pack_into("<2Q", dz, addr[2] + 24 + 8, *addr[:2])
+    (tmp_path / "dz.mf4").write_bytes(bytes(dz))
+    files.append(tmp_path / "dz.mf4")
+    rec = np.frombuffer(raw, np.uint8).reshape(-1, 84)
+    ids = np.full((rec.shape[0], 1), 3, np.uint8)
+    for name, other in (("rid.mf4", None), ("rid_bad.mf4", 700)):
+        if other is not None:
+            ids[other] = 4
+        b, _ = _relink(bytearray(buf), dg, [_block(b"##DT", [], np.hstack([ids, rec]).tobytes())], 0)
+        b[dg + 24 + 32] = 1
+        struct.pack_into("<Q", b, cg + 24 + 6 * 8, 3)
+        (tmp_path / name).write_bytes(bytes(b))
+        files.append(tmp_path / name)
+    for path in files:
+        (c, rc), (n, rn) = _both_ways(path, monkeypatch)
+        assert c.tobytes() == n.tobytes(), path.name
+        assert (rc.note, rc.error, rc.n_skipped) == (rn.note, rn.error, rn.n_skipped), path.name
+    assert rc.error and "records of another group" in rc.error and c.size == 0

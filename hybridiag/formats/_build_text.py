@@ -13,7 +13,7 @@ from cffi import FFI
 
 ROOT = Path(__file__).resolve().parents[2]
 EXT = ROOT / "hybridiag" / "_ext"
-HEADERS = ["hd_textlog.h"]
+HEADERS = ["hd_textlog.h", "hd_mf4.h"]
 
 CFLAGS = ["-std=c99", "-O2", "-ffp-contract=off", "-fno-math-errno", "-Wall", "-Wextra"]
 

@@ -126,3 +126,42 @@ def merge(
 
 
 __all__ = ["lib", "parse", "merge", "trc_cols", "empty"]
+
+
+MF4_KINDS = {"CAN_DataFrame": 0, "CAN_RemoteFrame": 1, "CAN_ErrorFrame": 2}
+MF4_FIELDS = ("id", "ide", "dlc", "length", "channel", "edl", "rtr")
+
+
+def mf4_group(kind: str, fields: dict, time, data, rec_id_size: int, record_id: int,
+              invalid, lin, start: float):
+    """An ``ht_mf4_group *`` (hybridiag/_ext/hd_mf4.h): ``fields`` maps its field names
+    (MF4_FIELDS) to (byte, size), ``time`` is (byte, size, 'u'/'i'/'f') or None,
+    ``data`` (byte, size) or None, ``invalid`` (byte, mask) or None, ``lin`` (a, b) or
+    None."""
+    g = ffi.new("ht_mf4_group *")
+    for name in MF4_FIELDS:
+        pos, size = fields.get(name, (0, 0))
+        f = getattr(g, name)
+        f.pos, f.size = pos, size
+    if time is not None:
+        g.time.pos, g.time.size = time[0], time[1]
+        g.time.float_, g.time.signed_ = time[2] == "f", time[2] == "i"
+    if data is not None:
+        g.data_pos, g.data_size = data
+    g.kind = MF4_KINDS[kind]
+    g.rec_id_size, g.record_id = rec_id_size, record_id
+    g.inval_byte, g.inval_mask = invalid if invalid is not None else (-1, 0)
+    if lin is not None:
+        g.lin, (g.a, g.b) = 1, lin
+    g.start = start
+    return g
+
+
+def mf4_frames(g, mat: np.ndarray, first: int, out: np.ndarray) -> int:
+    """The frames of one block's records (``mat``: records x bytes, any strides, uint8)
+    written to ``out`` (at least as many frames as records); their number, -1 when a
+    record id is not the group's."""
+    rs, cs = mat.strides
+    return int(lib.ht_mf4_frames(
+        ffi.cast("uint8_t *", mat.ctypes.data), mat.shape[0], rs, cs, g, first,
+        ffi.cast("ht_frame *", ffi.from_buffer(out, require_writable=True))))

@@ -27,7 +27,8 @@ import numpy as np
 from hybridiag.can.frames import FLAG_ERROR, FLAG_FD, FLAG_REMOTE, FRAME_DTYPE, empty
 from hybridiag.errors import InputError
 
-from .mf4_blocks import KINDS, REQUIRED, Damaged, Mdf4, Unsupported
+from . import _cparse
+from .mf4_blocks import KINDS, OTHER_GROUP, REQUIRED, BusGroup, Damaged, Mdf4, Unsupported
 from .report import ReadReport
 
 RECORDS = 500_000  # records per asammdf call of a single group (the memory bound)
@@ -139,6 +140,36 @@ def _merge(parts: list[np.ndarray]) -> np.ndarray:
     return allf[np.array([i for _, i in heapq.merge(*keyed, key=lambda x: x[0])], dtype=np.int64)]
 
 
+# mf4_blocks' field names -> hd_mf4.h's
+_C_FIELDS = {"ID": "id", "IDE": "ide", "DLC": "dlc", "DataLength": "length",
+             "BusChannel": "channel", "EDL": "edl", "RTR": "rtr"}
+USE_C = True  # False: every group by numpy (tests compare the two)
+
+
+def _c_group(g: BusGroup, start: float):
+    """The group as the C reader's ``ht_mf4_group`` (hybridiag/_ext/hd_mf4.h), or None
+    when numpy reads it: no extension built, a float32 time (numpy's float32 arithmetic
+    of the conversion), a DLC or DataLength wider than 4 bytes."""
+    if not USE_C or _cparse.lib is None:
+        return None
+    time = None
+    if g.time is not None:
+        kind, size = g.time.dtype[1], int(g.time.dtype[2:])
+        if kind == "f" and size != 8:
+            return None
+        time = (g.time.pos, size, kind)
+    fields = {}
+    for name, fld in g.fields.items():
+        if name in ("DLC", "DataLength") and fld.size > 4:
+            return None
+        if name in _C_FIELDS:
+            fields[_C_FIELDS[name]] = (fld.pos, fld.size)
+    db = g.fields.get("DataBytes")
+    lin = g.time_lin if g.time_lin is not None and g.time_lin != (1.0, 0.0) else None
+    return _cparse.mf4_group(g.kind, fields, time, None if db is None else (db.pos, db.size),
+                             g.rec_id_size, g.record_id, g.invalid, lin, float(start))
+
+
 def read(path: str, report: ReadReport) -> Iterator[np.ndarray]:
     """The raw block reader (mf4_blocks); a file it does not take goes to asammdf, with
     the reason in ``report.note``; damaged blocks are one line, damaged data after the
@@ -160,20 +191,38 @@ def read(path: str, report: ReadReport) -> Iterator[np.ndarray]:
             return
         def frames(g):
             """The group's frames in chunks of up to CHUNK, each block's frames written
-            straight into its place (no re-chunking copy after)."""
+            straight into its place (no re-chunking copy after): by C in one pass over
+            the records where the extension takes the layout, else field by field."""
+            conv = _c_group(g, f.start)
             width = g.fields["DataBytes"].size if "DataBytes" in g.fields else None
-            buf, fill = empty(CHUNK), 0
+            new = (lambda n: np.empty(n, FRAME_DTYPE)) if conv is not None else empty
+            buf, fill = new(CHUNK), 0
             try:
-                for _, cols in f.records(g):
-                    t = cols.pop("t")
-                    if fill and fill + t.size > buf.size:
-                        yield buf[:fill]
-                        buf, fill = empty(CHUNK), 0
-                    if t.size > buf.size:
-                        yield _frames(cols, t, g.kind, f.start, width)
-                        continue
-                    _frames(cols, t, g.kind, f.start, width, out=buf[fill:fill + t.size])
-                    fill += t.size
+                if conv is not None:
+                    for first, mat in f.blocks(g):
+                        n = mat.shape[0]
+                        if fill and fill + n > buf.size:
+                            yield buf[:fill]
+                            buf, fill = new(CHUNK), 0
+                        out = buf[fill:fill + n] if n <= buf.size else new(n)
+                        k = _cparse.mf4_frames(conv, mat, first, out)
+                        if k < 0:
+                            raise Damaged(OTHER_GROUP.format(g.kind))
+                        if n > buf.size:
+                            yield out[:k]
+                        else:
+                            fill += k
+                else:
+                    for _, cols in f.records(g):
+                        t = cols.pop("t")
+                        if fill and fill + t.size > buf.size:
+                            yield buf[:fill]
+                            buf, fill = empty(CHUNK), 0
+                        if t.size > buf.size:
+                            yield _frames(cols, t, g.kind, f.start, width)
+                            continue
+                        _frames(cols, t, g.kind, f.start, width, out=buf[fill:fill + t.size])
+                        fill += t.size
             except Damaged:
                 if fill:  # the frames before the damage are delivered
                     yield buf[:fill]

@@ -34,6 +34,7 @@ REQUIRED = {"CAN_DataFrame": ("ID", "DataLength", "DataBytes"), "CAN_RemoteFrame
 FIELDS = ("ID", "IDE", "DLC", "DataLength", "DataBytes", "BusChannel", "EDL", "RTR")
 DATA_BYTES_KEPT = 8   # bytes of DataBytes a frame keeps (FRAME_DTYPE's data)
 MAX_CHAIN = 1 << 20   # blocks in one linked chain before it is called a loop
+OTHER_GROUP = "{}: records of another group in a sorted data group"
 
 try:  # libdeflate (the deflate package, which asammdf requires): 3x zlib's inflate speed
     import deflate
@@ -426,9 +427,10 @@ class Mdf4:
             carry = buf[n * stride:]
             yield buf[:n * stride].reshape(n, stride)
 
-    def records(self, g: BusGroup) -> Iterator[tuple[int, dict[str, np.ndarray]]]:
-        """(index of the first record, {field: array}) per data block, ``g.cycles`` records in
-        all ("t" is the master channel as float64 before the header's start time)."""
+    def blocks(self, g: BusGroup) -> Iterator[tuple[int, np.ndarray]]:
+        """(index of the first record, records x bytes) per data block, ``g.cycles``
+        records in all (record ids not checked: :meth:`records` and the C reader check
+        them); Damaged when the data ends before."""
         left, done = g.cycles, 0
         for mat in self._matrices(g):
             if left <= 0:
@@ -436,21 +438,26 @@ class Mdf4:
             take = min(mat.shape[0], left)
             if take == 0:
                 continue
-            mat = mat[:take]
+            yield done, mat[:take]
+            done += take
+            left -= take
+        if left > 0:
+            raise Damaged(f"{g.kind}: the data ends after {done} of {g.cycles} records")
+
+    def records(self, g: BusGroup) -> Iterator[tuple[int, dict[str, np.ndarray]]]:
+        """(index of the first record, {field: array}) per data block, ``g.cycles`` records in
+        all ("t" is the master channel as float64 before the header's start time)."""
+        for done, mat in self.blocks(g):
             if g.rec_id_size:
                 ids = _take(mat, Field(0, g.rec_id_size, f"<u{g.rec_id_size}"))
                 if np.any(ids != g.record_id):
-                    raise Damaged(f"{g.kind}: records of another group in a sorted data group")
+                    raise Damaged(OTHER_GROUP.format(g.kind))
             cols = self._columns(g, mat, done)
             if g.invalid is not None:
                 keep = (mat[:, g.invalid[0]] & g.invalid[1]) == 0
                 if not keep.all():
                     cols = {k: v[keep] for k, v in cols.items()}
             yield done, cols
-            done += take
-            left -= take
-        if left > 0:
-            raise Damaged(f"{g.kind}: the data ends after {done} of {g.cycles} records")
 
     def _columns(self, g: BusGroup, mat: np.ndarray, first: int) -> dict[str, np.ndarray]:
         n = mat.shape[0]
