@@ -23,6 +23,28 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 # every array of 4 MB and more made each of them fault in 2 MB pages (zeroed, compacted
 # on a busy machine) for no gain (the MF4 replay of the 1.5 h drive: 0.05-0.1 s of CPU).
 _ENV = {"replay": {"NUMPY_MADVISE_HUGEPAGE": "0"}}
+_STREAMING = ("replay",)  # commands that get _keep_freed_memory
+
+# glibc malloc's mallopt parameters (malloc.h)
+M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3
+
+
+def _keep_freed_memory() -> None:
+    """Let glibc's malloc keep freed memory for the next chunk's arrays: by default an
+    array of a few MB is mapped afresh and unmapped when freed, so every chunk faults in
+    (and the kernel zeroes) all of its pages again (the MF4 replay of the 1.5 h drive:
+    42 000 -> 26 000 page faults, 0.05-0.1 s of CPU). Memory still in use is what it was;
+    up to the trim threshold of freed memory stays mapped until the process ends."""
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        import ctypes
+
+        mallopt = ctypes.CDLL(None).mallopt
+    except (OSError, AttributeError):  # not glibc
+        return
+    mallopt(M_MMAP_THRESHOLD, 32 << 20)  # glibc's largest; arrays above it are still mapped
+    mallopt(M_TRIM_THRESHOLD, 256 << 20)
 
 # name -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -82,6 +104,8 @@ def main(argv: list[str] | None = None) -> int:
     module_name, help_ = COMMANDS[name]
     for key, value in _ENV.get(name, {}).items():
         os.environ.setdefault(key, value)
+    if name in _STREAMING:
+        _keep_freed_memory()
     try:
         module = importlib.import_module(module_name)
         parser = _Parser(prog=f"hybridiag {name}", description=help_)

@@ -20,8 +20,9 @@ static void field_tile(const uint8_t *base, int64_t rs, int64_t cs, int64_t i0, 
     for (int64_t i = 0; i < m; i++) v[i] = 0;
     for (int32_t k = f->size - 1; k >= 0; k--) {
         const uint8_t *p = base + i0 * rs + (int64_t)(f->pos + k) * cs;
-        if (rs == 1) { /* a transposed block: one contiguous run (vectorised) */
-            for (int64_t i = 0; i < m; i++) v[i] = (v[i] << 8) | p[i];
+        if (rs == 1 && m == TILE) { /* a transposed block: one contiguous run, a fixed
+                                     * count (the compiler vectorises this at -O2) */
+            for (int64_t i = 0; i < TILE; i++) v[i] = (v[i] << 8) | p[i];
         } else {
             for (int64_t i = 0; i < m; i++) v[i] = (v[i] << 8) | p[i * rs];
         }
@@ -56,65 +57,88 @@ static double time_of(const ht_mf4_field *f, uint64_t u)
 int64_t ht_mf4_frames(const uint8_t *base, int64_t n, int64_t rs, int64_t cs,
                       const ht_mf4_group *g, int64_t first, ht_frame *out)
 {
-    uint64_t tv[TILE], idv[TILE], idev[TILE], chv[TILE], edlv[TILE], lenv[TILE], rtrv[TILE], dv[TILE];
+    uint64_t v[TILE], len[TILE];
     const ht_mf4_field rid = {0, g->rec_id_size, 0, 0};
     if (g->rec_id_size > 0) {
         for (int64_t i0 = 0; i0 < n; i0 += TILE) {
             const int64_t m = n - i0 < TILE ? n - i0 : TILE;
-            field_tile(base, rs, cs, i0, m, &rid, tv);
+            field_tile(base, rs, cs, i0, m, &rid, v);
             for (int64_t i = 0; i < m; i++)
-                if (tv[i] != g->record_id) return -1;
+                if (v[i] != g->record_id) return -1;
         }
     }
     const int32_t width = g->data_size < 8 ? g->data_size : 8;
     const int64_t max_len = g->data_size < 255 ? g->data_size : 255;
-    const ht_mf4_field *len_f = g->kind == KIND_REMOTE ? &g->dlc : &g->length;
-    const int has_data = g->kind != KIND_REMOTE && g->length.size && g->data_size;
+    const int remote = g->kind == KIND_REMOTE;
+    const int has_data = !remote && g->length.size && g->data_size;
     const ht_mf4_field data_f = {g->data_pos, has_data ? width : 0, 0, 0}; /* its first bytes */
+    const uint8_t flags0 = (uint8_t)(remote ? FLAG_REMOTE : g->kind == KIND_ERROR ? FLAG_ERROR : 0u);
     int64_t w = 0;
+    /* field by field over a tile of records: each loop simple (no per-record branching
+     * on the layout), the tile's frames written in place, then compacted when records
+     * are marked invalid */
     for (int64_t i0 = 0; i0 < n; i0 += TILE) {
         const int64_t m = n - i0 < TILE ? n - i0 : TILE;
-        if (g->time.size) field_tile(base, rs, cs, i0, m, &g->time, tv);
-        field_tile(base, rs, cs, i0, m, &g->id, idv);
-        field_tile(base, rs, cs, i0, m, &g->ide, idev);
-        field_tile(base, rs, cs, i0, m, &g->channel, chv);
-        field_tile(base, rs, cs, i0, m, &g->edl, edlv);
-        field_tile(base, rs, cs, i0, m, len_f, lenv);
-        field_tile(base, rs, cs, i0, m, &g->rtr, rtrv);
-        const uint8_t *inval = g->inval_byte >= 0 ? base + i0 * rs + (int64_t)g->inval_byte * cs : NULL;
-        field_tile(base, rs, cs, i0, m, &data_f, dv);
+        ht_frame *o = out + w;
+        if (g->time.size) {
+            field_tile(base, rs, cs, i0, m, &g->time, v);
+            if (g->time.float_) {
+                for (int64_t i = 0; i < m; i++) memcpy(&o[i].t, &v[i], sizeof o[i].t);
+            } else {
+                for (int64_t i = 0; i < m; i++) o[i].t = time_of(&g->time, v[i]);
+            }
+        } else {
+            for (int64_t i = 0; i < m; i++) o[i].t = (double)(first + i0 + i);
+        }
+        if (g->lin) {
+            for (int64_t i = 0; i < m; i++) o[i].t = o[i].t * g->a;
+            if (g->b != 0.0)
+                for (int64_t i = 0; i < m; i++) o[i].t = o[i].t + g->b;
+        }
+        for (int64_t i = 0; i < m; i++) o[i].t = o[i].t + g->start;
+        field_tile(base, rs, cs, i0, m, &g->id, v);
+        for (int64_t i = 0; i < m; i++) o[i].id = (uint32_t)(v[i] & CAN_EFF_MASK);
+        field_tile(base, rs, cs, i0, m, &g->ide, v);
+        for (int64_t i = 0; i < m; i++) o[i].ext = g->ide.size ? (uint8_t)(v[i] != 0) : 1u;
+        field_tile(base, rs, cs, i0, m, &g->channel, v);
         for (int64_t i = 0; i < m; i++) {
-            if (inval != NULL && (inval[i * rs] & g->inval_mask)) continue;
-            ht_frame *f = &out[w++];
-            double t = g->time.size ? time_of(&g->time, tv[i]) : (double)(first + i0 + i);
-            if (g->lin) {
-                t = t * g->a;
-                if (g->b != 0.0) t = t + g->b;
-            }
-            f->t = t + g->start;
-            f->id = (uint32_t)(idv[i] & CAN_EFF_MASK);
-            f->ext = g->ide.size ? (uint8_t)(idev[i] != 0) : 1u;
-            int64_t c = as_i64(chv[i]);
-            f->channel = (uint8_t)(c < 0 ? 0 : c > 255 ? 255 : c);
-            uint32_t flags = edlv[i] ? FLAG_FD : 0u;
-            f->dlc = 0;
-            int64_t len = as_i64(lenv[i]);
+            const int64_t c = as_i64(v[i]);
+            o[i].channel = (uint8_t)(c < 0 ? 0 : c > 255 ? 255 : c);
+        }
+        field_tile(base, rs, cs, i0, m, &g->edl, v);
+        for (int64_t i = 0; i < m; i++) o[i].flags = (uint8_t)(flags0 | (v[i] ? FLAG_FD : 0u));
+        if (g->kind == KIND_ERROR && g->rtr.size) {
+            field_tile(base, rs, cs, i0, m, &g->rtr, v);
+            for (int64_t i = 0; i < m; i++) o[i].flags = (uint8_t)(o[i].flags | (v[i] ? FLAG_REMOTE : 0u));
+        }
+        field_tile(base, rs, cs, i0, m, remote ? &g->dlc : &g->length, len);
+        field_tile(base, rs, cs, i0, m, &data_f, v);
+        for (int64_t i = 0; i < m; i++) {
+            int64_t d = as_i64(len[i]);
             uint64_t word = 0; /* data byte k in bits 8k.. */
-            if (g->kind == KIND_REMOTE) {
-                put_data(f, 0);
-                f->dlc = (uint8_t)(len > 255 ? 255 : len);
-                f->flags = (uint8_t)(flags | FLAG_REMOTE);
-                continue;
+            if (remote) {
+                d = d > 255 ? 255 : d;
+            } else if (has_data) {
+                d = d > max_len ? max_len : d;
+                const int64_t keep = d < width ? d : width; /* at most 8 */
+                word = keep >= 8 ? v[i] : v[i] & ((UINT64_C(1) << (8 * keep)) - 1u);
+            } else {
+                d = 0;
             }
-            if (g->kind == KIND_ERROR) flags |= FLAG_ERROR | (rtrv[i] ? FLAG_REMOTE : 0u);
-            f->flags = (uint8_t)flags;
-            if (has_data) {
-                if (len > max_len) len = max_len;
-                f->dlc = (uint8_t)len;
-                const int32_t keep = len < width ? (int32_t)len : width; /* at most 8 */
-                word = keep >= 8 ? dv[i] : dv[i] & ((UINT64_C(1) << (8 * keep)) - 1u);
+            o[i].dlc = (uint8_t)d;
+            put_data(&o[i], word);
+        }
+        if (g->inval_byte >= 0) { /* leave out the records marked invalid */
+            const uint8_t *inval = base + i0 * rs + (int64_t)g->inval_byte * cs;
+            int64_t k = 0;
+            for (int64_t i = 0; i < m; i++) {
+                if (inval[i * rs] & g->inval_mask) continue;
+                if (k != i) o[k] = o[i];
+                k++;
             }
-            put_data(f, word);
+            w += k;
+        } else {
+            w += m;
         }
     }
     return w;
