@@ -175,7 +175,7 @@ def test_hil_write_error_in_the_ecu_thread_reaches_the_caller(tmp_path, monkeypa
     def boom(*a, **k):
         raise PermissionError(13, "Permission denied")
 
-    monkeypatch.setattr(ecu, "write_table", boom)
+    monkeypatch.setattr(ecu, "write_tables", boom)  # what the runner writes its verdicts with
     rc, out, err = _cli(capsys, "hil", "--duration", "5", "--out", tmp_path / "v.parquet", "-q")
     _one_line_error(rc, err)
     assert not (tmp_path / "v.parquet").exists() and _leftovers(tmp_path) == []

@@ -49,7 +49,10 @@ def run(args: argparse.Namespace) -> int:
         in_range(args.idle_stop, "--idle-stop", 0.0, 1e6, lo_open=True, unit="s")
     check_rt(args.rt_priority)
     given = bus_config(args)
-    node = EcuNode(args.system, timeout=args.timeout, schedule=not args.no_schedule)
+    # nothing that grows with the drive stays in memory: the record and the verdicts
+    # are spooled beside their files as they come (EcuRunner keep=False)
+    node = EcuNode(args.system, timeout=args.timeout, schedule=not args.no_schedule,
+                   keep_verdicts=False)
     bus = open_bus(**given)
     stop = threading.Event()
 
@@ -59,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
     main_thread = threading.current_thread() is threading.main_thread()
     old = {s: signal.signal(s, _stop) for s in (signal.SIGINT, signal.SIGTERM)} if main_thread else {}
     runner = EcuRunner(node, bus, log_path=args.log, out_path=args.out, stop=stop,
-                       idle_stop=args.idle_stop, rt_priority=args.rt_priority)
+                       idle_stop=args.idle_stop, rt_priority=args.rt_priority, keep=False)
     runner.ros2 = args.frames == "ros2"
     runner.meta = provenance([args.system], source=f"bus {bus.channel_info}", dbc=None, command="ecu")
     if not args.quiet:
@@ -82,4 +85,9 @@ def run(args: argparse.Namespace) -> int:
               f"{node.stats.overruns} overruns, {node.stats.late_verdicts} late verdicts, "
               f"{st.off_schedule_frames} frames off schedule ({st.off_schedule_samples} samples invalid), "
               f"{runner.stamps_backward} stamps out of order", file=sys.stderr)
+        lat = runner.latency
+        if lat.n:
+            print(f"hybridiag ecu: frames -> verdict sent (wall) p50 {lat.quantile(0.5) * 1e3:.3f} ms, "
+                  f"p99 {lat.quantile(0.99) * 1e3:.3f} ms, max {lat.max * 1e3:.3f} ms over {lat.n} batches",
+                  file=sys.stderr)
     return 0
