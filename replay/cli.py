@@ -180,9 +180,6 @@ def _run_one(log: str, opt: Options, many: bool) -> tuple[str, dict]:
 
     from hybridiag.formats.outfile import replacing
 
-    from .memory import reuse_freed_memory
-
-    reuse_freed_memory()  # chunk buffers reused, not faulted in afresh (replay/memory.py)
     systems = systems_of(opt.system)
     info = ReplayInfo(log, systems, ReadReport(log))
     summary = Summary(systems)
