@@ -453,7 +453,7 @@ int32_t hd_run_all(hd_state *const st[], int32_t n_sys, const hd_input *in, hd_o
     return rc;
 }
 
-/* One row of n values per quantity (hd_runtime.h hd_run_all_columns). */
+/* One row per quantity, rows `n` elements apart (hd_runtime.h hd_run_all_columns). */
 static void put_real(hd_real *rows, size_t *row, size_t n, size_t k, hd_real v)
 {
     rows[*row * n + k] = v;
@@ -466,15 +466,15 @@ static void put_word(uint32_t *rows, size_t *row, size_t n, size_t k, uint32_t v
     *row += 1u;
 }
 
-int32_t hd_run_all_columns(hd_state *const st[], int32_t n_sys, const hd_input *in, int32_t n, hd_real *reals,
-                           uint32_t *words)
+int32_t hd_run_all_columns(hd_state *const st[], int32_t n_sys, const hd_input *in, int32_t n, int32_t stride,
+                           hd_real *reals, uint32_t *words)
 {
     int32_t i, j, k, rc = check_all(st, n_sys);
-    if (in == NULL || reals == NULL || words == NULL || n < 0) {
+    if (in == NULL || reals == NULL || words == NULL || n < 0 || stride < n) {
         rc = HD_ERR_ARG;
     }
     if (rc == HD_OK) {
-        const size_t nn = (size_t)n;
+        const size_t nn = (size_t)stride;
         hd_output o[HD_N_SYSTEMS];
         hd_output *op[HD_N_SYSTEMS];
         for (i = 0; i < n_sys; i++) {

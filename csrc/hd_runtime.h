@@ -143,12 +143,14 @@ int32_t hd_run_all(hd_state *const st[], int32_t n_sys, const hd_input *in, hd_o
  * (what a replay stores per column; no record is copied out of the step). The rows of
  * st[0] come first, then those of st[1], ...; of a system with m tests, in reals:
  * r[0..m-1], T[0..m-1], Tn[0..m-1], est[0..m-1], size[0..HD_N_FAULTS-1]; in words:
- * valid, alarm, diag, diag_status (as uint32_t), dtc, size_ok. reals holds
- * sum(4 m + HD_N_FAULTS) rows of n, words 6 n_sys rows of n: row q of sample k is
- * element q n + k. Returns n (>= 0), or HD_ERR_ARG (nothing is stepped) as hd_run_all.
- * Work is n times one hd_step_all. */
-int32_t hd_run_all_columns(hd_state *const st[], int32_t n_sys, const hd_input *in, int32_t n, hd_real *reals,
-                           uint32_t *words);
+ * valid, alarm, diag, diag_status (as uint32_t), dtc, size_ok. Row q of sample k is
+ * element q stride + k (stride >= n: rows a few cache lines more than a multiple of
+ * 4 KiB apart keep the rows written together from evicting each other), so reals holds
+ * sum(4 m + HD_N_FAULTS) rows and words 6 n_sys rows of stride elements. Returns n
+ * (>= 0), or HD_ERR_ARG (nothing is stepped) as hd_run_all, and for stride < n. Work
+ * is n times one hd_step_all. */
+int32_t hd_run_all_columns(hd_state *const st[], int32_t n_sys, const hd_input *in, int32_t n, int32_t stride,
+                           hd_real *reals, uint32_t *words);
 
 /* n samples: out[i] = verdict of in[i], state carried along. Returns n (>= 0), or
  * HD_ERR_ARG for NULL pointers or n < 0. Work is n times one step. */

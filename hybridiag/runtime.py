@@ -313,15 +313,20 @@ class Diagnoser:
             raise InputError("too many samples in one call (split the log)")
         nf = len(FAULTS)
         sizes = [4 * d._n + nf for d in diags]
-        reals = np.empty((sum(sizes), n), dtype=d0._real)  # the core writes every element
-        words = np.empty((6 * len(diags), n), dtype=np.uint32)
+        # rows 16 elements (a cache line of words) more than a multiple of 1024 apart: rows
+        # a multiple of 4 KiB apart share the few cache sets their addresses map to, and
+        # the ~160 rows written sample by sample then evict each other
+        stride = -(-max(n - 16, 0) // 1024) * 1024 + 16
+        reals = np.empty((sum(sizes), stride), dtype=d0._real)  # the core writes every [:, :n]
+        words = np.empty((6 * len(diags), stride), dtype=np.uint32)
         if n:
             states = ffi.new("hd_state *[]", [d._st for d in diags])
-            rc = lib.hd_run_all_columns(states, len(diags), ffi.from_buffer("hd_input[]", inp), n,
+            rc = lib.hd_run_all_columns(states, len(diags), ffi.from_buffer("hd_input[]", inp), n, stride,
                                         ffi.from_buffer("hd_real[]", reals),
                                         ffi.from_buffer("uint32_t[]", words))
             if rc != n:
                 raise HybridiagError(f"hd_run_all_columns failed (code {rc})")
+        reals, words = reals[:, :n], words[:, :n]
         ends = np.cumsum(sizes)
         return [(reals[e - k:e], words[6 * i:6 * i + 6]) for i, (k, e) in enumerate(zip(sizes, ends))]
 

@@ -209,7 +209,7 @@ int main(void)
             }
         }
         CHECK(hd_run_all(pa, HD_N_SYSTEMS, ins, po, N) == N);
-        CHECK(hd_run_all_columns(pc, HD_N_SYSTEMS, ins, N, &reals[0][0], &words[0][0]) == N);
+        CHECK(hd_run_all_columns(pc, HD_N_SYSTEMS, ins, N, N, &reals[0][0], &words[0][0]) == N);
         for (s = 0; s < HD_N_SYSTEMS; s++) {
             int32_t m = 0;
             uint32_t fm, sig[HD_MAX_TESTS];
@@ -245,9 +245,10 @@ int main(void)
         CHECK(hd_run_all(pa, HD_N_SYSTEMS, NULL, po, N) == HD_ERR_ARG);
         po[1] = NULL;
         CHECK(hd_run_all(pa, HD_N_SYSTEMS, ins, po, N) == HD_ERR_ARG);
-        CHECK(hd_run_all_columns(pc, HD_N_SYSTEMS, ins, -1, &reals[0][0], &words[0][0]) == HD_ERR_ARG);
-        CHECK(hd_run_all_columns(pc, HD_N_SYSTEMS + 1, ins, N, &reals[0][0], &words[0][0]) == HD_ERR_ARG);
-        CHECK(hd_run_all_columns(pc, HD_N_SYSTEMS, ins, N, NULL, &words[0][0]) == HD_ERR_ARG);
+        CHECK(hd_run_all_columns(pc, HD_N_SYSTEMS, ins, -1, N, &reals[0][0], &words[0][0]) == HD_ERR_ARG);
+        CHECK(hd_run_all_columns(pc, HD_N_SYSTEMS + 1, ins, N, N, &reals[0][0], &words[0][0]) == HD_ERR_ARG);
+        CHECK(hd_run_all_columns(pc, HD_N_SYSTEMS, ins, N, N, NULL, &words[0][0]) == HD_ERR_ARG);
+        CHECK(hd_run_all_columns(pc, HD_N_SYSTEMS, ins, N, N - 1, &reals[0][0], &words[0][0]) == HD_ERR_ARG);
     }
     DONE("test_runtime");
 }
