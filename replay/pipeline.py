@@ -221,8 +221,10 @@ def _stream(path, system, start, end, dbc, chunk, max_gap, info, progress, signa
         if probe is None or (probe.size < 20_000 and not info.segments):
             probe = frames[:20_000] if probe is None else np.concatenate((probe, frames[:20_000]))
         t = frames["t"]
-        bad = ~(np.abs(t) <= MAX_ABS_TIME_S)  # NaN, inf, or beyond any clock
-        if bad.any():
+        # NaN, inf, or beyond any clock (two reductions when none is: NaN fails them too)
+        bad = None if (t.min() >= -MAX_ABS_TIME_S and t.max() <= MAX_ABS_TIME_S) else \
+            ~(np.abs(t) <= MAX_ABS_TIME_S)
+        if bad is not None and bad.any():
             report.skip("frames with an impossible time", int(bad.sum()))
             frames, t = frames[~bad], t[~bad]
             if frames.size == 0:
@@ -242,6 +244,14 @@ def _stream(path, system, start, end, dbc, chunk, max_gap, info, progress, signa
             frames, t = frames[keep], t[keep]
             if frames.size == 0:
                 continue
+        # the usual chunk: no step between consecutive frames beyond max_gap (one
+        # difference, two reductions; their sign also says whether it is in order)
+        d = np.diff(t)
+        d_lo, d_hi = (float(d.min()), float(d.max())) if d.size else (0.0, 0.0)
+        if (t_prev is None or abs(float(t[0]) - t_prev) <= max_gap) and -max_gap <= d_lo and d_hi <= max_gap:
+            t_prev = float(t[-1])
+            yield from _fed(seg, order.push(frames, ordered=d_lo >= 0))
+            continue
         # segment boundaries: |step| > max_gap between consecutive frames (file order)
         prev = np.concatenate(([t_prev if t_prev is not None else t[0]], t[:-1]))
         jumps = np.flatnonzero(np.abs(t - prev) > max_gap)
@@ -364,12 +374,15 @@ class _Reorder:
         self.pending: np.ndarray | None = None
         self.run_max = -np.inf
 
-    def push(self, frames: np.ndarray) -> list[np.ndarray]:
+    def push(self, frames: np.ndarray, ordered: bool | None = None) -> list[np.ndarray]:
         """The frames now in order, as pieces to feed one after the other (in-order
         frames are not copied: the held-back tail and the new chunk's head are handed on
-        as they are, where concatenating them copied every frame once more)."""
+        as they are, where concatenating them copied every frame once more). ``ordered``:
+        whether the frames' times never decrease, when the caller knows."""
         t = frames["t"]
-        if t[0] >= self.run_max and (t[1:] >= t[:-1]).all():
+        if ordered is None:
+            ordered = bool((t[1:] >= t[:-1]).all())
+        if t[0] >= self.run_max and ordered:
             late = 0  # the usual case, checked without a running maximum
             self.run_max = float(t[-1])
         else:
