@@ -18,11 +18,14 @@ from .errors import HybridiagError
 # (about 50 ms at numpy's import, on every command). The user's own setting wins.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-# Settings of numpy a command wants from its start (before numpy is imported). replay
-# streams chunks of a few MB that live for one chunk: numpy's madvise(MADV_HUGEPAGE) on
-# every array of 4 MB and more made each of them fault in 2 MB pages (zeroed, compacted
-# on a busy machine) for no gain (the MF4 replay of the 1.5 h drive: 0.05-0.1 s of CPU).
-_ENV = {"replay": {"NUMPY_MADVISE_HUGEPAGE": "0"}}
+# Settings of numpy and pyarrow a command wants from its start (before they are
+# imported). replay streams chunks of a few MB that live for one chunk: numpy's
+# madvise(MADV_HUGEPAGE) on every array of 4 MB and more made each of them fault in 2 MB
+# pages (zeroed, compacted on a busy machine) for no gain (the MF4 replay of the 1.5 h
+# drive: 0.05-0.1 s of CPU), and so did pyarrow's mimalloc pool for the parquet
+# encoder's buffers (its system pool is malloc, which _keep_freed_memory makes reuse:
+# parquet writing of that replay 0.06-0.19 -> 0.06-0.08 s).
+_ENV = {"replay": {"NUMPY_MADVISE_HUGEPAGE": "0", "ARROW_DEFAULT_MEMORY_POOL": "system"}}
 _STREAMING = ("replay",)  # commands that get _keep_freed_memory
 
 # glibc malloc's mallopt parameters (malloc.h)
