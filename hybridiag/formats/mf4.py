@@ -8,10 +8,11 @@ groups flagged as bus events with a CAN source, one per frame kind (``CAN_DataFr
 and fields interpreted as python-can's MF4Reader does (times: the group's time channel
 + the header's start time; absent ``.IDE`` means extended, as python-can's Message
 defaults). The records come from :mod:`.mf4_blocks` (the file's blocks read with numpy,
-no asammdf); a file it does not take is read through asammdf instead, group by group
-as whole arrays, with the reason in the read report. Either way the fields become
-frames in :func:`_frames`, and several groups are merged by time as python-can merges
-them. Needs the ``mdf`` extra (``pip install hybridiag[mdf]``).
+no asammdf) and become frames in C (hybridiag/_ext/hd_mf4.c, one pass per data block),
+or field by field in :func:`_frames` for the layouts the C does not take; a file the
+block reader does not take is read through asammdf instead, group by group as whole
+arrays, with the reason in the read report, its fields made frames by :func:`_frames`.
+Several groups are merged by time as python-can merges them. Needs the ``mdf`` extra (``pip install hybridiag[mdf]``).
 """
 
 from __future__ import annotations
