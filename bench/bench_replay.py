@@ -173,8 +173,7 @@ def _compile_bytecode() -> None:
     would compile its ~40 modules in every timed process (~0.05 s of CPU each)."""
     import compileall
 
-    import hybridiag
-    import hybridiag.replay
+    import hybridiag.replay  # binds hybridiag too
     import hybridiag.sim
 
     for pkg in (hybridiag, hybridiag.replay, hybridiag.sim):

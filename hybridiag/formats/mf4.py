@@ -12,7 +12,8 @@ no asammdf) and become frames in C (hybridiag/_ext/hd_mf4.c, one pass per data b
 or field by field in :func:`_frames` for the layouts the C does not take; a file the
 block reader does not take is read through asammdf instead, group by group as whole
 arrays, with the reason in the read report, its fields made frames by :func:`_frames`.
-Several groups are merged by time as python-can merges them. Needs the ``mdf`` extra (``pip install hybridiag[mdf]``).
+Several groups are merged by time as python-can merges them. Needs the ``mdf`` extra
+(``pip install hybridiag[mdf]``).
 """
 
 from __future__ import annotations
