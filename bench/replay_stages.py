@@ -29,6 +29,8 @@ STAGES = [
     ("hybridiag.can.sampler", "Sampler._columns", "sampler: output tables", False),
     ("hybridiag.runtime", "Diagnoser._pack_block", "pack the C inputs", False),
     ("hybridiag.runtime", "Diagnoser._run_packed", "C step (hd_run)", False),
+    ("hybridiag.runtime", "Diagnoser._run_all", "C step (hd_run_all)", False),
+    ("hybridiag.runtime", "Diagnoser._run_all_columns", "C step (hd_run_all_columns)", False),
     ("hybridiag.replay.pipeline", "_Reorder.push", "re-ordering", False),
     ("hybridiag.replay.pipeline", "_count_kinds", "frame kinds", False),
     ("hybridiag.formats.results", "ResultsWriter._arrow", "verdicts to Arrow", False),
@@ -39,6 +41,7 @@ STAGES = [
 def _child(argv: list[str]) -> None:
     import collections
     import importlib
+    import inspect
 
     c0 = time.process_time()
     import hybridiag.cli as cli
@@ -69,6 +72,8 @@ def _child(argv: list[str]) -> None:
                     return f(*a, **k)
                 finally:
                     spent[key] += time.process_time() - s
+        if isinstance(inspect.getattr_static(owner, name), staticmethod):
+            w = staticmethod(w)
         setattr(owner, name, w)
 
     import hybridiag.replay.cli  # noqa: F401 - what the command imports, before the wrapping
