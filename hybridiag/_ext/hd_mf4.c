@@ -20,8 +20,8 @@ static void field_tile(const uint8_t *base, int64_t rs, int64_t cs, int64_t i0, 
     for (int64_t i = 0; i < m; i++) v[i] = 0;
     for (int32_t k = f->size - 1; k >= 0; k--) {
         const uint8_t *p = base + i0 * rs + (int64_t)(f->pos + k) * cs;
-        if (rs == 1 && m == TILE) { /* a transposed block: one contiguous run, a fixed
-                                     * count (the compiler vectorises this at -O2) */
+        if (rs == 1 && m == TILE) { /* a transposed block: one contiguous run of a fixed
+                                     * count, which the compiler vectorises at -O3 */
             for (int64_t i = 0; i < TILE; i++) v[i] = (v[i] << 8) | p[i];
         } else {
             for (int64_t i = 0; i < m; i++) v[i] = (v[i] << 8) | p[i * rs];
