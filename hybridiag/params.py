@@ -22,17 +22,64 @@ else:  # pragma: no cover
 from .errors import ParameterError
 
 PARAMS_FILE = Path(str(resources.files("hybridiag") / "data" / "params.toml"))
+_TOML_CACHE_VERSION = 1
+
+
+def cache_root() -> Path | None:
+    """Where hybridiag caches what it parsed (the TOML files, DBC layouts), by content:
+    ``$HYBRIDIAG_CACHE``, else ``$XDG_CACHE_HOME/hybridiag`` (``~/.cache/hybridiag``);
+    None (no cache) when ``HYBRIDIAG_CACHE`` is ``off`` or ``0``."""
+    import os
+
+    root = os.environ.get("HYBRIDIAG_CACHE") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"),
+        "hybridiag")
+    return None if root in ("0", "off") else Path(root)
+
+
+def toml_loads(data: bytes) -> dict[str, Any]:
+    """``tomllib.loads`` of a file's bytes, from a JSON copy cached by their SHA-256 when
+    these bytes were parsed before (tomllib, pure Python, took ~5 ms for params.toml and
+    ~15-25 ms in all at a process's start, for the file and the system declarations;
+    JSON takes a tenth of a ms). Only documents JSON gives back equal are cached (no
+    dates, no NaN); tomllib.TOMLDecodeError and UnicodeDecodeError as tomllib raises them."""
+    import hashlib
+    import json
+    import os
+
+    root = cache_root()
+    cache = None
+    if root is not None:
+        digest = hashlib.sha256(data).hexdigest()
+        cache = root / "toml" / f"{digest}.v{_TOML_CACHE_VERSION}.json"
+        try:
+            got = json.loads(cache.read_text())
+            if isinstance(got, dict):
+                return got
+        except (OSError, ValueError):
+            pass
+    doc = tomllib.loads(data.decode("utf-8"))
+    if cache is not None:
+        try:
+            text = json.dumps(doc, allow_nan=False)
+            if json.loads(text) == doc:  # written whole, then renamed: never half a file
+                cache.parent.mkdir(parents=True, exist_ok=True)
+                tmp = cache.with_name(f"{cache.name}.{os.getpid()}.tmp")
+                tmp.write_text(text)
+                os.replace(tmp, cache)
+        except (OSError, TypeError, ValueError):
+            pass  # not cached: the next process parses again
+    return doc
 
 
 def load_raw(path: Path | str | None = None) -> dict[str, Any]:
     """The parameter file as parsed TOML, with units and origins."""
     p = Path(path) if path is not None else PARAMS_FILE
     try:
-        with open(p, "rb") as f:
-            return tomllib.load(f)
+        return toml_loads(p.read_bytes())
     except OSError as e:
         raise ParameterError(f"cannot read parameter file {p}: {e.strerror}") from None
-    except tomllib.TOMLDecodeError as e:
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
         raise ParameterError(f"parameter file {p} is malformed: {e}") from None
 
 

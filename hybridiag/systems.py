@@ -25,6 +25,7 @@ from pathlib import Path
 import tomllib
 
 from .errors import InputError
+from .params import toml_loads
 from .signals import DIAG_INPUTS, FAULTS
 
 # Validity flags of a test (csrc/hd_system.h HD_TF_x).
@@ -185,8 +186,8 @@ def load_file(path: Path) -> SystemSpec:
     """One declaration, checked (a clear InputError names the file and the key)."""
     where = str(path)
     try:
-        d = tomllib.loads(Path(path).read_text())
-    except (OSError, tomllib.TOMLDecodeError) as e:
+        d = toml_loads(Path(path).read_bytes())
+    except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
         raise InputError(f"{where}: {e}") from None
     unknown = set(d) - {"name", "id", "title", "source", "sensors", "faults", "can_pgn", "tests",
                         "machine", "estimates", "sizes", "size_pgn", "synchronous"}

@@ -206,15 +206,14 @@ def _well_formed(got) -> bool:
 
 def _cache_file(data: bytes) -> Path | None:
     import hashlib
-    import os
 
-    root = os.environ.get("HYBRIDIAG_CACHE") or os.path.join(
-        os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"),
-        "hybridiag")
-    if root in ("", "0", "off"):
+    from ..params import cache_root
+
+    root = cache_root()
+    if root is None:
         return None
     digest = hashlib.sha256(data).hexdigest()
-    return Path(root) / "dbc" / f"{digest}.v{_CACHE_VERSION}.json"
+    return root / "dbc" / f"{digest}.v{_CACHE_VERSION}.json"
 
 
 def cached_layouts(path: Path) -> list[dict]:
