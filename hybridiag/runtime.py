@@ -354,10 +354,11 @@ class Diagnoser:
     def _name_runs(masks: np.ndarray, status: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         """Runs of equal (mask, status): the key (mask * 4 + status) and length of each.
         The diagnosis changes rarely, so each run is named once (no sort)."""
-        st = np.where(masks != 0, 1, 0) if status is None else status
-        key = masks.astype(np.int64) * 4 + st.astype(np.int64)
-        starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
-        return key[starts], np.diff(np.r_[starts, key.size])
+        key = masks.astype(np.int64) << 2
+        key += (masks != 0) if status is None else status
+        starts = np.flatnonzero(key[1:] != key[:-1]) + 1
+        starts = np.concatenate((np.zeros(min(key.size, 1), dtype=starts.dtype), starts))
+        return key[starts], np.diff(starts, append=key.size)
 
     def _names_column(self, masks: np.ndarray, status: np.ndarray | None):
         """:meth:`_masks_to_names` as a column for pandas, built the cheap way for the
