@@ -32,6 +32,7 @@ Run as a script (``python tests/test_can_vcan.py guest DIR``) it is the guest si
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 import signal
@@ -296,6 +297,25 @@ def _keeps_time(live, rec) -> str:
     return ""
 
 
+def _onset_on_the_node(sent, rec) -> float:
+    """The fault's onset on the node's clock: the earliest receive time of a frame that
+    the log stamps at or after ONSET (a message's frames matched in order; a message the
+    guest dropped frames of is left out). The guest delays frames by what it stalls and
+    canplayer catches up after, so a sample's time since the node's first sample is not
+    log time: after a stall at the start it runs early by that stall. NaN when no message
+    could be matched."""
+    from hybridiag.can import codec as cd
+
+    plant = [m.frame_id for m in cd.Codec.default().plant_messages()]
+    first = math.inf
+    for i in plant:
+        ts, tr = sent["t"][sent["id"] == i], rec["t"][rec["id"] == i]
+        k = int(np.searchsorted(ts, ONSET))
+        if len(ts) == len(tr) and k < len(tr):
+            first = min(first, float(tr[k]))
+    return first if math.isfinite(first) else math.nan
+
+
 def _faithful(info: dict, live, off, n_frames: int) -> str:
     """Why the guest's bus was not the log (empty: it was): frames the guest dropped, or
     stalls of every input beyond the timeout (all tests invalid where replay has them).
@@ -330,6 +350,7 @@ def check_canplayer_drives_into_the_ecu_keep_up_and_end_as_offline_replay(vcan_r
     # stall beyond the timeout); where the host was too loaded for that, the test says so
     # (xfail with the counts) instead of judging the node.
     from hybridiag.can import dm1
+    from hybridiag.can.codec import TS
     from hybridiag.nodes.ecu import EcuNode
 
     d, files, p = vcan_run
@@ -342,6 +363,13 @@ def check_canplayer_drives_into_the_ecu_keep_up_and_end_as_offline_replay(vcan_r
         live = _parquet(files[f"{system}.parquet"], tmp_path)
         sent = _frames_of(files[f"{system}.log"], tmp_path, "sent.log")
         off = _replay(sent, system)
+        rec = _frames_of(files[f"{system}.rec.log"], tmp_path, "rec.log")
+        onset = _onset_on_the_node(sent, rec)
+        if math.isnan(onset):  # every message lost frames: log time from the first sample
+            onset = float(live["t"].iloc[0]) + ONSET
+        # window k holds the frames received in [t_k, t_k + Ts) plus the grace (< Ts/2):
+        # a sample labelled before onset - 1.5 Ts saw no frame of the fault
+        before = live["t"].to_numpy() < onset - 1.5 * TS
         t = live["t"].to_numpy() - float(live["t"].iloc[0])
         alarms = live.filter(like="alarm_").to_numpy().any(axis=1)
         want = off[f"dtc_{system}"].iloc[-1]
@@ -349,13 +377,13 @@ def check_canplayer_drives_into_the_ecu_keep_up_and_end_as_offline_replay(vcan_r
         n_want = round(DURATION * 80) + 1
         print(f"{system} {fault}@{ONSET:g}: {len(live)} samples for {n_want} "
               f"({100 * (len(live) - n_want) / n_want:+.2f} %), alarms before onset "
-              f"{int(alarms[t < ONSET].sum())}, DTC {live[f'dtc_{system}'].iloc[-1]!r} at "
+              f"{int(alarms[before].sum())} (onset {onset - float(live['t'].iloc[0]):.3f} s on the node)"
+              f", DTC {live[f'dtc_{system}'].iloc[-1]!r} at "
               f"{_dtc_time(live, system):.2f} s (offline {want!r} at {_dtc_time(off, system):.2f} s), "
               f"{info['parallel']} nodes at once, node CPU {info['cpu_s']:.1f} s, {info['summary']}, "
               f"{why or 'bus = log'}")
-        assert not alarms[t < ONSET].any(), (system, "alarm before the onset", t[alarms][:3])
+        assert not alarms[before].any(), (system, "alarm before the onset", t[alarms & before][:3])
         assert want == fault
-        rec = _frames_of(files[f"{system}.rec.log"], tmp_path, "rec.log")
         _equal_but_last(live, _node_on(rec, system))
         # the grid keeps the received frames' time whatever the guest did to them
         anchored = _keeps_time(live, rec)
