@@ -102,15 +102,3 @@ bool hd_ds1_s_b_sc(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts
     *s = c->x[HD_IN_T_EM_SENS] * c->Uf_sens - *r;
     return c->Uf_sens_ok;
 }
-
-/* f_em_U_sens from Test 1: an offset, r = f. */
-bool hd_ds1_s_em_U_sens(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s)
-{
-    (void)ts;
-    (void)cal;
-    (void)c;
-    (void)r;
-    (void)f;
-    *s = (hd_real)1;
-    return true;
-}

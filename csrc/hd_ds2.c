@@ -106,15 +106,3 @@ bool hd_ds2_s_b_sc(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts
     *s = c->x[HD_IN_I_B_SENS] - *r;
     return true;
 }
-
-/* f_em_U_sens from Test 1: an offset, r = -f. */
-bool hd_ds2_s_em_U_sens(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s)
-{
-    (void)ts;
-    (void)cal;
-    (void)c;
-    (void)r;
-    (void)f;
-    *s = (hd_real)-1;
-    return true;
-}

@@ -278,30 +278,6 @@ bool hd_ds3_s_b_sc(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts
     return true;
 }
 
-/* f_b_U_sens_a from Test 1: an offset on U_b,sens,a, r = f. */
-bool hd_ds3_s_b_U_sens_a(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s)
-{
-    (void)cal;
-    (void)c;
-    (void)ts;
-    (void)r;
-    (void)f;
-    *s = (hd_real)1;
-    return true;
-}
-
-/* f_b_U_sens_b from Test 1: r = -f. */
-bool hd_ds3_s_b_U_sens_b(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s)
-{
-    (void)cal;
-    (void)c;
-    (void)ts;
-    (void)r;
-    (void)f;
-    *s = (hd_real)-1;
-    return true;
-}
-
 /* f_gb_w_sens from Test 2: w_em is too high by u_em u_gb f, the model's I_em too low by
  * u_em u_gb f k_i/R_em, its I_b by that times U~/U_b,sens,b. */
 bool hd_ds3_s_gb_w_sens(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s)

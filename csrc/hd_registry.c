@@ -3,6 +3,30 @@
  * regenerate (a test fails on any difference). */
 #include "hd_registry.h"
 
+/* The regressors of the "offset" estimators ([sizes] form = "offset"): a sensor
+ * offset f enters its test's residual as it is, r = s f with s = +1 or -1. */
+static bool hd_offset_plus(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s)
+{
+    (void)cal;
+    (void)c;
+    (void)ts;
+    (void)r;
+    (void)f;
+    *s = (hd_real)1;
+    return true;
+}
+
+static bool hd_offset_minus(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s)
+{
+    (void)cal;
+    (void)c;
+    (void)ts;
+    (void)r;
+    (void)f;
+    *s = (hd_real)-1;
+    return true;
+}
+
 /* Diagnosis system 1 (4.5.1, 4.6.1, Tables 4.3-4.4) */
 static const hd_test_def ds1_tests[4] = {
     /* t1: r = U_em,sens - U_em,ctrl */
@@ -36,7 +60,7 @@ static const hd_size_def ds1_sizes[5] = {
     /* f_b_sc from t4: s = I_b,sens U_b k_a = T_em,sens U~_em - r: U_b,true = (1 + f) U_b */
     {HD_F_B_SC, 3, HD_SZ_LINEAR, hd_ds1_s_b_sc},
     /* f_em_U_sens from t1: s = 1: an offset on U_em,sens */
-    {HD_F_EM_U_SENS, 0, HD_SZ_LINEAR, hd_ds1_s_em_U_sens},
+    {HD_F_EM_U_SENS, 0, HD_SZ_LINEAR, hd_offset_plus},
 };
 
 /* Diagnosis system 2 (4.5.2, 4.6.2, Appendix B.1, Tables 4.5-4.6) */
@@ -70,7 +94,7 @@ static const hd_size_def ds2_sizes[4] = {
     /* f_b_sc from t2: s = I_em U~_em / U_b = I_b,sens - r: U_b,true = (1 + f) U_b */
     {HD_F_B_SC, 1, HD_SZ_RATIO, hd_ds2_s_b_sc},
     /* f_em_U_sens from t1: s = -1: an offset on U_em,sens */
-    {HD_F_EM_U_SENS, 0, HD_SZ_LINEAR, hd_ds2_s_em_U_sens},
+    {HD_F_EM_U_SENS, 0, HD_SZ_LINEAR, hd_offset_minus},
 };
 
 /* Diagnosis system 3 (4.5.3, 4.6.3, Appendix B.2-B.5, Tables 4.7-4.8; filter alpha = 0.1 in Tests 3-6) */
@@ -119,9 +143,9 @@ static const hd_size_def ds3_sizes[6] = {
     /* f_b_sc from t2: s = U_b = U_b,sens,b - r: U_b,true = (1 + f) U_b */
     {HD_F_B_SC, 1, HD_SZ_LINEAR, hd_ds3_s_b_sc},
     /* f_b_U_sens_a from t1: s = 1: an offset on U_b,sens,a */
-    {HD_F_B_U_SENS_A, 0, HD_SZ_LINEAR, hd_ds3_s_b_U_sens_a},
+    {HD_F_B_U_SENS_A, 0, HD_SZ_LINEAR, hd_offset_plus},
     /* f_b_U_sens_b from t1: s = -1: an offset on U_b,sens,b */
-    {HD_F_B_U_SENS_B, 0, HD_SZ_LINEAR, hd_ds3_s_b_U_sens_b},
+    {HD_F_B_U_SENS_B, 0, HD_SZ_LINEAR, hd_offset_minus},
     /* f_gb_w_sens from t2: s = -n R_b u_em u_gb k_i U~/(R_em U_b,sens,b): w_em too high by u_em u_gb f */
     {HD_F_GB_W_SENS, 1, HD_SZ_LINEAR, hd_ds3_s_gb_w_sens},
 };
@@ -157,7 +181,7 @@ static const hd_size_def ds2i_sizes[4] = {
     /* f_b_sc from t2: s = I_b,sens - r (DS2) */
     {HD_F_B_SC, 1, HD_SZ_RATIO, hd_ds2_s_b_sc},
     /* f_em_U_sens from t1: s = -1 (DS2) */
-    {HD_F_EM_U_SENS, 0, HD_SZ_LINEAR, hd_ds2_s_em_U_sens},
+    {HD_F_EM_U_SENS, 0, HD_SZ_LINEAR, hd_offset_minus},
 };
 
 /* Diagnosis system 4 (6.4-6.5, (6.19)-(6.29), Table 6.1) */

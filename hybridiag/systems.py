@@ -47,9 +47,11 @@ class TestSpec:
 
 # How a fault enters the residual of the test that estimates its size (csrc/hd_system.h
 # HD_SZ_x; docs/sizes.md): r = s f ("linear"), r = s (1/(1 + f) - 1) ("ratio"), or the
-# test's own observer estimates it ("observer", DS4), or r = s f + s2 f^2 ("quadratic").
+# test's own observer estimates it ("observer", DS4), or r = s f + s2 f^2 ("quadratic");
+# "offset": r = s f with a constant s = +1 or -1 (a sensor offset entering the residual
+# as it is), linear in the C table, its regressor one of two in the generated registry.
 SIZE_FORMS = {"linear": "HD_SZ_LINEAR", "ratio": "HD_SZ_RATIO", "observer": "HD_SZ_OBSERVER",
-              "quadratic": "HD_SZ_QUADRATIC"}
+              "quadratic": "HD_SZ_QUADRATIC", "offset": "HD_SZ_LINEAR"}
 SIZES_PER_FRAME = 3  # size estimates per CAN frame (hybridiag.can.dbcgen)
 
 
@@ -62,6 +64,7 @@ class SizeSpec:
     regressor: str = ""          # the C regressor the table calls: hd_<sys>_s_<fault> of its own
     #                              system, or another system's it names (ds2i uses DS2's); "" observer
     own: bool = True             # this system's csrc/hd_<sys>.c defines the regressor
+    s: int = 0                   # "offset": the constant regressor, +1 or -1
 
 
 @dataclass(frozen=True)
@@ -142,9 +145,10 @@ def regressor_name(system: str, fault: str) -> str:
 
 def _sizes(d, system_faults: tuple[str, ...], tests: tuple[TestSpec, ...],
            where: str, system: str = "") -> tuple[SizeSpec, ...]:
-    """[sizes]: fault = { test = "tN", form = "linear" | "ratio" | "observer", how = "..",
-    regressor = "hd_<other>_s_<fault>" (optional: another system's regressor of the same
-    fault and form, which load_dir checks; default this system's own) }."""
+    """[sizes]: fault = { test = "tN", form = "linear" | "ratio" | "quadratic" | "observer",
+    how = "..", regressor = "hd_<other>_s_<fault>" (optional: another system's regressor of
+    the same fault and form, which load_dir checks; default this system's own) }, or
+    fault = { test = "tN", form = "offset", s = 1 | -1, how = ".." } (no regressor to write)."""
     where = f"{where} [sizes]"
     if not isinstance(d, dict):
         raise InputError(f"{where}: must be a table of fault = {{ test, form }}")
@@ -153,7 +157,7 @@ def _sizes(d, system_faults: tuple[str, ...], tests: tuple[TestSpec, ...],
     for fault, v in d.items():
         if fault not in system_faults:
             raise InputError(f"{where}: {fault} is not a fault of the system")
-        if not isinstance(v, dict) or set(v) - {"test", "form", "how", "regressor"}:
+        if not isinstance(v, dict) or set(v) - {"test", "form", "how", "regressor", "s"}:
             raise InputError(f"{where}: {fault} must be {{ test = \"tN\", form = .., how = .., "
                              "regressor = .. }")
         t = by_name.get(v.get("test"))
@@ -167,15 +171,20 @@ def _sizes(d, system_faults: tuple[str, ...], tests: tuple[TestSpec, ...],
             raise InputError(f"{where}: {fault}: form must be one of {', '.join(SIZE_FORMS)}")
         own = regressor_name(system, fault)
         reg = v.get("regressor", own)
-        if form == "observer":
+        if ("s" in v) != (form == "offset") or (form == "offset" and (
+                type(v["s"]) is not int or v["s"] not in (1, -1))):
+            raise InputError(f"{where}: {fault}: s = 1 or s = -1 goes with form = \"offset\", and "
+                             "only with it")
+        if form in ("observer", "offset"):
             if "regressor" in v:
-                raise InputError(f"{where}: {fault}: an observer's estimate has no regressor")
+                raise InputError(f"{where}: {fault}: an {form} estimate has no regressor to name")
             reg = ""
         elif not isinstance(reg, str) or not re.fullmatch(rf"hd_[a-z][a-z0-9_]*_s_{re.escape(fault[2:])}",
                                                             reg):
             raise InputError(f"{where}: {fault}: regressor must name a regressor of {fault}, "
                              f"hd_<system>_s_{fault[2:]}")
-        out.append(SizeSpec(fault, t.name, form, str(v.get("how", "")), reg, reg == own))
+        out.append(SizeSpec(fault, t.name, form, str(v.get("how", "")), reg, reg == own,
+                            int(v.get("s", 0))))
     if sum(z.form == "quadratic" for z in out) > 1:
         raise InputError(f"{where}: at most one quadratic estimator per system (hd_size_quad)")
     return tuple(sorted(out, key=lambda z: FAULTS.index(z.fault)))

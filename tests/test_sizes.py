@@ -40,6 +40,12 @@ def test_every_declared_estimator_is_compiled():
     ('f_pe = { test = "t9", form = "linear" }', "test must be one of"),
     ('f_pe = { test = "t1", form = "cubic" }', "form must be one of"),
     ('f_pe = { test = "t1", form = "linear", regressor = "hd_ds2_s_em_R" }', "regressor must name"),
+    ('f_em_U_sens = { test = "t1", form = "offset" }', "s = 1 or s = -1 goes with"),
+    ('f_em_U_sens = { test = "t1", form = "offset", s = 2 }', "s = 1 or s = -1 goes with"),
+    ('f_em_U_sens = { test = "t1", form = "offset", s = 1.0 }', "s = 1 or s = -1 goes with"),
+    ('f_em_U_sens = { test = "t1", form = "linear", s = 1 }', "s = 1 or s = -1 goes with"),
+    ('f_em_U_sens = { test = "t1", form = "offset", s = 1, regressor = "hd_ds2_s_em_U_sens" }',
+     "an offset estimate has no regressor"),
 ])
 def test_bad_size_declarations_are_one_line_errors(tmp_path, bad, match):
     text = systems.spec("ds1").path.read_text().split("\n[sizes]\n")[0] + "\n[sizes]\n" + bad + "\n"
@@ -59,7 +65,8 @@ def test_a_named_regressor_is_another_systems_of_the_same_form(tmp_path):
     """ds2i's Tests 1-2 are DS2's: its [sizes] name DS2's regressors, so the generated
     registry calls those and declares no ds2i regressor (no forwarding functions)."""
     ds2i = systems.spec("ds2i")
-    assert all(z.regressor == f"hd_ds2_s_{z.fault[2:]}" and not z.own for z in ds2i.sizes)
+    assert all(z.regressor == f"hd_ds2_s_{z.fault[2:]}" and not z.own
+               for z in ds2i.sizes if z.form != "offset")
     registry = (systems.default_dir().parents[2] / "csrc" / "hd_registry.h").read_text()
     assert "hd_ds2i_s_" not in registry and "bool hd_ds2_s_em_R(" in registry
     d = _copy_systems(tmp_path)
@@ -71,6 +78,24 @@ def test_a_named_regressor_is_another_systems_of_the_same_form(tmp_path):
                                                'form = "linear", regressor = "hd_ds2_s_b_sc"'))
     with pytest.raises(InputError, match="no system defines a linear regressor hd_ds2_s_b_sc"):
         systems.load_dir(d)
+
+
+def test_offset_estimators_share_two_generated_regressors():
+    """A sensor offset enters its test's residual as it is (r = +-f): the declarations say
+    form = "offset", s = +-1, and the generated registry defines the two constant
+    regressors once, for every system, instead of one hand-written function each."""
+    root = systems.default_dir().parents[2] / "csrc"
+    registry_c = (root / "hd_registry.c").read_text()
+    offsets = [(s.name, z) for s in systems.all_specs() for z in s.sizes if z.form == "offset"]
+    assert {(n, z.fault, z.s) for n, z in offsets} == {
+        ("ds1", "f_em_U_sens", 1), ("ds2", "f_em_U_sens", -1), ("ds2i", "f_em_U_sens", -1),
+        ("ds3", "f_b_U_sens_a", 1), ("ds3", "f_b_U_sens_b", -1)}
+    for fn in ("hd_offset_plus", "hd_offset_minus"):
+        assert registry_c.count(f"static bool {fn}(") == 1
+    assert registry_c.count("hd_offset_plus}") == 2 and registry_c.count("hd_offset_minus}") == 3
+    for f in ("hd_ds1.c", "hd_ds2.c", "hd_ds3.c", "hd_registry.h"):
+        assert "U_sens" not in " ".join(ln for ln in (root / f).read_text().splitlines()
+                                        if ln.startswith("bool "))
 
 
 def test_sizes_need_their_pgn(tmp_path):

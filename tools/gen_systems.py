@@ -7,7 +7,9 @@ and faults (hybridiag/signals.py) and the system declarations
 - csrc/hd_input.h    the hd_input struct, one field per input in index order
 - csrc/hd_registry.h the prototypes of every residual generator hd_<sys>_<test> (and
                      tracker), hd_input_values, the system table
-- csrc/hd_registry.c the test tables (needs, flags, signature) and the system table
+- csrc/hd_registry.c the test tables (needs, flags, signature), the size tables with the
+                     constant regressors of the "offset" estimators (once each), and the
+                     system table
 
 Deterministic; a test regenerates them and fails on any difference with the checked-in
 files. ``--systems DIR`` reads another directory of declarations (a build with a system
@@ -115,8 +117,29 @@ def render_registry_h(specs) -> str:
     return "\n".join(lines)
 
 
+# the regressor of an "offset" estimator: the constant s (r = s f, HD_SZ_LINEAR)
+OFFSET_FN = {1: "hd_offset_plus", -1: "hd_offset_minus"}
+
+
+def render_offsets(specs) -> list[str]:
+    """The constant regressors the "offset" estimators use, each defined once."""
+    used = sorted({z.s for s in specs for z in s.sizes if z.form == "offset"}, reverse=True)
+    if not used:
+        return []
+    lines = ["", "/* The regressors of the \"offset\" estimators ([sizes] form = \"offset\"): a sensor",
+             " * offset f enters its test's residual as it is, r = s f with s = +1 or -1. */"]
+    for i, sign in enumerate(used):
+        lines += [""] if i else []
+        lines += [f"static bool {OFFSET_FN[sign]}(const hd_calib *cal, const hd_ctx *c, "
+                  "const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s)", "{",
+                  "    (void)cal;", "    (void)c;", "    (void)ts;", "    (void)r;", "    (void)f;",
+                  f"    *s = (hd_real){sign};", "    return true;", "}"]
+    return lines
+
+
 def render_registry_c(specs) -> str:
     lines = [GENERATED.format(name="hd_registry.c") + '#include "hd_registry.h"']
+    lines += render_offsets(specs)
     for s in specs:
         lines += ["", f"/* {s.title} ({s.source}) */",
                   f"static const hd_test_def {s.name}_tests[{len(s.tests)}] = {{"]
@@ -132,7 +155,7 @@ def render_registry_c(specs) -> str:
         if s.sizes:
             lines += [f"static const hd_size_def {s.name}_sizes[{len(s.sizes)}] = {{"]
             for z in s.sizes:
-                fn = z.regressor or "NULL"
+                fn = OFFSET_FN[z.s] if z.form == "offset" else (z.regressor or "NULL")
                 what = f": {z.how}" if z.how else ""
                 lines += [f"    /* {z.fault} from {z.test}{what} */",
                           f"    {{{c_fault(z.fault)}, {s.test_names.index(z.test)}, "

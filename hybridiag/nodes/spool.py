@@ -26,8 +26,9 @@ CHUNK = 1 << 16  # rows read back at a time (a frame chunk is 1.5 MB)
 
 
 class _Store:
-    """Rows of one dtype (1-D: a structured or void dtype) appended in batches; ``sorted`` while every appended time
-    (field ``t``, when the dtype has one) is >= the one before (NaN breaks it)."""
+    """Rows of one dtype (1-D: a structured or void dtype) appended in batches;
+    ``sorted`` while every appended time (field ``t``, when the dtype has one) is >= the
+    one before (NaN breaks it)."""
 
     def __init__(self, dtype: np.dtype):
         self.dtype = np.dtype(dtype)
