@@ -63,30 +63,28 @@ bool hd_ds1_t4(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool fir
  * for a fault of size f in the plant (4.3) and the model of the test. */
 
 /* f_em_ka from Test 2: T_em = (1 + f) k_a I_em (4.3a), so r = T_em f. */
-bool hd_ds1_s_em_ka(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s)
+bool hd_ds1_s_em_ka(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real *s)
 {
     (void)ts;
     (void)cal;
     (void)r;
-    (void)f;
     *s = c->T_em_ctrl;
     return c->Uf_ctrl_ok;
 }
 
 /* f_em_R from Test 2: I_em = (U~_em - k_i w_em)/((1 + f) R_em) (4.3b), so
  * r = T_em (1/(1 + f) - 1). */
-bool hd_ds1_s_em_R(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s)
+bool hd_ds1_s_em_R(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real *s)
 {
-    return hd_ds1_s_em_ka(cal, c, ts, r, f, s);
+    return hd_ds1_s_em_ka(cal, c, ts, r, s);
 }
 
 /* f_pe from Test 1: U_em = (1 + f) U_em,ctrl (4.3c), so r = U_em,ctrl f. */
-bool hd_ds1_s_pe(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s)
+bool hd_ds1_s_pe(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real *s)
 {
     (void)ts;
     (void)cal;
     (void)r;
-    (void)f;
     *s = c->x[HD_IN_U_EM_CTRL];
     return true;
 }
@@ -94,11 +92,10 @@ bool hd_ds1_s_pe(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, 
 /* f_b_sc from Test 4: U_b = (1 + f) n (U_oc - R_b I_b) (4.3d), and T_em U~_em = k_a I_b
  * U_b,true, so r = k_a I_b U_b f, where k_a I_b U_b = T_em,sens U~_em - r (the model
  * part of the residual). */
-bool hd_ds1_s_b_sc(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s)
+bool hd_ds1_s_b_sc(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real *s)
 {
     (void)ts;
     (void)cal;
-    (void)f;
     *s = c->x[HD_IN_T_EM_SENS] * c->Uf_sens - *r;
     return c->Uf_sens_ok;
 }

@@ -73,11 +73,10 @@ bool hd_ds2_t4(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool fir
 /* f_em_R from Test 2: the plant's U~_em = I_em (1 + f) R_em + w_em k_i (4.3b), so
  * I_b,sens = I_em U~_em/U_b + I_em^2 R_em f/U_b: r = (I_em^2 R_em/U_b) f, with
  * I_em U~_em/U_b = I_b,sens - r (the model part of the residual). */
-bool hd_ds2_s_em_R(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s)
+bool hd_ds2_s_em_R(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real *s)
 {
     (void)ts;
     const hd_real I_em = c->x[HD_IN_I_EM_SENS];
-    (void)f;
     if (!(hd_fabs(c->U_em_I) >= cal->U_em_min)) {
         return false;
     }
@@ -86,23 +85,21 @@ bool hd_ds2_s_em_R(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts
 }
 
 /* f_pe from Test 1: U_em = (1 + f) U_em,ctrl (4.3c), so r = -U_em,ctrl f. */
-bool hd_ds2_s_pe(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s)
+bool hd_ds2_s_pe(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real *s)
 {
     (void)ts;
     (void)cal;
     (void)r;
-    (void)f;
     *s = -c->x[HD_IN_U_EM_CTRL];
     return true;
 }
 
 /* f_b_sc from Test 2: U_b,true = (1 + f) U_b (4.3d), so I_b,sens = I_b/(1 + f) with the
  * model's I_b = I_b,sens - r: r = I_b (1/(1 + f) - 1). */
-bool hd_ds2_s_b_sc(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s)
+bool hd_ds2_s_b_sc(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real *s)
 {
     (void)ts;
     (void)cal;
-    (void)f;
     *s = c->x[HD_IN_I_B_SENS] - *r;
     return true;
 }

@@ -241,10 +241,9 @@ static bool t2_model(const hd_calib *cal, const hd_ctx *c, const hd_test_state *
 }
 
 /* f_em_R: the true I_em = I_em/(1 + f) (4.3b), so dI_b = I_b (1/(1 + f) - 1). */
-bool hd_ds3_s_em_R(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s)
+bool hd_ds3_s_em_R(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real *s)
 {
     hd_real I_b;
-    (void)f;
     if (!t2_model(cal, c, ts, r, &I_b)) {
         return false;
     }
@@ -254,11 +253,10 @@ bool hd_ds3_s_em_R(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts
 
 /* f_pe: U~_em,true = (1 + f) U~ (4.3c), so dP = f (2 U~^2 - w_em k_i U~)/R_em + f^2
  * U~^2/R_em: r = s f + s2 f^2. */
-bool hd_ds3_s_pe(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s)
+bool hd_ds3_s_pe(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real *s)
 {
     const hd_real U = c->Uf_ctrl;
     hd_real I_b, q;
-    (void)f;
     if (!t2_model(cal, c, ts, r, &I_b) ||
         !hd_div(-cal->n_cells * cal->R_b, cal->R_em * c->x[HD_IN_U_B_SENS_B], HD_EPS, &q)) {
         return false;
@@ -269,10 +267,9 @@ bool hd_ds3_s_pe(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, 
 }
 
 /* f_b_sc: U_b,true = (1 + f) U_b (4.3d), r = U_b f, U_b = U_b,sens,b - r. */
-bool hd_ds3_s_b_sc(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s)
+bool hd_ds3_s_b_sc(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real *s)
 {
     hd_real I_b;
-    (void)f;
     (void)t2_model(cal, c, ts, r, &I_b);
     *s = c->x[HD_IN_U_B_SENS_B] - *r;
     return true;
@@ -280,10 +277,9 @@ bool hd_ds3_s_b_sc(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts
 
 /* f_gb_w_sens from Test 2: w_em is too high by u_em u_gb f, the model's I_em too low by
  * u_em u_gb f k_i/R_em, its I_b by that times U~/U_b,sens,b. */
-bool hd_ds3_s_gb_w_sens(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s)
+bool hd_ds3_s_gb_w_sens(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real *s)
 {
     hd_real I_b, dI;
-    (void)f;
     if (!t2_model(cal, c, ts, r, &I_b) ||
         !hd_div(cal->u_em * c->u_gb * cal->k_i * c->Uf_ctrl, cal->R_em * c->x[HD_IN_U_B_SENS_B], HD_EPS, &dI)) {
         return false;

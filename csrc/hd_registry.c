@@ -5,24 +5,22 @@
 
 /* The regressors of the "offset" estimators ([sizes] form = "offset"): a sensor
  * offset f enters its test's residual as it is, r = s f with s = +1 or -1. */
-static bool hd_offset_plus(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s)
+static bool hd_offset_plus(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real *s)
 {
     (void)cal;
     (void)c;
     (void)ts;
     (void)r;
-    (void)f;
     *s = (hd_real)1;
     return true;
 }
 
-static bool hd_offset_minus(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s)
+static bool hd_offset_minus(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real *s)
 {
     (void)cal;
     (void)c;
     (void)ts;
     (void)r;
-    (void)f;
     *s = (hd_real)-1;
     return true;
 }

@@ -12,19 +12,19 @@ bool hd_ds1_t1(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool fir
 bool hd_ds1_t2(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r);
 bool hd_ds1_t3(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r);
 bool hd_ds1_t4(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r);
-bool hd_ds1_s_em_ka(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s);
-bool hd_ds1_s_em_R(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s);
-bool hd_ds1_s_pe(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s);
-bool hd_ds1_s_b_sc(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s);
+bool hd_ds1_s_em_ka(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real *s);
+bool hd_ds1_s_em_R(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real *s);
+bool hd_ds1_s_pe(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real *s);
+bool hd_ds1_s_b_sc(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real *s);
 
 /* ds2: Diagnosis system 2 (4.5.2, 4.6.2, Appendix B.1, Tables 4.5-4.6), csrc/hd_ds2.c */
 bool hd_ds2_t1(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r);
 bool hd_ds2_t2(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r);
 bool hd_ds2_t3(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r);
 bool hd_ds2_t4(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r);
-bool hd_ds2_s_em_R(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s);
-bool hd_ds2_s_pe(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s);
-bool hd_ds2_s_b_sc(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s);
+bool hd_ds2_s_em_R(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real *s);
+bool hd_ds2_s_pe(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real *s);
+bool hd_ds2_s_b_sc(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real *s);
 
 /* ds3: Diagnosis system 3 (4.5.3, 4.6.3, Appendix B.2-B.5, Tables 4.7-4.8), csrc/hd_ds3.c */
 bool hd_ds3_t1(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r);
@@ -36,10 +36,10 @@ bool hd_ds3_t6(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool fir
 void hd_ds3_t6_track(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts);
 bool hd_ds3_t7(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r);
 void hd_ds3_t7_track(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts);
-bool hd_ds3_s_em_R(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s);
-bool hd_ds3_s_pe(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s);
-bool hd_ds3_s_b_sc(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s);
-bool hd_ds3_s_gb_w_sens(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s);
+bool hd_ds3_s_em_R(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real *s);
+bool hd_ds3_s_pe(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real *s);
+bool hd_ds3_s_b_sc(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real *s);
+bool hd_ds3_s_gb_w_sens(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r, hd_real *s);
 
 /* ds2i: Diagnosis system 2, integral causality (ICDS) (5.3-5.4 (5.9)-(5.14), Figs 5.2-5.4), csrc/hd_ds2i.c */
 bool hd_ds2i_t1(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, bool first, hd_real *r);

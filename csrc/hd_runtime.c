@@ -263,7 +263,7 @@ static void update_sizes(hd_state *st, const hd_ctx *c, hd_output *out)
                 if (d->form == HD_SZ_QUADRATIC) {
                     (void)memset(&st->size_q, 0, sizeof st->size_q);
                 }
-            } else if (d->regressor(st->cal, c, ts, &r, size_of(d->form, e->th), s) && hd_isfinite(s[0]) &&
+            } else if (d->regressor(st->cal, c, ts, &r, s) && hd_isfinite(s[0]) &&
                        hd_isfinite(s[1]) && hd_isfinite(r) && s[0] != (hd_real)0) {
                 if (d->form == HD_SZ_QUADRATIC) {
                     quadratic_update(e, &st->size_q, s, r);

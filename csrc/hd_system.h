@@ -81,12 +81,13 @@ typedef struct {
  * (HD_SZ_QUADRATIC; the regressor writes s[0] = s, s[1] = s2) for a fault of that
  * size, and least squares over the test's CUSUM run, the samples since its T was last
  * 0 (the CUSUM's own estimate of the change time). The regressor sees this sample, the
- * test's state after its residual, the residual r and the current size estimate f; it may take out of
- * *r a part the fault moves through the generator's own integrators, computed from
- * known signals (DS3 Test 2's SoC); false: no regressor at this sample.
- * HD_SZ_OBSERVER: the test's observer estimates the fault itself (DS4, hd_ekf.h). */
+ * test's state after its residual and the residual r (s depends on the model, not on
+ * the size); it may take out of *r a part the fault moves through the generator's own
+ * integrators, computed from known signals (DS3 Test 2's SoC); false: no regressor at
+ * this sample. HD_SZ_OBSERVER: the test's observer estimates the fault itself (DS4,
+ * hd_ekf.h). */
 typedef bool (*hd_size_fn)(const hd_calib *cal, const hd_ctx *c, const hd_test_state *ts, hd_real *r,
-                           hd_real f, hd_real *s);
+                           hd_real *s);
 
 #define HD_SZ_LINEAR 0
 #define HD_SZ_RATIO 1

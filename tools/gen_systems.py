@@ -102,7 +102,7 @@ def render_registry_h(specs) -> str:
         for z in s.sizes:
             if z.own and z.regressor:  # one it names of another system is declared there
                 lines.append(f"bool {z.regressor}(const hd_calib *cal, const hd_ctx *c, "
-                             "const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s);")
+                             "const hd_test_state *ts, hd_real *r, hd_real *s);")
         lines.append("")
     lines += ["/* The test tables, index HD_SYS_x - 1. */",
               "extern const hd_system hd_systems[HD_N_SYSTEMS];", "",
@@ -131,8 +131,8 @@ def render_offsets(specs) -> list[str]:
     for i, sign in enumerate(used):
         lines += [""] if i else []
         lines += [f"static bool {OFFSET_FN[sign]}(const hd_calib *cal, const hd_ctx *c, "
-                  "const hd_test_state *ts, hd_real *r, hd_real f, hd_real *s)", "{",
-                  "    (void)cal;", "    (void)c;", "    (void)ts;", "    (void)r;", "    (void)f;",
+                  "const hd_test_state *ts, hd_real *r, hd_real *s)", "{",
+                  "    (void)cal;", "    (void)c;", "    (void)ts;", "    (void)r;",
                   f"    *s = (hd_real){sign};", "    return true;", "}"]
     return lines
 
