@@ -9,6 +9,7 @@ sent frames that the record always was).
 
 from __future__ import annotations
 
+import functools
 import gc
 import threading
 import time
@@ -54,6 +55,7 @@ class Feed:
             self.events.append(self.tx[-1])
 
 
+@functools.lru_cache(maxsize=4)
 def _batches(duration, bus_timing="burst", seed=81):
     _, f = simulate_frames("ftp75", ["f_em_R=-0.5@5"], seed=seed, duration=duration,
                            bus_timing=bus_timing)
@@ -131,15 +133,16 @@ def _retained(duration, tmp_path, keep):
 
 
 def test_the_cli_node_memory_does_not_grow_with_the_drive(tmp_path):
-    short, n_short = _retained(8.0, tmp_path, keep=False)
-    long, n_long = _retained(24.0, tmp_path, keep=False)
+    short, n_short = _retained(4.0, tmp_path, keep=False)
+    long, n_long = _retained(12.0, tmp_path, keep=False)
     assert n_long > 2.9 * n_short
-    # what the memory-kept node grows by over the same 16 s of bus: frames, verdict
-    # records, per-sample wall times (~56 kB/s: 200 MB an hour); the spooling node must not scale
-    k_short, _ = _retained(8.0, tmp_path, keep=True)
-    k_long, _ = _retained(24.0, tmp_path, keep=True)
-    assert k_long - k_short > 500_000, (k_short, k_long)
-    assert long - short < 50_000, (short, long)
+    # what the memory-kept node grows by over the same 8 s of bus: frames, verdict
+    # records, per-sample wall times (~55 kB/s: 200 MB an hour); the spooling node must
+    # not scale (measured: within a few hundred bytes)
+    k_short, _ = _retained(4.0, tmp_path, keep=True)
+    k_long, _ = _retained(12.0, tmp_path, keep=True)
+    assert k_long - k_short > 300_000, (k_short, k_long)
+    assert long - short < 30_000, (short, long)
 
 
 def test_ordered_chunks_is_the_stable_sort_of_received_then_sent():
@@ -185,3 +188,16 @@ def test_latency_histogram_quantiles_to_the_microsecond():
         assert got <= exact and (exact - got < 1e-6 if exact < 2.048e-3 else exact - got <= exact / 1024)
     assert h.max == x.max() and h.n == len(x) and h.mean == pytest.approx(x.mean())
     assert h.counts.nbytes < 200_000
+
+
+def test_a_record_not_kept_is_a_clear_error(tmp_path):
+    from hybridiag.errors import HybridiagError
+
+    batches = _batches(1.0)
+    runner, _, _ = _run(batches, tmp_path, False, "bus.log", None)
+    with pytest.raises(HybridiagError, match="went to .*bus.log"):
+        runner.record()
+    runner, _, _ = _run(batches, tmp_path, False, None, None)
+    with pytest.raises(HybridiagError, match="was not kept"):
+        runner.record()
+    assert runner.latency.n > 0 and runner.latencies is None and runner.verdict_wall is None

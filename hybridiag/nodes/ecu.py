@@ -296,10 +296,10 @@ class EcuRunner:
         order things happened, so a replay meets the frames in the order the node did even
         where the kernel's stamps step back (counted in stamps_backward)."""
         if self._rx is None:
-            if self._closed_stores:
-                raise HybridiagError(f"the record went to {self.log_path}; EcuRunner(keep=False) "
-                                     "keeps none in memory")
-            return iter(())
+            if not self.keep and (self._closed_stores or not self.log_path):
+                where = f"went to {self.log_path}" if self.log_path else "was not kept (no log_path)"
+                raise HybridiagError(f"the record {where}: EcuRunner(keep=False) keeps none in memory")
+            return iter(())  # the loop has not started
         if self._tx is self._rx:
             return self._rx.chunks(self.RECORD_CHUNK)
         return ordered_chunks(self._rx, self._tx, self.RECORD_CHUNK)
