@@ -201,3 +201,34 @@ def test_a_record_not_kept_is_a_clear_error(tmp_path):
     with pytest.raises(HybridiagError, match="was not kept"):
         runner.record()
     assert runner.latency.n > 0 and runner.latencies is None and runner.verdict_wall is None
+
+
+def test_a_spool_that_fills_the_disk_stops_its_output_not_the_node(tmp_path, monkeypatch):
+    """A full disk under --log: the node goes on diagnosing to the end, the verdicts are
+    written, and the lost record is a one-line OutputError, no partial file."""
+    import errno
+
+    from hybridiag.errors import OutputError
+
+    put = Spool._put
+
+    def full(self, a):
+        if self.dtype == fr.FRAME_DTYPE and self.n > 2000:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        put(self, a)
+
+    monkeypatch.setattr(Spool, "_put", full)
+    batches = _batches(4.0)
+    node = EcuNode("ds1", keep_verdicts=False)
+    bus = can.Bus(interface="virtual", channel=f"hd-full-{time.monotonic_ns()}")
+    stop = threading.Event()
+    runner = EcuRunner(node, bus, log_path=str(tmp_path / "bus.log"), out_path=str(tmp_path / "v.csv"),
+                       stop=stop, keep=False)
+    runner.io = Feed(batches, stop)
+    runner.run()
+    bus.shutdown()
+    assert isinstance(runner.error, OutputError) and "No space left" in str(runner.error)
+    assert "\n" not in str(runner.error)
+    assert node.stats.samples == len(batches)
+    assert not (tmp_path / "bus.log").exists() and (tmp_path / "v.csv").exists()
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".hybridiag")]

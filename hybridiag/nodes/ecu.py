@@ -38,7 +38,7 @@ from ..can.bus import carries_bus_time, frame_io
 from ..can.codec import Codec
 from ..can.j1939 import SA_ECU
 from ..can.node import DEFAULT_DEADLINE, ECU_DELAY, CoreNode, NodeStats
-from ..errors import HybridiagError, InputError
+from ..errors import HybridiagError, InputError, OutputError
 from .latency import LatencyHistogram
 from .spool import CHUNK, MemoryStore, Spool, ordered_chunks, rechunk
 
@@ -169,6 +169,7 @@ class EcuRunner:
         # the loop starts, once the bus's kind is known
         self._rx = self._tx = None
         self._verdicts: Spool | None = None
+        self._lost: dict[str, OSError] = {}  # output -> the error that stopped its spool
         self.stamps_backward = 0  # received frames stamped before the frame received before them
         self._last_t = -math.inf
         self.received = 0
@@ -203,8 +204,28 @@ class EcuRunner:
         if self.out_path and not self.node.keep_verdicts:
             self._verdicts = Spool(np.dtype((np.void, self.node.record_size)),
                                    os.path.dirname(os.path.abspath(self.out_path)))
-            self.node.on_records = lambda v: self._verdicts.append(
-                v.view(self._verdicts.dtype).reshape(-1))
+            self.node.on_records = self._spool_verdicts
+
+    # a spool that cannot be written (a full disk) stops that output, not the node: it
+    # goes on diagnosing and sending, and the output's error is raised when it stops
+    def _record(self, store, frames: np.ndarray) -> None:
+        try:
+            store.append(frames)
+        except OSError as e:
+            self._lost["--log"] = e
+            for s in {id(self._rx): self._rx, id(self._tx): self._tx}.values():
+                s.close()
+            self._rx = self._tx = None
+
+    def _spool_verdicts(self, v: np.ndarray) -> None:
+        if self._verdicts is None:
+            return
+        try:
+            self._verdicts.append(v.view(self._verdicts.dtype).reshape(-1))
+        except OSError as e:
+            self._lost["--out"] = e
+            self._verdicts.close()
+            self._verdicts = None
 
     def run(self) -> None:
         from .rt import normal_thread, quiet_gc, realtime_thread
@@ -245,7 +266,7 @@ class EcuRunner:
             frames["t"] = quantise_us(frames["t"])
             self.received += len(frames)
             if self._rx is not None:
-                self._rx.append(frames)
+                self._record(self._rx, frames)
             t = frames["t"]
             self.stamps_backward += int(np.count_nonzero(np.diff(t) < 0)) + int(t[0] < self._last_t)
             self._last_t = float(t[-1])
@@ -272,7 +293,7 @@ class EcuRunner:
             out = out.copy()
             out["t"] = time.time()  # what the kernel would stamp; the record says when we sent
         if self._tx is not None:
-            self._tx.append(out)
+            self._record(self._tx, out)
         self.io.send(out)
 
     def close(self) -> None:
@@ -323,18 +344,23 @@ class EcuRunner:
 
     def write(self) -> None:
         """The record and the verdicts, each under a temporary name renamed when whole;
-        the verdicts are written even when the record fails, then the first error raised."""
+        the verdicts are written even when the record fails (or its spool failed during
+        the run: that output is not written), then the first error raised."""
         from ..formats.outfile import replacing
 
         first: BaseException | None = None
         try:
-            if self.log_path:
+            for what, e in self._lost.items():
+                path = self.log_path if what == "--log" else self.out_path
+                first = first or OutputError(f"{what} {path}: not written, its spool failed during the "
+                                             f"run: {e.strerror or e}")
+            if self.log_path and "--log" not in self._lost:
                 try:
                     with replacing(self.log_path, "--log") as tmp:
                         write_log(rechunk(self.record_chunks(), self.RECORD_CHUNK), tmp, ros2=self.ros2)
                 except BaseException as e:  # noqa: BLE001
-                    first = e
-            if self.out_path:
+                    first = first or e
+            if self.out_path and "--out" not in self._lost:
                 try:
                     with replacing(self.out_path, "--out") as tmp:
                         write_tables(self._verdict_tables(), tmp, system=self.node.system,
