@@ -95,6 +95,8 @@ int32_t hd_ds4_calib_check(const hd_ds4_calib *cal)
              cal->U_b_min > (hd_real)0 && cal->w_min >= (hd_real)0 && cal->a_r >= (hd_real)0 &&
              cal->a_r < (hd_real)1 && cal->x_lim > (hd_real)0 && cal->x_lim < (hd_real)1 &&
              cal->P_max > (hd_real)0 && cal->R_T > (hd_real)0 && cal->R_I > (hd_real)0 &&
+             cal->skew_c >= (hd_real)0 && cal->skew_c <= (hd_real)4 && cal->skew_s >= (hd_real)0 &&
+             cal->skew_s <= (hd_real)4 &&
              cal->map.dT > (hd_real)0 && cal->map.dw > (hd_real)0 && cal->map.dU > (hd_real)0;
         for (j = 0; ok && j < HD_DS4_N_TESTS; j++) {
             ok = cal->P0[j] > (hd_real)0 && cal->P0[j] <= cal->P_max && cal->Q[j] >= (hd_real)0;
@@ -130,7 +132,7 @@ hd_real hd_ekf_step(const hd_ds4_calib *cal, int32_t j, hd_ekf *e, const hd_ds4_
     const hd_real c = m->T_em_req - k0 / R0 * (U0 - k0 * w);                       /* (6.5) */
     const hd_real lo = m->T_min, hi = m->T_max;
     machine mc, mp, mm;
-    hd_real dTl, H1, H2, S11, S12, S22, det, K1, K2, e1, e2, x_new, r, P, Tl;
+    hd_real dTl, H1, H2, S11, S12, S22, det, K1, K2, e1, e2, x_new, r, P, Tl, v1, v2, c2, s2;
     machine_of(cal, j, e->x, &mc);
     machine_of(cal, j, e->x + h, &mp);
     machine_of(cal, j, e->x - h, &mm);
@@ -142,15 +144,27 @@ hd_real hd_ekf_step(const hd_ds4_calib *cal, int32_t j, hd_ekf *e, const hd_ds4_
     }
     /* y^ = h(x1, G(x1, u), u) (6.17) with the lagged torque; H = dh/dx1 (6.24)-(6.26) */
     e1 = m->T_em - e->s;
-    e2 = m->I_b - power_el(cal, &mc, m, e->s) / m->U_b;
     H1 = e->ds;
+    /* Departure: the inputs' timing as measurement noise. Through a bus the request
+     * and the two sensors come from different senders, each read at its own instant
+     * (docs/ch6.md "Through the bus"): a timing error of d samples moves the torque
+     * residual by d v1, v1 = the lagged torque's change over this sample, (T_lim - s)
+     * (1 - a_T), and the current by g d v1, g = d(P_em,e/U_b)/dT. Zero while the
+     * torque is steady. skew_c: the request against the sensors, common to both
+     * outputs (rank one); skew_s: one sensor against the other, each its own. */
+    c2 = cal->skew_c * cal->skew_c;
+    s2 = cal->skew_s * cal->skew_s;
+    v1 = (torque_lim(&mc, U0, w, c, lo, hi) - e->s) * ((hd_real)1 - cal->a_T);
+    e2 = m->I_b - power_el(cal, &mc, m, e->s) / m->U_b;
     H2 = (power_el(cal, &mp, m, e->s + h * e->ds) - power_el(cal, &mm, m, e->s - h * e->ds)) /
          (cal->eps * m->U_b);
+    v2 = v1 * (power_el(cal, &mc, m, e->s + (hd_real)1) - power_el(cal, &mc, m, e->s - (hd_real)1)) /
+         ((hd_real)2 * m->U_b);
+    S11 = H1 * H1 * e->P + cal->R_T + (c2 + s2) * v1 * v1;
+    S12 = H1 * H2 * e->P + c2 * v1 * v2;
+    S22 = H2 * H2 * e->P + cal->R_I + (c2 + s2) * v2 * v2;
     /* K = P H^T (H P H^T + R)^-1 (6.22, with the inverse), 2x2 inverse in closed form;
-     * det = P (H1^2 R_I + H2^2 R_T) + R_T R_I > 0 */
-    S11 = H1 * H1 * e->P + cal->R_T;
-    S12 = H1 * H2 * e->P;
-    S22 = H2 * H2 * e->P + cal->R_I;
+     * det >= R_T R_I > 0: S is a positive definite R plus positive semidefinite terms */
     det = S11 * S22 - S12 * S12;
     K1 = e->P * (H1 * S22 - H2 * S12) / det;
     K2 = e->P * (H2 * S11 - H1 * S12) / det;

@@ -83,6 +83,8 @@ typedef struct {
     hd_real P_max;    /* P is kept <= P_max, > 0 */
     hd_real R_T;      /* variance of T_em,sens, Nm^2, > 0 */
     hd_real R_I;      /* variance of I_b,sens (incl. what U_b,sens noise adds to P/U_b), A^2, > 0 */
+    hd_real skew_c;   /* rms timing error of the request against the sensors, samples, >= 0 (0: none) */
+    hd_real skew_s;   /* rms timing error of one sensor against the other, samples, >= 0 (0: none) */
     hd_pmsm_map map;
 } hd_ds4_calib;
 

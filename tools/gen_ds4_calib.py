@@ -73,6 +73,8 @@ def render_c(p: dict) -> str:
         (c_real(dg["P_max"]), "P_max", "observers.P_max"),
         (c_real(dg["R_T"]), "R_T", "observers.R_T"),
         (c_real(dg["R_I"]), "R_I", "observers.R_I"),
+        (c_real(dg["skew_c"] / Ts), "skew_c", "observers.skew_c / Ts"),
+        (c_real(dg["skew_s"] / Ts), "skew_s", "observers.skew_s / Ts"),
         ("{\n        " + ",\n        ".join([
             *(c_real(m[k]) for k in ("T0", "dT", "w0", "dw", "U0", "dU")),
             _arr(flat3), _arr(flat2(m["T_max"])), _arr(flat2(m["T_min"]))]) + "}",

@@ -5,14 +5,18 @@
    both built-in cycles, fault-free and with each chapter 6 fault (-3 %, -3 %, -1 %) at
    400 s, simulated once with the map machine (cached under out/ds4_tune/).
 2. For each candidate observer setting (process noise Q per observer, lag tau_r of the
-   residual) the C observers run over every drive (hybridiag.observers).
+   residual, skew_c: the rms timing error of the request against the sensors, taken as
+   measurement noise, docs/ch6.md "Through the bus") the C observers run over every
+   drive (hybridiag.observers).
 3. Per test: nu = the QUANTILE of the fault-free lagged |r| over the samples where the
    test is valid, J = MARGIN x the largest fault-free CUSUM T of the tuning drives. The
    CUSUM holds while the test is invalid, as the runtime's does. 4.1.2's rule E{s} =
    E{|r|} - nu < 0 is checked as a mean per fault-free tuning drive: a candidate with
    E{|r|} >= nu on any of them is rejected (docs/tuning.md).
-4. Candidates are ranked by (missed signature alarms, non-signature alarms at the end of
-   the drive, mean detection time) on the faulty tuning drives.
+4. Candidates are ranked on the faulty tuning drives by (DTCs of another fault than the
+   drive's, then missed signature alarms + non-signature alarms at the end of the drive +
+   drives without the right DTC, an estimate more than 5 % off, mean detection time): a
+   false isolation is worse than a late one.
 
     python tools/tune_ds4.py [--seeds 100-102] [--bus-timing real] [--write]
 
@@ -20,7 +24,7 @@
 with that timing, senders on their own clocks from the seed, through the C sampler), as
 tools/tune_cusum.py does; none: the plant's own samples.
 
---write puts the chosen Q, tau_r ([observers]), nu and J ([diagnosis.ds4], in % as the
+--write puts the chosen skew_c, Q, tau_r ([observers]), nu and J ([diagnosis.ds4], in % as the
 C residual is 100 x the change of the estimate) into hybridiag/data/params.toml and
 regenerates the C calibration (tools/gen_ds4_calib.py, tools/gen_calib.py).
 """
@@ -57,6 +61,10 @@ QUANTILES = (0.99, 0.999)
 MARGIN = 2.0
 Q_GRID = (1e-10, 3e-10, 1e-9)
 TAU_GRID = (1.0, 2.0, 5.0)
+# rms timing error of the request against the sensors, s ([observers] skew_c, docs/ch6.md
+# "Through the bus"): 0 (none), Ts/sqrt(3) (a request up to one period behind), Ts, 2 Ts
+TS = 0.0125
+SKEW_GRID = (0.0, TS / math.sqrt(3.0), TS, 2 * TS)
 # samples a single fault must be diagnosed alone to become a DTC: diagnosis.ds4.debounce (30 s)
 DEBOUNCE = 2400
 COLS = ["t", "T_em_req", "w_em_sens", "U_b_sens_a", "T_em_sens", "I_b_sens"]
@@ -122,7 +130,7 @@ def first_dtc(alarms: np.ndarray):
     return None
 
 
-def calib(Q: tuple, tau_r: float, base_lib):
+def calib(Q: tuple, tau_r: float, base_lib, skew_c: float | None = None):
     from hybridiag._core import load_core
 
     ffi, lib = load_core("float")
@@ -131,13 +139,15 @@ def calib(Q: tuple, tau_r: float, base_lib):
     for j in range(3):
         c.Q[j] = Q[j]
     c.a_r = math.exp(-0.0125 / tau_r) if tau_r > 0 else 0.0
+    if skew_c is not None:
+        c.skew_c = skew_c / TS
     return c
 
 
-def evaluate(drives: dict, Q: tuple, tau_r: float, quantile: float):
+def evaluate(drives: dict, Q: tuple, tau_r: float, quantile: float, skew_c: float | None = None):
     from hybridiag.observers import run_observers
 
-    c = calib(Q, tau_r, None)
+    c = calib(Q, tau_r, None, skew_c)
     res = {key: run_observers(df, calib=c) for key, df in drives.items()}
     act = {key: active(df, c) for key, df in drives.items()}
     ff = [(r, act[k]) for k, (r, x) in res.items() if k[2] is None]
@@ -150,7 +160,7 @@ def evaluate(drives: dict, Q: tuple, tau_r: float, quantile: float):
         for j in range(3):
             Tmax[j] = max(Tmax[j], _cusum_1(np.where(a, np.abs(r[:, j]) - nu[j], 0.0)).max())
     J = MARGIN * np.maximum(Tmax, nu * 80.0)  # at least 1 s worth of nu
-    missed = wrong = wrong_dtc = 0
+    missed = wrong = wrong_dtc = false_dtc = 0
     det, est_err = [], []
     for key, (r, x) in res.items():
         f = key[2]
@@ -162,6 +172,7 @@ def evaluate(drives: dict, Q: tuple, tau_r: float, quantile: float):
                                   for j in range(3)])
         dtc = first_dtc(alarms)
         wrong_dtc += int(dtc != f)
+        false_dtc += int(dtc is not None and dtc != f)  # another fault confirmed: a false isolation
         for j in range(3):
             alarm = alarms[:, j]
             if j in SIGNATURE[f]:
@@ -174,9 +185,10 @@ def evaluate(drives: dict, Q: tuple, tau_r: float, quantile: float):
                 wrong += int(alarm[-80 * 60:].any())  # still alarmed in the last minute
         jf = list(FAULTS).index(f)
         est_err.append(abs(x[-1, jf] - FAULTS[f]) / abs(FAULTS[f]))
-    return {"Q": Q, "tau_r": tau_r, "q": quantile, "nu": nu, "J": J, "mean_abs_r_free": mean_abs,
-            "mean_rule": bool(np.all(nu > mean_abs)), "Tmax_free": Tmax, "missed": missed,
-            "wrong": wrong, "wrong_dtc": wrong_dtc, "det_mean": float(np.mean(det)) if det else math.inf,
+    return {"Q": Q, "tau_r": tau_r, "q": quantile, "skew_c": float(c.skew_c) * TS, "nu": nu, "J": J,
+            "mean_abs_r_free": mean_abs, "mean_rule": bool(np.all(nu > mean_abs)), "Tmax_free": Tmax,
+            "missed": missed, "wrong": wrong, "wrong_dtc": wrong_dtc, "false_dtc": false_dtc,
+            "det_mean": float(np.mean(det)) if det else math.inf,
             "est_err_max": float(np.max(est_err))}
 
 
@@ -195,6 +207,9 @@ def write(best: dict, seeds: list[int], bus: str | None = None) -> None:
         tail = pat.sub(f'{key} = {{ {value}, unit = "{unit}", origin = "{origin}" }}', tail, count=1)
         text = head + tail
 
+    sub("skew_c", f"value = {best['skew_c']:.4g}", "s",
+        "departure: rms timing error of T_em_req against the sensors, as measurement noise of "
+        "the observers (docs/ch6.md 'Through the bus'); " + tag)
     sub("Q", f"value = [{', '.join(f'{q:.3g}' for q in best['Q'])}]", "1/sample", tag)
     sub("tau_r", f"value = {best['tau_r']}", "s",
         "departure: lag on r (6.29) before the CUSUM (docs/ch6.md); " + tag)
@@ -228,19 +243,21 @@ def main(argv=None) -> int:
         paths = dict(ex.map(_sim, jobs))
     drives = {k: pd.read_parquet(p) for k, p in paths.items()}
     rows = []
-    for Q, tau, q in itertools.product(Q_GRID, TAU_GRID, QUANTILES):
-        e = evaluate(drives, (Q, Q, Q), tau, q)
+    for sk, Q, tau, q in itertools.product(SKEW_GRID, Q_GRID, TAU_GRID, QUANTILES):
+        e = evaluate(drives, (Q, Q, Q), tau, q, sk)
         rows.append(e)
-        print(f"Q {Q:.0e} tau_r {tau:4.1f} q {q}: missed {e['missed']:2d} wrong {e['wrong']:2d} "
-              f"wrong DTC {e['wrong_dtc']:2d} "
+        print(f"skew_c {1e3 * sk:4.1f} ms Q {Q:.0e} tau_r {tau:4.1f} q {q}: "
+              f"missed {e['missed']:2d} wrong {e['wrong']:2d} "
+              f"wrong DTC {e['wrong_dtc']:2d} (another fault {e['false_dtc']:2d}) "
               f"det {e['det_mean']:6.1f} s  est err max {100 * e['est_err_max']:.1f} %  "
               f"max mean|r|/nu {np.max(e['mean_abs_r_free'] / e['nu']):.2f}", flush=True)
     rows = [e for e in rows if e["mean_rule"]]
     if not rows:
         raise SystemExit("tune_ds4: no candidate nu exceeds the mean |r| of every fault-free tuning drive")
-    best = min(rows, key=lambda e: (e["missed"] + e["wrong"] + e["wrong_dtc"], e["est_err_max"] > 0.05,
-                                    e["det_mean"]))
-    print(f"best: Q {best['Q'][0]:.0e} tau_r {best['tau_r']} q {best['q']} nu {best['nu']} J {best['J']} "
+    best = min(rows, key=lambda e: (e["false_dtc"], e["missed"] + e["wrong"] + e["wrong_dtc"],
+                                    e["est_err_max"] > 0.05, e["det_mean"]))
+    print(f"best: skew_c {1e3 * best['skew_c']:.2f} ms Q {best['Q'][0]:.0e} tau_r {best['tau_r']} "
+          f"q {best['q']} nu {best['nu']} J {best['J']} "
           f"max fault-free T {best['Tmax_free']} max fault-free mean |r| {best['mean_abs_r_free']}")
     if a.write:
         write(best, seeds, bus)

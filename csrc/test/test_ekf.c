@@ -147,6 +147,12 @@ static void test_guards(const hd_ds4_calib *cal)
         cc.ds4 = &c2;
         CHECK(hd_init(&st, &cc, HD_SYS_DS4) == HD_ERR_CALIB);
         c2 = *cal;
+        c2.skew_c = (hd_real)-1; /* a timing error is an rms: >= 0 */
+        CHECK(hd_ds4_calib_check(&c2) == HD_ERR_CALIB);
+        c2 = *cal;
+        c2.skew_s = (hd_real)NAN;
+        CHECK(hd_ds4_calib_check(&c2) == HD_ERR_CALIB);
+        c2 = *cal;
         c2.map.P_loss[17] = (hd_real)NAN;
         CHECK(hd_init(&st, &cc, HD_SYS_DS4) == HD_ERR_CALIB);
         cc.ds4 = NULL; /* no map: DS4's tests are invalid, never alarm */
