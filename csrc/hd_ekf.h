@@ -36,6 +36,14 @@
  * H_1 = ds are then exact for a constant estimate. Both start, when the observer
  * (re)starts, at s = T_em,sens and ds = dT_lim/dx1 at that sample.
  *
+ * Departure: the inputs' timing as measurement noise. Through a bus the request and
+ * the sensors come from different senders (the request up to a period behind the torque
+ * it caused, docs/ch6.md "Through the bus with real timing"): a timing error of d
+ * samples moves y - y^ by d v, v = [dT, g dT], dT = (T_lim - s)(1 - a_T) the lagged
+ * torque's change over the sample, g = d(P_em,e/U_b)/dT. S = H P H^T + R then also gets
+ * skew_c^2 v v^T (the request: one error in both outputs) and skew_s^2 diag(v1^2, v2^2)
+ * (each sensor its own sender); both vanish while the torque is steady, and skew_c =
+ * skew_s = 0 is the update above exactly.
  * Maps: P_map is trilinear on a uniform (T, w, U_b) grid, T_max and T_min bilinear
  * on (w, U_b), all clamped at the edges, w taken as |w|: the same arithmetic as the
  * simulator (sim/pmsm.py). Bounded work: every step does the same fixed number of

@@ -89,16 +89,16 @@ def add_timing_arguments(p: argparse.ArgumentParser) -> None:
 
 def warn_timing(systems, mode: str | None, out=None) -> bool:
     """One line on stderr for each system declared valid on synchronous samples only
-    (``synchronous = true``: ds4) that is about to run on frames with real bus timing."""
+    (``synchronous = true``: ds4, not validated through a bus with real timing) that is
+    about to run on frames with real bus timing."""
     from ..systems import spec
 
     if mode != "real":
         return False
     bad = [s for s in systems if spec(s).synchronous]
     for s in bad:
-        print(f"hybridiag: warning: {s} is tuned for and valid on synchronous samples only; with "
-              f"--bus-timing real its tests false-alarm and it isolates no fault (docs/ch6.md); "
-              f"use --bus-timing burst", file=out or sys.stderr)
+        print(f"hybridiag: warning: {s} is not validated with --bus-timing real (its tests may "
+              f"false-alarm there, docs/ch6.md); use --bus-timing burst", file=out or sys.stderr)
     return bool(bad)
 
 
