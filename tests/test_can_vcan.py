@@ -298,9 +298,10 @@ def _keeps_time(live, rec) -> str:
 
 def _faithful(info: dict, live, off, n_frames: int) -> str:
     """Why the guest's bus was not the log (empty: it was): frames the guest dropped, or
-    stalls of every input beyond the timeout (all tests invalid where replay has them).
-    Frames off their schedule (csrc/hd_sampler.h "Schedule": late, then clumped) are no
-    reason: the node invalidates what they carry and must still keep up and raise no alarm."""
+    samples with every test invalid where replay has some valid: every input stale (a
+    guest stall beyond the timeout) or off its schedule (csrc/hd_sampler.h "Schedule": a
+    shorter stall, then a clump). Either way the node must still keep up and raise no
+    alarm; only the DTC may then be missing (its tests' hold-off restarts at each stall)."""
     import re
 
     m = re.search(r"(\d+) frames used", " ".join(info["summary"]))
@@ -312,7 +313,7 @@ def _faithful(info: dict, live, off, n_frames: int) -> str:
     if used != n_frames:
         why.append(f"{n_frames - used} of {n_frames} frames dropped in the guest")
     if dead > dead_off:
-        why.append(f"{dead - dead_off} samples with every input stale (guest stalls > timeout)")
+        why.append(f"{dead - dead_off} samples with every test invalid (guest stalls: inputs stale or off schedule)")
     return ", ".join(why)
 
 
