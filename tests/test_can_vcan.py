@@ -160,9 +160,11 @@ def guest(d: Path) -> int:
         for s in batch:
             err = _text(d / f"{s}.err")
             print(err, flush=True)
+            # the node's closing lines: its counts ("N frames used", ...), then its latency
+            summary = [ln for ln in err.splitlines() if ln.startswith("hybridiag ecu:") and "listening" not in ln]
             (d / f"{s}.json").write_text(json.dumps({"play": play_rc[s], "ecu": done[s]["rc"], "wall": wall,
                                                      "cpu_s": done[s]["cpu_s"], "parallel": len(batch),
-                                                     "summary": err.strip().splitlines()[-1:]}))
+                                                     "summary": summary}))
     # 2. hil over vcan0: its plant is a second process (`hybridiag plant`)
     pid = _fork_cli(["hil", "--interface", "socketcan", "--channel", "vcan0", "--cycle", str(d / "cycle.csv"),
                      "--system", HIL_SYSTEM, "--fault", HIL_FAULT, "--seed", "3", "--realtime", "0",
