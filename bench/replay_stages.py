@@ -22,6 +22,7 @@ import time
 
 # (module, attribute path, stage name, is a generator)
 STAGES = [
+    ("hybridiag.replay.pipeline", "read_frames", "reader (all of it)", True),
     ("hybridiag.formats.mf4_blocks", "Mdf4._payload", "mf4: inflate a data block", False),
     ("hybridiag.formats._cparse", "mf4_frames", "mf4: records to frames (C)", False),
     ("hybridiag.formats.mf4", "_frames", "mf4: records to frames (numpy)", False),
@@ -33,6 +34,7 @@ STAGES = [
     ("hybridiag.runtime", "Diagnoser._run_all_columns", "C step (hd_run_all_columns)", False),
     ("hybridiag.replay.pipeline", "_Reorder.push", "re-ordering", False),
     ("hybridiag.replay.pipeline", "_count_kinds", "frame kinds", False),
+    ("hybridiag.replay.summary", "Summary.update", "summary", False),
     ("hybridiag.formats.results", "ResultsWriter._arrow", "verdicts to Arrow", False),
     ("pyarrow.parquet", "ParquetWriter.write_table", "parquet write", False),
 ]
