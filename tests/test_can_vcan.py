@@ -161,9 +161,11 @@ def guest(d: Path) -> int:
         for s in batch:
             err = _text(d / f"{s}.err")
             print(err, flush=True)
+            # the node's closing lines: its counts ("N frames used", ...), then its latency
+            summary = [ln for ln in err.splitlines() if ln.startswith("hybridiag ecu:") and "listening" not in ln]
             (d / f"{s}.json").write_text(json.dumps({"play": play_rc[s], "ecu": done[s]["rc"], "wall": wall,
                                                      "cpu_s": done[s]["cpu_s"], "parallel": len(batch),
-                                                     "summary": err.strip().splitlines()[-1:]}))
+                                                     "summary": summary}))
     # 2. hil over vcan0: its plant is a second process (`hybridiag plant`)
     pid = _fork_cli(["hil", "--interface", "socketcan", "--channel", "vcan0", "--cycle", str(d / "cycle.csv"),
                      "--system", HIL_SYSTEM, "--fault", HIL_FAULT, "--seed", "3", "--realtime", "0",
@@ -318,9 +320,10 @@ def _onset_on_the_node(sent, rec) -> float:
 
 def _faithful(info: dict, live, off, n_frames: int) -> str:
     """Why the guest's bus was not the log (empty: it was): frames the guest dropped, or
-    stalls of every input beyond the timeout (all tests invalid where replay has them).
-    Frames off their schedule (csrc/hd_sampler.h "Schedule": late, then clumped) are no
-    reason: the node invalidates what they carry and must still keep up and raise no alarm."""
+    samples with every test invalid where replay has some valid: every input stale (a
+    guest stall beyond the timeout) or off its schedule (csrc/hd_sampler.h "Schedule": a
+    shorter stall, then a clump). Either way the node must still keep up and raise no
+    alarm; only the DTC may then be missing (its tests' hold-off restarts at each stall)."""
     import re
 
     m = re.search(r"(\d+) frames used", " ".join(info["summary"]))
@@ -332,7 +335,7 @@ def _faithful(info: dict, live, off, n_frames: int) -> str:
     if used != n_frames:
         why.append(f"{n_frames - used} of {n_frames} frames dropped in the guest")
     if dead > dead_off:
-        why.append(f"{dead - dead_off} samples with every input stale (guest stalls > timeout)")
+        why.append(f"{dead - dead_off} samples with every test invalid (guest stalls: inputs stale or off schedule)")
     return ", ".join(why)
 
 
