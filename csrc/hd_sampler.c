@@ -230,7 +230,7 @@ static bool off_schedule(hd_smp_state *st, const hd_smp_config *cfg, int32_t j, 
     b0 = st->behind[j];
     b = b0 + dt - nc - c / 8.0;
     st->behind[j] = b > 0.0 ? (b < 1e6 ? b : 1e6) : 0.0;
-    if ((dt < c / 2.0 && b0 >= c / 2.0) || (has_bit(st->counted, j) && dt > nc + c)) {
+    if ((dt < c / 2.0 && b0 >= c) || (has_bit(st->counted, j) && dt > nc + c)) {
         st->off_until[j] = t + cfg->sched_hold;
         st->off_seen |= bit_of(j);
         st->stats.off_schedule_frames += 1;

@@ -61,14 +61,16 @@
  *       behind = max(0, behind + dt - n c - c/8)     (backlog; the c/8 leak forgets
  *                                                     jitter and clock drift)
  *   and the frame is off its schedule when it comes faster than its sender sends while
- *   the message is behind (dt < c/2 and behind >= c/2 before this frame), or, with a
+ *   the message is a whole cycle behind (dt < c/2 and behind >= c before this frame: a
+ *   frame less than a cycle late lands at most one window off, as after a lost
+ *   frame, and is left alone), or, with a
  *   counter, later than the counter allows (dt > (n + 1) c: delayed, not lost). Its
  *   message's signals are then invalid in every sample taken up to sched_hold after
  *   such a frame (the sample that holds the frame included: sched_hold >= Ts), and
  *   in the samples it closes (taken when it comes: a stall's windows, which hold the
  *   message's values from before the stall), as for a stale message, and counted
- *   (stats.off_schedule_*). Senders with jitter below c/2
- *   and frame loss never trigger it (lost frames make the backlog no larger with a
+ *   (stats.off_schedule_*). Senders with jitter below a cycle
+ *   and frame loss never trigger it alone (lost frames make the backlog no larger with a
  *   counter, one cycle without); an as-fast-as-possible feed (every frame faster
  *   than its cycle, never behind) neither, except for the frames that catch up a
  *   stall in it.

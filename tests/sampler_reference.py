@@ -371,7 +371,7 @@ class Sampler:
                 b0 = behind
                 b = b0 + dt - nc - c / 8.0
                 behind = (b if b < 1e6 else 1e6) if b > 0.0 else 0.0
-                if (dt < c / 2.0 and b0 >= c / 2.0) or (m.counter is not None and dt > nc + c):
+                if (dt < c / 2.0 and b0 >= c) or (m.counter is not None and dt > nc + c):
                     until, seen, last_k = float(tt[f]) + self.sched_hold, True, int(kk[f])
                     off_k.append(int(kk[f]))
                     is_off[f] = True

@@ -59,7 +59,7 @@ def test_the_stalled_guests_record_raises_no_alarm_before_the_fault():
     res, stats = _run(frames)
     assert not _alarms(res)[1].any()
     assert res.filter(like="Tn_").to_numpy().max() < 0.5
-    assert stats.off_schedule_frames > 5000 and 500 < stats.off_schedule_samples < len(res)
+    assert stats.off_schedule_frames > 3000 and 500 < stats.off_schedule_samples < len(res)
     _keeps_time(frames, res)
     # the node (the same C sampler inside hd_node) in the record's order, and its statistics
     node = EcuNode("ds1")
