@@ -162,7 +162,8 @@ def guest(d: Path) -> int:
             err = _text(d / f"{s}.err")
             print(err, flush=True)
             # the node's closing lines: its counts ("N frames used", ...), then its latency
-            summary = [ln for ln in err.splitlines() if ln.startswith("hybridiag ecu:") and "listening" not in ln]
+            summary = [ln for ln in err.splitlines()
+                       if ln.startswith("hybridiag ecu:") and "listening" not in ln]
             (d / f"{s}.json").write_text(json.dumps({"play": play_rc[s], "ecu": done[s]["rc"], "wall": wall,
                                                      "cpu_s": done[s]["cpu_s"], "parallel": len(batch),
                                                      "summary": summary}))
@@ -335,7 +336,8 @@ def _faithful(info: dict, live, off, n_frames: int) -> str:
     if used != n_frames:
         why.append(f"{n_frames - used} of {n_frames} frames dropped in the guest")
     if dead > dead_off:
-        why.append(f"{dead - dead_off} samples with every test invalid (guest stalls: inputs stale or off schedule)")
+        why.append(f"{dead - dead_off} samples with every test invalid "
+                   "(guest stalls: inputs stale or off schedule)")
     return ", ".join(why)
 
 
