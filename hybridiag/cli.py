@@ -25,8 +25,8 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 # drive: 0.05-0.1 s of CPU), and so did pyarrow's mimalloc pool for the parquet
 # encoder's buffers (its system pool is malloc, which _keep_freed_memory makes reuse:
 # parquet writing of that replay 0.06-0.19 -> 0.06-0.08 s).
-_ENV = {"replay": {"NUMPY_MADVISE_HUGEPAGE": "0", "ARROW_DEFAULT_MEMORY_POOL": "system"}}
-_STREAMING = ("replay",)  # commands that get _keep_freed_memory
+# The streaming commands: their environment defaults; each also gets _keep_freed_memory.
+_STREAMING = {"replay": {"NUMPY_MADVISE_HUGEPAGE": "0", "ARROW_DEFAULT_MEMORY_POOL": "system"}}
 
 # glibc malloc's mallopt parameters (malloc.h)
 M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3
@@ -105,9 +105,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     name = argv[0]
     module_name, help_ = COMMANDS[name]
-    for key, value in _ENV.get(name, {}).items():
-        os.environ.setdefault(key, value)
     if name in _STREAMING:
+        for key, value in _STREAMING[name].items():
+            os.environ.setdefault(key, value)
         _keep_freed_memory()
     try:
         module = importlib.import_module(module_name)

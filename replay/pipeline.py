@@ -147,8 +147,9 @@ class _Segment:
         # sample) and its verdicts written as columns
         packed = self.diags[0]._pack_block(table[BLOCK], s.columns)
         rows = Diagnoser._run_all_columns(self.diags, packed)
+        # None: calibrations of their own, each system stepped alone (as _run_all would)
         parts = [Fields(d, columns=c) for d, c in zip(self.diags, rows)] if rows is not None else \
-            [Fields(d, records=o) for d, o in zip(self.diags, Diagnoser._run_all(self.diags, packed))]
+            [Fields(d, records=d._run_packed(packed)) for d in self.diags]
         verdicts = Verdicts(t, list(zip(self.diags, parts)))
         if self.seg is None:
             self.seg = Segment(float(t[0]), float(t[-1]))

@@ -32,7 +32,7 @@ def test_option_errors_are_one_line():
 
 def test_replay_sets_its_process_defaults_unless_the_user_did():
     """replay turns numpy's huge pages and pyarrow's mimalloc pool off before they load
-    (hybridiag/cli.py _ENV); a value the user set is kept."""
+    (hybridiag/cli.py _STREAMING); a value the user set is kept."""
     import os
 
     code = ("import os\nfrom hybridiag.cli import main\n"

@@ -170,6 +170,7 @@ class EcuRunner:
         self._rx = self._tx = None
         self._verdicts: Spool | None = None
         self._lost: dict[str, OSError] = {}  # output -> the error that stopped its spool
+        self._closed_stores = False  # the spools were closed after writing
         self.stamps_backward = 0  # received frames stamped before the frame received before them
         self._last_t = -math.inf
         self.received = 0
@@ -324,8 +325,6 @@ class EcuRunner:
         if self._tx is self._rx:
             return self._rx.chunks(self.RECORD_CHUNK)
         return ordered_chunks(self._rx, self._tx, self.RECORD_CHUNK)
-
-    _closed_stores = False
 
     def record(self) -> np.ndarray:
         parts = [p for p in self.record_chunks() if len(p)]
