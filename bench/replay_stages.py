@@ -48,7 +48,7 @@ def _child(argv: list[str]) -> None:
     c0 = time.process_time()
     import hybridiag.cli as cli
 
-    for key, value in cli._ENV["replay"].items():
+    for key, value in cli._STREAMING["replay"].items():
         os.environ.setdefault(key, value)
     cli._keep_freed_memory()
     spent: collections.Counter = collections.Counter()

@@ -13,6 +13,7 @@ static bool observe(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, boo
                     hd_real *r)
 {
     const hd_ds4_calib *d = cal->ds4;
+    hd_memo *memo = c->memo; /* this sample's caches */
     hd_ds4_meas m;
     if (d == NULL) {
         return false;
@@ -25,6 +26,8 @@ static bool observe(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, boo
     m.U_b = c->x[HD_IN_U_B_SENS_A];
     m.T_em = c->x[HD_IN_T_EM_SENS];
     m.I_b = c->x[HD_IN_I_B_SENS];
+    m.T_min = (hd_real)0; /* looked up by hd_ds4_sample_of */
+    m.T_max = (hd_real)0;
     if (!(m.U_b >= d->U_b_min) || !(hd_fabs(m.w_em) >= d->w_min)) {
         hd_ekf_pause(&ts->ekf);
         return false;
@@ -32,8 +35,11 @@ static bool observe(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts, boo
     if (first) {
         hd_ekf_pause(&ts->ekf); /* the lag state restarts from T_em,sens */
     }
-    hd_pmsm_limits(&d->map, m.w_em, m.U_b, &m.T_min, &m.T_max);
-    (void)hd_ekf_step(d, j, &ts->ekf, &m);
+    if (!memo->ds4_ok) { /* the limits and map cells, once for the three observers */
+        hd_ds4_sample_of(d, &m, &memo->ds4);
+        memo->ds4_ok = true;
+    }
+    (void)hd_ekf_step_at(d, j, &ts->ekf, &memo->ds4);
     *r = (hd_real)100 * ts->ekf.rf;
     return true;
 }

@@ -21,22 +21,30 @@ static int32_t grid_cell(hd_real x, hd_real x0, hd_real dx, int32_t n, hd_real *
     return (int32_t)fl;
 }
 
-hd_real hd_pmsm_loss(const hd_pmsm_map *m, hd_real T, hd_real w, hd_real U_b)
+/* P_map at torque T in the (w, U_b) cell iw, fw, iu, fu: trilinear, two bilinear
+ * planes in (T, w), then U_b. */
+static hd_real loss_in_cell(const hd_pmsm_map *m, hd_real T, int32_t iw, hd_real fw, int32_t iu, hd_real fu)
 {
-    hd_real ft, fw, fu, acc[2];
+    hd_real ft, acc[2];
     const int32_t it = grid_cell(T, m->T0, m->dT, HD_PMSM_NT, &ft);
-    const int32_t iw = grid_cell(hd_fabs(w), m->w0, m->dw, HD_PMSM_NW, &fw);
-    const int32_t iu = grid_cell(U_b, m->U0, m->dU, HD_PMSM_NU, &fu);
     int32_t q;
     const hd_real *p;
     hd_real a, b;
-    for (q = 0; q < 2; q++) { /* trilinear: two bilinear planes in (T, w), then U_b */
+    for (q = 0; q < 2; q++) {
         p = &m->P_loss[((iu + q) * HD_PMSM_NW + iw) * HD_PMSM_NT + it];
         a = p[0] + ft * (p[1] - p[0]);
         b = p[HD_PMSM_NT] + ft * (p[HD_PMSM_NT + 1] - p[HD_PMSM_NT]);
         acc[q] = a + fw * (b - a);
     }
     return acc[0] + fu * (acc[1] - acc[0]);
+}
+
+hd_real hd_pmsm_loss(const hd_pmsm_map *m, hd_real T, hd_real w, hd_real U_b)
+{
+    hd_real fw, fu;
+    const int32_t iw = grid_cell(hd_fabs(w), m->w0, m->dw, HD_PMSM_NW, &fw);
+    const int32_t iu = grid_cell(U_b, m->U0, m->dU, HD_PMSM_NU, &fu);
+    return loss_in_cell(m, T, iw, fw, iu, fu);
 }
 
 static hd_real bilinear(const hd_real *tab, int32_t iw, hd_real fw, int32_t iu, hd_real fu)
@@ -69,20 +77,48 @@ static void machine_of(const hd_ds4_calib *cal, int32_t j, hd_real x, machine *e
     e->pe = (hd_real)1 + (j == HD_DS4_OBS_PE ? x : (hd_real)0);              /* (6.2c) */
 }
 
-/* T_lim of (6.4)-(6.6), (3.2) for machine e: U0 = U_ctrl (6.6) and
- * c = T_req - k0/R0 (U_ctrl - k0 w) are the same for every e at this sample. Few
- * arguments on purpose: all of them fit in registers, so the step's stack stays static. */
-static hd_real torque_lim(const machine *e, hd_real U0, hd_real w, hd_real c, hd_real lo, hd_real hi)
+/* T_lim of (6.4)-(6.6), (3.2) for machine e at the sample: U0 = U_ctrl (6.6) and
+ * c = T_req - k0/R0 (U_ctrl - k0 w) are the same for every e (smp). */
+static hd_real torque_lim(const machine *e, const hd_ds4_sample *smp)
 {
-    return hd_clamp(c + e->k / e->R * (e->pe * U0 - e->k * w), lo, hi); /* (6.5), (3.2) */
+    return hd_clamp(smp->c + e->k / e->R * (e->pe * smp->U0 - e->k * smp->m.w_em), smp->m.T_min,
+                    smp->m.T_max); /* (6.5), (3.2) */
 }
 
-/* P_em,e of (6.15) at delivered torque T for machine e (3.4)-(3.5), (6.8)-(6.9). */
-static hd_real power_el(const hd_ds4_calib *cal, const machine *e, const hd_ds4_meas *m, hd_real T)
+/* R/k^2 - R0/k0^2 of machine e, the factor of (6.9). */
+static hd_real loss_gain(const machine *e, const hd_ds4_sample *smp)
 {
-    const hd_real s = T + cal->c_f * m->w_em;
-    const hd_real dP = (e->R / (e->k * e->k) - cal->R_em / (cal->k * cal->k)) * s * s; /* (6.9) */
-    return T * m->w_em + hd_pmsm_loss(&cal->map, T, m->w_em, m->U_b) + dP;
+    return e->R / (e->k * e->k) - smp->g0;
+}
+
+/* P_em,e of (6.15) at delivered torque T for a machine of (6.9) factor dg (loss_gain)
+ * (3.4)-(3.5), (6.8)-(6.9). Few arguments on purpose: all of them fit in registers, so
+ * the step's stack stays static. */
+static hd_real power_el(const hd_pmsm_map *map, const hd_ds4_sample *smp, hd_real dg, hd_real T)
+{
+    const hd_real s = T + smp->cw;
+    const hd_real dP = dg * s * s; /* (6.9) */
+    return T * smp->m.w_em + loss_in_cell(map, T, smp->iw, smp->fw, smp->iu, smp->fu) + dP;
+}
+
+/* *smp from m, its limits taken as they are. */
+static void sample_fill(const hd_ds4_calib *cal, const hd_ds4_meas *m, hd_ds4_sample *smp)
+{
+    const hd_real k0 = cal->k, R0 = cal->R_em, w = m->w_em;
+    smp->m = *m;
+    smp->cw = cal->c_f * w;
+    smp->U0 = (m->T_em_req / k0 + smp->cw / k0) * R0 + k0 * w; /* (6.6) */
+    smp->c = m->T_em_req - k0 / R0 * (smp->U0 - k0 * w);       /* (6.5) */
+    smp->g0 = R0 / (k0 * k0);
+    smp->iw = grid_cell(hd_fabs(w), cal->map.w0, cal->map.dw, HD_PMSM_NW, &smp->fw);
+    smp->iu = grid_cell(m->U_b, cal->map.U0, cal->map.dU, HD_PMSM_NU, &smp->fu);
+}
+
+void hd_ds4_sample_of(const hd_ds4_calib *cal, const hd_ds4_meas *m, hd_ds4_sample *smp)
+{
+    sample_fill(cal, m, smp);
+    smp->m.T_min = bilinear(cal->map.T_min, smp->iw, smp->fw, smp->iu, smp->fu); /* (3.2) */
+    smp->m.T_max = bilinear(cal->map.T_max, smp->iw, smp->fw, smp->iu, smp->fu);
 }
 
 int32_t hd_ds4_calib_check(const hd_ds4_calib *cal)
@@ -126,20 +162,23 @@ void hd_ekf_pause(hd_ekf *e) { e->live = false; }
 
 hd_real hd_ekf_step(const hd_ds4_calib *cal, int32_t j, hd_ekf *e, const hd_ds4_meas *m)
 {
+    hd_ds4_sample smp;
+    sample_fill(cal, m, &smp);
+    return hd_ekf_step_at(cal, j, e, &smp);
+}
+
+hd_real hd_ekf_step_at(const hd_ds4_calib *cal, int32_t j, hd_ekf *e, const hd_ds4_sample *smp)
+{
+    const hd_ds4_meas *m = &smp->m;
     const hd_real h = (hd_real)0.5 * cal->eps;
-    const hd_real k0 = cal->k, R0 = cal->R_em, w = m->w_em;
-    const hd_real U0 = (m->T_em_req / k0 + cal->c_f * w / k0) * R0 + k0 * w;        /* (6.6) */
-    const hd_real c = m->T_em_req - k0 / R0 * (U0 - k0 * w);                       /* (6.5) */
-    const hd_real lo = m->T_min, hi = m->T_max;
     machine mc, mp, mm;
-    hd_real dTl, H1, H2, S11, S12, S22, det, K1, K2, e1, e2, x_new, r, P, Tl, v1, v2, c2, s2;
+    hd_real dTl, dg, H1, H2, S11, S12, S22, det, K1, K2, e1, e2, x_new, r, P, Tl, v1, v2, c2, s2;
     machine_of(cal, j, e->x, &mc);
     machine_of(cal, j, e->x + h, &mp);
     machine_of(cal, j, e->x - h, &mm);
-    dTl = (torque_lim(&mp, U0, w, c, lo, hi) - torque_lim(&mm, U0, w, c, lo, hi)) / cal->eps; /* (6.26) */
     if (!e->live) { /* (re)start: the lag state from the measured torque */
         e->s = m->T_em;
-        e->ds = dTl;
+        e->ds = (torque_lim(&mp, smp) - torque_lim(&mm, smp)) / cal->eps; /* (6.26) */
         e->live = true;
     }
     /* y^ = h(x1, G(x1, u), u) (6.17) with the lagged torque; H = dh/dx1 (6.24)-(6.26) */
@@ -154,11 +193,13 @@ hd_real hd_ekf_step(const hd_ds4_calib *cal, int32_t j, hd_ekf *e, const hd_ds4_
      * outputs (rank one); skew_s: one sensor against the other, each its own. */
     c2 = cal->skew_c * cal->skew_c;
     s2 = cal->skew_s * cal->skew_s;
-    v1 = (torque_lim(&mc, U0, w, c, lo, hi) - e->s) * ((hd_real)1 - cal->a_T);
-    e2 = m->I_b - power_el(cal, &mc, m, e->s) / m->U_b;
-    H2 = (power_el(cal, &mp, m, e->s + h * e->ds) - power_el(cal, &mm, m, e->s - h * e->ds)) /
+    v1 = (torque_lim(&mc, smp) - e->s) * ((hd_real)1 - cal->a_T);
+    dg = loss_gain(&mc, smp);
+    e2 = m->I_b - power_el(&cal->map, smp, dg, e->s) / m->U_b;
+    H2 = (power_el(&cal->map, smp, loss_gain(&mp, smp), e->s + h * e->ds) -
+          power_el(&cal->map, smp, loss_gain(&mm, smp), e->s - h * e->ds)) /
          (cal->eps * m->U_b);
-    v2 = v1 * (power_el(cal, &mc, m, e->s + (hd_real)1) - power_el(cal, &mc, m, e->s - (hd_real)1)) /
+    v2 = v1 * (power_el(&cal->map, smp, dg, e->s + (hd_real)1) - power_el(&cal->map, smp, dg, e->s - (hd_real)1)) /
          ((hd_real)2 * m->U_b);
     S11 = H1 * H1 * e->P + cal->R_T + (c2 + s2) * v1 * v1;
     S12 = H1 * H2 * e->P + c2 * v1 * v2;
@@ -183,8 +224,8 @@ hd_real hd_ekf_step(const hd_ds4_calib *cal, int32_t j, hd_ekf *e, const hd_ds4_
     machine_of(cal, j, e->x, &mc);
     machine_of(cal, j, e->x + h, &mp);
     machine_of(cal, j, e->x - h, &mm);
-    Tl = torque_lim(&mc, U0, w, c, lo, hi);
-    dTl = (torque_lim(&mp, U0, w, c, lo, hi) - torque_lim(&mm, U0, w, c, lo, hi)) / cal->eps;
+    Tl = torque_lim(&mc, smp);
+    dTl = (torque_lim(&mp, smp) - torque_lim(&mm, smp)) / cal->eps;
     e->s = cal->a_T * e->s + ((hd_real)1 - cal->a_T) * Tl;
     e->ds = cal->a_T * e->ds + ((hd_real)1 - cal->a_T) * dTl;
     return r;
@@ -198,17 +239,17 @@ int32_t hd_ds4_observers_run(const hd_ds4_calib *cal, hd_ekf *ekf, const hd_ds4_
         return HD_ERR_ARG;
     }
     for (i = 0; i < n; i++) {
-        hd_ds4_meas mi_l = m[i];
-        const hd_ds4_meas *mi = &mi_l;
+        const hd_ds4_meas *mi = &m[i];
+        hd_ds4_sample smp;
         const bool ok = valid[i] != 0u && hd_isfinite(mi->T_em_req) && hd_isfinite(mi->w_em) &&
                         hd_isfinite(mi->U_b) && hd_isfinite(mi->T_em) && hd_isfinite(mi->I_b) &&
                         mi->U_b >= cal->U_b_min && hd_fabs(mi->w_em) >= cal->w_min;
         if (ok) {
-            hd_pmsm_limits(&cal->map, mi_l.w_em, mi_l.U_b, &mi_l.T_min, &mi_l.T_max);
+            hd_ds4_sample_of(cal, mi, &smp); /* the limits and map cells, once for the three */
         }
         for (j = 0; j < HD_DS4_N_TESTS; j++) {
             if (ok) {
-                (void)hd_ekf_step(cal, j, &ekf[j], mi);
+                (void)hd_ekf_step_at(cal, j, &ekf[j], &smp);
                 r[3 * i + j] = ekf[j].rf;
             } else {
                 hd_ekf_pause(&ekf[j]);

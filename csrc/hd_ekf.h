@@ -117,6 +117,23 @@ typedef struct {
     hd_real T_max;
 } hd_ds4_meas;
 
+/* What the three observers share at one sample: its measurements with the limits, the
+ * machine-independent terms of (6.5)-(6.6) and (6.9), and the loss map's cell in speed
+ * and voltage (only the torque differs between the lookups of a sample). Filled by
+ * hd_ds4_sample_of; the same values, in the same operations, as each observer would
+ * compute alone. */
+typedef struct {
+    hd_ds4_meas m;   /* T_min/T_max filled */
+    hd_real U0;      /* U_ctrl (6.6), V */
+    hd_real c;       /* T_req - k0/R0 (U_ctrl - k0 w) (6.5), Nm */
+    hd_real cw;      /* c_f w (3.12), Nm */
+    hd_real g0;      /* R0/k0^2 (6.9) */
+    int32_t iw;      /* loss-map cell of |w| and its fraction */
+    hd_real fw;
+    int32_t iu;      /* loss-map cell of U_b and its fraction */
+    hd_real fu;
+} hd_ds4_sample;
+
 /* 0 if cal is in its documented ranges, else HD_ERR_CALIB. Bounded work. */
 int32_t hd_ds4_calib_check(const hd_ds4_calib *cal);
 
@@ -137,6 +154,14 @@ void hd_ekf_pause(hd_ekf *e);
  * (rf is in e->rf). m->T_min/T_max must hold hd_pmsm_limits of this sample (looked
  * up once for the three observers). Cannot fail. */
 hd_real hd_ekf_step(const hd_ds4_calib *cal, int32_t j, hd_ekf *e, const hd_ds4_meas *m);
+
+/* The shared part of a sample for the observers: m's five signals (finite, U_b >=
+ * cal->U_b_min) into *smp, with the limits looked up. Cannot fail. */
+void hd_ds4_sample_of(const hd_ds4_calib *cal, const hd_ds4_meas *m, hd_ds4_sample *smp);
+
+/* hd_ekf_step on a sample filled by hd_ds4_sample_of (the same bits; the three
+ * observers of one sample share smp). Returns r. Cannot fail. */
+hd_real hd_ekf_step_at(const hd_ds4_calib *cal, int32_t j, hd_ekf *e, const hd_ds4_sample *smp);
 
 /* The three observers over n samples: sample i is valid if valid[i] != 0, its
  * measurements are finite, m[i].U_b >= U_b_min and |m[i].w_em| >= w_min; then r[3i+j]

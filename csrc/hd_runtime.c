@@ -370,6 +370,7 @@ void hd_step(hd_state *st, const hd_input *in, hd_output *out)
     memo.sin_ok = false;
     memo.T_e_ok = false;
     memo.sz_ts = NULL;
+    memo.ds4_ok = false;
     c.memo = &memo;
     load_inputs(st, in, &c);
     front_end(st, &c);
@@ -403,6 +404,7 @@ static void step_all(hd_state *const st[], int32_t n, const hd_input *in, hd_out
     memo.sin_ok = false;
     memo.T_e_ok = false;
     memo.sz_ts = NULL;
+    memo.ds4_ok = false;
     c.memo = &memo;
     load_inputs(st[0], in, &c);
     front_end(st[0], &c);

@@ -25,6 +25,8 @@ typedef struct {
     bool sz_ok;         /* its shared model exists at this sample */
     hd_real sz_dr;      /* what its regressors take out of r */
     hd_real sz_v;       /* a model quantity they share (DS3 Test 2: its I_b) */
+    bool ds4_ok;        /* ds4 holds this sample */
+    hd_ds4_sample ds4;  /* what DS4's three observers share (hd_ekf.h) */
 } hd_memo;
 
 /* What the runtime knows at a sample, shared by every test of the system. */
