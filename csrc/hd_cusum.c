@@ -1,7 +1,5 @@
 #include "hd_cusum.h"
-#include "hd_math.h"
-
-#define T_CAP ((hd_real)1e30)
+#include "hd_cusum_inline.h"
 
 void hd_cusum_reset(hd_cusum *c)
 {
@@ -11,22 +9,6 @@ void hd_cusum_reset(hd_cusum *c)
 
 void hd_cusum_hold(hd_cusum *c, int32_t n) { c->holdoff = n > 0 ? n : 0; }
 
-void hd_cusum_update(hd_cusum *c, const hd_cusum_cfg *cfg, hd_real r)
-{
-    hd_real s;
-    if (c->holdoff > 0) {
-        c->holdoff -= 1;
-        return;
-    }
-    if (!hd_isfinite(r)) { /* NaN or +-Inf: keep T */
-        return;
-    }
-    /* |r| is capped first so that T + |r| stays finite */
-    s = hd_fmin(hd_fabs(r), T_CAP) - cfg->nu;        /* (4.1a), |r| capped */
-    c->T = hd_clamp(c->T + s, (hd_real)0, T_CAP);     /* (4.1b)-(4.2), Page's form */
-}
+void hd_cusum_update(hd_cusum *c, const hd_cusum_cfg *cfg, hd_real r) { hd_cusum_step(c, cfg, r); }
 
-hd_real hd_cusum_norm(const hd_cusum *c, const hd_cusum_cfg *cfg)
-{
-    return cfg->J > (hd_real)0 ? c->T / cfg->J : (hd_real)0; /* (4.12) */
-}
+hd_real hd_cusum_norm(const hd_cusum *c, const hd_cusum_cfg *cfg) { return hd_cusum_tn(c, cfg); }

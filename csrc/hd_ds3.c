@@ -125,10 +125,15 @@ static bool t6_speed(const hd_calib *cal, const hd_ctx *c, hd_real soc, hd_real 
  * (with SoC = soc_ctrl), as the lag of w_gb,sens runs for the other tests. */
 void hd_ds3_t6_track(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts)
 {
-    hd_real w_gb, I_b, I_em;
-    const uint32_t need = HD_BIT(HD_IN_U_B_SENS_B) | HD_BIT(HD_IN_SOC_CTRL);
-    if ((c->avail & need) == need && t6_speed(cal, c, c->x[HD_IN_SOC_CTRL], &w_gb, &I_b, &I_em)) {
-        hd_lag_update(&ts->w_lp, cal->a_reinit, w_gb);
+    hd_memo *m = c->memo; /* the same w_gb for T6 and T7: once per sample */
+    if (!m->w6_ok) {
+        hd_real I_b, I_em;
+        const uint32_t need = HD_BIT(HD_IN_U_B_SENS_B) | HD_BIT(HD_IN_SOC_CTRL);
+        m->w6_has = (c->avail & need) == need && t6_speed(cal, c, c->x[HD_IN_SOC_CTRL], &m->w6, &I_b, &I_em);
+        m->w6_ok = true;
+    }
+    if (m->w6_has) {
+        hd_lag_update(&ts->w_lp, cal->a_reinit, m->w6);
     } else {
         hd_lag_gap(&ts->w_lp, cal->lag_settle_n); /* held; used again once settled */
     }

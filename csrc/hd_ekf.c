@@ -7,6 +7,7 @@ static int32_t grid_cell(hd_real x, hd_real x0, hd_real dx, int32_t n, hd_real *
 {
     const hd_real u = (x - x0) / dx;
     const int32_t last = n - 1;
+    int32_t i;
     hd_real fl;
     if (!(u > (hd_real)0)) { /* also NaN: the caller guards, this keeps the index sane */
         *f = (hd_real)0;
@@ -16,9 +17,10 @@ static int32_t grid_cell(hd_real x, hd_real x0, hd_real dx, int32_t n, hd_real *
         *f = (hd_real)1;
         return n - 2;
     }
-    fl = hd_floor(u);
+    i = (int32_t)u;  /* 0 < u < n - 1: truncation is floor(u), exactly */
+    fl = (hd_real)i; /* and exact back in hd_real */
     *f = u - fl;
-    return (int32_t)fl;
+    return i;
 }
 
 /* P_map at torque T in the (w, U_b) cell iw, fw, iu, fu: trilinear, two bilinear

@@ -4,6 +4,7 @@
 #include "hd_isolation.h"
 #include "hd_truck.h"
 #include "hd_math.h"
+#include "hd_cusum_inline.h"
 #include <string.h>
 
 #define IN_ABS_MAX ((hd_real)1e7) /* no truck signal reaches this in SI units */
@@ -181,8 +182,12 @@ static void front_end(hd_state *st, hd_ctx *c)
  * invalid at this sample and re-initialises at the next valid one. */
 static bool sane(hd_test_state *ts)
 {
-    bool ok = hd_isfinite(ts->vt[0].gamma) && hd_isfinite(ts->vt[1].gamma) && hd_isfinite(ts->vt[0].rf) &&
-              hd_isfinite(ts->vt[1].rf) && hd_isfinite(ts->soc) && hd_isfinite(ts->m_f) && hd_isfinite(ts->w_lp.y);
+    /* x - x is +0 for a finite x and NaN otherwise, so the sum is 0 exactly when all
+     * seven are finite (hd_isfinite of each, without a branch per value) */
+    const hd_real z = (ts->vt[0].gamma - ts->vt[0].gamma) + (ts->vt[1].gamma - ts->vt[1].gamma) +
+                      (ts->vt[0].rf - ts->vt[0].rf) + (ts->vt[1].rf - ts->vt[1].rf) + (ts->soc - ts->soc) +
+                      (ts->m_f - ts->m_f) + (ts->w_lp.y - ts->w_lp.y);
+    bool ok = z == (hd_real)0;
     if (!ok) {
         ts->vt[0].gamma = (hd_real)0;
         ts->vt[1].gamma = (hd_real)0;
@@ -295,7 +300,8 @@ static void run_tests(hd_state *st, const hd_ctx *c, hd_output *out)
     const hd_calib *cal = st->cal;
     const hd_system *sys = st->sys;
     const hd_cusum_cfg *cfgs = cal->cusum[st->system - 1];
-    uint32_t sig[HD_MAX_TESTS];
+    const hd_real *w_min = cal->w_gb_min[st->system - 1];
+    uint32_t valid_bits = 0u, alarm_bits = 0u;
     uint32_t single;
     int32_t i;
 
@@ -315,10 +321,10 @@ static void run_tests(hd_state *st, const hd_ctx *c, hd_output *out)
         if ((def->flags & HD_TF_MIN_GEAR) != 0u) {
             valid = valid && c->gear >= cal->ds1_t2_min_gear;
         }
-        if (cal->w_gb_min[st->system - 1][i] > (hd_real)0) {
+        if (w_min[i] > (hd_real)0) {
             /* the regime validity (a departure from 4.6, hd_calib.h): below v_min the
              * tuning drives cannot show E{|r|} < nu, and (4.1) may only climb there */
-            valid = valid && c->w_lp_ok && hd_fabs(c->w_gb_lp) >= cal->w_gb_min[st->system - 1][i];
+            valid = valid && c->w_lp_ok && hd_fabs(c->w_gb_lp) >= w_min[i];
         }
         valid = valid && def->residual(cal, c, ts, first, &r);
         if (def->track != NULL) {
@@ -331,19 +337,29 @@ static void run_tests(hd_state *st, const hd_ctx *c, hd_output *out)
             if (first && (def->flags & HD_TF_DYNAMIC) != 0u) {
                 hd_cusum_hold(&ts->cusum, cal->holdoff_n); /* 10 s hold-off (4.6.2) */
             }
-            hd_cusum_update(&ts->cusum, &cfgs[i], r);
+            hd_cusum_step(&ts->cusum, &cfgs[i], r);
         }
         ts->was_valid = valid;
-        sig[i] = def->signature;
         out->r[i] = r;
         out->T[i] = ts->cusum.T;
         out->est[i] = ts->ekf.x;
-        out->Tn[i] = hd_cusum_norm(&ts->cusum, &cfgs[i]); /* (4.12) */
-        out->valid |= valid ? HD_BIT(i) : 0u;
-        out->alarm |= out->Tn[i] > (hd_real)1 ? HD_BIT(i) : 0u;
+        out->Tn[i] = hd_cusum_tn(&ts->cusum, &cfgs[i]); /* (4.12) */
+        valid_bits |= valid ? HD_BIT(i) : 0u;
+        alarm_bits |= out->Tn[i] > (hd_real)1 ? HD_BIT(i) : 0u;
     }
+    out->valid = valid_bits;
+    out->alarm = alarm_bits;
 
-    out->diag = hd_isolate(sig, sys->n_tests, sys->faults, out->alarm, &out->diag_status);
+    if (alarm_bits != 0u) {
+        uint32_t sig[HD_MAX_TESTS];
+        for (i = 0; i < sys->n_tests; i++) {
+            sig[i] = sys->tests[i].signature;
+        }
+        out->diag = hd_isolate(sig, sys->n_tests, sys->faults, alarm_bits, &out->diag_status);
+    } else {
+        out->diag = 0u; /* what hd_isolate says without an alarm */
+        out->diag_status = HD_DIAG_NONE;
+    }
 
     /* a fault is confirmed once diagnosed alone for the system's debounce; latched */
     single = (out->diag_status == HD_DIAG_CANDIDATES && (out->diag & (out->diag - 1u)) == 0u) ? out->diag : 0u;
@@ -363,14 +379,21 @@ static void run_tests(hd_state *st, const hd_ctx *c, hd_output *out)
     update_sizes(st, c, out);
 }
 
+/* Every cache of hd_memo empty: a new sample. */
+static void memo_clear(hd_memo *m)
+{
+    m->sin_ok = false;
+    m->T_e_ok = false;
+    m->sz_ts = NULL;
+    m->w6_ok = false;
+    m->ds4_ok = false;
+}
+
 void hd_step(hd_state *st, const hd_input *in, hd_output *out)
 {
     hd_ctx c;
     hd_memo memo;
-    memo.sin_ok = false;
-    memo.T_e_ok = false;
-    memo.sz_ts = NULL;
-    memo.ds4_ok = false;
+    memo_clear(&memo);
     c.memo = &memo;
     load_inputs(st, in, &c);
     front_end(st, &c);
@@ -400,11 +423,8 @@ static void step_all(hd_state *const st[], int32_t n, const hd_input *in, hd_out
 {
     int32_t i;
     hd_ctx c;
-    hd_memo memo; /* sin(alpha), T_e: the same for every system at this sample */
-    memo.sin_ok = false;
-    memo.T_e_ok = false;
-    memo.sz_ts = NULL;
-    memo.ds4_ok = false;
+    hd_memo memo; /* sin(alpha), T_e, ...: the same for every system at this sample */
+    memo_clear(&memo);
     c.memo = &memo;
     load_inputs(st[0], in, &c);
     front_end(st[0], &c);

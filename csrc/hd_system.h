@@ -25,6 +25,9 @@ typedef struct {
     bool sz_ok;         /* its shared model exists at this sample */
     hd_real sz_dr;      /* what its regressors take out of r */
     hd_real sz_v;       /* a model quantity they share (DS3 Test 2: its I_b) */
+    bool w6_ok;         /* w6_has and w6 hold this sample */
+    bool w6_has;        /* DS3 Test 6's EM-side w_gb exists with SoC = soc_ctrl */
+    hd_real w6;         /* that w_gb, the input of the T6/T7 re-initialisation lags */
     bool ds4_ok;        /* ds4 holds this sample */
     hd_ds4_sample ds4;  /* what DS4's three observers share (hd_ekf.h) */
 } hd_memo;

@@ -9,7 +9,7 @@ int32_t hd_truck_gear(hd_real gear)
     if (!hd_isfinite(gear) || gear < (hd_real)-0.5 || gear > (hd_real)HD_N_GEARS + (hd_real)0.5) {
         return -1;
     }
-    g = hd_floor(gear + (hd_real)0.5);
+    g = (hd_real)(int32_t)(gear + (hd_real)0.5); /* floor: 0 <= gear + 0.5 <= 12.5 + 0.5, exact */
     if (hd_fabs(gear - g) > (hd_real)1e-3) {
         return -1; /* not an integer: not a gear */
     }
