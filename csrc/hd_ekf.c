@@ -23,22 +23,22 @@ static int32_t grid_cell(hd_real x, hd_real x0, hd_real dx, int32_t n, hd_real *
     return i;
 }
 
-/* P_map at torque T in the (w, U_b) cell iw, fw, iu, fu: trilinear, two bilinear
- * planes in (T, w), then U_b. */
-static hd_real loss_in_cell(const hd_pmsm_map *m, hd_real T, int32_t iw, hd_real fw, int32_t iu, hd_real fu)
+/* P_map at torque T in the (w, U_b) cell whose first entry is P_loss[base] (base =
+ * (iu NW + iw) NT) with fractions fw, fu: trilinear, two bilinear planes in (T, w), then
+ * U_b. */
+static hd_real loss_in_cell(const hd_pmsm_map *m, hd_real T, int32_t base, hd_real fw, hd_real fu)
 {
-    hd_real ft, acc[2];
+    hd_real ft;
     const int32_t it = grid_cell(T, m->T0, m->dT, HD_PMSM_NT, &ft);
-    int32_t q;
-    const hd_real *p;
-    hd_real a, b;
-    for (q = 0; q < 2; q++) {
-        p = &m->P_loss[((iu + q) * HD_PMSM_NW + iw) * HD_PMSM_NT + it];
-        a = p[0] + ft * (p[1] - p[0]);
-        b = p[HD_PMSM_NT] + ft * (p[HD_PMSM_NT + 1] - p[HD_PMSM_NT]);
-        acc[q] = a + fw * (b - a);
-    }
-    return acc[0] + fu * (acc[1] - acc[0]);
+    const hd_real *p = &m->P_loss[base + it];                   /* U_b plane iu */
+    const hd_real *q = &p[HD_PMSM_NW * HD_PMSM_NT];             /* U_b plane iu + 1 */
+    const hd_real a0 = p[0] + ft * (p[1] - p[0]);
+    const hd_real b0 = p[HD_PMSM_NT] + ft * (p[HD_PMSM_NT + 1] - p[HD_PMSM_NT]);
+    const hd_real acc0 = a0 + fw * (b0 - a0);
+    const hd_real a1 = q[0] + ft * (q[1] - q[0]);
+    const hd_real b1 = q[HD_PMSM_NT] + ft * (q[HD_PMSM_NT + 1] - q[HD_PMSM_NT]);
+    const hd_real acc1 = a1 + fw * (b1 - a1);
+    return acc0 + fu * (acc1 - acc0);
 }
 
 hd_real hd_pmsm_loss(const hd_pmsm_map *m, hd_real T, hd_real w, hd_real U_b)
@@ -46,7 +46,7 @@ hd_real hd_pmsm_loss(const hd_pmsm_map *m, hd_real T, hd_real w, hd_real U_b)
     hd_real fw, fu;
     const int32_t iw = grid_cell(hd_fabs(w), m->w0, m->dw, HD_PMSM_NW, &fw);
     const int32_t iu = grid_cell(U_b, m->U0, m->dU, HD_PMSM_NU, &fu);
-    return loss_in_cell(m, T, iw, fw, iu, fu);
+    return loss_in_cell(m, T, (iu * HD_PMSM_NW + iw) * HD_PMSM_NT, fw, fu);
 }
 
 static hd_real bilinear(const hd_real *tab, int32_t iw, hd_real fw, int32_t iu, hd_real fu)
@@ -100,7 +100,7 @@ static hd_real power_el(const hd_pmsm_map *map, const hd_ds4_sample *smp, hd_rea
 {
     const hd_real s = T + smp->cw;
     const hd_real dP = dg * s * s; /* (6.9) */
-    return T * smp->m.w_em + loss_in_cell(map, T, smp->iw, smp->fw, smp->iu, smp->fu) + dP;
+    return T * smp->m.w_em + loss_in_cell(map, T, smp->base, smp->fw, smp->fu) + dP;
 }
 
 /* *smp from m, its limits taken as they are. */
@@ -114,6 +114,7 @@ static void sample_fill(const hd_ds4_calib *cal, const hd_ds4_meas *m, hd_ds4_sa
     smp->g0 = R0 / (k0 * k0);
     smp->iw = grid_cell(hd_fabs(w), cal->map.w0, cal->map.dw, HD_PMSM_NW, &smp->fw);
     smp->iu = grid_cell(m->U_b, cal->map.U0, cal->map.dU, HD_PMSM_NU, &smp->fu);
+    smp->base = (smp->iu * HD_PMSM_NW + smp->iw) * HD_PMSM_NT;
 }
 
 void hd_ds4_sample_of(const hd_ds4_calib *cal, const hd_ds4_meas *m, hd_ds4_sample *smp)

@@ -132,6 +132,7 @@ typedef struct {
     hd_real fw;
     int32_t iu;      /* loss-map cell of U_b and its fraction */
     hd_real fu;
+    int32_t base;    /* (iu NW + iw) NT: the cell's first P_loss entry at torque index 0 */
 } hd_ds4_sample;
 
 /* 0 if cal is in its documented ranges, else HD_ERR_CALIB. Bounded work. */

@@ -100,7 +100,7 @@ static void load_inputs(hd_state *st, const hd_input *in, hd_ctx *c)
     c->avail = 0u;
     for (i = 0; i < HD_N_INPUTS; i++) {
         const uint32_t bit = HD_BIT(i);
-        bool in_range = (in->valid & bit) != 0u && hd_isfinite(v[i]) && hd_fabs(v[i]) < IN_ABS_MAX &&
+        bool in_range = (in->valid & bit) != 0u && hd_fabs(v[i]) < IN_ABS_MAX && /* false for NaN, Inf */
                         v[i] >= cal->in_min[i] && v[i] <= cal->in_max[i];
         bool ok;
         if (i == HD_IN_GEAR) {
@@ -311,6 +311,7 @@ static void run_tests(hd_state *st, const hd_ctx *c, hd_output *out)
         hd_test_state *ts = &st->test[i];
         const bool first = !ts->was_valid;
         bool valid = (def->needs & ~c->avail) == 0u;
+        bool moved = false; /* the generator ran on ts */
         hd_real r = (hd_real)0;
         if ((def->flags & (HD_TF_GEAR | HD_TF_CLUTCH | HD_TF_MIN_GEAR)) != 0u) {
             valid = valid && c->gear >= 1;
@@ -326,11 +327,16 @@ static void run_tests(hd_state *st, const hd_ctx *c, hd_output *out)
              * tuning drives cannot show E{|r|} < nu, and (4.1) may only climb there */
             valid = valid && c->w_lp_ok && hd_fabs(c->w_gb_lp) >= w_min[i];
         }
-        valid = valid && def->residual(cal, c, ts, first, &r);
+        if (valid) {
+            valid = def->residual(cal, c, ts, first, &r);
+            moved = true;
+        }
         if (def->track != NULL) {
             def->track(cal, c, ts); /* after the residual: it used the tracked value of k-1 */
+            moved = true;
         }
-        valid = sane(ts) && valid && hd_isfinite(r);
+        /* a state nothing moved at this sample is as sane() left it at the last one */
+        valid = (!moved || sane(ts)) && valid && hd_isfinite(r);
         if (!valid) {
             r = (hd_real)0;
         } else {
@@ -418,8 +424,11 @@ static int32_t check_all(hd_state *const st[], int32_t n)
 }
 
 /* One sample of every system: the front end once, in st[0], then each system's tests;
- * the verdict of st[i] goes to out[i][k]. */
-static void step_all(hd_state *const st[], int32_t n, const hd_input *in, hd_output *const out[], int32_t k)
+ * the verdict of st[i] goes to out[i][k]. The other states get st[0]'s front end when
+ * copy is true; a run of samples copies it once after its last one instead (no test
+ * reads its own state's front end: run_tests works from c). */
+static void step_all(hd_state *const st[], int32_t n, const hd_input *in, hd_output *const out[], int32_t k,
+                     bool copy)
 {
     int32_t i;
     hd_ctx c;
@@ -429,10 +438,20 @@ static void step_all(hd_state *const st[], int32_t n, const hd_input *in, hd_out
     load_inputs(st[0], in, &c);
     front_end(st[0], &c);
     for (i = 0; i < n; i++) {
-        if (i > 0) {
+        if (copy && i > 0) {
             st[i]->front = st[0]->front; /* as if it had computed its own front end */
         }
         run_tests(st[i], &c, &out[i][k]);
+    }
+}
+
+/* After a run of step_all(..., false): every state's front end is st[0]'s, as if each
+ * had computed its own. */
+static void share_front(hd_state *const st[], int32_t n)
+{
+    int32_t i;
+    for (i = 1; i < n; i++) {
+        st[i]->front = st[0]->front;
     }
 }
 
@@ -447,7 +466,7 @@ int32_t hd_step_all(hd_state *const st[], int32_t n, const hd_input *in, hd_outp
         for (i = 0; i < n; i++) {
             o[i] = &out[i];
         }
-        step_all(st, n, in, o, 0);
+        step_all(st, n, in, o, 0, true);
     }
     return rc;
 }
@@ -468,30 +487,37 @@ int32_t hd_run_all(hd_state *const st[], int32_t n_sys, const hd_input *in, hd_o
     }
     if (rc == HD_OK) {
         for (k = 0; k < n; k++) {
-            step_all(st, n_sys, &in[k], out, k);
+            step_all(st, n_sys, &in[k], out, k, false);
         }
+        share_front(st, n_sys);
         rc = n;
     }
     return rc;
 }
 
-/* One row per quantity, rows `n` elements apart (hd_runtime.h hd_run_all_columns). */
-static void put_real(hd_real *rows, size_t *row, size_t n, size_t k, hd_real v)
+/* m values of one quantity into m consecutive rows, rows nn elements apart, from
+ * element *at on; *at moves on to the next quantity's first row. */
+static void put_reals(hd_real *rows, size_t *at, size_t nn, const hd_real *v, int32_t m)
 {
-    rows[*row * n + k] = v;
-    *row += 1u;
+    int32_t j;
+    size_t o = *at;
+    for (j = 0; j < m; j++) {
+        rows[o] = v[j];
+        o += nn;
+    }
+    *at = o;
 }
 
-static void put_word(uint32_t *rows, size_t *row, size_t n, size_t k, uint32_t v)
+static void put_word(uint32_t *rows, size_t *at, size_t nn, uint32_t v)
 {
-    rows[*row * n + k] = v;
-    *row += 1u;
+    rows[*at] = v;
+    *at += nn;
 }
 
 int32_t hd_run_all_columns(hd_state *const st[], int32_t n_sys, const hd_input *in, int32_t n, int32_t stride,
                            hd_real *reals, uint32_t *words)
 {
-    int32_t i, j, k, rc = check_all(st, n_sys);
+    int32_t i, k, rc = check_all(st, n_sys);
     if (in == NULL || reals == NULL || words == NULL || n < 0 || stride < n) {
         rc = HD_ERR_ARG;
     }
@@ -503,35 +529,25 @@ int32_t hd_run_all_columns(hd_state *const st[], int32_t n_sys, const hd_input *
             op[i] = &o[i];
         }
         for (k = 0; k < n; k++) {
-            const size_t kk = (size_t)k;
-            size_t rr = 0u, rw = 0u;
-            step_all(st, n_sys, &in[k], op, 0);
+            size_t pr = (size_t)k, pw = (size_t)k; /* row 0 of column k */
+            step_all(st, n_sys, &in[k], op, 0, false);
             for (i = 0; i < n_sys; i++) {
                 const hd_output *v = &o[i];
                 const int32_t m = st[i]->sys->n_tests;
-                for (j = 0; j < m; j++) {
-                    put_real(reals, &rr, nn, kk, v->r[j]);
-                }
-                for (j = 0; j < m; j++) {
-                    put_real(reals, &rr, nn, kk, v->T[j]);
-                }
-                for (j = 0; j < m; j++) {
-                    put_real(reals, &rr, nn, kk, v->Tn[j]);
-                }
-                for (j = 0; j < m; j++) {
-                    put_real(reals, &rr, nn, kk, v->est[j]);
-                }
-                for (j = 0; j < HD_N_FAULTS; j++) {
-                    put_real(reals, &rr, nn, kk, v->size[j]);
-                }
-                put_word(words, &rw, nn, kk, v->valid);
-                put_word(words, &rw, nn, kk, v->alarm);
-                put_word(words, &rw, nn, kk, v->diag);
-                put_word(words, &rw, nn, kk, (uint32_t)v->diag_status);
-                put_word(words, &rw, nn, kk, v->dtc);
-                put_word(words, &rw, nn, kk, v->size_ok);
+                put_reals(reals, &pr, nn, v->r, m);
+                put_reals(reals, &pr, nn, v->T, m);
+                put_reals(reals, &pr, nn, v->Tn, m);
+                put_reals(reals, &pr, nn, v->est, m);
+                put_reals(reals, &pr, nn, v->size, HD_N_FAULTS);
+                put_word(words, &pw, nn, v->valid);
+                put_word(words, &pw, nn, v->alarm);
+                put_word(words, &pw, nn, v->diag);
+                put_word(words, &pw, nn, (uint32_t)v->diag_status);
+                put_word(words, &pw, nn, v->dtc);
+                put_word(words, &pw, nn, v->size_ok);
             }
         }
+        share_front(st, n_sys);
         rc = n;
     }
     return rc;
