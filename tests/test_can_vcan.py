@@ -9,8 +9,9 @@ the guest side imports the package once and forks each command from that interpr
 (``hybridiag.cli.main(argv)``, what ``hybridiag ARGV`` runs).
 
 1. canplayer -> ``hybridiag ecu``, one drive per system, the three at once on vcan0,
-   vcan1 and vcan2: ``hybridiag sim --bus-timing burst --out dsN.log`` writes a candump
-   log of a 100 s FTP75 drive (seed 11) with a fault of the system at 60 s
+   vcan1 and vcan2: ``hybridiag sim --out dsN.log`` (sim's default ``--bus-timing real``:
+   one clock per sender; $HD_CANPLAYER_TIMING=burst for the plant's bursts) writes a
+   candump log of a 100 s FTP75 drive (seed 11) with a fault of the system at 60 s
    ($HD_CANPLAYER_S / $HD_CANPLAYER_ONSET for other lengths, $HD_CANPLAYER_AT_ONCE=1
    for one drive after the other; $HD_VCAN_KEEP keeps the files in out/), can-utils' ``canplayer -I
    dsN.log vcanN=can0`` plays it in real time while ``hybridiag ecu --system dsN``
@@ -19,9 +20,6 @@ the guest side imports the package once and forks each command from that interpr
    is offline replay's of the same log, its verdicts equal those of a node fed its own
    record of the bus offline (the last sample may differ: it closes at quiet bus there and
    at the end of the file offline), and its DM1 changes are those of a node fed the log.
-   The logs are written with ``--bus-timing burst`` on purpose: with one clock per
-   sender DS1/DS2 raise false alarms on their own (docs/can.md, "Bus timing"), which is
-   not what this scenario judges.
 2. ``hybridiag hil`` over vcan0 (a 12 s cycle of our own, fault at 3 s): the plant is a
    second process, as fast as possible with flow control; the fault is isolated and the
    live verdicts equal the replay of the ECU's record sample for sample.
@@ -53,6 +51,7 @@ DRIVES = (("ds1", "f_em_R"), ("ds2", "f_b_sc"), ("ds3", "f_gb_w_sens"))
 DURATION = float(os.environ.get("HD_CANPLAYER_S", "100"))  # the last DTC is confirmed at ~78 s
 ONSET = float(os.environ.get("HD_CANPLAYER_ONSET", "60"))
 SEED = 11
+TIMING = os.environ.get("HD_CANPLAYER_TIMING", "real")  # the logs' --bus-timing (real: sim's default)
 AT_ONCE = int(os.environ.get("HD_CANPLAYER_AT_ONCE", "3"))  # drives played at once (1: one by one)
 # boot, one import, the drives, the HIL with its plant's import
 GUEST_S = int(DURATION * -(-3 // AT_ONCE) + 420)
@@ -204,7 +203,7 @@ def vcan_run():
         _cycle_csv(d / "cycle.csv")
         for system, fault in DRIVES:
             subprocess.run([PY, "-m", "hybridiag", "sim", "--cycle", "ftp75", "--duration", str(DURATION),
-                            "--fault", f"{fault}@{ONSET:g}", "--seed", str(SEED), "--bus-timing", "burst",
+                            "--fault", f"{fault}@{ONSET:g}", "--seed", str(SEED), "--bus-timing", TIMING,
                             "--out", str(d / f"{system}.log")], check=True, cwd=ROOT)
         cmd = [PY, str(Path(__file__).resolve()), "guest", str(d)]
         if not have_vcan:
