@@ -2,7 +2,7 @@
 the process CPU time (time.process_time) of its stages summed over the run.
 
 Each run is a fresh process that sets what the replay command sets before numpy loads
-(hybridiag/cli.py ``_ENV``, ``_keep_freed_memory``), wraps the stages below, then runs
+(hybridiag/cli.py ``_STREAMING``, ``_keep_freed_memory``), wraps the stages below, then runs
 the command through ``hybridiag.cli.main``; ``--runs N`` repeats it and prints, per
 stage, the smallest and largest of the N sums (the machine's load moves them). Stages
 nest (the reader's inflate is inside the reader), so they do not add up to the total.
@@ -27,8 +27,10 @@ STAGES = [
     ("hybridiag.formats._cparse", "mf4_frames", "mf4: records to frames (C)", False),
     ("hybridiag.formats.mf4", "_frames", "mf4: records to frames (numpy)", False),
     ("hybridiag.can.sampler", "Sampler._feed_parts", "sampler: C feed + output copy", True),
-    ("hybridiag.can.sampler", "Sampler._columns", "sampler: output tables", False),
-    ("hybridiag.runtime", "Diagnoser._pack_block", "pack the C inputs", False),
+    ("hybridiag.can.sampler", "Sampler._batch", "sampler: output batches", False),
+    ("hybridiag.can.sampler", "Batch.columns", "sampler: output tables (NaN where not valid)", False),
+    ("hybridiag.replay.pipeline", "pack_inputs", "pack the C inputs", False),
+    ("hybridiag.replay.pipeline", "frame_scan", "frame scan (time range, steps, flags)", False),
     ("hybridiag.runtime", "Diagnoser._run_packed", "C step (hd_run)", False),
     ("hybridiag.runtime", "Diagnoser._run_all", "C step (hd_run_all)", False),
     ("hybridiag.runtime", "Diagnoser._run_all_columns", "C step (hd_run_all_columns)", False),
@@ -48,7 +50,7 @@ def _child(argv: list[str]) -> None:
     c0 = time.process_time()
     import hybridiag.cli as cli
 
-    for key, value in cli._ENV["replay"].items():
+    for key, value in cli._STREAMING["replay"].items():
         os.environ.setdefault(key, value)
     cli._keep_freed_memory()
     spent: collections.Counter = collections.Counter()

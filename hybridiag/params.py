@@ -10,18 +10,25 @@ from __future__ import annotations
 
 import functools
 import sys
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
-
 from .errors import ParameterError
 
-PARAMS_FILE = Path(str(resources.files("hybridiag") / "data" / "params.toml"))
+# the package's folder (what importlib.resources.files gives for a package on disk,
+# without importing importlib.resources and zipfile on every process's start)
+PACKAGE_DIR = Path(__file__).parent
+PARAMS_FILE = PACKAGE_DIR / "data" / "params.toml"
+
+
+def _tomllib():
+    """tomllib (tomli before 3.11), imported when a TOML file is parsed: with the cache
+    below a process's start parses none."""
+    if sys.version_info >= (3, 11):
+        import tomllib
+    else:  # pragma: no cover
+        import tomli as tomllib
+    return tomllib
 _TOML_CACHE_VERSION = 1
 
 
@@ -58,7 +65,7 @@ def toml_loads(data: bytes) -> dict[str, Any]:
                 return got
         except (OSError, ValueError):
             pass
-    doc = tomllib.loads(data.decode("utf-8"))
+    doc = _tomllib().loads(data.decode("utf-8"))
     if cache is not None:
         try:
             text = json.dumps(doc, allow_nan=False)
@@ -79,7 +86,7 @@ def load_raw(path: Path | str | None = None) -> dict[str, Any]:
         return toml_loads(p.read_bytes())
     except OSError as e:
         raise ParameterError(f"cannot read parameter file {p}: {e.strerror}") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+    except ValueError as e:  # tomllib.TOMLDecodeError, UnicodeDecodeError
         raise ParameterError(f"parameter file {p} is malformed: {e}") from None
 
 

@@ -19,13 +19,10 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 from functools import cache
-from importlib import resources
 from pathlib import Path
 
-import tomllib
-
 from .errors import InputError
-from .params import toml_loads
+from .params import PACKAGE_DIR, toml_loads
 from .signals import DIAG_INPUTS, FAULTS
 
 # Validity flags of a test (csrc/hd_system.h HD_TF_x).
@@ -196,7 +193,7 @@ def load_file(path: Path) -> SystemSpec:
     where = str(path)
     try:
         d = toml_loads(Path(path).read_bytes())
-    except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+    except (OSError, ValueError) as e:  # ValueError: tomllib.TOMLDecodeError, UnicodeDecodeError
         raise InputError(f"{where}: {e}") from None
     unknown = set(d) - {"name", "id", "title", "source", "sensors", "faults", "can_pgn", "tests",
                         "machine", "estimates", "sizes", "size_pgn", "synchronous"}
@@ -273,7 +270,7 @@ def load_dir(directory: Path) -> tuple[SystemSpec, ...]:
 
 
 def default_dir() -> Path:
-    return Path(str(resources.files("hybridiag") / "data" / "systems"))
+    return PACKAGE_DIR / "data" / "systems"
 
 
 @cache

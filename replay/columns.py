@@ -57,19 +57,28 @@ class _At:
 
 
 class Inputs:
-    """The sampled input signals of a chunk (``t`` first), as a dict of arrays."""
+    """The sampled input signals of a chunk (``t`` first), as a dict of arrays made
+    when first asked for (a replay to parquet only names them)."""
 
-    def __init__(self, cols: dict[str, np.ndarray]) -> None:
-        self._cols = cols
-        self.columns = list(cols)
+    def __init__(self, columns, n: int, make) -> None:
+        """``columns``: the names; ``make()``: the dict of arrays, by those names."""
+        self.columns = list(columns)
+        self._n = n
+        self._make = make
+        self._cols: dict[str, np.ndarray] | None = None
 
     def __len__(self) -> int:
-        return len(self._cols["t"])
+        return self._n
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        if self._cols is None:
+            self._cols = self._make()
+        return self._cols
 
     def to_pandas(self) -> pd.DataFrame:
         import pandas as pd
 
-        return pd.DataFrame(self._cols)
+        return pd.DataFrame(self.arrays())
 
 
 class Fields:

@@ -24,13 +24,14 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from hybridiag.can.sampler import BLOCK, DEFAULT_MAX_GAP
+from hybridiag.can.sampler import DEFAULT_MAX_GAP
 from hybridiag.errors import InputError
 from hybridiag.formats.registry import DEFAULT_CHUNK, read_frames
 from hybridiag.formats.report import ReadReport
 from hybridiag.runtime import Diagnoser
 
 from .columns import Fields, Inputs, Verdicts
+from .passes import frame_scan, pack_inputs
 
 if TYPE_CHECKING:  # tables are made on demand (stream(columnar=False), replay())
     import pandas as pd
@@ -124,11 +125,11 @@ class _Segment:
         """(inputs, verdicts) of the samples these frames (pieces in order) complete
         (None: end of stream), in batches of bounded size."""
         s = self.sampler
-        for table in ([s.flush_arrays()] if frames is None else s.feed_arrays(frames)):
-            if len(table["t"]):
-                yield self._diagnose(table)
+        for batch in ([s.flush_raw()] if frames is None else s.feed_raw(frames)):
+            if len(batch):
+                yield self._diagnose(batch)
 
-    def _diagnose(self, table: dict[str, np.ndarray]) -> tuple[Inputs, Verdicts]:
+    def _diagnose(self, batch) -> tuple[Inputs, Verdicts]:
         s = self.sampler
         info = self.info
         t_log0 = float(s.t_of(0))
@@ -136,16 +137,21 @@ class _Segment:
             info.t0_log = t_log0
         if self.offset is None:
             self.offset = t_log0 - info.t0_log
-        k = np.rint((table["t"] - t_log0) / s.Ts)
+        k = np.rint((batch.t - t_log0) / s.Ts)
         t = self.offset + k * s.Ts
-        cols = {"t": t}
-        for c in DIAG_INPUTS:
-            cols[c] = table[c] if c in table else np.full(len(t), np.nan)
-        inputs = Inputs(cols)
+
+        def columns(t=t, batch=batch):  # the sampled inputs, made when asked for
+            table = batch.columns()
+            cols = {"t": t}
+            for c in DIAG_INPUTS:
+                cols[c] = table[c] if c in table else np.full(len(t), np.nan)
+            return cols
+
+        inputs = Inputs(("t", *DIAG_INPUTS), len(t), columns)
         # what Diagnoser.run does, with the C inputs packed once for all systems, from the
-        # sampler's block of slots, every system stepped in one call (one front end per
-        # sample) and its verdicts written as columns
-        packed = self.diags[0]._pack_block(table[BLOCK], s.columns)
+        # sampler's output, every system stepped in one call (one front end per sample)
+        # and its verdicts written as columns
+        packed = pack_inputs(self.diags[0], batch)
         rows = Diagnoser._run_all_columns(self.diags, packed)
         # None: calibrations of their own, each system stepped alone (as _run_all would)
         parts = [Fields(d, columns=c) for d, c in zip(self.diags, rows)] if rows is not None else \
@@ -218,16 +224,23 @@ def _stream(path, system, start, end, dbc, chunk, max_gap, info, progress, signa
     for frames in read_frames(path, chunk=chunk, report=report):
         if progress is not None:
             progress(frames.size)
-        _count_kinds(info, frames)
+        if frames.size == 0:
+            continue
+        # one pass: the time range, the range of the steps between frames, the flags
+        t_lo, t_hi, d_lo, d_hi, flags = frame_scan(frames)
+        if flags:
+            _count_kinds(info, frames)
         if probe is None or (probe.size < 20_000 and not info.segments):
             probe = frames[:20_000] if probe is None else np.concatenate((probe, frames[:20_000]))
         t = frames["t"]
-        # NaN, inf, or beyond any clock (two reductions when none is: NaN fails them too)
-        bad = None if (t.min() >= -MAX_ABS_TIME_S and t.max() <= MAX_ABS_TIME_S) else \
+        # NaN, inf, or beyond any clock (the range says when none is: NaN fails it too)
+        bad = None if (t_lo >= -MAX_ABS_TIME_S and t_hi <= MAX_ABS_TIME_S) else \
             ~(np.abs(t) <= MAX_ABS_TIME_S)
+        cut = False  # frames were left out: the steps' range is the remaining frames'
         if bad is not None and bad.any():
             report.skip("frames with an impossible time", int(bad.sum()))
             frames, t = frames[~bad], t[~bad]
+            cut = True
             if frames.size == 0:
                 continue
         if t_first is None:
@@ -243,12 +256,14 @@ def _stream(path, system, start, end, dbc, chunk, max_gap, info, progress, signa
             if end is not None and (rel >= end).all():
                 break  # past --end: the rest of the file is not read
             frames, t = frames[keep], t[keep]
+            cut = True
             if frames.size == 0:
                 continue
-        # the usual chunk: no step between consecutive frames beyond max_gap (one
-        # difference, two reductions; their sign also says whether it is in order)
-        d = np.diff(t)
-        d_lo, d_hi = (float(d.min()), float(d.max())) if d.size else (0.0, 0.0)
+        if cut:
+            d = np.diff(t)
+            d_lo, d_hi = (float(d.min()), float(d.max())) if d.size else (0.0, 0.0)
+        # the usual chunk: no step between consecutive frames beyond max_gap (the
+        # steps' range; its sign also says whether it is in order)
         if (t_prev is None or abs(float(t[0]) - t_prev) <= max_gap) and -max_gap <= d_lo and d_hi <= max_gap:
             t_prev = float(t[-1])
             yield from _fed(seg, order.push(frames, ordered=d_lo >= 0))

@@ -20,7 +20,6 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass, field
-from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -46,7 +45,9 @@ STAGGER = 0.3e-3  # s between the frames of one sample: one 8-byte 29-bit frame 
 
 
 def dbc_path() -> Path:
-    return Path(str(resources.files("hybridiag.dbc") / "hybridiag.dbc"))
+    from hybridiag import dbc  # the package's folder (as importlib.resources.files gives it)
+
+    return Path(dbc.__file__).parent / "hybridiag.dbc"
 
 
 def pgn_of(frame_id) -> np.ndarray:

@@ -145,14 +145,24 @@ class Sampler:
     def feed_arrays(self, frames: np.ndarray | list[np.ndarray]) -> Iterator[dict[str, np.ndarray]]:
         """As :meth:`feed_batches`, each batch as the table's columns (no pandas);
         ``frames`` may be a list of arrays in time order, fed as one."""
-        for p in self._feed_parts(frames):
-            yield self._columns([p])
+        for b in self.feed_raw(frames):
+            yield b.columns()
 
     def flush_arrays(self) -> dict[str, np.ndarray]:
         """As :meth:`flush`, as the table's columns."""
+        return self.flush_raw().columns()
+
+    def feed_raw(self, frames: np.ndarray | list[np.ndarray]) -> Iterator[Batch]:
+        """As :meth:`feed_arrays`, each batch as the sampler's output (:class:`Batch`:
+        its values and validity bits as the core wrote them, the columns on demand)."""
+        for p in self._feed_parts(frames):
+            yield self._batch([p])
+
+    def flush_raw(self) -> Batch:
+        """As :meth:`flush_arrays`, as a :class:`Batch`."""
         self._out.n = 0
         self._lib.hd_smp_flush(self._st, self._cfg, self._out)
-        return self._columns([self._take()])
+        return self._batch([self._take()])
 
     def _feed_parts(self, frames: np.ndarray | list[np.ndarray]) -> Iterator[dict[str, np.ndarray]]:
         """The samples of a frame array (or of several in order, as if joined: they fill
@@ -254,23 +264,16 @@ class Sampler:
 
     def _columns(self, parts: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
         """``t``, ``t_close`` and a column per slot (NaN where not valid)."""
+        return self._batch(parts).columns()
+
+    def _batch(self, parts: list[dict[str, np.ndarray]]) -> Batch:
+        """The parts as one :class:`Batch`, its stale samples counted."""
         parts = [p for p in parts if len(p["t"])]
-        ns = len(self.columns)
         if not parts:
-            data = {"t": np.zeros(0), "t_close": np.zeros(0)}
-            data.update({c: np.zeros(0) for c in self.columns})
-            data[BLOCK] = np.zeros((0, ns))
-            return data
+            return Batch(None, self.columns)
         p = parts[0] if len(parts) == 1 else {k: np.concatenate([q[k] for q in parts]) for k in parts[0]}
-        value = p["value"][:, :ns]  # the batch's own copy (_take): made NaN in place
-        bits = np.unpackbits(p["valid"].astype("<u4", copy=False).view(np.uint8).reshape(-1, 4),
-                             axis=1, bitorder="little")[:, :ns]
-        np.copyto(value, np.nan, where=bits == 0)
         self._count_stale(p["stale"], p["t"])
-        data = {"t": p["t"], "t_close": p["t_close"]}
-        data.update({c: value[:, i] for i, c in enumerate(self.columns)})
-        data[BLOCK] = value  # the slots as one (samples x slots) block, for the C inputs
-        return data
+        return Batch(p, self.columns)
 
     def _count_stale(self, stale_bits: np.ndarray, t: np.ndarray) -> None:
         """Stale samples and spans [t_first, t_last] per signal (those of a message go
@@ -292,3 +295,40 @@ class Sampler:
                     else:
                         spans.append([float(t[a]), float(t[e - 1])])
             self._stale_open[j] = bool(stale[-1])
+
+
+class Batch:
+    """One batch of the sampler's output: ``t``, ``t_close``, ``value`` (samples x
+    slots, the batch's own copy, as the core wrote it: a slot not valid holds whatever
+    the core left there) and ``valid`` (bit i = slot i); :meth:`columns` gives the
+    table's columns, the values NaN where not valid."""
+
+    def __init__(self, p: dict[str, np.ndarray] | None, names: list[str]) -> None:
+        ns = len(names)
+        self.names = names
+        if p is None:
+            self.t, self.t_close = np.zeros(0), np.zeros(0)
+            self.value, self.valid = np.zeros((0, ns)), np.zeros(0, np.uint32)
+        else:
+            self.t, self.t_close, self.valid = p["t"], p["t_close"], p["valid"]
+            self.value = p["value"][:, :ns]
+        self._cols: dict[str, np.ndarray] | None = None
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """``t``, ``t_close``, a column per slot (NaN where not valid) and BLOCK, the
+        slots as one (samples x slots) block (made NaN in place: made once)."""
+        if self._cols is None:
+            ns = len(self.names)
+            value = self.value
+            if len(self.t):
+                bits = np.unpackbits(self.valid.astype("<u4", copy=False).view(np.uint8).reshape(-1, 4),
+                                     axis=1, bitorder="little")[:, :ns]
+                np.copyto(value, np.nan, where=bits == 0)
+            data = {"t": self.t, "t_close": self.t_close}
+            data.update({c: value[:, i] for i, c in enumerate(self.names)})
+            data[BLOCK] = value
+            self._cols = data
+        return self._cols

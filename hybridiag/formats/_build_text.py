@@ -13,7 +13,7 @@ from cffi import FFI
 
 ROOT = Path(__file__).resolve().parents[2]
 EXT = ROOT / "hybridiag" / "_ext"
-HEADERS = ["hd_textlog.h", "hd_mf4.h"]
+HEADERS = ["hd_textlog.h", "hd_mf4.h", "hd_replay.h"]
 
 # -O3: these loops over blocks of records and lines are what the compiler vectorises
 # there (MF4 records to frames ~35 % faster than at -O2); no fast-math, so every

@@ -17,7 +17,6 @@ import contextlib
 import errno
 import os
 import stat
-import tempfile
 from collections.abc import Iterable, Iterator
 
 from hybridiag.errors import InputError, OutputError
@@ -67,9 +66,7 @@ def check_output(path: str | os.PathLike, allowed: tuple[str, ...], what: str,
     if os.path.exists(path) and not os.access(path, os.W_OK):
         raise InputError(f"{what} {path} is not writable")
     try:  # the real test: make a file there
-        fd, probe = tempfile.mkstemp(dir=parent, prefix=".hybridiag-probe-")
-        os.close(fd)
-        os.remove(probe)
+        os.remove(_new_file(parent, ".hybridiag-probe-", ""))
     except OSError as e:
         raise InputError(f"{what} {path}: cannot create a file in {parent}: {e.strerror or e}") from None
     return suffix
@@ -125,9 +122,7 @@ def replacing(path: str | os.PathLike, what: str = "writing") -> Iterator[str]:
     base = os.path.basename(path)
     stem, suffix = os.path.splitext(base)
     try:
-        fd, tmp = tempfile.mkstemp(dir=parent, prefix=f".{stem}.", suffix=f".part{suffix}")
-        os.close(fd)
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; a result is as open() makes it
+        tmp = _new_file(parent, f".{stem}.", f".part{suffix}")
     except OSError as e:
         raise disk_error(e, path, what) from None
     try:
@@ -141,10 +136,20 @@ def replacing(path: str | os.PathLike, what: str = "writing") -> Iterator[str]:
         raise
 
 
-def _umask() -> int:
-    m = os.umask(0o022)
-    os.umask(m)
-    return m
+def _new_file(parent: str, prefix: str, suffix: str) -> str:
+    """A new empty file ``parent/prefix<random>suffix``, made by this call (O_EXCL), with
+    the mode open() gives (what tempfile.mkstemp does, but 0o666 & ~umask, and without
+    importing tempfile, shutil and random on every replay)."""
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0)
+    for _ in range(100):
+        name = os.path.join(parent, f"{prefix}{os.urandom(6).hex()}{suffix}")
+        try:
+            fd = os.open(name, flags, 0o666)
+        except FileExistsError:
+            continue
+        os.close(fd)
+        return name
+    raise FileExistsError(errno.EEXIST, "no unused temporary name", os.path.join(parent, prefix))
 
 
 def _remove(p: str) -> None:

@@ -159,6 +159,29 @@ def provenance(systems, *, source: str | None, dbc: str | os.PathLike | None, co
     return meta
 
 
+# What pyarrow.parquet.ParquetWriter hands its C++ writer (pyarrow/parquet/core.py) for
+# a local path, besides the options given: the same file, byte for byte.
+_PQ_DEFAULTS = {"version": "2.6", "use_deprecated_int96_timestamps": False,
+                "writer_engine_version": "V2", "data_page_version": "1.0",
+                "use_compliant_nested_type": True, "store_schema": True}
+
+
+def parquet_writer(path: str, schema, **options):
+    """A parquet writer of ``path``: pyarrow's own C++ writer (``pyarrow._parquet``)
+    with what ``pyarrow.parquet.ParquetWriter`` would give it, which writes the same
+    bytes without the import of ``pyarrow.parquet`` (and through it of ``pyarrow.fs``,
+    for the file systems a local path does not need: ~0.02 s of every replay's CPU);
+    ``pyarrow.parquet.ParquetWriter`` itself when that module is not what it was."""
+    try:
+        from pyarrow._parquet import ParquetWriter
+
+        return ParquetWriter(path, schema, **_PQ_DEFAULTS, **options)
+    except (ImportError, TypeError):  # a pyarrow whose private writer takes other arguments
+        import pyarrow.parquet as pq
+
+        return pq.ParquetWriter(path, schema, **options)
+
+
 class ResultsWriter:
     """Verdicts (and the sampled inputs) chunk by chunk to ``path``; ``close()`` ends it."""
 
@@ -185,8 +208,6 @@ class ResultsWriter:
             self.meta["units"] = json.dumps(units_of(cols, self.dbc), sort_keys=True)
             self.meta["t0_log"] = repr(float(t0_log))  # absolute time of t = 0, s
         if self.suffix == ".parquet":
-            import pyarrow.parquet as pq
-
             table = self._arrow(verdicts)
             if self._pq is None:
                 self._schema = table.schema.with_metadata(
@@ -196,10 +217,8 @@ class ResultsWriter:
                 # only for t (what a reader filters on)
                 strings = [f.name for f in self._schema if not (
                     pa.types.is_floating(f.type) or pa.types.is_boolean(f.type))]
-                self._pq = pq.ParquetWriter(
-                    self.path, self._schema, compression="snappy", use_dictionary=strings,
-                    write_statistics=["t"],
-                )
+                self._pq = parquet_writer(self.path, self._schema, compression="snappy",
+                                          use_dictionary=strings, write_statistics=["t"])
             self._rows.append(self._conform(table))
             self._n_rows += table.num_rows
             if self._n_rows >= ROW_GROUP_ROWS:

@@ -1,0 +1,104 @@
+"""The replay's one-loop passes in C (hybridiag/_ext/hd_replay.c, replay/passes.py) give
+what the numpy passes they replace give, on the values that are hard for them (NaN,
+inf, values past float's range, signed zeros, slots the sampler left invalid), and the
+parquet writer without pyarrow.parquet writes the bytes pyarrow.parquet writes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pyarrow as pa
+import pytest
+from hybridiag.replay import passes
+
+from hybridiag.can import frames as fr
+from hybridiag.can.sampler import BLOCK, Batch
+from hybridiag.formats.results import parquet_writer
+from hybridiag.runtime import Diagnoser
+from hybridiag.signals import DIAG_INPUTS
+
+pytestmark = pytest.mark.skipif(passes.lib is None, reason="extension not built (make ext)")
+
+NAMES = [*DIAG_INPUTS, "w_w_sens", "T_e_req"]  # the sampler's slots: the inputs first
+
+
+def _numpy_scan(f):
+    t = f["t"]
+    with np.errstate(invalid="ignore"):  # inf - inf
+        d = np.diff(t)
+    d_lo, d_hi = (float(d.min()), float(d.max())) if d.size else (0.0, 0.0)
+    return float(t.min()), float(t.max()), d_lo, d_hi, int(np.bitwise_or.reduce(f["flags"]))
+
+
+@pytest.mark.parametrize("times", [
+    [5.0], [1.0, 2.0, 2.0, 1.5, 9.0], [0.0, -0.0, 0.0], [1.0, np.nan, 3.0], [np.nan, 1.0],
+    [1.0, np.inf, 2.0], [-np.inf, 0.0], [np.inf, np.inf], [3.0, 2.0, 1.0],
+])
+def test_frame_scan_is_numpys_min_max_diff_and_flags(times):
+    f = fr.empty(len(times))
+    f["t"] = times
+    f["flags"] = np.arange(len(times)) % 3
+    got, want = passes.frame_scan(f), _numpy_scan(f)
+    assert np.array_equal(np.array(got[:4]), np.array(want[:4]), equal_nan=True), (got, want)
+    assert got[4] == want[4]
+
+
+def test_frame_scan_of_a_long_random_chunk():
+    rng = np.random.default_rng(700)
+    f = fr.empty(100_001)
+    f["t"] = np.cumsum(rng.exponential(0.001, f.size)) - rng.uniform(0, 0.002, f.size)
+    f["flags"][rng.integers(0, f.size, 5)] = 4
+    assert passes.frame_scan(f) == _numpy_scan(f)
+
+
+def _batch(value, valid):
+    return Batch({"t": np.arange(len(value), dtype=float), "t_close": np.zeros(len(value)),
+                  "value": value, "valid": valid}, NAMES)
+
+
+def test_pack_inputs_gives_the_records_of_pack_block():
+    rng = np.random.default_rng(701)
+    n, ns = 5000, len(NAMES)
+    value = rng.normal(0, 1e3, (n, ns))
+    hard = np.array([np.nan, np.inf, -np.inf, 0.0, -0.0, 3.5e38, -3.5e38, 3.4028235e38,
+                     3.4028235677973366e38, 1e-46, -1e-40, 1e300, 5e-324])
+    value.flat[rng.integers(0, value.size, 4000)] = rng.choice(hard, 4000)
+    valid = rng.integers(0, 1 << 32, n, dtype=np.uint64).astype(np.uint32)
+    valid[:100] = 0xFFFFFFFF
+    for system in ("ds1", "ds3"):
+        d = Diagnoser(system)
+        got = passes.pack_inputs(d, _batch(value.copy(), valid))
+        with np.errstate(over="ignore", invalid="ignore"):
+            want = d._pack_block(_batch(value.copy(), valid).columns()[BLOCK], NAMES)
+        assert got.dtype == want.dtype
+        assert got.tobytes() == want.tobytes()
+
+
+def test_pack_inputs_of_other_layouts_goes_through_numpy():
+    d = Diagnoser("ds1", precision="double")  # hd_real = double: not the C loop's records
+    value = np.random.default_rng(702).normal(size=(50, len(NAMES)))
+    valid = np.full(50, 0xFFFFF, dtype=np.uint32)
+    got = passes.pack_inputs(d, _batch(value.copy(), valid))
+    want = d._pack_block(_batch(value.copy(), valid).columns()[BLOCK], NAMES)
+    assert got.tobytes() == want.tobytes()
+
+
+def test_parquet_writer_writes_what_pyarrow_parquet_writes(tmp_path):
+    import pyarrow.parquet as pq
+
+    n = 30_000
+    rng = np.random.default_rng(703)
+    table = pa.table({
+        "t": np.arange(n) * 0.0125, "r_ds1_t1": rng.normal(size=n).astype(np.float32),
+        "valid_ds1_t1": rng.random(n) > 0.1,
+        "diag_ds1": pa.array(rng.choice(["", "f_em_R", "f_b_sc|f_em_R"], n), pa.large_string()),
+    }).replace_schema_metadata({"hybridiag": '{"x": 1}'})
+    opts = dict(compression="snappy", use_dictionary=["diag_ds1"], write_statistics=["t"])
+    paths = []
+    for k, make in enumerate((parquet_writer, pq.ParquetWriter)):
+        p = tmp_path / f"{k}.parquet"
+        w = make(str(p), table.schema, **opts)
+        for lo in (0, 20_000):
+            w.write_table(table.slice(lo, 20_000), row_group_size=20_000)
+        w.close()
+        paths.append(p)
+    assert paths[0].read_bytes() == paths[1].read_bytes()
