@@ -8,6 +8,7 @@ not pay for the CAN stack or the C extension. Each module provides
 from __future__ import annotations
 
 import argparse
+import gc
 import importlib
 import os
 import sys
@@ -48,6 +49,22 @@ def _keep_freed_memory() -> None:
         return
     mallopt(M_MMAP_THRESHOLD, 32 << 20)  # glibc's largest; arrays above it are still mapped
     mallopt(M_TRIM_THRESHOLD, 256 << 20)
+
+_exit_freeze = []
+
+
+def _collect_less() -> None:
+    """At the process's exit, freeze what is left (gc.freeze) before the interpreter's
+    final collections: they traversed every object the imports made, only to find them
+    freed by module teardown right after (~0.02-0.03 s of a replay's CPU). Registered
+    once, early, so the last exit handler to run; files and writers are closed by then (the
+    commands close theirs, the interpreter flushes the standard streams after it)."""
+    if not _exit_freeze:
+        import atexit
+
+        atexit.register(gc.freeze)
+        _exit_freeze.append(True)
+
 
 # name -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -131,15 +148,24 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     name = argv[0]
     module_name, help_ = COMMANDS[name]
-    if name in _STREAMING:
+    streaming = name in _STREAMING
+    if streaming:
         for key, value in _STREAMING[name].items():
             os.environ.setdefault(key, value)
         _keep_freed_memory()
+        _collect_less()
     try:
-        module = importlib.import_module(module_name)
-        parser = _Parser(prog=f"hybridiag {name}", description=help_)
-        module.add_arguments(parser)
-        args = parser.parse_args(argv[1:])
+        gc_was = gc.isenabled()
+        if streaming:  # the imports' objects live as long as the process: ~50 young-
+            gc.disable()  # generation collections of them took ~8 ms of a replay's CPU
+        try:
+            module = importlib.import_module(module_name)
+            parser = _Parser(prog=f"hybridiag {name}", description=help_)
+            module.add_arguments(parser)
+            args = parser.parse_args(argv[1:])
+        finally:
+            if gc_was:
+                gc.enable()
         return int(module.run(args) or 0)
     except HybridiagError as e:
         return _error(str(e))

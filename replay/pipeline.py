@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from hybridiag.can.frames import join
 from hybridiag.can.sampler import DEFAULT_MAX_GAP
 from hybridiag.errors import InputError
 from hybridiag.formats.registry import DEFAULT_CHUNK, read_frames
@@ -231,7 +232,7 @@ def _stream(path, system, start, end, dbc, chunk, max_gap, info, progress, signa
         if flags:
             _count_kinds(info, frames)
         if probe is None or (probe.size < 20_000 and not info.segments):
-            probe = frames[:20_000] if probe is None else np.concatenate((probe, frames[:20_000]))
+            probe = frames[:20_000] if probe is None else join((probe, frames[:20_000]))
         t = frames["t"]
         # NaN, inf, or beyond any clock (the range says when none is: NaN fails it too)
         bad = None if (t_lo >= -MAX_ABS_TIME_S and t_hi <= MAX_ABS_TIME_S) else \
@@ -418,9 +419,9 @@ class _Reorder:
                 self.pending = frames[cut:]
                 return [p for p in (pend, frames[:cut]) if p is not None and p.size]
             cut = int(np.searchsorted(pend["t"], hold, side="right"))
-            self.pending = np.concatenate((pend[cut:], frames))
+            self.pending = join((pend[cut:], frames))
             return [pend[:cut]] if cut else []
-        p = frames if pend is None else np.concatenate((pend, frames))
+        p = frames if pend is None else join((pend, frames))
         p = p[np.argsort(p["t"], kind="stable")]
         cut = int(np.searchsorted(p["t"], p["t"][-1] - self.HOLD_S, side="right"))
         self.pending = p[cut:]

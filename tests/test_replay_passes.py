@@ -102,3 +102,48 @@ def test_parquet_writer_writes_what_pyarrow_parquet_writes(tmp_path):
         w.close()
         paths.append(p)
     assert paths[0].read_bytes() == paths[1].read_bytes()
+
+
+def test_join_is_concatenate():
+    rng = np.random.default_rng(704)
+    parts = []
+    for n in (0, 1, 700, 3):
+        f = fr.empty(n)
+        f["t"] = rng.random(n)
+        f["id"] = rng.integers(0, 1 << 29, n)
+        f["data"] = rng.integers(0, 256, (n, 8))
+        parts.append(f)
+    want = np.concatenate(parts)
+    got = fr.join(parts)
+    assert got.dtype == fr.FRAME_DTYPE and got.tobytes() == want.tobytes()
+    strided = want[::2]  # not contiguous: numpy's own concatenate
+    assert fr.join([strided, parts[2]]).tobytes() == np.concatenate([strided, parts[2]]).tobytes()
+
+
+def test_blf_read_by_libdeflate_is_what_zlib_reads(tmp_path, monkeypatch):
+    from hybridiag.formats import blf
+    from hybridiag.formats.registry import read_all
+    from hybridiag.formats.writers import write_frames
+
+    if blf._deflate is None:
+        pytest.skip("no libdeflate (the deflate package)")
+    f = fr.empty(20_000)
+    f["t"] = np.arange(f.size) * 0.0125
+    f["id"], f["ext"], f["dlc"] = 0xCF00400, 1, 8
+    f["data"] = np.random.default_rng(705).integers(0, 256, (f.size, 8))
+    write_frames(f, tmp_path / "x.blf")
+    fast = read_all(tmp_path / "x.blf")
+    calls = []
+    real = blf._inflate_whole
+    monkeypatch.setattr(blf, "_inflate_whole", lambda p, n: calls.append(1) or real(p, n))
+    assert read_all(tmp_path / "x.blf").tobytes() == fast.tobytes() and calls  # taken
+    monkeypatch.setattr(blf, "_deflate", None)  # zlib's stream reader
+    assert read_all(tmp_path / "x.blf").tobytes() == fast.tobytes()
+    # a stream followed by other bytes inside its payload is not libdeflate's to take
+    import zlib
+
+    stream = zlib.compress(b"x" * 1000)
+    monkeypatch.undo()
+    assert blf._inflate_whole(stream, 1000) == b"x" * 1000
+    assert blf._inflate_whole(stream + b"LOBJ" + bytes(20), 1000) is None
+    assert blf._inflate_whole(stream, 999) is None

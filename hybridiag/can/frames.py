@@ -30,3 +30,16 @@ FLAG_FD = 0x04
 def empty(n: int = 0) -> np.ndarray:
     """An array of ``n`` zeroed frames."""
     return np.zeros(n, dtype=FRAME_DTYPE)
+
+
+def join(parts) -> np.ndarray:
+    """``np.concatenate(parts)`` of frame arrays, copied as bytes where every part is a
+    contiguous FRAME_DTYPE array: numpy copies a structured dtype with a subarray field
+    record by record, field by field (~1 GB/s; a 1 h log's frames took 0.04-0.08 s to
+    join into chunks), its bytes at memory speed. The same array either way."""
+    parts = list(parts)
+    if len(parts) == 1:
+        return parts[0]
+    if parts and all(p.dtype == FRAME_DTYPE and p.ndim == 1 and p.flags.c_contiguous for p in parts):
+        return np.concatenate([p.view(np.uint8) for p in parts]).view(FRAME_DTYPE)
+    return np.concatenate(parts)

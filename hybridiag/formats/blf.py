@@ -321,6 +321,29 @@ def read(path: str, report: ReadReport) -> Iterator[np.ndarray]:
         _textscan.note_damage(f, report)
 
 
+try:  # libdeflate (the deflate package, asammdf's): ~3x zlib's inflate speed
+    import deflate as _deflate
+except ImportError:  # pragma: no cover - without the mdf extra
+    _deflate = None
+
+
+def _inflate_whole(payload: bytes, usize: int) -> bytes | None:
+    """A container's zlib stream inflated by libdeflate when it is exactly the whole
+    payload and inflates to at most ``usize`` bytes (the container's own count): its
+    adler-32 (the payload's last 4 bytes) then matches what came out, which a stream
+    followed by other bytes does not. None otherwise (no libdeflate, damage, slack or
+    a size field that lies): zlib's stream reader takes it, as before, and says how."""
+    if _deflate is None or not 0 < usize <= 64 * len(payload) + (1 << 16) or len(payload) < 6:
+        return None
+    try:
+        data = _deflate.zlib_decompress(payload, usize)
+    except _deflate.DeflateError:
+        return None
+    if _deflate.adler32(data) != int.from_bytes(payload[-4:], "big"):
+        return None
+    return data
+
+
 def _damaged(report: ReadReport, what: str) -> None:
     report.skip("damaged BLF containers (read on after them)", 1, what)
 
@@ -358,10 +381,12 @@ def _containers(src: _Source, parser: _Parser, report: ReadReport) -> Iterator[n
         if len(body) < CONTAINER.size:
             report.error = f"truncated BLF container at byte {at}"
             break
-        method, _ = CONTAINER.unpack_from(body)
+        method, usize = CONTAINER.unpack_from(body)
         payload = body[CONTAINER.size :]
         if method == 0:
             data = payload
+        elif method == 2 and not truncated and (data := _inflate_whole(payload, usize)) is not None:
+            pass
         elif method == 2:
             d = zlib.decompressobj()
             try:

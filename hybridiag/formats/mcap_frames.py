@@ -109,6 +109,11 @@ def _ros(payloads: list[bytes], report: ReadReport) -> np.ndarray:
 
 LIMIT = 4 << 30  # the largest record mcap's reader accepts
 
+try:  # libdeflate's CRC-32 (the deflate package, asammdf's): zlib's, ~4x as fast
+    from deflate import crc32 as _crc32
+except ImportError:  # pragma: no cover - without the mdf extra
+    from zlib import crc32 as _crc32
+
 
 def _records(f):
     """The records of an MCAP file as mcap's StreamReader gives them with
@@ -116,7 +121,6 @@ def _records(f):
     parsing the message indexes (one Python object per message: most of its time on a
     ROS 2 file): only the records needed here are parsed, by mcap's own parsers."""
     import io
-    import zlib
 
     from mcap.data_stream import ReadDataStream
     from mcap.exceptions import InvalidMagic, RecordLengthLimitExceeded
@@ -127,7 +131,7 @@ def _records(f):
     magic = f.read(8)
     if magic != b"\x89MCAP0\r\n":
         raise InvalidMagic(tuple(magic))
-    crc = zlib.crc32(magic)
+    crc = _crc32(magic)
     while True:
         head = f.read(9)
         if len(head) < 9:
@@ -142,7 +146,7 @@ def _records(f):
             expect = DataEnd.read(ReadDataStream(io.BytesIO(body))).data_section_crc
             if expect not in (0, crc):
                 raise CRCValidationError(expected=expect, actual=crc, record=None)
-        crc = zlib.crc32(body, zlib.crc32(head, crc))
+        crc = _crc32(body, _crc32(head, crc))
         if op == Opcode.CHUNK:
             yield Chunk.read(ReadDataStream(io.BytesIO(body)))
         elif op == Opcode.MESSAGE:
@@ -161,7 +165,6 @@ def _chunk(chunk, kinds: np.ndarray, schemas: dict, on_channel, report: ReadRepo
     """Frames of one chunk: decompressed and CRC-checked as mcap's reader does, the
     records walked in C; Schema and Channel records in it read by mcap's parsers."""
     import io
-    import zlib
 
     from mcap.data_stream import ReadDataStream
     from mcap.records import Channel, Schema
@@ -179,7 +182,7 @@ def _chunk(chunk, kinds: np.ndarray, schemas: dict, on_channel, report: ReadRepo
         else:
             data = chunk.data
         if chunk.uncompressed_crc != 0:
-            crc = zlib.crc32(data)
+            crc = _crc32(data)
             if crc != chunk.uncompressed_crc:
                 raise CRCValidationError(expected=chunk.uncompressed_crc, actual=crc, record=chunk)
     else:  # let mcap raise its own error for a compression it does not know

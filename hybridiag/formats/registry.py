@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hybridiag.can.frames import empty
+from hybridiag.can.frames import empty, join
 from hybridiag.errors import InputError
 
 from .common import format_suffix, python_can_reader
@@ -74,7 +74,7 @@ def _rechunk(arrays: Iterator[np.ndarray], chunk: int) -> Iterator[np.ndarray]:
         if a.size == 0:
             continue
         if pending and n + a.size > chunk:
-            yield np.concatenate(pending) if len(pending) > 1 else pending[0]
+            yield join(pending)
             pending, n = [], 0
         while a.size > chunk:
             yield a[:chunk]
@@ -82,7 +82,7 @@ def _rechunk(arrays: Iterator[np.ndarray], chunk: int) -> Iterator[np.ndarray]:
         pending.append(a)
         n += a.size
     if n:
-        yield np.concatenate(pending) if len(pending) > 1 else pending[0]
+        yield join(pending)
 
 
 def read_frames(
@@ -133,4 +133,4 @@ def _stdin(chunk: int, report: ReadReport) -> Iterator[np.ndarray]:
 def read_all(path: str | os.PathLike, report: ReadReport | None = None) -> np.ndarray:
     """All frames of a log in one array (for tests and small logs)."""
     parts = list(read_frames(path, chunk=1 << 30, report=report))
-    return np.concatenate(parts) if parts else empty(0)
+    return join(parts) if parts else empty(0)
