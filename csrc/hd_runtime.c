@@ -247,6 +247,8 @@ static void quadratic_update(hd_size_est *e, hd_size_quad *q, const hd_real *s, 
 static void update_sizes(hd_state *st, const hd_ctx *c, hd_output *out)
 {
     const hd_system *sys = st->sys;
+    const uint32_t valid = out->valid, alarm = out->alarm, named = out->diag | out->dtc;
+    uint32_t size_ok = 0u;
     int32_t k;
     for (k = 0; k < sys->n_sizes; k++) {
         const hd_size_def *d = &sys->sizes[k];
@@ -258,11 +260,11 @@ static void update_sizes(hd_state *st, const hd_ctx *c, hd_output *out)
         if (d->form == HD_SZ_OBSERVER) {
             if (ts->ekf.P > (hd_real)0) { /* the observer has started */
                 out->size[d->fault] = ts->ekf.x;
-                out->size_ok |= fbit;
+                size_ok |= fbit;
             }
             continue;
         }
-        if ((out->valid & HD_BIT(d->test)) != 0u) {
+        if ((valid & HD_BIT(d->test)) != 0u) {
             if (!(ts->cusum.T > (hd_real)0) && (st->dtc & fbit) == 0u) {
                 (void)memset(e, 0, sizeof *e); /* a new CUSUM run starts after this sample */
                 if (d->form == HD_SZ_QUADRATIC) {
@@ -283,15 +285,16 @@ static void update_sizes(hd_state *st, const hd_ctx *c, hd_output *out)
             } else {
                 /* no regressor at this sample: the run goes on without it */
             }
-            if ((out->alarm & HD_BIT(d->test)) != 0u && e->S > (hd_real)0) {
+            if ((alarm & HD_BIT(d->test)) != 0u && e->S > (hd_real)0) {
                 e->alarmed = true;
             }
         }
-        if (e->alarmed && ((out->diag | out->dtc) & fbit) != 0u) { /* the size of a candidate */
+        if (e->alarmed && (named & fbit) != 0u) { /* the size of a candidate */
             out->size[d->fault] = size_of(d->form, e->th);
-            out->size_ok |= fbit;
+            size_ok |= fbit;
         }
     }
+    out->size_ok = size_ok;
 }
 
 /* The tests of st's system on the sample described by c, the isolation and the DTCs. */
@@ -308,19 +311,20 @@ static void run_tests(hd_state *st, const hd_ctx *c, hd_output *out)
     (void)memset(out, 0, sizeof *out);
     for (i = 0; i < sys->n_tests; i++) {
         const hd_test_def *def = &sys->tests[i];
+        const uint32_t flags = def->flags;
         hd_test_state *ts = &st->test[i];
         const bool first = !ts->was_valid;
         bool valid = (def->needs & ~c->avail) == 0u;
         bool moved = false; /* the generator ran on ts */
         hd_real r = (hd_real)0;
-        if ((def->flags & (HD_TF_GEAR | HD_TF_CLUTCH | HD_TF_MIN_GEAR)) != 0u) {
+        if ((flags & (HD_TF_GEAR | HD_TF_CLUTCH | HD_TF_MIN_GEAR)) != 0u) {
             valid = valid && c->gear >= 1;
-        }
-        if ((def->flags & HD_TF_CLUTCH) != 0u) {
-            valid = valid && c->clutch_settled;
-        }
-        if ((def->flags & HD_TF_MIN_GEAR) != 0u) {
-            valid = valid && c->gear >= cal->ds1_t2_min_gear;
+            if ((flags & HD_TF_CLUTCH) != 0u) {
+                valid = valid && c->clutch_settled;
+            }
+            if ((flags & HD_TF_MIN_GEAR) != 0u) {
+                valid = valid && c->gear >= cal->ds1_t2_min_gear;
+            }
         }
         if (w_min[i] > (hd_real)0) {
             /* the regime validity (a departure from 4.6, hd_calib.h): below v_min the
@@ -340,7 +344,7 @@ static void run_tests(hd_state *st, const hd_ctx *c, hd_output *out)
         if (!valid) {
             r = (hd_real)0;
         } else {
-            if (first && (def->flags & HD_TF_DYNAMIC) != 0u) {
+            if (first && (flags & HD_TF_DYNAMIC) != 0u) {
                 hd_cusum_hold(&ts->cusum, cal->holdoff_n); /* 10 s hold-off (4.6.2) */
             }
             hd_cusum_step(&ts->cusum, &cfgs[i], r);
@@ -495,14 +499,23 @@ int32_t hd_run_all(hd_state *const st[], int32_t n_sys, const hd_input *in, hd_o
     return rc;
 }
 
-/* m values of one quantity into m consecutive rows, rows nn elements apart, from
- * element *at on; *at moves on to the next quantity's first row. */
-static void put_reals(hd_real *rows, size_t *at, size_t nn, const hd_real *v, int32_t m)
+/* One system's real rows of column k from row offset *at on (rows nn elements apart):
+ * r, T, Tn, est of its m tests, then size of every fault; *at moves on past them. */
+static void put_reals(hd_real *rows, size_t *at, size_t nn, const hd_output *v, int32_t m)
 {
     int32_t j;
+    const size_t mm = (size_t)m * nn; /* from one quantity's row of a test to the next's */
     size_t o = *at;
     for (j = 0; j < m; j++) {
-        rows[o] = v[j];
+        rows[o] = v->r[j];
+        rows[o + mm] = v->T[j];
+        rows[o + 2u * mm] = v->Tn[j];
+        rows[o + 3u * mm] = v->est[j];
+        o += nn;
+    }
+    o += 3u * mm;
+    for (j = 0; j < HD_N_FAULTS; j++) {
+        rows[o] = v->size[j];
         o += nn;
     }
     *at = o;
@@ -533,12 +546,7 @@ int32_t hd_run_all_columns(hd_state *const st[], int32_t n_sys, const hd_input *
             step_all(st, n_sys, &in[k], op, 0, false);
             for (i = 0; i < n_sys; i++) {
                 const hd_output *v = &o[i];
-                const int32_t m = st[i]->sys->n_tests;
-                put_reals(reals, &pr, nn, v->r, m);
-                put_reals(reals, &pr, nn, v->T, m);
-                put_reals(reals, &pr, nn, v->Tn, m);
-                put_reals(reals, &pr, nn, v->est, m);
-                put_reals(reals, &pr, nn, v->size, HD_N_FAULTS);
+                put_reals(reals, &pr, nn, v, st[i]->sys->n_tests);
                 put_word(words, &pw, nn, v->valid);
                 put_word(words, &pw, nn, v->alarm);
                 put_word(words, &pw, nn, v->diag);
