@@ -76,51 +76,60 @@ void hd_clear_dtc(hd_state *st)
 /* A one-sample spike (hd_calib.h in_slew): v jumps by more than s from the previous
  * sample, and is not the return, within 2 s, to the last accepted value after a rejected
  * sample. A step is therefore unavailable for one sample and accepted at the next one,
- * which agrees with it; a lone spike is rejected and the sample after it accepted. */
-static bool spike(const hd_state *st, int32_t i, hd_real v, hd_real s)
+ * which agrees with it; a lone spike is rejected and the sample after it accepted.
+ * prev_ok, acc_prev, last_ok: the front end's words of the previous sample. */
+static bool spike(const hd_front *f, int32_t i, hd_real v, hd_real s, uint32_t prev_ok, uint32_t acc_prev,
+                  uint32_t last_ok)
 {
     const uint32_t bit = HD_BIT(i);
     bool is_spike = false;
-    if ((st->front.in_prev_ok & bit) != 0u && hd_fabs(v - st->front.in_prev[i]) > s) {
-        is_spike = (st->front.in_acc_prev & bit) != 0u || (st->front.in_last_ok & bit) == 0u ||
-                   hd_fabs(v - st->front.in_last[i]) > (hd_real)2 * s;
+    if ((prev_ok & bit) != 0u && hd_fabs(v - f->in_prev[i]) > s) {
+        is_spike = (acc_prev & bit) != 0u || (last_ok & bit) == 0u || hd_fabs(v - f->in_last[i]) > (hd_real)2 * s;
     }
     return is_spike;
 }
 
 /* Inputs in index order: availability from the valid bits, finiteness, the physical
- * range and the spike rule of the calibration; the history for the spike rule moves on. */
+ * range and the spike rule of the calibration; the history for the spike rule moves on.
+ * The gear of an available gear input goes to c->gear (else -1). */
 static void load_inputs(hd_state *st, const hd_input *in, hd_ctx *c)
 {
     const hd_calib *cal = st->cal;
+    hd_front *f = &st->front;
     hd_real v[HD_N_INPUTS];
-    int32_t i;
+    const uint32_t prev_ok0 = f->in_prev_ok, acc0 = f->in_acc_prev;
+    uint32_t last_ok = f->in_last_ok; /* bit i changes only after input i's own check */
     uint32_t prev_ok = 0u, acc = 0u;
+    int32_t i, gear = -1;
     hd_input_values(in, v);
-    c->avail = 0u;
     for (i = 0; i < HD_N_INPUTS; i++) {
         const uint32_t bit = HD_BIT(i);
-        bool in_range = (in->valid & bit) != 0u && hd_fabs(v[i]) < IN_ABS_MAX && /* false for NaN, Inf */
-                        v[i] >= cal->in_min[i] && v[i] <= cal->in_max[i];
+        const hd_real x = v[i];
+        bool in_range = (in->valid & bit) != 0u && hd_fabs(x) < IN_ABS_MAX && /* false for NaN, Inf */
+                        x >= cal->in_min[i] && x <= cal->in_max[i];
         bool ok;
         if (i == HD_IN_GEAR) {
-            in_range = in_range && hd_truck_gear(v[i]) >= 0;
+            gear = in_range ? hd_truck_gear(x) : -1;
+            in_range = in_range && gear >= 0;
         }
-        ok = in_range && !(cal->in_slew[i] > (hd_real)0 && spike(st, i, v[i], cal->in_slew[i]));
+        ok = in_range &&
+             !(cal->in_slew[i] > (hd_real)0 && spike(f, i, x, cal->in_slew[i], prev_ok0, acc0, last_ok));
         if (in_range) {
-            st->front.in_prev[i] = v[i];
+            f->in_prev[i] = x;
             prev_ok |= bit;
         }
         if (ok) {
-            st->front.in_last[i] = v[i];
-            st->front.in_last_ok |= bit;
+            f->in_last[i] = x;
+            last_ok |= bit;
             acc |= bit;
         }
-        c->x[i] = ok ? v[i] : (hd_real)0;
-        c->avail |= ok ? bit : 0u;
+        c->x[i] = ok ? x : (hd_real)0;
     }
-    st->front.in_prev_ok = prev_ok;
-    st->front.in_acc_prev = acc;
+    c->avail = acc; /* the accepted inputs */
+    c->gear = (acc & HD_BIT(HD_IN_GEAR)) != 0u ? gear : -1;
+    f->in_prev_ok = prev_ok;
+    f->in_acc_prev = acc;
+    f->in_last_ok = last_ok;
 }
 
 static bool avail(const hd_ctx *c, int32_t i) { return (c->avail & HD_BIT(i)) != 0u; }
@@ -141,7 +150,7 @@ static void front_end(hd_state *st, hd_ctx *c)
 {
     const hd_calib *cal = st->cal;
     bool engaged;
-    c->gear = avail(c, HD_IN_GEAR) ? hd_truck_gear(c->x[HD_IN_GEAR]) : -1;
+    /* c->gear: load_inputs */
     c->u_gb = hd_truck_u_gb(cal, c->gear);
     /* clutch engaged = pedal >= 0.1 with a gear selected (what the ECU knows, 2.9) */
     engaged = avail(c, HD_IN_CLUTCH_PED) && c->x[HD_IN_CLUTCH_PED] >= cal->ped_engaged && c->gear >= 1;
