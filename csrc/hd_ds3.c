@@ -133,9 +133,9 @@ void hd_ds3_t6_track(const hd_calib *cal, const hd_ctx *c, hd_test_state *ts)
         m->w6_ok = true;
     }
     if (m->w6_has) {
-        hd_lag_update(&ts->w_lp, cal->a_reinit, m->w6);
+        hd_lag_update_i(&ts->w_lp, cal->a_reinit, m->w6);
     } else {
-        hd_lag_gap(&ts->w_lp, cal->lag_settle_n); /* held; used again once settled */
+        hd_lag_gap_i(&ts->w_lp, cal->lag_settle_n); /* held; used again once settled */
     }
 }
 

@@ -9,6 +9,7 @@
 #include "hd_system.h"
 #include "hd_truck.h"
 #include "hd_math.h"
+#include "hd_filter_inline.h"
 
 /* Numerical guard for divisions by physical quantities (V, A, ratios): below it the
  * quotient is meaningless and the test is invalid at that sample. */
@@ -101,10 +102,10 @@ static inline hd_real hd_gen_dyn(const hd_calib *cal, hd_vt *vt, bool first, hd_
 {
     hd_real r;
     if (first) {
-        hd_vt_reinit(vt, cal->alpha_f, a, w_lp); /* (4.8) */
+        hd_vt_reinit_i(vt, cal->alpha_f, a, w_lp); /* (4.8) */
     }
-    r = hd_vt_residual(vt, cal->alpha_f, a, w);           /* (4.7d) */
-    hd_vt_update(vt, cal->alpha_f, a, w, b, cal->Ts);     /* (4.7c) */
+    r = hd_vt_residual_i(vt, cal->alpha_f, a, w);         /* (4.7d) */
+    hd_vt_update_i(vt, cal->alpha_f, a, w, b, cal->Ts);   /* (4.7c) */
     vt->rf = first ? r : cal->a_r * vt->rf + ((hd_real)1 - cal->a_r) * r;
     return vt->rf;
 }

@@ -5,6 +5,7 @@
 #include "hd_truck.h"
 #include "hd_math.h"
 #include "hd_cusum_inline.h"
+#include "hd_filter_inline.h"
 #include <string.h>
 
 #define IN_ABS_MAX ((hd_real)1e7) /* no truck signal reaches this in SI units */
@@ -138,9 +139,9 @@ static bool avail(const hd_ctx *c, int32_t i) { return (c->avail & HD_BIT(i)) !=
 static void lag_feed(hd_lag *f, hd_real a, int32_t settle_n, const hd_ctx *c, int32_t i)
 {
     if (avail(c, i)) {
-        hd_lag_update(f, a, c->x[i]);
+        hd_lag_update_i(f, a, c->x[i]);
     } else {
-        hd_lag_gap(f, settle_n);
+        hd_lag_gap_i(f, settle_n);
     }
 }
 
