@@ -14,7 +14,7 @@
 
 int main(void)
 {
-    int32_t sys, k, invalid;
+    int32_t sys, k, invalid, r;
     const uint32_t n = 1000000u;
     uint32_t t0, t1, spin;
     pil_clock_start();
@@ -50,15 +50,17 @@ int main(void)
                    STEPS, ticks, tmax);
         }
     }
-    {
-        /* every system together through hd_step_all: one front end for all */
+    for (r = 0; r < 2; r++) {
+        /* every system together through hd_step_all: one front end for all; then the
+         * three of chapter 4 (DS1-DS3) alone */
         static hd_state st[HD_N_SYSTEMS];
         hd_state *ptr[HD_N_SYSTEMS];
         hd_output out[HD_N_SYSTEMS];
         hd_input in;
         unsigned int seed = 1u;
         unsigned long ticks = 0u, tmax = 0u;
-        for (sys = 0; sys < HD_N_SYSTEMS; sys++) {
+        const int32_t n_all = r == 0 ? HD_N_SYSTEMS : 3;
+        for (sys = 0; sys < n_all; sys++) {
             if (hd_init(&st[sys], &hd_calib_default, sys + 1) != HD_OK) {
                 return 2;
             }
@@ -68,13 +70,14 @@ int main(void)
             uint32_t d;
             scenario(k, &seed, &in);
             t0 = pil_clock_now();
-            (void)hd_step_all(ptr, HD_N_SYSTEMS, &in, out);
+            (void)hd_step_all(ptr, n_all, &in, out);
             t1 = pil_clock_now();
             d = pil_clock_ticks(t0, t1);
             ticks += d;
             tmax = d > tmax ? d : tmax;
         }
-        printf("bench 0 together steps %d ticks %lu ticks_max %lu\n", STEPS, ticks, tmax);
+        printf("bench 0 %s steps %d ticks %lu ticks_max %lu\n", r == 0 ? "together" : "together_ch4", STEPS, ticks,
+               tmax);
     }
     return 0;
 }

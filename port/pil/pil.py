@@ -270,7 +270,7 @@ def stack_budget(build: Path, system: str | None = None) -> dict[str, tuple[int,
                 where[title] = ci.stem
         for a, b in re.findall(r'edge: \{ sourcename: "([^"]+)" targetname: "([^"]+)"', text):
             edges.setdefault(a, set()).add(b)
-    indirect = {f for f, w in where.items() if w.startswith(f"hd_{system}" if system else "hd_ds")}
+    indirect = {f for f, w in where.items() if (w == f"hd_{system}" if system else w.startswith("hd_ds"))}
 
     def worst(f: str, path: tuple[str, ...]) -> tuple[int, list[str]]:
         if f in path:
@@ -334,6 +334,17 @@ def bench_x86(steps: int = 9600) -> dict[str, float]:
 
 
 # ---- reports ------------------------------------------------------------------------------
+def label(key: str) -> str:
+    """The name of the system of a "ds<id>" key of the board's output (the id is HD_SYS_x,
+    the declaration's id: ds2i is 4, ds4 is 5)."""
+    try:
+        from hybridiag.systems import all_specs
+    except ImportError:
+        return key
+    names = {f"ds{s.id}": s.name for s in all_specs()}
+    return names.get(key, key)
+
+
 def report(board: dict, flash: dict, stack: dict, x86_all: float | None, sizes: dict,
            per_system_stack: dict[str, tuple[int, list[str]]]) -> list[str]:
     lines = []
@@ -342,11 +353,16 @@ def report(board: dict, flash: dict, stack: dict, x86_all: float | None, sizes: 
                  f"{board['insn_per_tick']:.0f} instructions per tick, max +-{board['insn_per_tick']:.0f}):")
     for s in systems:
         b = board[s]
-        lines.append(f"  {s:8} mean {b['insn_mean']:7.0f}  max {b['insn_max']:7.0f}  over {b['calls']} steps")
+        lines.append(f"  {label(s):8} mean {b['insn_mean']:7.0f}  max {b['insn_max']:7.0f}  "
+                     f"over {b['calls']} steps")
     a = board["all"]
     tail = f"   (x86 callgrind, same vectors: {x86_all:.0f})" if x86_all else ""
     lines.append(f"  {'all':8} mean {a['insn_mean']:7.0f}  max {a['insn_max']:7.0f}  "
-                 f"goal <= {GOAL['insn']}{tail}")
+                 f"every system through hd_step_all{tail}")
+    if board.get("ch4", {}).get("calls"):
+        b = board["ch4"]
+        lines.append(f"  {'ds1-ds3':8} mean {b['insn_mean']:7.0f}  max {b['insn_max']:7.0f}  "
+                     f"DS1-DS3 alone through hd_step_all, goal <= {GOAL['insn']}")
     if board.get("feed", {}).get("calls"):
         f = board["feed"]
         lines.append(f"  sampler  mean {f['insn_mean']:7.0f}  max {f['insn_max']:7.0f}  per frame "
@@ -380,7 +396,8 @@ def report(board: dict, flash: dict, stack: dict, x86_all: float | None, sizes: 
                  f"{shared} B; RAM = its state + the worst-case stack of its hd_step):")
     for s_ in systems:
         st_s = max(per_system_stack.get(s_, (0, []))[0], board[s_]["stack_max"])  # painted sees libc leaves
-        lines.append(f"  {s_:8} flash {sysd.get('hd_' + s_, {'flash': 0})['flash']:5d} (+{shared} shared)  "
+        own = sysd.get("hd_" + label(s_), {"flash": 0})["flash"]
+        lines.append(f"  {label(s_):8} flash {own:5d} (+{shared} shared)  "
                      f"RAM {sizes['state_bytes']} + {st_s} = {sizes['state_bytes'] + st_s}  "
                      f"(stack painted {board[s_]['stack_max']})")
     if "hd_smp_feed" in stack:
@@ -415,7 +432,7 @@ def cmd_check(a) -> int:
         x86_all = callgrind(build, vec) if a.callgrind else None
     flash = flash_budget(build)
     stack = stack_budget(build)
-    per_sys = {k: stack_budget(build, k)["hd_step"] for k in board if re.fullmatch(r"ds\d+", k)}
+    per_sys = {k: stack_budget(build, label(k))["hd_step"] for k in board if re.fullmatch(r"ds\d+", k)}
     for line in report(board, flash, stack, x86_all, board, per_sys):
         print(line)
     arm = bench_board(build)
@@ -427,14 +444,19 @@ def cmd_check(a) -> int:
         tot_arm += arm[s]["drive"]
         tot_x86 += x86.get(s, 0.0)
         tail = f"  x86 {x86[s]:6.0f}" if s in x86 else ""
-        print(f"  {s:8} Thumb-2 {arm[s]['drive']:6.0f} (max {arm[s]['drive_max']:5.0f}, all inputs invalid "
+        print(f"  {label(s):8} Thumb-2 {arm[s]['drive']:6.0f} (max {arm[s]['drive_max']:5.0f}, "
+              "all inputs invalid "
               f"{arm[s]['invalid']:5.0f}){tail}")
     print(f"  {'sum':8} Thumb-2 {tot_arm:6.0f}" + (f"  x86 {tot_x86:6.0f}" if x86 else "")
           + "  (each system through its own hd_step)")
     together = arm.get("ds0", {})
     if together:
         print(f"  {'all':8} Thumb-2 {together['together']:6.0f} (max {together['together_max']:5.0f})  "
-              f"through hd_step_all, one front end  goal <= {GOAL['insn']}")
+              "every system through hd_step_all, one front end")
+        if "together_ch4" in together:
+            ch4, ch4_max = together["together_ch4"], together["together_ch4_max"]
+            print(f"  {'ds1-ds3':8} Thumb-2 {ch4:6.0f} (max {ch4_max:5.0f})"
+                  f"  DS1-DS3 alone through hd_step_all  goal <= {GOAL['insn']}")
     print(f"port-check: done in {time.time() - t0:.0f} s")
     return 0
 

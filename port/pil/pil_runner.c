@@ -127,7 +127,7 @@ typedef struct {
     uint32_t stack_max;
 } budget;
 
-static budget b_step[N_SYS], b_all, b_feed;
+static budget b_step[N_SYS], b_all, b_ch4, b_feed;
 
 static void account(budget *b, uint32_t ticks, uint32_t stack)
 {
@@ -234,6 +234,10 @@ static void put_output(const hd_output *o)
 static hd_state all_state[N_SYS];
 static hd_state *all_ptr[N_SYS];
 static unsigned long all_mismatch;
+/* and the three systems of chapter 4 (DS1-DS3) alone, the ECU's smaller task */
+#define N_CH4 3
+static hd_state ch4_state[N_CH4];
+static hd_state *ch4_ptr[N_CH4];
 
 __attribute__((noinline)) static void measured_all(const hd_input *in, hd_output *out)
 {
@@ -250,18 +254,35 @@ __attribute__((noinline)) static void measured_all(const hd_input *in, hd_output
     account(&b_all, pil_clock_ticks(t0, t1), stack);
 }
 
+__attribute__((noinline)) static void measured_ch4(const hd_input *in, hd_output *out)
+{
+    uint32_t t0, t1, stack = 0u;
+#if PIL_ON_TARGET
+    PAINT_BELOW_SP(lo, hi);
+#endif
+    t0 = pil_clock_now();
+    (void)hd_step_all(ch4_ptr, N_CH4, in, out);
+    t1 = pil_clock_now();
+#if PIL_ON_TARGET
+    stack = stack_used(lo, hi);
+#endif
+    account(&b_ch4, pil_clock_ticks(t0, t1), stack);
+}
+
 /* Step every system on one input; write their outputs. */
 static void step_all(const hd_input *in)
 {
-    hd_output out[N_SYS], together[N_SYS];
+    hd_output out[N_SYS], together[N_SYS], ch4[N_CH4];
     int s;
     for (s = 0; s < N_SYS; s++) {
         (void)measured_step(&sys_state[s], in, &out[s], &b_step[s]);
         put_output(&out[s]);
     }
     measured_all(in, together);
+    measured_ch4(in, ch4);
     for (s = 0; s < N_SYS; s++) {
-        if (memcmp(&out[s], &together[s], sizeof out[s]) != 0) {
+        if (memcmp(&out[s], &together[s], sizeof out[s]) != 0 ||
+            (s < N_CH4 && memcmp(&out[s], &ch4[s], sizeof out[s]) != 0)) {
             all_mismatch++;
         }
     }
@@ -275,6 +296,10 @@ static void key_on(void)
         put_i32(hd_init(&sys_state[s], &hd_calib_default, s + 1));
         (void)hd_init(&all_state[s], &hd_calib_default, s + 1);
         all_ptr[s] = &all_state[s];
+        if (s < N_CH4) {
+            (void)hd_init(&ch4_state[s], &hd_calib_default, s + 1);
+            ch4_ptr[s] = &ch4_state[s];
+        }
     }
 }
 
@@ -373,12 +398,18 @@ static int record(counts *c)
         for (s = 0; s < N_SYS; s++) {
             hd_reset(&sys_state[s]);
             hd_reset(&all_state[s]);
+            if (s < N_CH4) {
+                hd_reset(&ch4_state[s]);
+            }
         }
         return 1;
     case 'C': /* DM11: clear the confirmed trouble codes */
         for (s = 0; s < N_SYS; s++) {
             hd_clear_dtc(&sys_state[s]);
             hd_clear_dtc(&all_state[s]);
+            if (s < N_CH4) {
+                hd_clear_dtc(&ch4_state[s]);
+            }
         }
         return 1;
     case 'M': /* sampler configuration, on the default CAN matrix */
@@ -502,6 +533,7 @@ static int run(const char *vectors, const char *outputs)
             print_budget("step", s + 1, &b_step[s]);
         }
         print_budget("all", 0, &b_all);
+        print_budget("ch4", 0, &b_ch4);
         print_budget("feed", 0, &b_feed);
         printf("budget state_bytes %u smp_state_bytes %u\n", (unsigned)sizeof(hd_state),
                (unsigned)sizeof(hd_smp_state));
