@@ -39,6 +39,8 @@ STAGES = [
     ("hybridiag.replay.summary", "Summary.update", "summary", False),
     ("hybridiag.formats.results", "ResultsWriter._arrow", "verdicts to Arrow", False),
     ("pyarrow.parquet", "ParquetWriter.write_table", "parquet write", False),
+    ("hybridiag.formats.results", "ResultsWriter._write_rows", "parquet write", False),
+    ("hybridiag.formats.results", "ResultsWriter.close", "parquet: last row group, close", False),
 ]
 
 

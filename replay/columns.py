@@ -178,12 +178,22 @@ class Verdicts:
                 b = size[bits].astype(np.float64)
                 b[(ok[None, :] & (np.uint32(1) << bits.astype(np.uint32))[:, None]) == 0] = np.nan
             elif q in ("valid", "alarm"):
-                bits = out.field(q)
-                b = ((bits[None, :] >> np.arange(m, dtype=np.uint32)[:, None]) & np.uint32(1)).astype(bool)
+                b = self._bits(q, d, out)[0]
             else:
                 b = out.field(q, m)
             self._blocks[key] = b
         return b
+
+    def _bits(self, q: str, d, out):
+        """(bools, Arrow bitmaps, counts set, first set) of one system's validity or
+        alarm bits (replay.passes.word_bits), made once."""
+        key = (id(d), q, "bits")
+        got = self._blocks.get(key)
+        if got is None:
+            from .passes import word_bits
+
+            got = self._blocks[key] = word_bits(out.field(q), d._n)
+        return got
 
     def __len__(self) -> int:
         return len(self._t)
@@ -213,7 +223,16 @@ class Verdicts:
             def get(dt, q=q, d=d, out=out, i=i):
                 b = self._block(q, d, out)[i]
                 return b if dt is None else b.astype(dt, copy=False)
-            return Column(get, _BOOL, n)
+
+            def arrow(q=q, d=d, out=out, i=i):
+                from hybridiag.formats.results import arrow_bools
+
+                return arrow_bools(self._bits(q, d, out)[1][i], n)
+            col = Column(get, _BOOL, n, arrow=arrow)
+            # what the summary asks: how many are set, the first set (-1: none)
+            col.count_true = lambda q=q, d=d, out=out, i=i: int(self._bits(q, d, out)[2][i])
+            col.first_true = lambda q=q, d=d, out=out, i=i: int(self._bits(q, d, out)[3][i])
+            return col
         col = Column(lambda dt, name=name: self._name_values(name), _OBJ, n,
                      arrow=lambda name=name: self._name_arrow(name))
         col._last = lambda i, name=name: self._runs(name)[0][self._runs(name)[1][i]]

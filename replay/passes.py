@@ -8,7 +8,11 @@ layout is not the one the loop takes: the same results either way.
 - :func:`pack_inputs`: the core's ``hd_input`` records straight from the sampler's
   output (values and validity bits as the core wrote them), where numpy made the
   values NaN where not valid, then tested every one for NaN again, selected, cast and
-  packed the bits in five passes (``Diagnoser._pack_block``).
+  packed the bits in five passes (``Diagnoser._pack_block``);
+- :func:`word_bits`: a test's validity or alarm bit of each sample as a row of bools,
+  the same row as Arrow's bitmap, how many are set and the first set, from the core's
+  words in one loop per test (numpy shifted, masked and cast a block of them, packed
+  each row again for Arrow, and the summary counted and searched each row once more).
 """
 
 from __future__ import annotations
@@ -63,3 +67,28 @@ def pack_inputs(diag, batch) -> np.ndarray:
             ffi.cast("uint8_t *", ffi.from_buffer(inp, require_writable=True)),
             dt.itemsize, dt.fields["valid"][1])
     return inp
+
+
+def word_bits(words: np.ndarray, m: int):
+    """(bools m x n, bitmaps m x ceil(n/8) in Arrow's bit order, count set per row,
+    first set per row or -1) of bits 0..m-1 of the uint32 ``words``."""
+    w = np.ascontiguousarray(words, dtype=np.uint32)
+    n = w.size
+    nb = (n + 7) // 8
+    if lib is None or m > 32:
+        bools = ((w[None, :] >> np.arange(m, dtype=np.uint32)[:, None]) & np.uint32(1)).astype(bool)
+        bits = np.packbits(bools, axis=1, bitorder="little") if n else np.zeros((m, 0), np.uint8)
+        ones = bools.sum(axis=1)
+        first = np.where(ones > 0, bools.argmax(axis=1) if n else 0, -1)
+        return bools, bits, ones, first
+    bools = np.empty((m, n), dtype=bool)
+    bits = np.empty((m, nb), dtype=np.uint8)
+    ones = np.empty(m, dtype=np.int64)
+    first = np.empty(m, dtype=np.int64)
+    if m:
+        lib.ht_word_bits(ffi.cast("uint32_t *", ffi.from_buffer(w)), n, m,
+                         ffi.cast("uint8_t *", ffi.from_buffer(bools, require_writable=True)),
+                         ffi.cast("uint8_t *", ffi.from_buffer(bits, require_writable=True)),
+                         ffi.cast("int64_t *", ffi.from_buffer(ones, require_writable=True)),
+                         ffi.cast("int64_t *", ffi.from_buffer(first, require_writable=True)))
+    return bools, bits, ones, first

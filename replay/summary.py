@@ -60,10 +60,17 @@ class SystemSummary:
         self._prev = last
         for test in self.tests:
             if test not in self.first_alarm:
-                a = v[f"alarm_{s}_{test}"].to_numpy(dtype=bool)
-                if a.any():
-                    self.first_alarm[test] = float(t[int(a.argmax())])
-            inv = int((~v[f"valid_{s}_{test}"].to_numpy(dtype=bool)).sum())
+                a = v[f"alarm_{s}_{test}"]
+                if hasattr(a, "first_true"):  # a replay's columns: counted in one loop
+                    at = a.first_true()
+                else:
+                    a = a.to_numpy(dtype=bool)
+                    at = int(a.argmax()) if a.any() else -1
+                if at >= 0:
+                    self.first_alarm[test] = float(t[at])
+            ok = v[f"valid_{s}_{test}"]
+            inv = len(v) - ok.count_true() if hasattr(ok, "count_true") else \
+                int((~ok.to_numpy(dtype=bool)).sum())
             self.invalid[test] = self.invalid.get(test, 0) + inv
         self.samples += len(v)
         self.final_diag = str(last)

@@ -147,3 +147,16 @@ def test_blf_read_by_libdeflate_is_what_zlib_reads(tmp_path, monkeypatch):
     assert blf._inflate_whole(stream, 1000) == b"x" * 1000
     assert blf._inflate_whole(stream + b"LOBJ" + bytes(20), 1000) is None
     assert blf._inflate_whole(stream, 999) is None
+
+
+@pytest.mark.parametrize("n", [0, 1, 7, 8, 9, 1000, 4099])
+def test_word_bits_are_numpys_rows_bitmaps_counts_and_first(n):
+    w = np.random.default_rng(706 + n).integers(0, 1 << 32, n, dtype=np.uint64).astype(np.uint32)
+    w[: n // 2] &= 0xFFFFFF0F  # bits 4-7 first set late (or never when n < 2)
+    m = 9
+    bools, bits, ones, first = passes.word_bits(w, m)
+    want = ((w[None, :] >> np.arange(m, dtype=np.uint32)[:, None]) & 1).astype(bool)
+    assert np.array_equal(bools, want)
+    assert np.array_equal(bits, np.packbits(want, axis=1, bitorder="little").reshape(m, -1))
+    assert ones.tolist() == want.sum(axis=1).tolist()
+    assert first.tolist() == [int(r.argmax()) if r.any() else -1 for r in want]

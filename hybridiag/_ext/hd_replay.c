@@ -48,3 +48,27 @@ void ht_pack_inputs_f32(const double *value, int64_t n, int64_t vstride, const u
         memcpy(rec + valid_off, &ok, sizeof ok);
     }
 }
+
+void ht_word_bits(const uint32_t *w, int64_t n, int32_t m, uint8_t *bools, uint8_t *bits,
+                  int64_t *ones, int64_t *first)
+{
+    const int64_t nb = (n + 7) / 8;
+    for (int32_t i = 0; i < m; i++) {
+        uint8_t *b = bools + (int64_t)i * n;
+        uint8_t *packed = bits + (int64_t)i * nb;
+        int64_t count = 0, at = -1;
+        for (int64_t k = 0; k < n; k++) b[k] = (uint8_t)((w[k] >> i) & 1u);
+        for (int64_t j = 0; j < nb; j++) {
+            const int64_t k0 = 8 * j;
+            uint32_t byte = 0;
+            for (int64_t k = 0; k < 8 && k0 + k < n; k++) byte |= (uint32_t)b[k0 + k] << k;
+            packed[j] = (uint8_t)byte;
+        }
+        for (int64_t k = 0; k < n; k++) count += b[k];
+        if (count) {
+            for (at = 0; !b[at]; at++) {}
+        }
+        ones[i] = count;
+        first[i] = at;
+    }
+}

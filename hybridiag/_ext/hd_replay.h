@@ -27,4 +27,12 @@ int32_t ht_frame_scan(const ht_frame *f, int64_t n, double *res);
 void ht_pack_inputs_f32(const double *value, int64_t n, int64_t vstride, const uint32_t *valid,
                         int32_t m, uint8_t *out, int64_t rec_size, int64_t valid_off);
 
+/* Bits 0..m-1 of the words w[0..n) (a test's validity or alarm bit of each sample) as
+ * rows: bools[i * n + k] = bit i of w[k] (0 or 1), row i of bits (nb = (n + 7) / 8
+ * bytes apart, bit k at byte k / 8, bit k % 8: Arrow's and np.packbits' little bit
+ * order, the last byte zero-padded), ones[i] = how many are set, first[i] = the first
+ * k set (-1: none). m <= 32. */
+void ht_word_bits(const uint32_t *w, int64_t n, int32_t m, uint8_t *bools, uint8_t *bits,
+                  int64_t *ones, int64_t *first);
+
 #endif

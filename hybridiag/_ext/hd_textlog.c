@@ -14,12 +14,38 @@ static const double POW10[23] = {
     1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11,
     1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18, 1e19, 1e20, 1e21, 1e22};
 
+/* Hex digit values, -1 for every other byte: a table look-up where the comparisons
+ * were a call per digit (the TRC parser's data bytes, two digits each) */
+#define NO_ -1
+static const int8_t HEX[256] = {
+    NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_,
+    NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_,
+    NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_,
+    0, 1, 2, 3, 4, 5, 6, 7, 8, 9, NO_, NO_, NO_, NO_, NO_, NO_,
+    NO_, 10, 11, 12, 13, 14, 15, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_,
+    NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_,
+    NO_, 10, 11, 12, 13, 14, 15, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_,
+    NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_,
+    NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_,
+    NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_,
+    NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_,
+    NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_,
+    NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_,
+    NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_,
+    NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_,
+    NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_, NO_};
+#undef NO_
+
 static int hexval(uint8_t c)
 {
-    if (c >= '0' && c <= '9') return c - '0';
-    c = (uint8_t)(c | 0x20);
-    if (c >= 'a' && c <= 'f') return c - 'a' + 10;
-    return -1;
+    return HEX[c];
+}
+
+/* What tokens() makes of a byte: 0 space or tab (a separator), 1 a token's (printable
+ * ASCII), 2 any other (the line goes to the Python path) */
+static uint8_t byte_class(uint8_t c)
+{
+    return c == ' ' || c == '\t' ? 0u : (c >= 0x20 && c < 0x7f) ? 1u : 2u;
 }
 
 /* Unsigned decimal 'ddd[.ddd]' as mantissa / 10^k: for a mantissa below 2^53 and
@@ -95,14 +121,14 @@ static int tokens(const uint8_t *p, const uint8_t *e, const uint8_t **ts, const 
     int n = 0;
     if (e > p && e[-1] == '\r') e--;
     while (p < e) {
-        while (p < e && (*p == ' ' || *p == '\t')) p++;
+        uint8_t k = 0;
+        while (p < e && (k = byte_class(*p)) == 0u) p++;
         if (p == e) break;
+        if (k == 2u) return -1;
         if (n == MAX_TOKENS) return -1;
         ts[n] = p;
-        while (p < e && *p != ' ' && *p != '\t') {
-            if (*p < 0x20 || *p >= 0x7f) return -1;
-            p++;
-        }
+        while (p < e && (k = byte_class(*p)) == 1u) p++;
+        if (p < e && k == 2u) return -1;
         te[n++] = p;
     }
     return n;

@@ -54,6 +54,12 @@ def arrow_of(a: np.ndarray):
     return pa.array(a)
 
 
+def arrow_bools(bitmap: np.ndarray, n: int):
+    """n booleans as an Arrow array from their bitmap (Arrow's bit order, as np.packbits
+    with bitorder='little' gives it): what :func:`arrow_of` makes of the bools."""
+    return pa.Array.from_buffers(pa.bool_(), n, [None, pa.py_buffer(np.ascontiguousarray(bitmap))])
+
+
 def arrow_strings(names: list[str], codes: np.ndarray, runs: tuple[np.ndarray, np.ndarray] | None = None):
     """``names[codes]`` as an Arrow large_string array, built from its buffers with numpy
     (no pandas, see :func:`arrow_of`; and no Arrow ``take``, whose import of
@@ -279,6 +285,8 @@ class ResultsWriter:
             x = verdicts[c]
             if c != "t" and x.dtype.kind == "f" and c.startswith(REAL_PREFIXES):
                 cols[c] = arrow_of(x.to_numpy(dtype=real))
+            elif getattr(x, "_arrow", None) is not None:
+                cols[c] = x.__arrow_array__()  # a replay's names and flags, made for Arrow
             elif x.dtype == object and hasattr(x, "__arrow_array__"):
                 cols[c] = x.__arrow_array__()  # a replay's columns (pa.array imports pandas)
             elif x.dtype != object and x.dtype.kind in "fbiu":
