@@ -327,3 +327,33 @@ def test_c_line_parser_takes_only_what_python_can_reads_the_same(tmp_path, fmt):
         assert len(msgs) == 1 and msgs[0] is not None, repr(line)
         assert frames_equal(out, rows_to_frames([message_row(msgs[0])])), repr(line)
     assert taken > 500  # the mutations leave many lines valid: the check is not empty
+
+
+def test_trc_data_lines_in_every_spacing_match_python_can(tmp_path):
+    """The one-pass TRC line parser (hd_textlog.c trc_quick) and the token one give
+    python-can's frames for the data bytes written as writers do and otherwise."""
+    frames = synthetic(40, special=False)
+    path = tmp_path / "x.trc"
+    write_frames(frames, path)
+    head, body = [], []
+    for ln in path.read_text().splitlines():
+        (head if ln.startswith(";") or ln.startswith("$") or not ln.strip() else body).append(ln)
+    out = []
+    for k, ln in enumerate(body):
+        if k % 5 == 1:
+            ln = ln.replace(" ", "\t", 3)  # tabs among the columns
+        elif k % 5 == 2:
+            ln = ln + "  "  # spaces after the data
+        elif k % 5 == 3:
+            ln = ln.replace(" ", "  ").replace("FF", "ff")  # double spaces, lower case
+        elif k % 5 == 4:
+            ln = ln + "\r"
+        out.append(ln)
+    out.append("      41        99.500 DT  1     0123 Rx -  0")  # no data bytes
+    path.write_text("\n".join(head + out) + "\n")
+    report = ReadReport(str(path))
+    ours = read_all(path, report)
+    ref = python_can_frames(path)
+    assert ours.size == ref.size
+    for name in FRAME_DTYPE.names:
+        assert np.array_equal(ours[name], ref[name]), name

@@ -330,9 +330,76 @@ static int asc_fn(const uint8_t *p, const uint8_t *e, const ht_trc_cols *c, ht_f
     return asc_line(p, e, f);
 }
 
+/* The usual TRC data line in one pass, each token parsed as it is found (trc_line
+ * first splits the line into tokens, then reads them again): 1 = the frame trc_line
+ * makes of it, 0 = let trc_line decide (any doubt: another layout, a comment, a byte
+ * it does not take). Only for the layouts whose data column comes after all others. */
+static int trc_quick(const uint8_t *p, const uint8_t *e, const ht_trc_cols *c, ht_frame *f)
+{
+    uint8_t data[8];
+    uint32_t id = 0, dlc = 0, bus = 1;
+    double off = 0.0;
+    int j = 0, ext = 0;
+    if (c->o >= c->d || c->t >= c->d || c->i >= c->d || c->l >= c->d || c->b >= c->d) return 0;
+    if (e > p && e[-1] == '\r') e--;
+    for (;;) {
+        const uint8_t *s;
+        uint8_t k = 0;
+        while (p < e && (k = byte_class(*p)) == 0u) p++;
+        if (p == e) break;
+        if (k == 2u || j == MAX_TOKENS) return 0;
+        s = p;
+        while (p < e && (k = byte_class(*p)) == 1u) p++;
+        if (p < e && k == 2u) return 0;
+        if (j == c->d && dlc > 0 && e - s == 3 * (int64_t)dlc - 1) {
+            /* the data bytes as writers write them, 'HH HH .. HH' to the end of the
+             * line: read in one go (any other spacing goes the token way below) */
+            int nb;
+            for (nb = 0; nb < (int)dlc; nb++) {
+                const uint8_t *b = s + 3 * nb;
+                const int hi = hexval(b[0]), lo = hexval(b[1]);
+                if (hi < 0 || lo < 0 || (nb + 1 < (int)dlc && b[2] != ' ')) break;
+                data[nb] = (uint8_t)(hi << 4 | lo);
+            }
+            if (nb == (int)dlc) {
+                j += nb;
+                break;
+            }
+        }
+        if (j >= c->d) { /* a data byte: two hex digits */
+            const int nb = j - c->d, hi = hexval(s[0]), lo = p - s == 2 ? hexval(s[1]) : -1;
+            if (nb >= (int)dlc || hi < 0 || lo < 0) return 0;
+            data[nb] = (uint8_t)(hi << 4 | lo);
+        } else if (j == c->o) {
+            if (*s == ';' || !decimal(s, p, 0, &off)) return 0;
+        } else if (j == c->t) {
+            if (p - s != 2 || s[0] != 'D' || s[1] != 'T') return 0;
+        } else if (j == c->i) {
+            if (!hex_u32(s, p, &id)) return 0;
+            ext = p - s > 4;
+        } else if (j == c->l) {
+            if (!digits_u32(s, p, 8u, &dlc)) return 0;
+        } else if (j == c->b) {
+            if (!digits_u32(s, p, 255u, &bus)) return 0;
+        } else if (j == 0 && *s == ';') {
+            return 0; /* a comment */
+        }
+        j++;
+    }
+    if (j != c->d + (int)dlc || j <= c->l) return 0;
+    clear(f);
+    memcpy(f->data, data, dlc);
+    f->t = off / 1000.0 + c->start; /* python-can: float(O) / 1000 + start */
+    f->id = id;
+    f->ext = (uint8_t)ext;
+    f->dlc = (uint8_t)dlc;
+    f->channel = (uint8_t)bus;
+    return 1;
+}
+
 static int trc_fn(const uint8_t *p, const uint8_t *e, const ht_trc_cols *c, ht_frame *f)
 {
-    return trc_line(p, e, c, f);
+    return trc_quick(p, e, c, f) ? 1 : trc_line(p, e, c, f);
 }
 
 static int64_t run(const uint8_t *buf, int64_t n, line_fn fn, const ht_trc_cols *c,
