@@ -482,10 +482,12 @@ def cmd_drive(a) -> int:
     print(f"x86 {t1 - t:.0f} s, board (qemu -icount) {t2 - t1:.0f} s: outputs identical "
           f"({brd.stat().st_size / 1e6:.0f} MB): {re.search(r'pil records.*', text).group(0)}")
     board = parse_board(text)
-    for s in sorted(k for k in board if re.fullmatch(r"ds\d+|all|feed", k)):
+    names = {"all": "all (every system through hd_step_all)", "ch4": "ds1-ds3 (through hd_step_all)",
+             "feed": "sampler (per frame)"}
+    for s in sorted(k for k in board if re.fullmatch(r"ds\d+|all|ch4|feed", k)):
         b = board[s]
-        print(f"  {s:5} mean {b['insn_mean']:7.0f} max {b['insn_max']:7.0f} instructions, "
-              f"stack {b['stack_max']} B")
+        print(f"  {names.get(s, label(s)):5} mean {b['insn_mean']:7.0f} max {b['insn_max']:7.0f} "
+              f"instructions, stack {b['stack_max']} B")
     if not a.keep:
         for p in (vec, x86, brd):
             p.unlink()
