@@ -65,6 +65,7 @@ hd_real hd_truck_sin(hd_real alpha)
 
 hd_real hd_truck_U_oc(const hd_calib *cal, hd_real soc)
 {
+    const int32_t n = HD_UOC_N, half = n / 2;
     int32_t i;
     hd_real s0, s1, f;
     if (!(soc > cal->U_oc_soc[0])) {
@@ -73,7 +74,11 @@ hd_real hd_truck_U_oc(const hd_calib *cal, hd_real soc)
     if (!(soc < cal->U_oc_soc[HD_UOC_N - 1])) {
         return cal->U_oc[HD_UOC_N - 1];
     }
-    for (i = 1; i < HD_UOC_N - 1; i++) { /* bounded: HD_UOC_N - 2 comparisons at most */
+    /* i = the first breakpoint above soc (they increase strictly, hd_calib_check): in the
+     * lower half if the middle one is above soc, else in the upper half; bounded:
+     * HD_UOC_N / 2 + 1 comparisons at most */
+    i = (soc < cal->U_oc_soc[half]) ? 1 : half + 1;
+    for (; i < HD_UOC_N - 1; i++) {
         if (soc < cal->U_oc_soc[i]) {
             break;
         }
