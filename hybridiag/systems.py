@@ -283,6 +283,13 @@ SYSTEMS: tuple[str, ...] = tuple(s.name for s in all_specs())
 """Names of the package's diagnosis systems, in id order (CLI and campaign choices)."""
 
 
+def systems_for(machine: str = "dc") -> tuple[str, ...]:
+    """The package's systems whose model is ``machine`` ('dc' or 'map'), in id order: what
+    ``--system all`` runs on a log of that truck (ds1-ds3 and ds2i model the DC machine of
+    chapters 4-5; ds4 the map machine of chapter 6, whose observers alarm on a DC truck)."""
+    return tuple(s.name for s in all_specs() if s.machine == machine)
+
+
 def spec(name: str) -> SystemSpec:
     """The declaration of the package's system ``name``."""
     for s in all_specs():

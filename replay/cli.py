@@ -37,8 +37,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="CAN logs: .log (candump -L), .asc, .blf, .trc, .csv (python-can), "
                         ".mcap, .mf4; .gz looked through; '-' reads a candump -L stream from "
                         "standard input and prints the verdict timeline as it goes")
-    p.add_argument("--system", default="all", choices=[*SYSTEMS, "all"],
-                   help="diagnosis system(s) to run (default: all)")
+    add_system_arguments(p)
     p.add_argument("--dbc", metavar="FILE", help="CAN matrix (default: the packaged hybridiag.dbc)")
     p.add_argument("--signal-map", metavar="FILE.toml",
                    help="the DBC's names for the vocabulary's signals ([signals] U_b_sens_a = \"Name\")")
@@ -56,9 +55,25 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
 
 
+def add_system_arguments(p: argparse.ArgumentParser) -> None:
+    """--system and --machine (replay and fleet)."""
+    p.add_argument("--system", default="all", choices=[*SYSTEMS, "all"],
+                   help="diagnosis system(s) to run (default: all, every system of the "
+                        "truck's machine)")
+    p.add_argument("--machine", choices=("dc", "map"), default=None,
+                   help="the truck's electric machine: dc (chapters 4-5: ds1-ds3, ds2i; the "
+                        "simulator's default) or map (chapter 6: ds4); default dc, or the "
+                        "machine of the system named")
+
+
+def resolve_systems(args: argparse.Namespace) -> tuple[str, ...]:
+    """The systems of --system and --machine, checked (one line if they disagree)."""
+    return systems_of(args.system, getattr(args, "machine", None))
+
+
 @dataclass
 class Options:
-    system: str
+    system: str | tuple[str, ...]
     dbc: str | None
     start: float | None
     end: float | None
@@ -274,6 +289,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--start must be >= 0 s, got {args.start}")
     if args.end is not None and args.start is not None and args.end <= args.start:
         raise InputError(f"--end ({args.end}) must be after --start ({args.start})")
+    args.system = resolve_systems(args)
     if STDIN in args.logs and len(args.logs) > 1:
         raise InputError("'-' (standard input) must be the only LOG")
     for log in args.logs:

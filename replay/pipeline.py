@@ -37,7 +37,7 @@ from .passes import frame_scan, pack_inputs
 if TYPE_CHECKING:  # tables are made on demand (stream(columnar=False), replay())
     import pandas as pd
 from hybridiag.signals import DIAG_INPUTS
-from hybridiag.systems import SYSTEMS
+from hybridiag.systems import SYSTEMS, spec, systems_for
 
 MAX_GAP_S = DEFAULT_MAX_GAP  # the sampler's rule, one value
 # a gap shorter than a few periods would restart on every sample; a longer one than
@@ -48,10 +48,15 @@ MAX_GAP_RANGE = (0.5, 600.0)
 MAX_ABS_TIME_S = 1e11
 
 
-def systems_of(system: str | Sequence[str]) -> tuple[str, ...]:
+def systems_of(system: str | Sequence[str], machine: str | None = None) -> tuple[str, ...]:
+    """The systems to run: ``'all'`` is every system of the truck's ``machine`` (default
+    'dc', the simulator's); a system named whose model is another machine than a
+    ``machine`` given is an error (its tests would alarm on that truck, not diagnose it)."""
+    if machine not in (None, "dc", "map"):
+        raise InputError(f"unknown machine {machine!r} (choose from dc, map)")
     if isinstance(system, str):
         if system == "all":
-            return SYSTEMS
+            return systems_for(machine or "dc")
         system = (system,)
     bad = [s for s in system if s not in SYSTEMS]
     if bad or not system:
@@ -59,6 +64,14 @@ def systems_of(system: str | Sequence[str]) -> tuple[str, ...]:
             f"unknown diagnosis system {', '.join(bad) or '(none)'} "
             f"(choose from {', '.join(SYSTEMS)}, all)"
         )
+    if machine is not None:
+        other = [s for s in system if spec(s).machine != machine]
+        if other:
+            raise InputError(
+                f"{', '.join(other)} diagnose{'s' if len(other) == 1 else ''} the "
+                f"{spec(other[0]).machine} machine, not the {machine} machine of --machine "
+                f"(systems of the {machine} machine: {', '.join(systems_for(machine))})"
+            )
     return tuple(system)
 
 

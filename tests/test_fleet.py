@@ -30,13 +30,15 @@ from hybridiag.fleet.run import run_fleet
 from hybridiag.fleet.summary import dtc_table, vehicle_table, write_all
 from hybridiag.fleet.task import FleetOptions
 from hybridiag.formats.writers import write_frames
-from hybridiag.systems import SYSTEMS
+from hybridiag.systems import systems_for
+
+DC_SYSTEMS = systems_for("dc")  # what replay's --system all runs on these DC-machine drives
 
 # one xdist worker runs them all: the logs and the cluster are made once (make test: --dist loadgroup)
 pytestmark = pytest.mark.xdist_group("fleet")
 
 DAY1 = 1_800_000_000.0 - 1_800_000_000.0 % 86400 + 86400  # a midnight UTC (2027-01-16)
-OPT = FleetOptions(SYSTEMS, chunk=20_000, max_gap=60.0)   # small chunks: many per log
+OPT = FleetOptions(DC_SYSTEMS, chunk=20_000, max_gap=60.0)   # small chunks: many per log
 
 
 @pytest.fixture(scope="module")
@@ -160,7 +162,7 @@ def test_summary_equals_serial_replay_log_for_log(first_run, entries):
         assert rec["samples"] == len(ref)
         assert rec["lost"] == sum(info["sampler"].get("lost", {}).values())
         events = []
-        for s in SYSTEMS:
+        for s in DC_SYSTEMS:
             d = rec["diag"][s]
             tests = [c[len(f"Tn_{s}_"):] for c in ref.columns if c.startswith(f"Tn_{s}_")]
             t = ref["t"].to_numpy()
@@ -176,7 +178,7 @@ def test_summary_equals_serial_replay_log_for_log(first_run, entries):
         assert sorted(rec["dtc_events"]) == sorted(events), e.path
         found_dtc += len(events)
     assert found_dtc >= 3  # the faulty logs are confirmed: the comparison is not of empty lists
-    vt = vehicle_table(res.records, SYSTEMS).set_index("vehicle")
+    vt = vehicle_table(res.records, DC_SYSTEMS).set_index("vehicle")
     assert vt.loc["V01", "faults"] == "f_em_R" and vt.loc["V01", "failed"] == 0
     assert set(vt.loc["V02", "faults"].split(", ")) >= {"f_b_sc", "f_em_R"}
     assert vt.loc["V02", "failed"] == 1
@@ -184,7 +186,7 @@ def test_summary_equals_serial_replay_log_for_log(first_run, entries):
     assert vt.loc["V01", "frames"] == recs[a.path]["frames"] + recs[b.path]["frames"]
     dt = dtc_table(res.records)
     assert len(dt) == found_dtc and set(dt.columns) >= {"vehicle", "log", "system", "fault", "time"}
-    paths = write_all(res.records, SYSTEMS, out / "_summary")
+    paths = write_all(res.records, DC_SYSTEMS, out / "_summary")
     assert all(os.path.getsize(p) > 0 for p in paths.values())
 
 

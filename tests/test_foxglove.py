@@ -157,9 +157,9 @@ def test_replay_results_mcap_loads_in_foxglove(faulty_log, tmp_path):
     assert {"/diag/ds1", "/diag/ds2", "/diag/ds3", "/signals", "/diag/log"} <= set(counts)
     assert counts["/diag/log"] > 0  # alarms and diagnoses of the fault
     meta = _metadata(out)["hybridiag"]
-    from hybridiag.systems import SYSTEMS
+    from hybridiag.systems import systems_for
 
-    assert meta["systems"] == ",".join(SYSTEMS) and meta["source"].endswith("drive.mcap")
+    assert meta["systems"] == ",".join(systems_for("dc")) and meta["source"].endswith("drive.mcap")
     assert len(meta["dbc_sha256"]) == 64 and meta["hybridiag_version"]
     units = json.loads(meta["units"])
     assert units["t"] == "s" and units["U_b_sens_a"] == "V"

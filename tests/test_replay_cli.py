@@ -249,3 +249,18 @@ def test_impossible_times_are_skipped_and_counted(tmp_path, frames, capsys):
     got = replay(log, "ds1")
     assert got.attrs["replay"]["read"]["skipped"] == {"frames with an impossible time": 10_000}
     assert got["t"].iloc[-1] < 20.0 and len(got.attrs["replay"]["segments"]) == 1
+
+
+def test_all_runs_the_systems_of_the_trucks_machine(tmp_path, frames, capsys):
+    # ds4 models the map machine (chapter 6): on this DC-machine drive its observers alarm
+    # within a second, so "all" leaves it out unless the truck is the map machine
+    log = tmp_path / "d.log"
+    write_frames(frames, log)
+    rc, out, err = _run(capsys, log, "-q")
+    assert rc == 0, err
+    assert [ln.split(":")[0].strip() for ln in out.splitlines() if ln.startswith("  ds")] == \
+        ["ds1", "ds2", "ds3", "ds2i"]
+    rc, out, err = _run(capsys, log, "-q", "--machine", "map")
+    assert rc == 0 and "  ds4: final dtc" in out and "  ds1:" not in out, out + err
+    rc, out, err = _run(capsys, log, "-q", "--system", "ds4", "--machine", "dc")
+    assert rc == 2 and err.count("\n") == 1 and "ds4 diagnoses the map machine" in err, err

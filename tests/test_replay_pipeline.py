@@ -17,7 +17,9 @@ from hybridiag.can.codec import Codec
 from hybridiag.can.sampler import Sampler
 from hybridiag.formats.writers import write_frames
 from hybridiag.signals import DIAG_INPUTS
-from hybridiag.systems import SYSTEMS
+from hybridiag.systems import systems_for
+
+DC_SYSTEMS = systems_for("dc")  # what replay's --system all runs on these DC-machine drives
 
 FORMATS = ["log", "asc", "blf", "trc", "csv", "mcap", "ros2.mcap", "mf4"]
 
@@ -42,7 +44,7 @@ def reference(frames: np.ndarray) -> pd.DataFrame:
     s = Sampler()
     table = pd.concat([s.feed(frames), s.flush()], ignore_index=True)
     inputs = table[["t"] + [c for c in DIAG_INPUTS if c in table.columns]]
-    outs = [Diagnoser(sys_).run(inputs) for sys_ in SYSTEMS]
+    outs = [Diagnoser(sys_).run(inputs) for sys_ in DC_SYSTEMS]
     return pd.concat([outs[0]] + [o.drop(columns="t") for o in outs[1:]], axis=1), table
 
 
@@ -51,8 +53,8 @@ def test_reference_is_a_meaningful_drive(drive):
     ref, _ = reference(frames)
     assert len(ref) == 16001
     # the fault is found by at least one system: the comparison below is not of empty tables
-    assert any(ref[f"dtc_{s}"].iloc[-1] != "" for s in SYSTEMS)
-    assert any(ref[f"alarm_{s}_{t}"].any() for s in SYSTEMS for t in ("t1", "t2", "t3", "t4"))
+    assert any(ref[f"dtc_{s}"].iloc[-1] != "" for s in DC_SYSTEMS)
+    assert any(ref[f"alarm_{s}_{t}"].any() for s in DC_SYSTEMS for t in ("t1", "t2", "t3", "t4"))
 
 
 @pytest.mark.parametrize("fmt", FORMATS)
@@ -83,7 +85,7 @@ def test_chunked_equals_unchunked(drive, fmt):
 def test_one_system_is_the_same_as_its_columns_of_all(drive):
     _, paths = drive
     every = replay(paths["mcap"], "all")
-    for s in SYSTEMS:
+    for s in DC_SYSTEMS:
         one = replay(paths["mcap"], s)
         pd.testing.assert_frame_equal(one, every[one.columns], check_exact=True)
 

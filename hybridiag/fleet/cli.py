@@ -13,8 +13,8 @@ import sys
 import time
 
 from hybridiag.errors import InputError
+from hybridiag.replay.cli import add_system_arguments
 from hybridiag.replay.pipeline import DEFAULT_CHUNK, MAX_GAP_RANGE, MAX_GAP_S
-from hybridiag.systems import SYSTEMS
 from hybridiag.validate import count, in_range
 
 
@@ -22,8 +22,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("logs", nargs="+", metavar="LOGS",
                    help="a directory (LOGS/<vehicle>/...), a quoted glob, a manifest CSV "
                         "(columns path, vehicle[, dbc][, start]) or log files")
-    p.add_argument("--system", default="all", choices=[*SYSTEMS, "all"],
-                   help="diagnosis system(s) to run (default: all)")
+    add_system_arguments(p)
     p.add_argument("--out", required=True, metavar="DIR",
                    help="the Parquet dataset (vehicle=<id>/day=<date>/...) and _summary/")
     p.add_argument("--scheduler", metavar="tcp://HOST:PORT",
@@ -45,7 +44,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import pandas as pd
 
-    from hybridiag.replay.pipeline import systems_of
+    from hybridiag.replay.cli import resolve_systems
 
     from .cluster import connect, scheduler_address
     from .logs import discover
@@ -60,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
     if args.chunk < 1000:
         raise InputError(f"--chunk must be >= 1000 frames, got {args.chunk}")
     in_range(args.max_gap, "--max-gap", MAX_GAP_RANGE[0], MAX_GAP_RANGE[1], unit="s")
-    systems = systems_of(args.system)
+    systems = resolve_systems(args)
     entries = discover(args.logs)
     opt = FleetOptions(systems, args.chunk, args.max_gap)
     addr = scheduler_address(args.scheduler)
