@@ -62,14 +62,11 @@ def trc_cols(columns: dict[str, int], start: float):
     return c
 
 
-def blf_objects(data: bytes, start: float, out: np.ndarray | None = None):
+def blf_objects(data: bytes, start: float):
     """(frames, other objects, damage entries, damage count, tail offset) of one BLF
-    container's data; see ht_blf_objects in hybridiag/_ext/hd_textlog.h. ``out``: where
-    to write the frames (at least :func:`blf_room` of them; the frames returned are its
-    first ones), else a new array."""
-    cap = blf_room(data)
-    if out is None or out.size < cap:
-        out = np.empty(cap, dtype=FRAME_DTYPE)
+    container's data; see ht_blf_objects in hybridiag/_ext/hd_textlog.h."""
+    cap = len(data) // 32 + 1
+    out = np.empty(cap, dtype=FRAME_DTYPE)
     other = np.empty(cap, dtype=SLOW_DTYPE)
     damage = np.empty(8, dtype=SLOW_DTYPE)
     counts = ffi.new("int64_t[3]")
@@ -81,11 +78,6 @@ def blf_objects(data: bytes, start: float, out: np.ndarray | None = None):
         counts + 1, counts + 2)
     nd = int(counts[1])
     return out[:nf], other[: counts[0]], damage[: min(nd, damage.size)], nd, int(counts[2])
-
-
-def blf_room(data: bytes) -> int:
-    """Frames :func:`blf_objects` may write for ``data`` (an object is >= 32 bytes)."""
-    return len(data) // 32 + 1
 
 
 def mcap_chunk(data: bytes, pos: int, kinds: np.ndarray):

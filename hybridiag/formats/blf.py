@@ -19,7 +19,7 @@ from collections.abc import Iterator
 
 import numpy as np
 
-from hybridiag.can.frames import FLAG_ERROR, FLAG_REMOTE, FRAME_DTYPE, empty
+from hybridiag.can.frames import FLAG_ERROR, FLAG_REMOTE, empty
 from hybridiag.errors import InputError
 
 from . import _cparse
@@ -50,20 +50,19 @@ class _Parser:
         self._pc = None
         self.damaged = 0
 
-    def objects(self, data: bytes, out: np.ndarray | None = None) -> tuple[np.ndarray, int]:
-        """Frames of the whole objects in ``data`` and the offset where the tail starts;
-        ``out``: room the C walk may write them into (see _cparse.blf_objects)."""
+    def objects(self, data: bytes) -> tuple[np.ndarray, int]:
+        """Frames of the whole objects in ``data`` and the offset where the tail starts."""
         if _cparse.lib is not None:
-            return self._objects_c(data, out)
+            return self._objects_c(data)
         arr = np.frombuffer(data, dtype=np.uint8)
         offs, end = self._uniform(arr)
         if offs is None:
             offs, end = self._walk(data)
         return self._decode(data, arr, offs), end
 
-    def _objects_c(self, data: bytes, room: np.ndarray | None = None) -> tuple[np.ndarray, int]:
+    def _objects_c(self, data: bytes) -> tuple[np.ndarray, int]:
         """The same walk and decode in C (hybridiag/_ext), python-can for other types."""
-        out, other, damage, n_damage, end = _cparse.blf_objects(data, self.start, room)
+        out, other, damage, n_damage, end = _cparse.blf_objects(data, self.start)
         for kind, at, size, _ in damage.tolist():
             what = (f"BLF object of impossible size {size}" if kind == 2
                     else "no BLF object where one should start")
@@ -300,8 +299,6 @@ class _Source:
             keep = data[cut:]
 
 
-# frames per chunk of the reader (registry.DEFAULT_CHUNK: no re-chunking copy after)
-CHUNK = 200_000
 # python-can writes containers of 128 KiB; Vector's loggers are of that order too
 MAX_CONTAINER = 64 << 20
 
@@ -352,91 +349,67 @@ def _damaged(report: ReadReport, what: str) -> None:
 
 
 def _containers(src: _Source, parser: _Parser, report: ReadReport) -> Iterator[np.ndarray]:
-    """Frames of the LOG_CONTAINERs, in file order, in chunks of up to CHUNK frames; a
-    damaged container is counted and skipped, and reading goes on at the next container
-    header (found by its signature)."""
+    """Frames of the LOG_CONTAINERs, in file order; a damaged container is counted and
+    skipped, and reading goes on at the next container header (found by its signature)."""
     tail = b""
-    buf, fill = np.empty(CHUNK, dtype=FRAME_DTYPE), 0
-    try:  # frames read before an error (a damaged .gz under it) are delivered
-        while True:
-            at = src.pos
-            base = src.read(OBJ_BASE.size)
-            if not base:
+    while True:
+        at = src.pos
+        base = src.read(OBJ_BASE.size)
+        if not base:
+            break
+        if len(base) < OBJ_BASE.size:
+            report.error = f"truncated BLF object header at byte {at}"
+            break
+        sig, _, _, size, otype = OBJ_BASE.unpack(base)
+        bad_size = size < OBJ_BASE.size or (otype == LOG_CONTAINER and size > MAX_CONTAINER)
+        if sig != b"LOBJ" or bad_size:
+            _damaged(report, f"no valid BLF object at byte {at}; read on at the next container")
+            src.unread(base[4:])
+            tail = b""  # an object continued across the damage is lost
+            if not src.next_container():
                 break
-            if len(base) < OBJ_BASE.size:
-                report.error = f"truncated BLF object header at byte {at}"
-                break
-            sig, _, _, size, otype = OBJ_BASE.unpack(base)
-            bad_size = size < OBJ_BASE.size or (otype == LOG_CONTAINER and size > MAX_CONTAINER)
-            if sig != b"LOBJ" or bad_size:
-                _damaged(report, f"no valid BLF object at byte {at}; read on at the next container")
-                src.unread(base[4:])
-                tail = b""  # an object continued across the damage is lost
-                if not src.next_container():
-                    break
-                continue
-            body = src.read(size - OBJ_BASE.size)
-            truncated = len(body) < size - OBJ_BASE.size
-            src.read(size % 4)
-            if otype != LOG_CONTAINER:
-                report.skip(f"BLF objects of type {otype}", 1)
-                if truncated:
-                    report.error = f"truncated BLF file at byte {at}"
-                    break
-                continue
-            if len(body) < CONTAINER.size:
-                report.error = f"truncated BLF container at byte {at}"
-                break
-            method, usize = CONTAINER.unpack_from(body)
-            payload = body[CONTAINER.size :]
-            if method == 0:
-                data = payload
-            elif method == 2 and not truncated and (data := _inflate_whole(payload, usize)) is not None:
-                pass
-            elif method == 2:
-                d = zlib.decompressobj()
-                try:
-                    # a truncated stream still gives what it holds
-                    data = d.decompress(payload)
-                except zlib.error as e:
-                    _damaged(report, f"corrupted BLF container at byte {at} ({e})")
-                    tail = b""
-                    continue
-                extra = d.unused_data
-                if len(extra) > 3 and not truncated:
-                    # the container claims more bytes than its zlib stream: its size field is
-                    # damaged and what follows are the next containers
-                    _damaged(report, f"BLF container at byte {at} claims {size} bytes, holds "
-                                     f"{size - len(extra)}; read on after it")
-                    src.unread(extra)
-            else:
-                report.skip(f"BLF containers with compression {method}", 1)
-                continue
-            data = tail + data if tail else data
-            if _cparse.lib is not None:  # the frames written straight into their chunk
-                need = _cparse.blf_room(data)
-                if fill and fill + need > buf.size:
-                    yield buf[:fill]
-                    buf, fill = np.empty(max(CHUNK, need), dtype=FRAME_DTYPE), 0
-                room = buf[fill:fill + need]
-                frames, end = parser.objects(data, room)
-                if frames.size and np.shares_memory(frames, room):
-                    fill += frames.size
-                elif frames.size:  # python-can's objects merged in: a new array, in order
-                    if fill:
-                        yield buf[:fill]
-                        buf, fill = np.empty(CHUNK, dtype=FRAME_DTYPE), 0
-                    yield frames
-            else:
-                frames, end = parser.objects(data)
-                yield frames
-            tail = data[end:]
+            continue
+        body = src.read(size - OBJ_BASE.size)
+        truncated = len(body) < size - OBJ_BASE.size
+        src.read(size % 4)
+        if otype != LOG_CONTAINER:
+            report.skip(f"BLF objects of type {otype}", 1)
             if truncated:
-                report.error = f"truncated BLF file (container at byte {at})"
+                report.error = f"truncated BLF file at byte {at}"
                 break
-    except Exception:
-        if fill:
-            yield buf[:fill]
-        raise
-    if fill:
-        yield buf[:fill]
+            continue
+        if len(body) < CONTAINER.size:
+            report.error = f"truncated BLF container at byte {at}"
+            break
+        method, usize = CONTAINER.unpack_from(body)
+        payload = body[CONTAINER.size :]
+        if method == 0:
+            data = payload
+        elif method == 2 and not truncated and (data := _inflate_whole(payload, usize)) is not None:
+            pass
+        elif method == 2:
+            d = zlib.decompressobj()
+            try:
+                # a truncated stream still gives what it holds
+                data = d.decompress(payload)
+            except zlib.error as e:
+                _damaged(report, f"corrupted BLF container at byte {at} ({e})")
+                tail = b""
+                continue
+            extra = d.unused_data
+            if len(extra) > 3 and not truncated:
+                # the container claims more bytes than its zlib stream: its size field is
+                # damaged and what follows are the next containers
+                _damaged(report, f"BLF container at byte {at} claims {size} bytes, holds "
+                                 f"{size - len(extra)}; read on after it")
+                src.unread(extra)
+        else:
+            report.skip(f"BLF containers with compression {method}", 1)
+            continue
+        data = tail + data if tail else data
+        frames, end = parser.objects(data)
+        tail = data[end:]
+        yield frames
+        if truncated:
+            report.error = f"truncated BLF file (container at byte {at})"
+            break
