@@ -4,6 +4,7 @@
 #include "hd_isolation.h"
 #include "hd_truck.h"
 #include "hd_math.h"
+#include "hd_cusum_inline.h"
 #include <string.h>
 
 #define IN_ABS_MAX ((hd_real)1e7) /* no truck signal reaches this in SI units */
@@ -99,7 +100,7 @@ static void load_inputs(hd_state *st, const hd_input *in, hd_ctx *c)
     c->avail = 0u;
     for (i = 0; i < HD_N_INPUTS; i++) {
         const uint32_t bit = HD_BIT(i);
-        bool in_range = (in->valid & bit) != 0u && hd_isfinite(v[i]) && hd_fabs(v[i]) < IN_ABS_MAX &&
+        bool in_range = (in->valid & bit) != 0u && hd_fabs(v[i]) < IN_ABS_MAX && /* false for NaN, Inf */
                         v[i] >= cal->in_min[i] && v[i] <= cal->in_max[i];
         bool ok;
         if (i == HD_IN_GEAR) {
@@ -181,8 +182,12 @@ static void front_end(hd_state *st, hd_ctx *c)
  * invalid at this sample and re-initialises at the next valid one. */
 static bool sane(hd_test_state *ts)
 {
-    bool ok = hd_isfinite(ts->vt[0].gamma) && hd_isfinite(ts->vt[1].gamma) && hd_isfinite(ts->vt[0].rf) &&
-              hd_isfinite(ts->vt[1].rf) && hd_isfinite(ts->soc) && hd_isfinite(ts->m_f) && hd_isfinite(ts->w_lp.y);
+    /* x - x is +0 for a finite x and NaN otherwise, so the sum is 0 exactly when all
+     * seven are finite (hd_isfinite of each, without a branch per value) */
+    const hd_real z = (ts->vt[0].gamma - ts->vt[0].gamma) + (ts->vt[1].gamma - ts->vt[1].gamma) +
+                      (ts->vt[0].rf - ts->vt[0].rf) + (ts->vt[1].rf - ts->vt[1].rf) + (ts->soc - ts->soc) +
+                      (ts->m_f - ts->m_f) + (ts->w_lp.y - ts->w_lp.y);
+    bool ok = z == (hd_real)0;
     if (!ok) {
         ts->vt[0].gamma = (hd_real)0;
         ts->vt[1].gamma = (hd_real)0;
@@ -295,7 +300,8 @@ static void run_tests(hd_state *st, const hd_ctx *c, hd_output *out)
     const hd_calib *cal = st->cal;
     const hd_system *sys = st->sys;
     const hd_cusum_cfg *cfgs = cal->cusum[st->system - 1];
-    uint32_t sig[HD_MAX_TESTS];
+    const hd_real *w_min = cal->w_gb_min[st->system - 1];
+    uint32_t valid_bits = 0u, alarm_bits = 0u;
     uint32_t single;
     int32_t i;
 
@@ -305,6 +311,7 @@ static void run_tests(hd_state *st, const hd_ctx *c, hd_output *out)
         hd_test_state *ts = &st->test[i];
         const bool first = !ts->was_valid;
         bool valid = (def->needs & ~c->avail) == 0u;
+        bool moved = false; /* the generator ran on ts */
         hd_real r = (hd_real)0;
         if ((def->flags & (HD_TF_GEAR | HD_TF_CLUTCH | HD_TF_MIN_GEAR)) != 0u) {
             valid = valid && c->gear >= 1;
@@ -315,35 +322,50 @@ static void run_tests(hd_state *st, const hd_ctx *c, hd_output *out)
         if ((def->flags & HD_TF_MIN_GEAR) != 0u) {
             valid = valid && c->gear >= cal->ds1_t2_min_gear;
         }
-        if (cal->w_gb_min[st->system - 1][i] > (hd_real)0) {
+        if (w_min[i] > (hd_real)0) {
             /* the regime validity (a departure from 4.6, hd_calib.h): below v_min the
              * tuning drives cannot show E{|r|} < nu, and (4.1) may only climb there */
-            valid = valid && c->w_lp_ok && hd_fabs(c->w_gb_lp) >= cal->w_gb_min[st->system - 1][i];
+            valid = valid && c->w_lp_ok && hd_fabs(c->w_gb_lp) >= w_min[i];
         }
-        valid = valid && def->residual(cal, c, ts, first, &r);
+        if (valid) {
+            valid = def->residual(cal, c, ts, first, &r);
+            moved = true;
+        }
         if (def->track != NULL) {
             def->track(cal, c, ts); /* after the residual: it used the tracked value of k-1 */
+            moved = true;
         }
-        valid = sane(ts) && valid && hd_isfinite(r);
+        /* a state nothing moved at this sample is as sane() left it at the last one */
+        valid = (!moved || sane(ts)) && valid && hd_isfinite(r);
         if (!valid) {
             r = (hd_real)0;
         } else {
             if (first && (def->flags & HD_TF_DYNAMIC) != 0u) {
                 hd_cusum_hold(&ts->cusum, cal->holdoff_n); /* 10 s hold-off (4.6.2) */
             }
-            hd_cusum_update(&ts->cusum, &cfgs[i], r);
+            hd_cusum_step(&ts->cusum, &cfgs[i], r);
         }
         ts->was_valid = valid;
-        sig[i] = def->signature;
         out->r[i] = r;
         out->T[i] = ts->cusum.T;
         out->est[i] = ts->ekf.x;
-        out->Tn[i] = hd_cusum_norm(&ts->cusum, &cfgs[i]); /* (4.12) */
-        out->valid |= valid ? HD_BIT(i) : 0u;
-        out->alarm |= out->Tn[i] > (hd_real)1 ? HD_BIT(i) : 0u;
+        out->Tn[i] = hd_cusum_tn(&ts->cusum, &cfgs[i]); /* (4.12) */
+        valid_bits |= valid ? HD_BIT(i) : 0u;
+        alarm_bits |= out->Tn[i] > (hd_real)1 ? HD_BIT(i) : 0u;
     }
+    out->valid = valid_bits;
+    out->alarm = alarm_bits;
 
-    out->diag = hd_isolate(sig, sys->n_tests, sys->faults, out->alarm, &out->diag_status);
+    if (alarm_bits != 0u) {
+        uint32_t sig[HD_MAX_TESTS];
+        for (i = 0; i < sys->n_tests; i++) {
+            sig[i] = sys->tests[i].signature;
+        }
+        out->diag = hd_isolate(sig, sys->n_tests, sys->faults, alarm_bits, &out->diag_status);
+    } else {
+        out->diag = 0u; /* what hd_isolate says without an alarm */
+        out->diag_status = HD_DIAG_NONE;
+    }
 
     /* a fault is confirmed once diagnosed alone for the system's debounce; latched */
     single = (out->diag_status == HD_DIAG_CANDIDATES && (out->diag & (out->diag - 1u)) == 0u) ? out->diag : 0u;
@@ -363,13 +385,21 @@ static void run_tests(hd_state *st, const hd_ctx *c, hd_output *out)
     update_sizes(st, c, out);
 }
 
+/* Every cache of hd_memo empty: a new sample. */
+static void memo_clear(hd_memo *m)
+{
+    m->sin_ok = false;
+    m->T_e_ok = false;
+    m->sz_ts = NULL;
+    m->w6_ok = false;
+    m->ds4_ok = false;
+}
+
 void hd_step(hd_state *st, const hd_input *in, hd_output *out)
 {
     hd_ctx c;
     hd_memo memo;
-    memo.sin_ok = false;
-    memo.T_e_ok = false;
-    memo.sz_ts = NULL;
+    memo_clear(&memo);
     c.memo = &memo;
     load_inputs(st, in, &c);
     front_end(st, &c);
@@ -394,23 +424,34 @@ static int32_t check_all(hd_state *const st[], int32_t n)
 }
 
 /* One sample of every system: the front end once, in st[0], then each system's tests;
- * the verdict of st[i] goes to out[i][k]. */
-static void step_all(hd_state *const st[], int32_t n, const hd_input *in, hd_output *const out[], int32_t k)
+ * the verdict of st[i] goes to out[i][k]. The other states get st[0]'s front end when
+ * copy is true; a run of samples copies it once after its last one instead (no test
+ * reads its own state's front end: run_tests works from c). */
+static void step_all(hd_state *const st[], int32_t n, const hd_input *in, hd_output *const out[], int32_t k,
+                     bool copy)
 {
     int32_t i;
     hd_ctx c;
-    hd_memo memo; /* sin(alpha), T_e: the same for every system at this sample */
-    memo.sin_ok = false;
-    memo.T_e_ok = false;
-    memo.sz_ts = NULL;
+    hd_memo memo; /* sin(alpha), T_e, ...: the same for every system at this sample */
+    memo_clear(&memo);
     c.memo = &memo;
     load_inputs(st[0], in, &c);
     front_end(st[0], &c);
     for (i = 0; i < n; i++) {
-        if (i > 0) {
+        if (copy && i > 0) {
             st[i]->front = st[0]->front; /* as if it had computed its own front end */
         }
         run_tests(st[i], &c, &out[i][k]);
+    }
+}
+
+/* After a run of step_all(..., false): every state's front end is st[0]'s, as if each
+ * had computed its own. */
+static void share_front(hd_state *const st[], int32_t n)
+{
+    int32_t i;
+    for (i = 1; i < n; i++) {
+        st[i]->front = st[0]->front;
     }
 }
 
@@ -425,7 +466,7 @@ int32_t hd_step_all(hd_state *const st[], int32_t n, const hd_input *in, hd_outp
         for (i = 0; i < n; i++) {
             o[i] = &out[i];
         }
-        step_all(st, n, in, o, 0);
+        step_all(st, n, in, o, 0, true);
     }
     return rc;
 }
@@ -446,30 +487,37 @@ int32_t hd_run_all(hd_state *const st[], int32_t n_sys, const hd_input *in, hd_o
     }
     if (rc == HD_OK) {
         for (k = 0; k < n; k++) {
-            step_all(st, n_sys, &in[k], out, k);
+            step_all(st, n_sys, &in[k], out, k, false);
         }
+        share_front(st, n_sys);
         rc = n;
     }
     return rc;
 }
 
-/* One row per quantity, rows `n` elements apart (hd_runtime.h hd_run_all_columns). */
-static void put_real(hd_real *rows, size_t *row, size_t n, size_t k, hd_real v)
+/* m values of one quantity into m consecutive rows, rows nn elements apart, from
+ * element *at on; *at moves on to the next quantity's first row. */
+static void put_reals(hd_real *rows, size_t *at, size_t nn, const hd_real *v, int32_t m)
 {
-    rows[*row * n + k] = v;
-    *row += 1u;
+    int32_t j;
+    size_t o = *at;
+    for (j = 0; j < m; j++) {
+        rows[o] = v[j];
+        o += nn;
+    }
+    *at = o;
 }
 
-static void put_word(uint32_t *rows, size_t *row, size_t n, size_t k, uint32_t v)
+static void put_word(uint32_t *rows, size_t *at, size_t nn, uint32_t v)
 {
-    rows[*row * n + k] = v;
-    *row += 1u;
+    rows[*at] = v;
+    *at += nn;
 }
 
 int32_t hd_run_all_columns(hd_state *const st[], int32_t n_sys, const hd_input *in, int32_t n, int32_t stride,
                            hd_real *reals, uint32_t *words)
 {
-    int32_t i, j, k, rc = check_all(st, n_sys);
+    int32_t i, k, rc = check_all(st, n_sys);
     if (in == NULL || reals == NULL || words == NULL || n < 0 || stride < n) {
         rc = HD_ERR_ARG;
     }
@@ -481,35 +529,25 @@ int32_t hd_run_all_columns(hd_state *const st[], int32_t n_sys, const hd_input *
             op[i] = &o[i];
         }
         for (k = 0; k < n; k++) {
-            const size_t kk = (size_t)k;
-            size_t rr = 0u, rw = 0u;
-            step_all(st, n_sys, &in[k], op, 0);
+            size_t pr = (size_t)k, pw = (size_t)k; /* row 0 of column k */
+            step_all(st, n_sys, &in[k], op, 0, false);
             for (i = 0; i < n_sys; i++) {
                 const hd_output *v = &o[i];
                 const int32_t m = st[i]->sys->n_tests;
-                for (j = 0; j < m; j++) {
-                    put_real(reals, &rr, nn, kk, v->r[j]);
-                }
-                for (j = 0; j < m; j++) {
-                    put_real(reals, &rr, nn, kk, v->T[j]);
-                }
-                for (j = 0; j < m; j++) {
-                    put_real(reals, &rr, nn, kk, v->Tn[j]);
-                }
-                for (j = 0; j < m; j++) {
-                    put_real(reals, &rr, nn, kk, v->est[j]);
-                }
-                for (j = 0; j < HD_N_FAULTS; j++) {
-                    put_real(reals, &rr, nn, kk, v->size[j]);
-                }
-                put_word(words, &rw, nn, kk, v->valid);
-                put_word(words, &rw, nn, kk, v->alarm);
-                put_word(words, &rw, nn, kk, v->diag);
-                put_word(words, &rw, nn, kk, (uint32_t)v->diag_status);
-                put_word(words, &rw, nn, kk, v->dtc);
-                put_word(words, &rw, nn, kk, v->size_ok);
+                put_reals(reals, &pr, nn, v->r, m);
+                put_reals(reals, &pr, nn, v->T, m);
+                put_reals(reals, &pr, nn, v->Tn, m);
+                put_reals(reals, &pr, nn, v->est, m);
+                put_reals(reals, &pr, nn, v->size, HD_N_FAULTS);
+                put_word(words, &pw, nn, v->valid);
+                put_word(words, &pw, nn, v->alarm);
+                put_word(words, &pw, nn, v->diag);
+                put_word(words, &pw, nn, (uint32_t)v->diag_status);
+                put_word(words, &pw, nn, v->dtc);
+                put_word(words, &pw, nn, v->size_ok);
             }
         }
+        share_front(st, n_sys);
         rc = n;
     }
     return rc;
