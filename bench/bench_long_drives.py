@@ -1,8 +1,9 @@
-"""Fault-free long drives on fresh seeds: no false alarm, no DTC, for ds1, ds2, ds3.
+"""Fault-free long drives on fresh seeds: no false alarm, no DTC, for ds1, ds2, ds3 (or ds4).
 
     nice -n 10 python bench/bench_long_drives.py [--seeds 60-69] [--soak-seeds 72,73]
                                                  [--highway-seeds 70,71] [--wltc-seeds 74-79]
-                                                 [--bus-timing real] [--jobs 2]
+                                                 [--bus-timing real] [--systems ds1,ds2,ds3]
+                                                 [--jobs 2]
 
 Drives (noise on, no fault):
 - ``4xftp75``: FTP75 four times back to back (each from standstill to standstill,
@@ -12,9 +13,11 @@ Drives (noise on, no fault):
 - ``highway10h``: the ``highway`` cycle repeated up to 10 h, one per --highway-seeds;
 - ``4xwltc``: the held-out ``wltc`` cycle four times back to back (7 204 s), one per
   --wltc-seeds.
-The seeds default to 60-79, which no tuning (1000-1009, ds4 100-102, DS3 T7 100-129) and
+The seeds default to 60-79, which no tuning (1000-1009, ds4 100-199, DS3 T7 100-129) and
 no evaluation (0-9, DS3 20-29) uses; 40-49 are spent (they decided a design). The CUSUM
-parameters are params.toml's: nothing here is tuned.
+parameters are params.toml's: nothing here is tuned. --systems ds4 simulates the map
+machine (ds4's declared one); the systems of one run must share their machine. An empty
+seed list ('') leaves that drive out.
 --bus-timing real|burst puts each drive on the CAN bus first (the plant's frames with that
 timing through the C sampler, tools/tune_cusum.py's through_bus), as the ECU sees it;
 none diagnoses the plant's own samples.
@@ -83,23 +86,24 @@ def through_bus(df: pd.DataFrame, seed: int, bus_timing: str) -> pd.DataFrame:
     return mod.through_bus(df, seed, None if bus_timing == "none" else bus_timing)
 
 
-def one(job: tuple[str, int, str]) -> dict:
+def one(job: tuple) -> dict:
     from hybridiag.sim import simulate
 
     from hybridiag.campaign import evaluate
     from hybridiag.runtime import Diagnoser
+    from hybridiag.systems import spec
 
-    name, seed, bus_timing = job
+    name, seed, bus_timing, systems = job
     cycle, duration = drive(name)
     c0 = time.process_time()
-    df = simulate(cycle, seed=seed, noise=True, duration=duration)
+    df = simulate(cycle, seed=seed, noise=True, duration=duration, machine=spec(systems[0]).machine)
     c_sim = time.process_time() - c0
     out = {"drive": name, "seed": seed, "t_end": float(df["t"].iloc[-1]), "cpu_sim": c_sim, "systems": {}}
     soc = df["soc"].to_numpy()
     out["soc"] = (float(soc.min()), float(soc.max()))
     if bus_timing != "none":
         df = through_bus(df, seed, bus_timing)
-    for s in SYSTEMS:
+    for s in systems:
         d = Diagnoser(s)
         v = d.run(df)
         if "t" not in v:
@@ -129,7 +133,7 @@ def table(results: list[dict]) -> str:
     lines = ["| system | drive | seeds | max Tn per test | runs with an alarm (onsets) | runs with a DTC "
              "| CPU per drive [s] |", "|---|---|---|---|---|---|---|"]
     drives = list(dict.fromkeys(r["drive"] for r in results))
-    for s in SYSTEMS:
+    for s in results[0]["systems"]:
         for name in drives:
             rs = [r for r in results if r["drive"] == name]
             seeds = sorted(r["seed"] for r in rs)
@@ -156,16 +160,23 @@ def main(argv=None) -> int:
     ap.add_argument("--wltc-seeds", default="74-79", help="seeds of the 4 x WLTC (held-out) drives")
     ap.add_argument("--bus-timing", choices=("real", "burst", "none"), default="real",
                     help="through the CAN bus with this timing first (default real), or none")
+    ap.add_argument("--systems", default=",".join(SYSTEMS),
+                    help="systems to diagnose, of one machine (ds1,ds2,ds3 on the DC machine; ds4)")
     ap.add_argument("--jobs", type=int, default=2)
     a = ap.parse_args(argv)
     bt = a.bus_timing
-    jobs = [("longhaul10h", s, bt) for s in parse_seeds(a.soak_seeds)]
-    jobs += [("highway10h", s, bt) for s in parse_seeds(a.highway_seeds)]
-    jobs += [("4xftp75", s, bt) for s in parse_seeds(a.seeds)]
-    jobs += [("4xwltc", s, bt) for s in parse_seeds(a.wltc_seeds)]
-    taken = (set(range(10)) | set(range(20, 30)) | set(range(40, 50)) | set(range(100, 130))
-             | set(range(1000, 1010)))
-    used = {s for _, s, _ in jobs} & taken
+    from hybridiag.systems import spec
+
+    systems = tuple(a.systems.split(","))
+    if len({spec(s).machine for s in systems}) != 1:
+        raise SystemExit("--systems: every system of one run must have the same machine (ds4: map)")
+    jobs = [("longhaul10h", s, bt, systems) for s in parse_seeds(a.soak_seeds)]
+    jobs += [("highway10h", s, bt, systems) for s in parse_seeds(a.highway_seeds)]
+    jobs += [("4xftp75", s, bt, systems) for s in parse_seeds(a.seeds)]
+    jobs += [("4xwltc", s, bt, systems) for s in parse_seeds(a.wltc_seeds)]
+    taken = (set(range(10)) | set(range(20, 30)) | set(range(40, 50)) | set(range(100, 200))
+             | set(range(600, 616)) | set(range(1000, 1010)))
+    used = {j[1] for j in jobs} & taken
     if used:
         raise SystemExit(f"seeds {sorted(used)} are evaluation, tuning or spent seeds: use fresh ones")
     t0 = time.time()

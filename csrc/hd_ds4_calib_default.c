@@ -18,13 +18,13 @@ const hd_ds4_calib hd_ds4_calib_default = {
     /* .w_min: observers.w_min */
     (hd_real)50.0,
     /* .a_r: exp(-Ts / observers.tau_r), 0 when tau_r = 0 */
-    (hd_real)0.9975031223974601,
+    (hd_real)0.9937694906233947,
     /* .x_lim: observers.x_lim */
     (hd_real)0.5,
     /* .P0: observers.P0 */
     {(hd_real)1e-06, (hd_real)1e-06, (hd_real)1e-06},
     /* .Q: observers.Q */
-    {(hd_real)1e-10, (hd_real)1e-10, (hd_real)1e-10},
+    {(hd_real)3e-10, (hd_real)3e-10, (hd_real)3e-10},
     /* .P_max: observers.P_max */
     (hd_real)0.01,
     /* .R_T: observers.R_T */
@@ -32,7 +32,7 @@ const hd_ds4_calib hd_ds4_calib_default = {
     /* .R_I: observers.R_I */
     (hd_real)1.0,
     /* .skew_c: observers.skew_c / Ts */
-    (hd_real)1.0,
+    (hd_real)2.0,
     /* .skew_s: observers.skew_s / Ts */
     (hd_real)0.09799999999999999,
     /* .map: em_map.map_file (pmsm_map.json) */

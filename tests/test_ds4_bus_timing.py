@@ -73,3 +73,17 @@ def test_a_timing_noise_out_of_its_range_is_refused(bus_drive):
     for bad in ({"skew_c": -1.0}, {"skew_s": float("nan")}, {"skew_c": 5.0}):
         with pytest.raises(InputError, match="out of its ranges"):
             run_observers(plant.iloc[:100], calib=_calib(**bad))
+
+
+def test_shipped_offsets_lie_above_the_mean_residual(bus_drive):
+    """4.1.2's rule as a mean (tools/tune_ds4.py rejects E{|r|} >= nu on every fault-free
+    tuning drive): on this fault-free tuning drive, through the bus and on the plant's
+    samples, each test's nu exceeds its mean lagged |r| where the test is valid."""
+    p = load()["diagnosis"]["ds4"]
+    tune = load_tool("tune_ds4")
+    c = _calib()
+    for df in bus_drive:
+        r, _ = run_observers(df, calib=c)
+        act = tune.active(df, c)
+        for j in range(3):
+            assert np.abs(100.0 * r[act, j]).mean() < p[f"t{j + 1}"]["nu"]

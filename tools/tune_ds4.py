@@ -1,9 +1,12 @@
 #!/usr/bin/env python3
 """Tune Diagnosis system 4 (chapter 6) by the procedure of 4.1.2, on tuning seeds only.
 
-1. Drives on the TUNING seeds (>= 100; the campaign's seeds 0-9 are evaluation seeds),
-   both built-in cycles, fault-free and with each chapter 6 fault (-3 %, -3 %, -1 %) at
-   400 s, simulated once with the map machine (cached under out/ds4_tune/).
+1. Drives on DS4's TUNING seeds (100-199; the campaign's seeds 0-9 and 600+ are
+   evaluation seeds), simulated once with the map machine (cached, --cache): fault-free,
+   FTP75 four times back to back (7 499 s) and the highway twice (10 801 s) on each of
+   --free-seeds (100-109), as long as the long drives DS4 is judged on; faulty, FTP75 and
+   the whole highway (5 400 s) with each chapter 6 fault (-3 %, -3 %, -1 %) at 400 s on
+   each of --seeds (100-102).
 2. For each candidate observer setting (process noise Q per observer, lag tau_r of the
    residual, skew_c: the rms timing error of the request against the sensors, taken as
    measurement noise, docs/ch6.md "Through the bus") the C observers run over every
@@ -18,7 +21,12 @@
    drives without the right DTC, an estimate more than 5 % off, mean detection time): a
    false isolation is worse than a late one.
 
-    python tools/tune_ds4.py [--seeds 100-102] [--bus-timing real] [--write]
+    python tools/tune_ds4.py [--seeds 100-102] [--free-seeds 100-109] [--bus-timing real]
+                             [--cache DIR] [--simulate-only | --shipped] [--write]
+
+--shipped prints, for the shipped calibration, 4.1.2's checks per fault-free tuning drive
+(E{|r|}/nu and max T/J per test) and the faulty drives' counts; the search prints the
+same table for the chosen setting.
 
 --bus-timing real|burst tunes on what the ECU samples from the bus (each drive's frames
 with that timing, senders on their own clocks from the seed, through the C sampler), as
@@ -48,10 +56,13 @@ sys.path.insert(0, str(ROOT))
 PARAMS = ROOT / "hybridiag" / "data" / "params.toml"
 CACHE = ROOT / "out" / "ds4_tune"
 CYCLES = ("ftp75", "highway")
-# the highway drive is cut to its first 2400 s for tuning: 2 cores shared by many jobs
-# make the full 5400 s drive ~1 min of simulation each; 2000 s after the onset is
-# still 5x the longest wrong single-fault diagnosis seen
-DURATION = {"ftp75": None, "highway": 2400.0}
+# Faulty drives: each built-in cycle once, whole (FTP75 1 874 s, highway 5 400 s).
+# Fault-free drives: as long as the long drives DS4 is judged on (4 x FTP75, the highway
+# twice), on more seeds than the faulty ones: the largest fault-free T grows with the
+# length of a drive and its tail shows only over many drives (docs/tuning.md "J and the
+# length of a drive"; three 2 400 s highway cuts gave a J that 2 of 10 whole fault-free
+# highway drives of the evaluation crossed).
+FREE = {"4xftp75": ("ftp75", 4), "2xhighway": ("highway", 2)}
 FAULTS = {"f_em_k": -0.03, "f_em_R": -0.03, "f_pe": -0.01}  # 6.6
 SIGNATURE = {  # Table 6.1: tests (0-based) that react to each fault
     "f_em_k": (1, 2), "f_em_R": (0, 2), "f_pe": (0, 1),
@@ -62,9 +73,10 @@ MARGIN = 2.0
 Q_GRID = (1e-10, 3e-10, 1e-9)
 TAU_GRID = (1.0, 2.0, 5.0)
 # rms timing error of the request against the sensors, s ([observers] skew_c, docs/ch6.md
-# "Through the bus"): 0 (none), Ts/sqrt(3) (a request up to one period behind), Ts, 2 Ts
+# "Through the bus"): Ts/sqrt(3) (a request up to one period behind), Ts, 2 Ts; 0 (none)
+# isolated 0 of 18 faulty tuning drives through the bus in every setting (docs/ch6.md)
 TS = 0.0125
-SKEW_GRID = (0.0, TS / math.sqrt(3.0), TS, 2 * TS)
+SKEW_GRID = (TS / math.sqrt(3.0), TS, 2 * TS)
 # samples a single fault must be diagnosed alone to become a DTC: diagnosis.ds4.debounce (30 s)
 DEBOUNCE = 2400
 COLS = ["t", "T_em_req", "w_em_sens", "U_b_sens_a", "T_em_sens", "I_b_sens"]
@@ -77,16 +89,27 @@ def parse_seeds(text: str) -> list[int]:
     return [int(x) for x in text.split(",")]
 
 
+def repeated(name: str, times: int) -> pd.DataFrame:
+    """The cycle ``name`` driven ``times`` times back to back, 1 s apart at each joint
+    (bench/bench_long_drives.py's drives)."""
+    from hybridiag.sim import load_cycle
+
+    c = load_cycle(name)
+    period = float(c["time_s"].iloc[-1] - c["time_s"].iloc[0]) + 1.0
+    parts = [c.assign(time_s=c["time_s"] - c["time_s"].iloc[0] + i * period) for i in range(times)]
+    return pd.concat(parts, ignore_index=True)
+
+
 def _sim(job):
-    cycle, seed, fault, bus = job
-    dur = DURATION[cycle]
+    drive, seed, fault, bus, cache = job
     via = "" if bus is None else f"_bus{bus}"
-    path = CACHE / f"{cycle}{'' if dur is None else f'_{dur:g}s'}_{seed}_{fault or 'none'}{via}.parquet"
+    path = Path(cache) / f"{drive}_{seed}_{fault or 'none'}{via}.parquet"
     if not path.exists():
         from hybridiag.sim.simulate import simulate
 
+        cycle = repeated(*FREE[drive]) if drive in FREE else drive
         faults = [f"{fault}={FAULTS[fault]}@{T0}"] if fault else []
-        d = simulate(cycle, faults=faults, seed=seed, machine="map", duration=dur)
+        d = simulate(cycle, faults=faults, seed=seed, machine="map")
         if bus is not None:  # as the ECU samples it: frames with this timing, the C sampler
             from hybridiag.nodes.plant import sample_drive
 
@@ -120,13 +143,13 @@ def first_dtc(alarms: np.ndarray):
                 cand[:, f_i] &= ~alarms[:, j]  # an alarmed test outside f's signature rules f out
     cand &= alarms.any(axis=1)[:, None]
     alone = cand.sum(axis=1) == 1
-    who = np.argmax(cand, axis=1)
-    run = 0
-    for i in range(len(alarms)):
-        same = i > 0 and alone[i - 1] and who[i] == who[i - 1]
-        run = run + 1 if alone[i] and same else (1 if alone[i] else 0)
-        if run >= DEBOUNCE:
-            return names[who[i]]
+    who = np.where(alone, np.argmax(cand, axis=1), -1)  # the single fault named, or -1
+    # runs of one value of who: the first run of a fault DEBOUNCE samples long confirms it
+    starts = np.flatnonzero(np.r_[True, who[1:] != who[:-1]])
+    lengths = np.diff(np.r_[starts, len(who)])
+    for st, n in zip(starts, lengths):
+        if who[st] >= 0 and n >= DEBOUNCE:
+            return names[who[st]]
     return None
 
 
@@ -144,22 +167,34 @@ def calib(Q: tuple, tau_r: float, base_lib, skew_c: float | None = None):
     return c
 
 
-def evaluate(drives: dict, Q: tuple, tau_r: float, quantile: float, skew_c: float | None = None):
+_RUNS: dict = {}  # (Q, tau_r, skew_c) -> observer residuals and estimates of every drive
+
+
+def evaluate(drives: dict, Q: tuple, tau_r: float, quantile: float | None, skew_c: float | None = None,
+             nu: np.ndarray | None = None, J: np.ndarray | None = None):
+    """One setting over every tuning drive; nu and J from the fault-free drives unless
+    given (in units of the estimate: the C residual is 100 x these)."""
     from hybridiag.observers import run_observers
 
     c = calib(Q, tau_r, None, skew_c)
-    res = {key: run_observers(df, calib=c) for key, df in drives.items()}
-    act = {key: active(df, c) for key, df in drives.items()}
-    ff = [(r, act[k]) for k, (r, x) in res.items() if k[2] is None]
-    allff = np.concatenate([r[a] for r, a in ff])
-    nu = np.quantile(np.abs(allff), quantile, axis=0)
+    key = (tuple(Q), tau_r, skew_c)
+    if key not in _RUNS:
+        _RUNS.clear()  # one setting's residuals at a time: the long drives are large
+        _RUNS[key] = ({k: run_observers(df, calib=c) for k, df in drives.items()},
+                      {k: active(df, c) for k, df in drives.items()})
+    res, act = _RUNS[key]
+    ff = [(k, r, act[k]) for k, (r, x) in res.items() if k[2] is None]
+    if nu is None:
+        allff = np.concatenate([r[a] for _, r, a in ff])
+        nu = np.quantile(np.abs(allff), quantile, axis=0)
     # 4.1.2: E{s} = E{|r|} - nu < 0, as a mean per fault-free tuning drive
-    mean_abs = np.max([np.abs(r[a]).mean(axis=0) for r, a in ff], axis=0)
-    Tmax = np.zeros(3)
-    for r, a in ff:
-        for j in range(3):
-            Tmax[j] = max(Tmax[j], _cusum_1(np.where(a, np.abs(r[:, j]) - nu[j], 0.0)).max())
-    J = MARGIN * np.maximum(Tmax, nu * 80.0)  # at least 1 s worth of nu
+    means = {k[:2]: np.abs(r[a]).mean(axis=0) for k, r, a in ff}
+    mean_abs = np.max(list(means.values()), axis=0)
+    tmax = {k[:2]: np.array([_cusum_1(np.where(a, np.abs(r[:, j]) - nu[j], 0.0)).max() for j in range(3)])
+            for k, r, a in ff}
+    Tmax = np.max(list(tmax.values()), axis=0)
+    if J is None:
+        J = MARGIN * np.maximum(Tmax, nu * 80.0)  # at least 1 s worth of nu
     missed = wrong = wrong_dtc = false_dtc = 0
     det, est_err = [], []
     for key, (r, x) in res.items():
@@ -187,15 +222,17 @@ def evaluate(drives: dict, Q: tuple, tau_r: float, quantile: float, skew_c: floa
         est_err.append(abs(x[-1, jf] - FAULTS[f]) / abs(FAULTS[f]))
     return {"Q": Q, "tau_r": tau_r, "q": quantile, "skew_c": float(c.skew_c) * TS, "nu": nu, "J": J,
             "mean_abs_r_free": mean_abs, "mean_rule": bool(np.all(nu > mean_abs)), "Tmax_free": Tmax,
+            "per_drive": {k: (means[k], tmax[k]) for k in means},
             "missed": missed, "wrong": wrong, "wrong_dtc": wrong_dtc, "false_dtc": false_dtc,
             "det_mean": float(np.mean(det)) if det else math.inf,
-            "est_err_max": float(np.max(est_err))}
+            "est_err_max": float(np.max(est_err)) if est_err else 0.0}
 
 
-def write(best: dict, seeds: list[int], bus: str | None = None) -> None:
+def write(best: dict, seeds: list[int], free_seeds: list[int], bus: str | None = None) -> None:
     text = PARAMS.read_text()
     via = f", through the bus with {bus} timing" if bus else ""
-    tag = f"tuned by tools/tune_ds4.py (4.1.2 procedure, seeds {seeds[0]}-{seeds[-1]}, both cycles{via})"
+    tag = (f"tuned by tools/tune_ds4.py (4.1.2 procedure, fault-free 4xFTP75 + 2xhighway seeds "
+           f"{free_seeds[0]}-{free_seeds[-1]}, faulty FTP75 + highway seeds {seeds[0]}-{seeds[-1]}{via})")
 
     def sub(key, value, unit, origin, section="[observers]"):
         nonlocal text
@@ -216,32 +253,62 @@ def write(best: dict, seeds: list[int], bus: str | None = None) -> None:
     for j in range(3):
         # the C residual is 100 x the change of the estimate (% of the parameter)
         sub(f"t{j + 1}", f"nu = {100 * best['nu'][j]:.4g}, J = {100 * best['J'][j]:.4g}", "%",
-            f"{tag}: nu = q{best['q']} of fault-free lagged |r|, J = {MARGIN:g} x max fault-free T; "
-            "r in % of the parameter", section="[diagnosis.ds4]")
+            f"{tag}: nu = q{best['q']} of fault-free lagged |r| (E|r| < nu on every fault-free "
+            f"drive), J = {MARGIN:g} x max fault-free T; r in % of the parameter", section="[diagnosis.ds4]")
     PARAMS.write_text(text)
     subprocess.run([sys.executable, str(ROOT / "tools" / "gen_ds4_calib.py")], check=True)
     subprocess.run([sys.executable, str(ROOT / "tools" / "gen_calib.py")], check=True)
 
 
+def drive_table(e: dict) -> str:
+    """4.1.2's two fault-free checks per tuning drive at one setting: E{|r|}/nu (the mean
+    rule, below 1) and the largest T / J (below 1, 1/MARGIN at the drive that set J)."""
+    lines = ["| drive | seed | E{|r|}/nu T1, T2, T3 | max T/J T1, T2, T3 |", "|---|---|---|---|"]
+    for (drive, seed), (m, t) in sorted(e["per_drive"].items()):
+        lines.append(f"| {drive} | {seed} | {', '.join(f'{x:.2f}' for x in m / e['nu'])} | "
+                     f"{', '.join(f'{x:.2f}' for x in t / e['J'])} |")
+    return "\n".join(lines)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", default="100-102")
+    ap.add_argument("--seeds", default="100-102", help="seeds of the faulty drives")
+    ap.add_argument("--free-seeds", default="100-109",
+                    help="seeds of the fault-free drives (4 x FTP75 and the highway twice)")
+    ap.add_argument("--cache", default=str(CACHE), help="directory of the simulated drives")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--write", action="store_true")
+    ap.add_argument("--simulate-only", action="store_true", help="fill the cache and stop")
+    ap.add_argument("--shipped", action="store_true",
+                    help="no search: the per-drive checks of the shipped calibration")
     ap.add_argument("--bus-timing", choices=("real", "burst", "none"), default="none",
                     help="tune on the drives as the ECU samples them from the CAN bus with this "
                          "timing (nodes.plant.sample_drive: frames + the C sampler); none: the "
                          "plant's samples (default)")
     a = ap.parse_args(argv)
     bus = None if a.bus_timing == "none" else a.bus_timing
-    seeds = parse_seeds(a.seeds)
-    if min(seeds) < 100:
-        raise SystemExit("tune_ds4: tuning seeds start at 100 (0-9 are evaluation seeds)")
-    CACHE.mkdir(parents=True, exist_ok=True)
-    jobs = [(c, s, f, bus) for c in CYCLES for s in seeds for f in (None, *FAULTS)]
+    seeds, free_seeds = parse_seeds(a.seeds), parse_seeds(a.free_seeds)
+    if min(seeds + free_seeds) < 100 or max(seeds + free_seeds) > 199:
+        raise SystemExit("tune_ds4: DS4's tuning seeds are 100-199 (0-9 and 600+ are evaluation seeds)")
+    Path(a.cache).mkdir(parents=True, exist_ok=True)
+    jobs = [(d, s, None, bus, a.cache) for d in FREE for s in free_seeds]
+    jobs += [(c, s, f, bus, a.cache) for c in CYCLES for s in seeds for f in FAULTS]
     with ProcessPoolExecutor(a.jobs) as ex:
         paths = dict(ex.map(_sim, jobs))
+    if a.simulate_only:
+        return 0
     drives = {k: pd.read_parquet(p) for k, p in paths.items()}
+    if a.shipped:
+        from hybridiag.params import load
+
+        d4, obs = load()["diagnosis"]["ds4"], load()["observers"]
+        e = evaluate(drives, tuple(obs["Q"]), obs["tau_r"], None, obs["skew_c"],
+                     nu=np.array([d4[f"t{j + 1}"]["nu"] for j in range(3)]) / 100.0,
+                     J=np.array([d4[f"t{j + 1}"]["J"] for j in range(3)]) / 100.0)
+        print(drive_table(e))
+        print(f"faulty drives: missed {e['missed']} wrong {e['wrong']} wrong DTC {e['wrong_dtc']} "
+              f"(another fault {e['false_dtc']}) det {e['det_mean']:.1f} s")
+        return 0
     rows = []
     for sk, Q, tau, q in itertools.product(SKEW_GRID, Q_GRID, TAU_GRID, QUANTILES):
         e = evaluate(drives, (Q, Q, Q), tau, q, sk)
@@ -259,8 +326,9 @@ def main(argv=None) -> int:
     print(f"best: skew_c {1e3 * best['skew_c']:.2f} ms Q {best['Q'][0]:.0e} tau_r {best['tau_r']} "
           f"q {best['q']} nu {best['nu']} J {best['J']} "
           f"max fault-free T {best['Tmax_free']} max fault-free mean |r| {best['mean_abs_r_free']}")
+    print(drive_table(best))
     if a.write:
-        write(best, seeds, bus)
+        write(best, seeds, free_seeds, bus)
     return 0
 
 
