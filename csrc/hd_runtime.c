@@ -459,12 +459,12 @@ static void step_all(hd_state *const st[], int32_t n, const hd_input *in, hd_out
     }
 }
 
-/* After a run of step_all(..., false): every state's front end is st[0]'s, as if each
- * had computed its own. */
-static void share_front(hd_state *const st[], int32_t n)
+/* After a run of n_steps > 0 step_all(..., false): every state's front end is st[0]'s,
+ * as if each had computed its own (no step: the states are as they were). */
+static void share_front(hd_state *const st[], int32_t n, int32_t n_steps)
 {
     int32_t i;
-    for (i = 1; i < n; i++) {
+    for (i = 1; n_steps > 0 && i < n; i++) {
         st[i]->front = st[0]->front;
     }
 }
@@ -503,7 +503,7 @@ int32_t hd_run_all(hd_state *const st[], int32_t n_sys, const hd_input *in, hd_o
         for (k = 0; k < n; k++) {
             step_all(st, n_sys, &in[k], out, k, false);
         }
-        share_front(st, n_sys);
+        share_front(st, n_sys, n);
         rc = n;
     }
     return rc;
@@ -565,7 +565,7 @@ int32_t hd_run_all_columns(hd_state *const st[], int32_t n_sys, const hd_input *
                 put_word(words, &pw, nn, v->size_ok);
             }
         }
-        share_front(st, n_sys);
+        share_front(st, n_sys, n);
         rc = n;
     }
     return rc;

@@ -136,7 +136,8 @@ int32_t hd_step_all(hd_state *const st[], int32_t n, const hd_input *in, hd_outp
 /* n samples of several systems at once: hd_step_all at each in[k], the verdict of
  * st[i] at in[k] going to out[i][k] (out[i] holds n records). Returns n (>= 0), or
  * HD_ERR_ARG (nothing is stepped) as hd_step_all, and for n < 0. Work is n times one
- * hd_step_all. */
+ * hd_step_all, less the copies of the front end: st[0]'s goes to the other states once,
+ * after the last sample (the states end as hd_step_all leaves them). */
 int32_t hd_run_all(hd_state *const st[], int32_t n_sys, const hd_input *in, hd_output *const out[], int32_t n);
 
 /* hd_run_all with the verdicts written as columns, each quantity one row of n values
