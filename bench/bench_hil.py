@@ -34,6 +34,12 @@ verdict sent) overlaps a wake-up of the floor on the ECU's CPU more than 1 ms la
 a missed period whose window (frames due -> verdict sent) overlaps one on any CPU of the
 HIL, is counted as the machine's: the kernel kept even that thread off its CPU then.
 The load average is printed before and after: the cores are shared.
+
+The probe (bench/hil_probe.py, default on; ``--no-probe``) samples every 2 ms per-CPU
+steal, /proc/pressure/cpu and the ECU's and the plant's threads' run delay and
+context switches, and gives each missed period and late verdict one cause: ``steal``
+(the hypervisor), ``machine`` (the floor held without a steal tick), ``run delay`` (the
+thread waited for its CPU: other processes) or ``node`` (none of these): the table.
 """
 
 from __future__ import annotations
@@ -48,6 +54,7 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import bench_sched_floor as floor_mod  # noqa: E402 - bench/ is no package
+import hil_probe  # noqa: E402
 
 
 def _pct(x: np.ndarray, qs=(50, 99, 99.9)) -> str:
@@ -83,6 +90,9 @@ def main(argv=None) -> int:
                          "off: also disable the collector for the run")
     ap.add_argument("--no-floor", action="store_true", help="do not run the scheduling floor beside")
     ap.add_argument("--floor-priority", type=int, default=90)
+    ap.add_argument("--no-probe", action="store_true",
+                    help="do not sample steal, CPU pressure and the threads' run delay (bench/hil_probe.c)")
+    ap.add_argument("--probe-period-ms", type=float, default=hil_probe.PERIOD_S * 1e3)
     ap.add_argument("--fast-duration", type=float, default=600.0,
                     help="also run this many seconds as fast as possible (0 = skip)")
     a = ap.parse_args(argv)
@@ -99,6 +109,11 @@ def main(argv=None) -> int:
     floor = None
     if not a.no_floor:  # from before the simulation to after the run; cut to the run below
         floor = floor_mod.Floor(a.duration / (a.realtime or 1.0) + 600.0, hil_cpus, a.floor_priority)
+    probe = None
+    if not a.no_probe:  # this process's threads and the forked plant's, not the floor's
+        skip = [p.pid for p, _ in floor._procs.values()] + [floor._sampler.pid] if floor else []
+        probe = hil_probe.Probe(a.duration / (a.realtime or 1.0) + 600.0, [os.getpid()], skip,
+                                period_s=a.probe_period_ms * 1e-3)
     if a.gc == "off":
         gc.disable()
     r = run_hil(a.cycle, a.system, faults=["f_em_R=-0.5@30"], duration=a.duration, realtime=a.realtime,
@@ -106,6 +121,7 @@ def main(argv=None) -> int:
                 plant_cpus=_cpus(a.plant_cpu) or None, lock_memory=a.mlock)
     gc.enable()
     fl = floor.stop() if floor is not None else None
+    pr = probe.stop() if probe is not None else None
     load1 = _load()
     period_s = TS / (a.realtime or 1.0)
     period_ms = period_s * 1e3
@@ -160,6 +176,9 @@ def main(argv=None) -> int:
               f"(floor on the ECU's cpu {','.join(map(str, ecu_cpus))})")
         for line in w.lines():
             print("  " + line)
+    if pr is not None and n:
+        _attribution(pr, fl, r, due, send, verdict, is_missed, is_late, period_s, hil_cpus, ecu_cpus,
+                     a.processes)
     if len(tr) and n:
         m = len(bus)
         worst = np.argsort(lat[:m])[-5:][::-1]
@@ -188,6 +207,48 @@ def main(argv=None) -> int:
               f"in {f.wall_s:.1f} s wall (incl. simulation): {k / f.wall_s:.0f} samples/s, "
               f"{a.fast_duration / f.wall_s:.0f}x real time, {f.loss_text} ({time.monotonic() - t0:.0f} s)")
     return 0
+
+
+def _attribution(pr, fl, r, due, send, verdict, is_missed, is_late, period_s, hil_cpus, ecu_cpus,
+                 processes) -> None:
+    """The probe's table: each missed period and late verdict given one cause."""
+    w = fl.window(float(due[0]), float(verdict[-1])) if fl is not None else None
+    tids = [t for t in (r.ecu_tid, r.plant_tid) if t]
+    miss_win = np.stack([due, verdict], axis=1)[is_missed]
+    late_win = np.stack([send, verdict], axis=1)[is_late]
+    miss = hil_probe.attribute(miss_win, period_s, pr, hil_cpus, tids, w, r.ecu_tid)
+    late = hil_probe.attribute(late_win, period_s, pr, ecu_cpus, [r.ecu_tid], w, r.ecu_tid)
+    # the control: every period that was on time, its window (due -> due + Ts) put to the
+    # same test; what the evidence's rate is when nothing was missed
+    ok_win = np.stack([due, due + period_s], axis=1)[~is_missed]
+    ok = hil_probe.attribute(ok_win, period_s, pr, hil_cpus, tids, w, r.ecu_tid)
+    c = miss.counts()
+    print(f"  attribution of the {len(miss_win)} missed periods: " +
+          ", ".join(f"{name} {k}" for name, k in zip(hil_probe.CAUSES, c)) +
+          f"; of the {len(late_win)} late verdicts: " +
+          ", ".join(f"{name} {k}" for name, k in zip(hil_probe.CAUSES, late.counts())))
+    print(f"  control, the {len(ok_win)} periods on time (due -> due + 12.5 ms): " +
+          ", ".join(f"{name} {100 * k / max(len(ok_win), 1):.2f} %"
+                    for name, k in zip(hil_probe.CAUSES, ok.counts())))
+    rows = [("missed periods", miss), ("late verdicts", late), ("on time", ok)]
+    for line in hil_probe.table(rows, pr.user_hz):
+        print("    " + line)
+    t0, t1 = float(due[0]), float(verdict[-1])
+    ticks = pr.steal_ticks(np.array([t0]), np.array([t1]))[0] * 1e3 / pr.user_hz
+    whole = np.array([[t0, t1]])
+    for name, tid in (("ECU", r.ecu_tid), ("plant", r.plant_tid)):
+        if tid:
+            rd, cpu, vo, iv = (pr.delta(tid, whole[:, 0], whole[:, 1], col)[0] for col in (2, 1, 4, 5))
+            rd, cpu = rd / 1e6, cpu / 1e6
+            print(f"  {name} thread over the run: CPU {cpu:.0f} ms, run delay {rd:.1f} ms, "
+                  f"context switches {vo:.0f} voluntary / {iv:.0f} involuntary")
+    psi = pr.psi_ms(np.array([t0]), np.array([t1]))[0]
+    gaps = pr.gaps_ms()
+    print("  steal over the run: " + ", ".join(f"cpu{c} {ticks[c]:.0f} ms" for c in range(len(ticks))) +
+          (f"; CPU pressure (some) {psi:.0f} ms" if np.isfinite(psi) and psi >= 0 else "") +
+          f"; probe every {pr.period_s * 1e3:g} ms: {pr.samples} samples, its CPU "
+          f"{1e6 * pr.cpu_s / max(pr.samples, 1):.0f} us per sample, late > 1 ms "
+          f"{int(np.count_nonzero(gaps > 1.0))} times (worst {gaps.max() if len(gaps) else 0:.1f} ms)")
 
 
 if __name__ == "__main__":

@@ -185,6 +185,7 @@ class EcuRunner:
         # samples completed, frames) on the monotonic clock
         self.trace: list[tuple[float, float, float, int, int]] | None = None
         self.error: BaseException | None = None
+        self.native_id = 0  # the kernel's id of the loop's thread (set when it runs)
         self.ready = threading.Event()  # set when the loop listens
         self._virtual = carries_bus_time(bus)  # virtual or loopback: frames keep bus time
         self.io = frame_io(bus)
@@ -231,6 +232,7 @@ class EcuRunner:
     def run(self) -> None:
         from .rt import normal_thread, quiet_gc, realtime_thread
 
+        self.native_id = threading.get_native_id()
         try:
             self._open_stores()
             rt = realtime_thread(self.rt_priority)

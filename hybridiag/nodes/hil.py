@@ -53,6 +53,8 @@ class HilResult:
     process_cpu_s: float = math.nan  # CPU of this process (ECU, and the plant when a thread) in the run
     plant_cpu_s: float = math.nan    # plant_process: CPU of the plant's process in the run
     ecu_loop_cpu_s: float = math.nan  # CPU of the ECU thread's whole loop (EcuRunner.loop_cpu_s)
+    ecu_tid: int = 0              # the kernel's thread ids of the ECU's loop and the plant's
+    plant_tid: int = 0            # sending (/proc/<pid>/task/<tid>: a bench's probe reads them)
 
     @property
     def nothing_lost(self) -> bool:
@@ -145,10 +147,12 @@ def run_hil(cycle: str = "ftp75", system: str = "ds1", faults=(), seed: int = 0,
     due_times: list[float] = []
     cpu0 = None
     plant_cpu = math.nan
+    plant_tid = threading.get_native_id()  # the plant sends from this thread, or from a child
     try:
         runner.ready.wait(30.0)
         cpu0 = time.process_time()
         if plant_process:
+            plant_tid = child.pid
             plant_stats, send_times, due_times, plant_cpu = child.run()
             plant_sent = plant_stats.sent_per_message
         elif interface == "virtual":
@@ -187,7 +191,8 @@ def run_hil(cycle: str = "ftp75", system: str = "ds1", faults=(), seed: int = 0,
                      dict(plant_sent or {}), dict(st.lost), st.as_dict(), time.monotonic() - wall0,
                      runner.latencies, send_times, runner.verdict_wall,
                      plant_stats.deadline_misses if plant_stats else 0, runner.cpu_s, node.stats,
-                     runner.trace, due_times, process_cpu, plant_cpu, runner.loop_cpu_s)
+                     runner.trace, due_times, process_cpu, plant_cpu, runner.loop_cpu_s,
+                     runner.native_id, plant_tid)
 
 
 class _ForkedPlant:

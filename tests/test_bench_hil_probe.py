@@ -1,0 +1,78 @@
+"""bench/hil_probe.py: the probe builds, samples this process's threads and stops early;
+each window gets the first cause that holds (steal, machine, run delay, node)."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
+import bench_sched_floor as bsf  # noqa: E402
+import hil_probe as hp  # noqa: E402
+
+
+def _probe(t, steal, threads):
+    return hp.ProbeResult(0.002, 100, np.asarray(t, float), np.asarray(steal, np.int64),
+                          np.zeros(len(t)), {k: np.asarray(v, float) for k, v in threads.items()})
+
+
+def test_each_window_gets_the_first_cause_that_holds():
+    t = np.arange(0.0, 1.0, 0.002)
+    steal = np.zeros((len(t), 2), np.int64)
+    steal[t >= 0.105, 1] = 1  # one tick booked on cpu1 just after window 0
+    ecu, plant = 11, 12
+    # ECU: 5 ms of run delay inside window 2, 3 ms of CPU inside window 3
+    threads = {
+        ecu: [[0.0, 0, 0, 0, 0, 0], [0.41, 0, 5e6, 1, 1, 1], [0.61, 3e6, 5e6, 2, 2, 1]],
+        plant: [[0.0, 0, 0, 0, 0, 0]],
+    }
+    pr = _probe(t, steal, threads)
+    floor = bsf.FloorResult(0.0125, {0: np.array([0.2, 0.3])}, {0: np.array([0.2 + 0.004, 0.3001])},
+                            np.zeros(0), {})
+    win = np.array([[0.08, 0.1], [0.19, 0.21], [0.4, 0.42], [0.6, 0.62], [0.8, 0.82]])
+    at = hp.attribute(win, 0.0125, pr, [0, 1], [ecu, plant], floor, ecu)
+    assert [hp.CAUSES[c] for c in at.cause] == ["steal", "machine", "run delay", "node", "node"]
+    assert at.steal_ms[0] == 10.0 and at.floor_ms[1] == pytest.approx(4.0)
+    assert at.run_delay_ms[2] == pytest.approx(5.0) and at.nivcsw[2] == 1
+    assert at.node_cpu_ms[3] == pytest.approx(3.0) and at.node_cpu_ms[4] == 0
+    assert at.excess_ms == pytest.approx(np.full(5, 20.0 - 12.5))
+    # steal on a CPU the HIL does not use is not the HIL's
+    assert hp.CAUSES[hp.attribute(win[:1], 0.0125, pr, [0], [ecu], None, ecu).cause[0]] == "node"
+    lines = hp.table([("missed periods", at)])
+    assert lines[1].split()[:2] == ["steal", "missed"] and "1" in lines[1].split()
+
+
+@pytest.mark.skipif(not (shutil.which("cc") or shutil.which("gcc")), reason="no C compiler")
+@pytest.mark.skipif(not os.path.exists("/proc/self/task"), reason="no /proc")
+def test_probe_samples_this_process_threads():
+    stop = threading.Event()
+    tid = []
+
+    def spin():
+        tid.append(threading.get_native_id())
+        while not stop.is_set():
+            sum(range(1000))
+            time.sleep(0.001)
+
+    th = threading.Thread(target=spin)
+    th.start()
+    try:
+        p = hp.Probe(60.0, [os.getpid()], priority=0, period_s=0.005)
+        time.sleep(0.4)
+        r = p.stop()
+    finally:
+        stop.set()
+        th.join()
+    assert not p.errors, p.errors
+    assert 20 <= len(r.t) < 200 and (np.diff(r.t) > 0).all()
+    assert r.steal.shape[1] == os.cpu_count()
+    rec = r.threads[tid[0]]
+    assert len(rec) >= 5 and (np.diff(rec[:, 1]) >= 0).all()  # its CPU time only grows
+    assert r.at(tid[0], np.array([r.t[-1]]), 1)[0] > r.at(tid[0], np.array([r.t[0]]), 1)[0]
