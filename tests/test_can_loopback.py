@@ -141,6 +141,8 @@ def test_paced_hil_with_a_plant_process_keeps_its_schedule_and_reports_cpu():
     assert np.allclose(np.diff(due), 0.0125, atol=1e-6)  # the absolute schedule
     assert (np.array(r.send_times) >= due).all()
     assert r.plant_cpu_s > 0 and r.process_cpu_s > 0 and r.ecu_loop_cpu_s >= r.ecu_cpu_s > 0
+    # the threads a bench's probe reads: the ECU's loop here, the plant the forked child
+    assert r.ecu_tid not in (0, os.getpid()) and r.plant_tid not in (0, os.getpid(), r.ecu_tid)
 
 
 def test_plant_process_refuses_a_real_interface():
