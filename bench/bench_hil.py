@@ -5,6 +5,7 @@ sample, and, beside it, the scheduling floor of the machine over the same minute
     python bench/bench_hil.py [--duration 60] [--system ds1] [--rt-priority 50]
                               [--affinity 1] [--processes] [--plant-cpu 0] [--mlock]
                               [--gc freeze|off] [--no-floor] [--fast-duration 600]
+                              [--no-probe] [--inject-node-stall MS@EVERY]
 
 The plant is due to send sample k at ``start + k*Ts`` on the monotonic clock (an
 absolute schedule, clock_nanosleep TIMER_ABSTIME; synchronous bursts, so one row is
@@ -93,6 +94,9 @@ def main(argv=None) -> int:
     ap.add_argument("--no-probe", action="store_true",
                     help="do not sample steal, CPU pressure and the threads' run delay (bench/hil_probe.c)")
     ap.add_argument("--probe-period-ms", type=float, default=hil_probe.PERIOD_S * 1e3)
+    ap.add_argument("--inject-node-stall", default=None, metavar="MS@EVERY",
+                    help="the instrument's own check: the ECU burns MS ms of its thread's CPU "
+                         "after every EVERY-th batch, so the attribution must name the node")
     ap.add_argument("--fast-duration", type=float, default=600.0,
                     help="also run this many seconds as fast as possible (0 = skip)")
     a = ap.parse_args(argv)
@@ -114,6 +118,8 @@ def main(argv=None) -> int:
         skip = [p.pid for p, _ in floor._procs.values()] + [floor._sampler.pid] if floor else []
         probe = hil_probe.Probe(a.duration / (a.realtime or 1.0) + 600.0, [os.getpid()], skip,
                                 period_s=a.probe_period_ms * 1e-3)
+    if a.inject_node_stall:
+        _inject_node_stall(a.inject_node_stall)
     if a.gc == "off":
         gc.disable()
     r = run_hil(a.cycle, a.system, faults=["f_em_R=-0.5@30"], duration=a.duration, realtime=a.realtime,
@@ -207,6 +213,27 @@ def main(argv=None) -> int:
               f"in {f.wall_s:.1f} s wall (incl. simulation): {k / f.wall_s:.0f} samples/s, "
               f"{a.fast_duration / f.wall_s:.0f}x real time, {f.loss_text} ({time.monotonic() - t0:.0f} s)")
     return 0
+
+
+def _inject_node_stall(spec: str) -> None:
+    """Make the node slow on purpose (CPU, not sleep: steal does not shorten it)."""
+    from hybridiag.nodes.ecu import EcuNode
+
+    ms, every = spec.split("@")
+    burn, every = float(ms) * 1e-3, int(every)
+    handle = EcuNode.handle
+    count = [0]
+
+    def slow(self, frames, now=float("nan")):
+        out = handle(self, frames, now)
+        count[0] += 1
+        if count[0] % every == 0:
+            t0 = time.thread_time()
+            while time.thread_time() - t0 < burn:
+                pass
+        return out
+
+    EcuNode.handle = slow
 
 
 def _attribution(pr, fl, r, due, send, verdict, is_missed, is_late, period_s, hil_cpus, ecu_cpus,
