@@ -40,7 +40,10 @@ The probe (bench/hil_probe.py, default on; ``--no-probe``) samples every 2 ms pe
 steal, /proc/pressure/cpu and the ECU's and the plant's threads' run delay and
 context switches, and gives each missed period and late verdict one cause: ``steal``
 (the hypervisor), ``machine`` (the floor held without a steal tick), ``run delay`` (the
-thread waited for its CPU: other processes) or ``node`` (none of these): the table.
+threads waited for their CPU longer than they ran: other processes) or ``node`` (none of
+these: the HIL's own time): the table, with the same test on every on-time period as
+its control. ``--inject-node-stall 15@800`` checks the instrument: a node that burns
+15 ms every 800th batch must come out as ``node``.
 """
 
 from __future__ import annotations
@@ -243,12 +246,12 @@ def _attribution(pr, fl, r, due, send, verdict, is_missed, is_late, period_s, hi
     tids = [t for t in (r.ecu_tid, r.plant_tid) if t]
     miss_win = np.stack([due, verdict], axis=1)[is_missed]
     late_win = np.stack([send, verdict], axis=1)[is_late]
-    miss = hil_probe.attribute(miss_win, period_s, pr, hil_cpus, tids, w, r.ecu_tid)
-    late = hil_probe.attribute(late_win, period_s, pr, ecu_cpus, [r.ecu_tid], w, r.ecu_tid)
+    miss = hil_probe.attribute(miss_win, period_s, pr, hil_cpus, tids, w)
+    late = hil_probe.attribute(late_win, period_s, pr, ecu_cpus, [r.ecu_tid], w)
     # the control: every period that was on time, its window (due -> due + Ts) put to the
     # same test; what the evidence's rate is when nothing was missed
     ok_win = np.stack([due, due + period_s], axis=1)[~is_missed]
-    ok = hil_probe.attribute(ok_win, period_s, pr, hil_cpus, tids, w, r.ecu_tid)
+    ok = hil_probe.attribute(ok_win, period_s, pr, hil_cpus, tids, w)
     c = miss.counts()
     print(f"  attribution of the {len(miss_win)} missed periods: " +
           ", ".join(f"{name} {k}" for name, k in zip(hil_probe.CAUSES, c)) +

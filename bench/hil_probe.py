@@ -19,9 +19,11 @@ verdict: frames sent -> verdict sent) beside these counters and the floor
    nothing) on a CPU of the HIL woke more than 1 ms late in the window: nothing in the
    guest above it may run but interrupts and non-preemptible kernel code (the kernel is
    ``preempt=none``), or steal below a tick;
-3. ``run delay``: the ECU's or the plant's thread waited more than ``RUN_DELAY_MS`` for a
-   CPU in the window (other processes, or the guest kernel before it could switch);
-4. ``node``: none of these: the node's own time (its CPU in the window is reported).
+3. ``run delay``: the ECU's and the plant's threads waited more than ``RUN_DELAY_MS`` for
+   a CPU in the window, and longer than they ran in it (other processes, or the guest
+   kernel before it could switch; a thread waiting for the HIL's other thread on its CPU
+   while that one computes is the HIL's: the next cause);
+4. ``node``: none of these: the HIL's own time (its threads' CPU in the window is reported).
 
 Each cause's count goes with the other evidence seen in the same windows (steal ms, run
 delay, involuntary switches, the node's CPU, CPU pressure), as a table.
@@ -153,7 +155,7 @@ class Attribution:
     floor_ms: np.ndarray     # per window: the floor's worst lateness on the HIL's CPUs
     run_delay_ms: np.ndarray  # per window: the ECU's + the plant's run delay
     nivcsw: np.ndarray       # per window: their involuntary context switches
-    node_cpu_ms: np.ndarray  # per window: the ECU thread's CPU
+    node_cpu_ms: np.ndarray  # per window: the CPU of the HIL's threads (the ECU's, the plant's)
     psi_ms: np.ndarray       # per window: /proc/pressure/cpu "some" (any task waited for a CPU)
     excess_ms: np.ndarray    # per window: how far past its deadline
     all_floors: np.ndarray   # per window: the floor on every CPU of the HIL was held > 1 ms
@@ -163,7 +165,7 @@ class Attribution:
 
 
 def attribute(win: np.ndarray, deadline_s: float, probe: ProbeResult, cpus, tids,
-              floor=None, ecu_tid: int | None = None) -> Attribution:
+              floor=None) -> Attribution:
     """``win`` (n, 2): monotonic (start, end) of each window; ``deadline_s``: how long a
     window may last (one period); ``cpus``: the HIL's CPUs; ``tids``: the HIL's
     threads (the ECU's and the plant's); ``floor``: a bench_sched_floor.FloorResult."""
@@ -176,7 +178,7 @@ def attribute(win: np.ndarray, deadline_s: float, probe: ProbeResult, cpus, tids
         steal_ms = ticks[:, cols].sum(axis=1) * 1e3 / probe.user_hz if cols else z.copy()
         rd = sum((probe.delta(t, a, b, 2) for t in tids), z.copy()) / 1e6
         iv = sum((probe.delta(t, a, b, 5) for t in tids), z.copy())
-        node = probe.delta(ecu_tid, a, b, 1) / 1e6 if ecu_tid else z.copy()
+        node = sum((probe.delta(t, a, b, 1) for t in tids), z.copy()) / 1e6
         psi = probe.psi_ms(a, b) if (probe.psi_some_us >= 0).all() else np.full(n, np.nan)
     else:
         steal_ms, rd, iv, node, psi = z.copy(), z.copy(), z.copy(), z.copy(), np.full(n, np.nan)
@@ -201,7 +203,7 @@ def attribute(win: np.ndarray, deadline_s: float, probe: ProbeResult, cpus, tids
             every = np.minimum(every, this)
         every[~np.isfinite(every)] = 0.0
     cause = np.full(n, 3)
-    cause[rd > RUN_DELAY_MS] = 2
+    cause[(rd > RUN_DELAY_MS) & (rd > node)] = 2
     cause[fl > STALL_MS] = 1
     cause[steal_ms > 0] = 0
     excess = (b - a - deadline_s) * 1e3
@@ -212,7 +214,7 @@ def table(rows: list[tuple[str, Attribution]], user_hz: int = 100) -> list[str]:
     """One line per cause and kind of window: count, then the evidence in those windows."""
     w = max(len(kind) for kind, _ in rows)
     out = [f"{'cause':<10} {'kind':<{w}} {'count':>6} {'all CPUs':>8}  {'steal ms':>11} "
-           f"{'floor late ms':>13} {'run delay ms':>12} {'invol sw':>8} {'node CPU ms':>11} "
+           f"{'floor late ms':>13} {'run delay ms':>12} {'invol sw':>8} {'HIL CPU ms':>11} "
            f"{'past dl ms':>10} {'psi ms':>10}"]
 
     def med_max(x):

@@ -28,23 +28,26 @@ def test_each_window_gets_the_first_cause_that_holds():
     steal = np.zeros((len(t), 2), np.int64)
     steal[t >= 0.105, 1] = 1  # one tick booked on cpu1 just after window 0
     ecu, plant = 11, 12
-    # ECU: 5 ms of run delay inside window 2, 3 ms of CPU inside window 3
+    # ECU: 5 ms of run delay inside window 2, 3 ms of CPU inside window 3, 15 ms of CPU in
+    # window 5 while the plant waited 4 ms for it (the HIL's own time, not run delay)
     threads = {
-        ecu: [[0.0, 0, 0, 0, 0, 0], [0.41, 0, 5e6, 1, 1, 1], [0.61, 3e6, 5e6, 2, 2, 1]],
-        plant: [[0.0, 0, 0, 0, 0, 0]],
+        ecu: [[0.0, 0, 0, 0, 0, 0], [0.41, 0, 5e6, 1, 1, 1], [0.61, 3e6, 5e6, 2, 2, 1],
+              [0.91, 18e6, 5e6, 3, 3, 1]],
+        plant: [[0.0, 0, 0, 0, 0, 0], [0.91, 0, 4e6, 1, 1, 0]],
     }
     pr = _probe(t, steal, threads)
     floor = bsf.FloorResult(0.0125, {0: np.array([0.2, 0.3])}, {0: np.array([0.2 + 0.004, 0.3001])},
                             np.zeros(0), {})
-    win = np.array([[0.08, 0.1], [0.19, 0.21], [0.4, 0.42], [0.6, 0.62], [0.8, 0.82]])
-    at = hp.attribute(win, 0.0125, pr, [0, 1], [ecu, plant], floor, ecu)
-    assert [hp.CAUSES[c] for c in at.cause] == ["steal", "machine", "run delay", "node", "node"]
+    win = np.array([[0.08, 0.1], [0.19, 0.21], [0.4, 0.42], [0.6, 0.62], [0.8, 0.82], [0.9, 0.92]])
+    at = hp.attribute(win, 0.0125, pr, [0, 1], [ecu, plant], floor)
+    assert [hp.CAUSES[c] for c in at.cause] == ["steal", "machine", "run delay", "node", "node", "node"]
+    assert at.run_delay_ms[5] == pytest.approx(4.0) and at.node_cpu_ms[5] == pytest.approx(15.0)
     assert at.steal_ms[0] == 10.0 and at.floor_ms[1] == pytest.approx(4.0)
     assert at.run_delay_ms[2] == pytest.approx(5.0) and at.nivcsw[2] == 1
     assert at.node_cpu_ms[3] == pytest.approx(3.0) and at.node_cpu_ms[4] == 0
-    assert at.excess_ms == pytest.approx(np.full(5, 20.0 - 12.5))
+    assert at.excess_ms == pytest.approx(np.full(6, 20.0 - 12.5))
     # steal on a CPU the HIL does not use is not the HIL's
-    assert hp.CAUSES[hp.attribute(win[:1], 0.0125, pr, [0], [ecu], None, ecu).cause[0]] == "node"
+    assert hp.CAUSES[hp.attribute(win[:1], 0.0125, pr, [0], [ecu], None).cause[0]] == "node"
     lines = hp.table([("missed periods", at)])
     assert lines[1].split()[:2] == ["steal", "missed"] and "1" in lines[1].split()
 
