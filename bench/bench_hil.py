@@ -5,7 +5,8 @@ sample, and, beside it, the scheduling floor of the machine over the same minute
     python bench/bench_hil.py [--duration 60] [--system ds1] [--rt-priority 50]
                               [--affinity 1] [--processes] [--plant-cpu 0] [--mlock]
                               [--gc freeze|off] [--no-floor] [--fast-duration 600]
-                              [--no-probe] [--inject-node-stall MS@EVERY]
+                              [--no-probe] [--sched-trace] [--save NPZ]
+                              [--inject-node-stall MS@EVERY]
 
 The plant is due to send sample k at ``start + k*Ts`` on the monotonic clock (an
 absolute schedule, clock_nanosleep TIMER_ABSTIME; synchronous bursts, so one row is
@@ -43,7 +44,10 @@ context switches, and gives each missed period and late verdict one cause: ``ste
 threads waited for their CPU longer than they ran: other processes) or ``node`` (none of
 these: the HIL's own time): the table, with the same test on every on-time period as
 its control. ``--inject-node-stall 15@800`` checks the instrument: a node that burns
-15 ms every 800th batch must come out as ``node``.
+15 ms every 800th batch must come out as ``node``. ``--sched-trace`` (perf, root) names,
+per missed period, what ran on the CPU at the floor's worst stall in its window
+(bench/sched_trace.py): ``idle`` there means the guest had nothing to run, so the vCPU
+was not running at all.
 """
 
 from __future__ import annotations
@@ -59,6 +63,7 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import bench_sched_floor as floor_mod  # noqa: E402 - bench/ is no package
 import hil_probe  # noqa: E402
+import sched_trace  # noqa: E402
 
 
 def _pct(x: np.ndarray, qs=(50, 99, 99.9)) -> str:
@@ -97,6 +102,11 @@ def main(argv=None) -> int:
     ap.add_argument("--no-probe", action="store_true",
                     help="do not sample steal, CPU pressure and the threads' run delay (bench/hil_probe.c)")
     ap.add_argument("--probe-period-ms", type=float, default=hil_probe.PERIOD_S * 1e3)
+    ap.add_argument("--sched-trace", action="store_true",
+                    help="record the kernel's context switches (perf) and name what held the CPU "
+                         "at each stall of the floor in a missed period's window")
+    ap.add_argument("--save", default=None, metavar="NPZ",
+                    help="keep the run's times, the floor's and the probe's samples in NPZ")
     ap.add_argument("--inject-node-stall", default=None, metavar="MS@EVERY",
                     help="the instrument's own check: the ECU burns MS ms of its thread's CPU "
                          "after every EVERY-th batch, so the attribution must name the node")
@@ -123,6 +133,7 @@ def main(argv=None) -> int:
                                 period_s=a.probe_period_ms * 1e-3)
     if a.inject_node_stall:
         _inject_node_stall(a.inject_node_stall)
+    trace = sched_trace.SchedTrace() if a.sched_trace else None
     if a.gc == "off":
         gc.disable()
     r = run_hil(a.cycle, a.system, faults=["f_em_R=-0.5@30"], duration=a.duration, realtime=a.realtime,
@@ -131,6 +142,7 @@ def main(argv=None) -> int:
     gc.enable()
     fl = floor.stop() if floor is not None else None
     pr = probe.stop() if probe is not None else None
+    switches = trace.stop() if trace is not None else None
     load1 = _load()
     period_s = TS / (a.realtime or 1.0)
     period_ms = period_s * 1e3
@@ -185,9 +197,13 @@ def main(argv=None) -> int:
               f"(floor on the ECU's cpu {','.join(map(str, ecu_cpus))})")
         for line in w.lines():
             print("  " + line)
+    if a.save:
+        _save(a.save, r, due, send, verdict, fl, pr)
     if pr is not None and n:
         _attribution(pr, fl, r, due, send, verdict, is_missed, is_late, period_s, hil_cpus, ecu_cpus,
-                     a.processes)
+                     a.processes, switches)
+    if trace is not None and trace.error:
+        print(f"  sched trace: {trace.error}")
     if len(tr) and n:
         m = len(bus)
         worst = np.argsort(lat[:m])[-5:][::-1]
@@ -218,6 +234,19 @@ def main(argv=None) -> int:
     return 0
 
 
+def _save(path, r, due, send, verdict, fl, pr) -> None:
+    """The raw times of a run, for a look at its windows afterwards (numpy .npz)."""
+    arrays = {"due": due, "send": send, "verdict": verdict, "ecu_tid": r.ecu_tid, "plant_tid": r.plant_tid}
+    if fl is not None:
+        for c in fl.due:
+            arrays[f"floor_due_{c}"], arrays[f"floor_woke_{c}"] = fl.due[c], fl.woke[c]
+    if pr is not None:
+        arrays.update(probe_t=pr.t, probe_steal=pr.steal, probe_psi=pr.psi_some_us, user_hz=pr.user_hz)
+        for tid, rec in pr.threads.items():
+            arrays[f"thread_{tid}"] = rec
+    np.savez_compressed(path, **arrays)
+
+
 def _inject_node_stall(spec: str) -> None:
     """Make the node slow on purpose (CPU, not sleep: steal does not shorten it)."""
     from hybridiag.nodes.ecu import EcuNode
@@ -240,7 +269,7 @@ def _inject_node_stall(spec: str) -> None:
 
 
 def _attribution(pr, fl, r, due, send, verdict, is_missed, is_late, period_s, hil_cpus, ecu_cpus,
-                 processes) -> None:
+                 processes, switches=None) -> None:
     """The probe's table: each missed period and late verdict given one cause."""
     w = fl.window(float(due[0]), float(verdict[-1])) if fl is not None else None
     tids = [t for t in (r.ecu_tid, r.plant_tid) if t]
@@ -263,6 +292,14 @@ def _attribution(pr, fl, r, due, send, verdict, is_missed, is_late, period_s, hi
     rows = [("missed periods", miss), ("late verdicts", late), ("on time", ok)]
     for line in hil_probe.table(rows, pr.user_hz):
         print("    " + line)
+    if switches is not None and w is not None:
+        held = sched_trace.holders(switches, w, miss_win, hil_cpus, tids)
+        print(f"  what held the CPU at the floor's worst stall in each missed period's window "
+              f"({len(switches.t)} context switches traced):")
+        for i, name in enumerate(hil_probe.CAUSES):
+            k = np.flatnonzero(miss.cause == i)
+            if len(k):
+                print(f"    {name}: " + sched_trace.summary([held[j] for j in k]))
     t0, t1 = float(due[0]), float(verdict[-1])
     ticks = pr.steal_ticks(np.array([t0]), np.array([t1]))[0] * 1e3 / pr.user_hz
     whole = np.array([[t0, t1]])

@@ -79,3 +79,28 @@ def test_probe_samples_this_process_threads():
     rec = r.threads[tid[0]]
     assert len(rec) >= 5 and (np.diff(rec[:, 1]) >= 0).all()  # its CPU time only grows
     assert r.at(tid[0], np.array([r.t[-1]]), 1)[0] > r.at(tid[0], np.array([r.t[0]]), 1)[0]
+
+
+def test_sched_trace_names_what_held_the_floor():
+    import sched_trace as st
+
+    text = "\n".join([
+        "[001]   10.000500: prev_comm=cc1 prev_pid=77 prev_prio=120 prev_state=R ==> "
+        "next_comm=sched_floor next_pid=5 next_prio=9",
+        "[001]   10.100000: prev_comm=sched_floor prev_pid=5 prev_prio=9 prev_state=S ==> "
+        "next_comm=swapper/1 next_pid=0 next_prio=120",
+        "[001]   10.205000: prev_comm=swapper/1 prev_pid=0 prev_prio=120 prev_state=R ==> "
+        "next_comm=sched_floor next_pid=5 next_prio=9",
+        "[001]   10.306000: prev_comm=python prev_pid=42 prev_prio=49 prev_state=R ==> "
+        "next_comm=sched_floor next_pid=5 next_prio=9",
+        "garbage line",
+    ])
+    sw = st.parse(text)
+    assert len(sw.t) == 4 and sw.prev_comm[0] == "cc1" and sw.next_pid[1] == 0
+    # the floor on cpu1: due 10.0 / 10.2 / 10.3, woke 0.5 / 5 / 6 ms late; one window each
+    floor = bsf.FloorResult(0.0125, {1: np.array([10.0, 10.2, 10.3])},
+                            {1: np.array([10.0005, 10.205, 10.306])}, np.zeros(0), {})
+    win = np.array([[9.99, 10.01], [10.19, 10.21], [10.29, 10.31], [11.0, 11.1]])
+    held = st.holders(sw, floor, win, [1], hil_tids=[42])
+    assert held == ["", "idle", "HIL", ""]  # 0.5 ms is no stall; idle: the vCPU was not running
+    assert st.summary(held) == "not seen 2, idle 1, HIL 1"
