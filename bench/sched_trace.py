@@ -12,7 +12,12 @@ put it on its CPU names what ran there before it: its ``prev`` task.
 - another task: it held the CPU past the floor's due time; a user-space task is
   preempted at once by a real-time wake-up, so it was in the kernel (``preempt=none``
   lets kernel code run on to its next rescheduling point), or the hypervisor took the
-  vCPU while it ran: the trace cannot tell these apart, the task's name is given.
+  vCPU while it ran.
+
+The trace also samples every CPU once a millisecond it runs (``cpu-clock``): a stall
+with (nearly) no samples on its CPU is time the vCPU did not run at all — the
+hypervisor's, booked as steal or not — marked ``(vCPU off)``; one whose samples lie
+mostly in the kernel is guest kernel code, named by its function (``(kernel: SYM)``).
 """
 
 from __future__ import annotations
@@ -29,8 +34,10 @@ from dataclasses import dataclass
 import numpy as np
 
 FLOOR_COMM = "sched_floor"
-_LINE = re.compile(r"\[(\d+)\]\s+([\d.]+):\s+prev_comm=(.*?) prev_pid=(-?\d+) .*?==> "
-                   r"next_comm=(.*?) next_pid=(-?\d+) ")
+SAMPLE_NS = 1_000_000  # cpu-clock: one sample per ms a CPU runs (idle included)
+_LINE = re.compile(r"\[(\d+)\]\s+([\d.]+):\s+(?:sched:sched_switch:\s+)?prev_comm=(.*?) "
+                   r"prev_pid=(-?\d+) .*?==> next_comm=(.*?) next_pid=(-?\d+) ")
+_SAMPLE = re.compile(r"\s*(.*?)\s+(-?\d+)\s+\[(\d+)\]\s+([\d.]+):\s+cpu-clock\S*:\s+([0-9a-f]+)\s+(\S+)")
 
 
 @dataclass
@@ -41,17 +48,41 @@ class Switches:
     next_pid: np.ndarray
     prev_comm: list[str]
     next_comm: list[str]
+    # cpu-clock samples: where each CPU was, once a millisecond it ran
+    s_cpu: np.ndarray = None
+    s_t: np.ndarray = None
+    s_kernel: np.ndarray = None   # the sample's ip is the kernel's
+    s_comm: list = None
+    s_sym: list = None
 
 
 def parse(text: str) -> Switches:
-    """``perf script -F cpu,time,trace`` lines of sched_switch."""
-    rows = [m.groups() for m in map(_LINE.match, text.splitlines()) if m]
-    if not rows:
-        z = np.zeros(0)
-        return Switches(z.astype(int), z, z.astype(int), z.astype(int), [], [])
-    cpu, t, pc, pp, nc, npid = zip(*rows)
-    return Switches(np.array(cpu, dtype=int), np.array(t, dtype=float), np.array(pp, dtype=int),
-                    np.array(npid, dtype=int), list(pc), list(nc))
+    """``perf script -F comm,pid,cpu,time,event,ip,sym,trace`` lines: sched_switch and
+    cpu-clock (either alone is fine: ``-F cpu,time,trace`` of sched_switch)."""
+    rows, samples = [], []
+    for line in text.splitlines():
+        m = _LINE.search(line)
+        if m:
+            rows.append(m.groups())
+            continue
+        m = _SAMPLE.match(line)
+        if m:
+            samples.append(m.groups())
+    z = np.zeros(0)
+    if rows:
+        cpu, t, pc, pp, nc, npid = zip(*rows)
+        sw = Switches(np.array(cpu, dtype=int), np.array(t, dtype=float), np.array(pp, dtype=int),
+                      np.array(npid, dtype=int), list(pc), list(nc))
+    else:
+        sw = Switches(z.astype(int), z, z.astype(int), z.astype(int), [], [])
+    if samples:
+        comm, _, cpu, t, ip, sym = zip(*samples)
+        sw.s_cpu, sw.s_t = np.array(cpu, dtype=int), np.array(t, dtype=float)
+        sw.s_kernel = np.array([int(x, 16) >= 0xFFFF800000000000 for x in ip])
+        sw.s_comm, sw.s_sym = list(comm), list(sym)
+    else:
+        sw.s_cpu, sw.s_t, sw.s_kernel, sw.s_comm, sw.s_sym = z.astype(int), z, z.astype(bool), [], []
+    return sw
 
 
 class SchedTrace:
@@ -64,7 +95,8 @@ class SchedTrace:
             self.error = "no perf on PATH"
             self._p = None
             return
-        self._p = subprocess.Popen([perf, "record", "-q", "-e", "sched:sched_switch", "-a",
+        self._p = subprocess.Popen([perf, "record", "-q", "-e", "sched:sched_switch",
+                                    "-e", f"cpu-clock/period={SAMPLE_NS}/", "-a",
                                     "-k", "CLOCK_MONOTONIC", "-o", self._path],
                                    stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
 
@@ -77,8 +109,8 @@ class SchedTrace:
             if not os.path.exists(self._path):
                 self.error = f"perf record: {err.strip()[-200:] or 'no data'}"
                 return None
-            out = subprocess.run(["perf", "script", "-i", self._path, "-F", "cpu,time,trace"],
-                                 capture_output=True, text=True)
+            out = subprocess.run(["perf", "script", "-i", self._path, "-F",
+                                  "comm,pid,cpu,time,event,ip,sym,trace"], capture_output=True, text=True)
             return parse(out.stdout)
         finally:
             shutil.rmtree(self._dir, ignore_errors=True)
@@ -112,8 +144,28 @@ def holders(sw: Switches, floor, windows: np.ndarray, cpus, hil_tids=(), min_ms:
                 e = into[s]
                 pid = int(sw.prev_pid[e])
                 best[k] = late[j]
-                out[k] = "idle" if pid == 0 else "HIL" if pid in hil else sw.prev_comm[e]
+                name = "idle" if pid == 0 else "HIL" if pid in hil else sw.prev_comm[e]
+                out[k] = name + _ran(sw, c, due[j], woke[j])
     return out
+
+
+def _ran(sw: Switches, cpu: int, t0: float, t1: float) -> str:
+    """What the CPU's cpu-clock samples say of [t0, t1]: '' without samples recorded;
+    ' (vCPU off)' when it took fewer than a quarter of the samples that a running CPU
+    takes (the vCPU was not running: the hypervisor's, booked as steal or not); else
+    ' (kernel: SYM)' / ' (user)' where most of them were."""
+    if sw.s_t is None or not len(sw.s_t):
+        return ""
+    m = (sw.s_cpu == cpu) & (sw.s_t > t0) & (sw.s_t < t1)
+    expect = (t1 - t0) * 1e9 / SAMPLE_NS
+    got = int(m.sum())
+    if got < 0.25 * expect:
+        return " (vCPU off)"
+    k = np.flatnonzero(m)
+    kern = [sw.s_sym[i] for i in k if sw.s_kernel[i]]
+    if 2 * len(kern) >= got:
+        return f" (kernel: {Counter(kern).most_common(1)[0][0]})"
+    return " (user)"
 
 
 def summary(names: list[str]) -> str:

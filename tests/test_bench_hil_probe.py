@@ -94,7 +94,8 @@ def test_sched_trace_names_what_held_the_floor():
         "[001]   10.306000: prev_comm=python prev_pid=42 prev_prio=49 prev_state=R ==> "
         "next_comm=sched_floor next_pid=5 next_prio=9",
         "garbage line",
-    ])
+    ] + [f"          python    42 [001]    10.30{k}500: cpu-clock/period=1000000/:  ffffffff816188e1 "
+         "compact_zone" for k in range(5)])
     sw = st.parse(text)
     assert len(sw.t) == 4 and sw.prev_comm[0] == "cc1" and sw.next_pid[1] == 0
     # the floor on cpu1: due 10.0 / 10.2 / 10.3, woke 0.5 / 5 / 6 ms late; one window each
@@ -102,5 +103,8 @@ def test_sched_trace_names_what_held_the_floor():
                             {1: np.array([10.0005, 10.205, 10.306])}, np.zeros(0), {})
     win = np.array([[9.99, 10.01], [10.19, 10.21], [10.29, 10.31], [11.0, 11.1]])
     held = st.holders(sw, floor, win, [1], hil_tids=[42])
-    assert held == ["", "idle", "HIL", ""]  # 0.5 ms is no stall; idle: the vCPU was not running
-    assert st.summary(held) == "not seen 2, idle 1, HIL 1"
+    # 0.5 ms is no stall; idle without a sample in 5 ms: the vCPU was not running; the HIL's
+    # thread sampled in the kernel for the 6 ms it held the floor off
+    assert held == ["", "idle (vCPU off)", "HIL (kernel: compact_zone)", ""]
+    assert st.summary(held) == "not seen 2, idle (vCPU off) 1, HIL (kernel: compact_zone) 1"
+    assert len(sw.s_t) == 5 and sw.s_kernel.all() and sw.s_comm[0] == "python"
