@@ -142,7 +142,7 @@ def main(argv=None) -> int:
     gc.enable()
     fl = floor.stop() if floor is not None else None
     pr = probe.stop() if probe is not None else None
-    switches = trace.stop() if trace is not None else None
+    switches = trace.stop(fl) if trace is not None else None
     load1 = _load()
     period_s = TS / (a.realtime or 1.0)
     period_ms = period_s * 1e3

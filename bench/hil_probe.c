@@ -192,7 +192,7 @@ int main(int argc, char **argv)
         fprintf(stderr, "hil_probe: cannot write %s\n", argv[4]);
         return 3;
     }
-    static char obuf[1 << 20];
+    static char obuf[1 << 16]; /* small writes: the kernel copies each without a break (preempt=none) */
     setvbuf(out, obuf, _IOFBF, sizeof obuf);
     if (mlockall(MCL_CURRENT | MCL_FUTURE) != 0)
         fprintf(stderr, "hil_probe: warning: mlockall: %s\n", strerror(errno));

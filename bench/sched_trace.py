@@ -56,17 +56,29 @@ class Switches:
     s_sym: list = None
 
 
-def parse(text: str) -> Switches:
-    """``perf script -F comm,pid,cpu,time,event,ip,sym,trace`` lines: sched_switch and
-    cpu-clock (either alone is fine: ``-F cpu,time,trace`` of sched_switch)."""
+def parse(text, stalls: np.ndarray | None = None) -> Switches:
+    """``perf script -F comm,pid,cpu,time,event,ip,sym,trace`` lines (a string or an
+    iterable of lines): sched_switch and cpu-clock (either alone is fine). With
+    ``stalls`` ((n, 2) intervals, s), only what :func:`holders` needs is kept: the
+    switches into the floor and the samples inside a stall (a 30 min trace has millions)."""
     rows, samples = [], []
-    for line in text.splitlines():
+    lines = text.splitlines() if isinstance(text, str) else text
+    if stalls is not None and len(stalls):
+        order = np.argsort(stalls[:, 0])
+        s0, s1 = stalls[order, 0], np.maximum.accumulate(stalls[order, 1])
+    for line in lines:
         m = _LINE.search(line)
         if m:
-            rows.append(m.groups())
+            if stalls is None or m.group(5) == FLOOR_COMM:
+                rows.append(m.groups())
             continue
         m = _SAMPLE.match(line)
         if m:
+            if stalls is not None:
+                t = float(m.group(4))
+                i = np.searchsorted(s0, t) - 1 if len(stalls) else -1
+                if i < 0 or s1[i] < t:
+                    continue
             samples.append(m.groups())
     z = np.zeros(0)
     if rows:
@@ -100,18 +112,27 @@ class SchedTrace:
                                     "-k", "CLOCK_MONOTONIC", "-o", self._path],
                                    stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
 
-    def stop(self) -> Switches | None:
+    def stop(self, floor=None, min_ms: float = 1.0) -> Switches | None:
+        """End the recording and read it; with the floor's result, keep only what its
+        stalls (> min_ms) need."""
         if self._p is None:
             return None
         self._p.send_signal(signal.SIGINT)
         _, err = self._p.communicate()
+        stalls = None
+        if floor is not None:
+            got = [floor.stalls(c, min_ms) for c in floor.due]
+            stalls = np.concatenate(got) if got else np.zeros((0, 2))
         try:
             if not os.path.exists(self._path):
                 self.error = f"perf record: {err.strip()[-200:] or 'no data'}"
                 return None
-            out = subprocess.run(["perf", "script", "-i", self._path, "-F",
-                                  "comm,pid,cpu,time,event,ip,sym,trace"], capture_output=True, text=True)
-            return parse(out.stdout)
+            p = subprocess.Popen(["perf", "script", "-i", self._path, "-F",
+                                  "comm,pid,cpu,time,event,ip,sym,trace"], stdout=subprocess.PIPE,
+                                 stderr=subprocess.DEVNULL, text=True)
+            sw = parse(p.stdout, stalls)
+            p.wait()
+            return sw
         finally:
             shutil.rmtree(self._dir, ignore_errors=True)
 

@@ -108,3 +108,19 @@ def test_sched_trace_names_what_held_the_floor():
     assert held == ["", "idle (vCPU off)", "HIL (kernel: compact_zone)", ""]
     assert st.summary(held) == "not seen 2, idle (vCPU off) 1, HIL (kernel: compact_zone) 1"
     assert len(sw.s_t) == 5 and sw.s_kernel.all() and sw.s_comm[0] == "python"
+
+
+def test_sched_trace_keeps_only_what_the_stalls_need():
+    import sched_trace as st
+
+    lines = [
+        "[001]   10.000500: prev_comm=cc1 prev_pid=77 prev_prio=120 prev_state=R ==> "
+        "next_comm=sched_floor next_pid=5 next_prio=9",
+        "[001]   10.100000: prev_comm=sched_floor prev_pid=5 prev_prio=9 prev_state=S ==> "
+        "next_comm=swapper/1 next_pid=0 next_prio=120",
+        "     cc1    77 [001]    10.000200: cpu-clock/period=1000000/:  ffffffff816188e1 clear_page_erms",
+        "     cc1    77 [001]    10.050000: cpu-clock/period=1000000/:  7f0c04124483 [unknown]",
+    ]
+    sw = st.parse(iter(lines), stalls=np.array([[9.99, 10.0005]]))
+    assert sw.next_comm == ["sched_floor"] and sw.s_sym == ["clear_page_erms"]
+    assert len(st.parse(iter(lines)).t) == 2
