@@ -295,7 +295,7 @@ def _attribution(pr, fl, r, due, send, verdict, is_missed, is_late, period_s, hi
     if switches is not None and w is not None:
         held = sched_trace.holders(switches, w, miss_win, hil_cpus, tids)
         print(f"  what held the CPU at the floor's worst stall in each missed period's window "
-              f"({len(switches.t)} context switches traced):")
+              f"({len(switches.t)} switches into the floor traced):")
         for i, name in enumerate(hil_probe.CAUSES):
             k = np.flatnonzero(miss.cause == i)
             if len(k):
