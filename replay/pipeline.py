@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from hybridiag.can.frames import join
 from hybridiag.can.sampler import DEFAULT_MAX_GAP
 from hybridiag.errors import InputError
 from hybridiag.formats.registry import DEFAULT_CHUNK, read_frames
@@ -36,7 +37,7 @@ from .passes import frame_scan, pack_inputs
 if TYPE_CHECKING:  # tables are made on demand (stream(columnar=False), replay())
     import pandas as pd
 from hybridiag.signals import DIAG_INPUTS
-from hybridiag.systems import SYSTEMS
+from hybridiag.systems import SYSTEMS, spec, systems_for
 
 MAX_GAP_S = DEFAULT_MAX_GAP  # the sampler's rule, one value
 # a gap shorter than a few periods would restart on every sample; a longer one than
@@ -47,10 +48,15 @@ MAX_GAP_RANGE = (0.5, 600.0)
 MAX_ABS_TIME_S = 1e11
 
 
-def systems_of(system: str | Sequence[str]) -> tuple[str, ...]:
+def systems_of(system: str | Sequence[str], machine: str | None = None) -> tuple[str, ...]:
+    """The systems to run: ``'all'`` is every system of the truck's ``machine`` (default
+    'dc', the simulator's); a system named whose model is another machine than a
+    ``machine`` given is an error (its tests would alarm on that truck, not diagnose it)."""
+    if machine not in (None, "dc", "map"):
+        raise InputError(f"unknown machine {machine!r} (choose from dc, map)")
     if isinstance(system, str):
         if system == "all":
-            return SYSTEMS
+            return systems_for(machine or "dc")
         system = (system,)
     bad = [s for s in system if s not in SYSTEMS]
     if bad or not system:
@@ -58,6 +64,14 @@ def systems_of(system: str | Sequence[str]) -> tuple[str, ...]:
             f"unknown diagnosis system {', '.join(bad) or '(none)'} "
             f"(choose from {', '.join(SYSTEMS)}, all)"
         )
+    if machine is not None:
+        other = [s for s in system if spec(s).machine != machine]
+        if other:
+            raise InputError(
+                f"{', '.join(other)} diagnose{'s' if len(other) == 1 else ''} the "
+                f"{spec(other[0]).machine} machine, not the {machine} machine of --machine "
+                f"(systems of the {machine} machine: {', '.join(systems_for(machine))})"
+            )
     return tuple(system)
 
 
@@ -231,7 +245,7 @@ def _stream(path, system, start, end, dbc, chunk, max_gap, info, progress, signa
         if flags:
             _count_kinds(info, frames)
         if probe is None or (probe.size < 20_000 and not info.segments):
-            probe = frames[:20_000] if probe is None else np.concatenate((probe, frames[:20_000]))
+            probe = frames[:20_000] if probe is None else join((probe, frames[:20_000]))
         t = frames["t"]
         # NaN, inf, or beyond any clock (the range says when none is: NaN fails it too)
         bad = None if (t_lo >= -MAX_ABS_TIME_S and t_hi <= MAX_ABS_TIME_S) else \
@@ -418,9 +432,9 @@ class _Reorder:
                 self.pending = frames[cut:]
                 return [p for p in (pend, frames[:cut]) if p is not None and p.size]
             cut = int(np.searchsorted(pend["t"], hold, side="right"))
-            self.pending = np.concatenate((pend[cut:], frames))
+            self.pending = join((pend[cut:], frames))
             return [pend[:cut]] if cut else []
-        p = frames if pend is None else np.concatenate((pend, frames))
+        p = frames if pend is None else join((pend, frames))
         p = p[np.argsort(p["t"], kind="stable")]
         cut = int(np.searchsorted(p["t"], p["t"][-1] - self.HOLD_S, side="right"))
         self.pending = p[cut:]
