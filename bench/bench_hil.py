@@ -46,8 +46,14 @@ these: the HIL's own time): the table, with the same test on every on-time perio
 its control. ``--inject-node-stall 15@800`` checks the instrument: a node that burns
 15 ms every 800th batch must come out as ``node``. ``--sched-trace`` (perf, root) names,
 per missed period, what ran on the CPU at the floor's worst stall in its window
-(bench/sched_trace.py): ``idle`` there means the guest had nothing to run, so the vCPU
-was not running at all.
+(bench/sched_trace.py), and whether the vCPU ran at all then: ``(vCPU off)``, the
+hypervisor's, or ``(kernel: SYM)``, guest kernel code.
+
+The 30-min soak (docs/can.md, "Measured"): the ECU and the plant process on CPU 1,
+both SCHED_FIFO 50, the floor and the probe beside:
+
+    python bench/bench_hil.py --duration 1800 --rt-priority 50 --affinity 1 \
+        --processes --plant-cpu 1
 """
 
 from __future__ import annotations
