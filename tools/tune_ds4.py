@@ -133,8 +133,9 @@ def _cusum_1(a: np.ndarray) -> np.ndarray:
     return S - np.minimum.accumulate(np.minimum(S, 0.0))
 
 
-def first_dtc(alarms: np.ndarray):
-    """The first fault confirmed by Table 6.1 isolation and the debounce, or None."""
+def _runs(alarms: np.ndarray):
+    """(starts, lengths, who) of the runs of the single fault named by Table 6.1's
+    isolation (who: index into FAULTS, -1 while no single fault is named)."""
     names = list(FAULTS)
     cand = np.ones((len(alarms), 3), dtype=bool)
     for f_i, f in enumerate(names):
@@ -144,13 +145,25 @@ def first_dtc(alarms: np.ndarray):
     cand &= alarms.any(axis=1)[:, None]
     alone = cand.sum(axis=1) == 1
     who = np.where(alone, np.argmax(cand, axis=1), -1)  # the single fault named, or -1
-    # runs of one value of who: the first run of a fault DEBOUNCE samples long confirms it
     starts = np.flatnonzero(np.r_[True, who[1:] != who[:-1]])
     lengths = np.diff(np.r_[starts, len(who)])
-    for st, n in zip(starts, lengths):
-        if who[st] >= 0 and n >= DEBOUNCE:
-            return names[who[st]]
+    return starts, lengths, who[starts]
+
+
+def first_dtc(alarms: np.ndarray):
+    """The first fault confirmed by Table 6.1 isolation and the debounce, or None: the
+    first run of one fault named alone DEBOUNCE samples long."""
+    for n, w in zip(*_runs(alarms)[1:]):
+        if w >= 0 and n >= DEBOUNCE:
+            return list(FAULTS)[w]
     return None
+
+
+def dwell_margin(alarms: np.ndarray, fault: str) -> float:
+    """The longest run of ``fault`` named alone, in units of the dwell (>= 1: confirmed)."""
+    _, lengths, who = _runs(alarms)
+    mine = lengths[who == list(FAULTS).index(fault)]
+    return float(mine.max()) / DEBOUNCE if mine.size else 0.0
 
 
 def calib(Q: tuple, tau_r: float, base_lib, skew_c: float | None = None):
@@ -196,7 +209,7 @@ def evaluate(drives: dict, Q: tuple, tau_r: float, quantile: float | None, skew_
     if J is None:
         J = MARGIN * np.maximum(Tmax, nu * 80.0)  # at least 1 s worth of nu
     missed = wrong = wrong_dtc = false_dtc = 0
-    det, est_err = [], []
+    det, est_err, margin = [], [], {}
     for key, (r, x) in res.items():
         f = key[2]
         if f is None:
@@ -206,6 +219,7 @@ def evaluate(drives: dict, Q: tuple, tau_r: float, quantile: float | None, skew_
         alarms = np.column_stack([_cusum_1(np.where(a, np.abs(r[:, j]) - nu[j], 0.0)) > J[j]
                                   for j in range(3)])
         dtc = first_dtc(alarms)
+        margin[key] = dwell_margin(alarms, f)
         wrong_dtc += int(dtc != f)
         false_dtc += int(dtc is not None and dtc != f)  # another fault confirmed: a false isolation
         for j in range(3):
@@ -222,7 +236,7 @@ def evaluate(drives: dict, Q: tuple, tau_r: float, quantile: float | None, skew_
         est_err.append(abs(x[-1, jf] - FAULTS[f]) / abs(FAULTS[f]))
     return {"Q": Q, "tau_r": tau_r, "q": quantile, "skew_c": float(c.skew_c) * TS, "nu": nu, "J": J,
             "mean_abs_r_free": mean_abs, "mean_rule": bool(np.all(nu > mean_abs)), "Tmax_free": Tmax,
-            "per_drive": {k: (means[k], tmax[k]) for k in means},
+            "per_drive": {k: (means[k], tmax[k]) for k in means}, "margin": margin,
             "missed": missed, "wrong": wrong, "wrong_dtc": wrong_dtc, "false_dtc": false_dtc,
             "det_mean": float(np.mean(det)) if det else math.inf,
             "est_err_max": float(np.max(est_err)) if est_err else 0.0}
@@ -308,6 +322,8 @@ def main(argv=None) -> int:
         print(drive_table(e))
         print(f"faulty drives: missed {e['missed']} wrong {e['wrong']} wrong DTC {e['wrong_dtc']} "
               f"(another fault {e['false_dtc']}) det {e['det_mean']:.1f} s")
+        print("longest run of the right single fault / dwell: " + ", ".join(
+            f"{c} {s} {f} {m:.2f}" for (c, s, f), m in sorted(e["margin"].items())))
         return 0
     rows = []
     for sk, Q, tau, q in itertools.product(SKEW_GRID, Q_GRID, TAU_GRID, QUANTILES):

@@ -97,8 +97,8 @@ def warn_timing(systems, mode: str | None, out=None) -> bool:
         return False
     bad = [s for s in systems if spec(s).synchronous]
     for s in bad:
-        print(f"hybridiag: warning: {s} is not validated with --bus-timing real (its tests may "
-              f"false-alarm there, docs/ch6.md); use --bus-timing burst", file=out or sys.stderr)
+        print(f"hybridiag: warning: {s} is not validated with --bus-timing real (it may miss an "
+              f"isolation there, docs/ch6.md); use --bus-timing burst", file=out or sys.stderr)
     return bool(bad)
 
 
