@@ -116,7 +116,7 @@ const hd_calib hd_calib_default = {
         {{(hd_real)1.288, (hd_real)103.1}, {(hd_real)4.812, (hd_real)414.4}, {(hd_real)13.19, (hd_real)9728.0}, {(hd_real)27.37, (hd_real)2190.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}},
         {{(hd_real)1.34, (hd_real)107.2}, {(hd_real)1.584, (hd_real)126.7}, {(hd_real)13.19, (hd_real)9898.0}, {(hd_real)23.14, (hd_real)3311.0}, {(hd_real)22.95, (hd_real)2999.0}, {(hd_real)202.8, (hd_real)16220.0}, {(hd_real)0.05875, (hd_real)32.72}},
         {{(hd_real)1.288, (hd_real)103.1}, {(hd_real)4.812, (hd_real)414.4}, {(hd_real)1.88, (hd_real)150.4}, {(hd_real)1.892, (hd_real)151.3}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}},
-        {{(hd_real)0.0001395, (hd_real)0.1164}, {(hd_real)0.0003224, (hd_real)0.4222}, {(hd_real)0.0001339, (hd_real)0.06653}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}}},
+        {{(hd_real)6.415e-05, (hd_real)0.08878}, {(hd_real)0.0001885, (hd_real)0.4475}, {(hd_real)5.957e-05, (hd_real)0.042}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}, {(hd_real)0.0, (hd_real)1.0}}},
     /* .w_gb_min: chassis.u_f diagnosis.v_min / chassis.r_w, rad/s, per system and test (0: no minimum) */
     {
         {(hd_real)0.0, (hd_real)23.87504648568241, (hd_real)0.0, (hd_real)0.0, (hd_real)0.0, (hd_real)0.0, (hd_real)0.0},

@@ -18,7 +18,7 @@ const hd_ds4_calib hd_ds4_calib_default = {
     /* .w_min: observers.w_min */
     (hd_real)50.0,
     /* .a_r: exp(-Ts / observers.tau_r), 0 when tau_r = 0 */
-    (hd_real)0.9937694906233947,
+    (hd_real)0.9975031223974601,
     /* .x_lim: observers.x_lim */
     (hd_real)0.5,
     /* .P0: observers.P0 */

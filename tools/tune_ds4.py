@@ -18,8 +18,9 @@
    E{|r|} >= nu on any of them is rejected (docs/tuning.md).
 4. Candidates are ranked on the faulty tuning drives by (DTCs of another fault than the
    drive's, then missed signature alarms + non-signature alarms at the end of the drive +
-   drives without the right DTC, an estimate more than 5 % off, mean detection time): a
-   false isolation is worse than a late one.
+   drives without the right DTC, a right diagnosis named alone for less than 1.5 dwells
+   on some drive, an estimate more than 5 % off, mean detection time): a false isolation
+   is worse than a late one, and a confirmation at the edge of the dwell is fragile.
 
     python tools/tune_ds4.py [--seeds 100-102] [--free-seeds 100-109] [--bus-timing real]
                              [--cache DIR] [--simulate-only | --shipped] [--write]
@@ -79,6 +80,12 @@ TS = 0.0125
 SKEW_GRID = (TS / math.sqrt(3.0), TS, 2 * TS)
 # samples a single fault must be diagnosed alone to become a DTC: diagnosis.ds4.debounce (30 s)
 DEBOUNCE = 2400
+# a setting whose right single fault is named alone for less than this many dwells on
+# some faulty tuning drive ranks below one that is not: on the highway f_em_R is
+# confirmed at one transient only ("Slow on the highway", docs/ch6.md), and at 1.23
+# dwells on the tuning drives one of ten evaluation drives (seed 619, now spent) missed
+# the dwell by 0.2 s
+DWELL_MARGIN = 1.5
 COLS = ["t", "T_em_req", "w_em_sens", "U_b_sens_a", "T_em_sens", "I_b_sens"]
 
 
@@ -274,6 +281,14 @@ def write(best: dict, seeds: list[int], free_seeds: list[int], bus: str | None =
     subprocess.run([sys.executable, str(ROOT / "tools" / "gen_calib.py")], check=True)
 
 
+def rank(e: dict) -> tuple:
+    """Step 4's order: DTCs of another fault; missed + wrong alarms + drives without the
+    right DTC; a confirmation with less than DWELL_MARGIN dwells to spare on some faulty
+    drive; an estimate more than 5 % off; the mean detection time."""
+    return (e["false_dtc"], e["missed"] + e["wrong"] + e["wrong_dtc"],
+            min(e["margin"].values()) < DWELL_MARGIN, e["est_err_max"] > 0.05, e["det_mean"])
+
+
 def drive_table(e: dict) -> str:
     """4.1.2's two fault-free checks per tuning drive at one setting: E{|r|}/nu (the mean
     rule, below 1) and the largest T / J (below 1, 1/MARGIN at the drive that set J)."""
@@ -333,12 +348,12 @@ def main(argv=None) -> int:
               f"missed {e['missed']:2d} wrong {e['wrong']:2d} "
               f"wrong DTC {e['wrong_dtc']:2d} (another fault {e['false_dtc']:2d}) "
               f"det {e['det_mean']:6.1f} s  est err max {100 * e['est_err_max']:.1f} %  "
-              f"max mean|r|/nu {np.max(e['mean_abs_r_free'] / e['nu']):.2f}", flush=True)
+              f"max mean|r|/nu {np.max(e['mean_abs_r_free'] / e['nu']):.2f}  "
+              f"dwell margin {min(e['margin'].values()):.2f}", flush=True)
     rows = [e for e in rows if e["mean_rule"]]
     if not rows:
         raise SystemExit("tune_ds4: no candidate nu exceeds the mean |r| of every fault-free tuning drive")
-    best = min(rows, key=lambda e: (e["false_dtc"], e["missed"] + e["wrong"] + e["wrong_dtc"],
-                                    e["est_err_max"] > 0.05, e["det_mean"]))
+    best = min(rows, key=rank)
     print(f"best: skew_c {1e3 * best['skew_c']:.2f} ms Q {best['Q'][0]:.0e} tau_r {best['tau_r']} "
           f"q {best['q']} nu {best['nu']} J {best['J']} "
           f"max fault-free T {best['Tmax_free']} max fault-free mean |r| {best['mean_abs_r_free']}")
