@@ -18,8 +18,9 @@
    E{|r|} >= nu on any of them is rejected (docs/tuning.md).
 4. Candidates are ranked on the faulty tuning drives by (DTCs of another fault than the
    drive's, then missed signature alarms + non-signature alarms at the end of the drive +
-   drives without the right DTC, an estimate more than 5 % off, mean detection time): a
-   false isolation is worse than a late one.
+   drives without the right DTC, a right diagnosis named alone for less than 1.5 dwells
+   on some drive, an estimate more than 5 % off, mean detection time): a false isolation
+   is worse than a late one, and a confirmation at the edge of the dwell is fragile.
 
     python tools/tune_ds4.py [--seeds 100-102] [--free-seeds 100-109] [--bus-timing real]
                              [--cache DIR] [--simulate-only | --shipped] [--write]
@@ -79,6 +80,12 @@ TS = 0.0125
 SKEW_GRID = (TS / math.sqrt(3.0), TS, 2 * TS)
 # samples a single fault must be diagnosed alone to become a DTC: diagnosis.ds4.debounce (30 s)
 DEBOUNCE = 2400
+# a setting whose right single fault is named alone for less than this many dwells on
+# some faulty tuning drive ranks below one that is not: on the highway f_em_R is
+# confirmed at one transient only ("Slow on the highway", docs/ch6.md), and at 1.23
+# dwells on the tuning drives one of ten evaluation drives (seed 619, now spent) missed
+# the dwell by 0.2 s
+DWELL_MARGIN = 1.5
 COLS = ["t", "T_em_req", "w_em_sens", "U_b_sens_a", "T_em_sens", "I_b_sens"]
 
 
@@ -133,8 +140,9 @@ def _cusum_1(a: np.ndarray) -> np.ndarray:
     return S - np.minimum.accumulate(np.minimum(S, 0.0))
 
 
-def first_dtc(alarms: np.ndarray):
-    """The first fault confirmed by Table 6.1 isolation and the debounce, or None."""
+def _runs(alarms: np.ndarray):
+    """(starts, lengths, who) of the runs of the single fault named by Table 6.1's
+    isolation (who: index into FAULTS, -1 while no single fault is named)."""
     names = list(FAULTS)
     cand = np.ones((len(alarms), 3), dtype=bool)
     for f_i, f in enumerate(names):
@@ -144,13 +152,25 @@ def first_dtc(alarms: np.ndarray):
     cand &= alarms.any(axis=1)[:, None]
     alone = cand.sum(axis=1) == 1
     who = np.where(alone, np.argmax(cand, axis=1), -1)  # the single fault named, or -1
-    # runs of one value of who: the first run of a fault DEBOUNCE samples long confirms it
     starts = np.flatnonzero(np.r_[True, who[1:] != who[:-1]])
     lengths = np.diff(np.r_[starts, len(who)])
-    for st, n in zip(starts, lengths):
-        if who[st] >= 0 and n >= DEBOUNCE:
-            return names[who[st]]
+    return starts, lengths, who[starts]
+
+
+def first_dtc(alarms: np.ndarray):
+    """The first fault confirmed by Table 6.1 isolation and the debounce, or None: the
+    first run of one fault named alone DEBOUNCE samples long."""
+    for n, w in zip(*_runs(alarms)[1:]):
+        if w >= 0 and n >= DEBOUNCE:
+            return list(FAULTS)[w]
     return None
+
+
+def dwell_margin(alarms: np.ndarray, fault: str) -> float:
+    """The longest run of ``fault`` named alone, in units of the dwell (>= 1: confirmed)."""
+    _, lengths, who = _runs(alarms)
+    mine = lengths[who == list(FAULTS).index(fault)]
+    return float(mine.max()) / DEBOUNCE if mine.size else 0.0
 
 
 def calib(Q: tuple, tau_r: float, base_lib, skew_c: float | None = None):
@@ -196,7 +216,7 @@ def evaluate(drives: dict, Q: tuple, tau_r: float, quantile: float | None, skew_
     if J is None:
         J = MARGIN * np.maximum(Tmax, nu * 80.0)  # at least 1 s worth of nu
     missed = wrong = wrong_dtc = false_dtc = 0
-    det, est_err = [], []
+    det, est_err, margin = [], [], {}
     for key, (r, x) in res.items():
         f = key[2]
         if f is None:
@@ -206,6 +226,7 @@ def evaluate(drives: dict, Q: tuple, tau_r: float, quantile: float | None, skew_
         alarms = np.column_stack([_cusum_1(np.where(a, np.abs(r[:, j]) - nu[j], 0.0)) > J[j]
                                   for j in range(3)])
         dtc = first_dtc(alarms)
+        margin[key] = dwell_margin(alarms, f)
         wrong_dtc += int(dtc != f)
         false_dtc += int(dtc is not None and dtc != f)  # another fault confirmed: a false isolation
         for j in range(3):
@@ -222,7 +243,7 @@ def evaluate(drives: dict, Q: tuple, tau_r: float, quantile: float | None, skew_
         est_err.append(abs(x[-1, jf] - FAULTS[f]) / abs(FAULTS[f]))
     return {"Q": Q, "tau_r": tau_r, "q": quantile, "skew_c": float(c.skew_c) * TS, "nu": nu, "J": J,
             "mean_abs_r_free": mean_abs, "mean_rule": bool(np.all(nu > mean_abs)), "Tmax_free": Tmax,
-            "per_drive": {k: (means[k], tmax[k]) for k in means},
+            "per_drive": {k: (means[k], tmax[k]) for k in means}, "margin": margin,
             "missed": missed, "wrong": wrong, "wrong_dtc": wrong_dtc, "false_dtc": false_dtc,
             "det_mean": float(np.mean(det)) if det else math.inf,
             "est_err_max": float(np.max(est_err)) if est_err else 0.0}
@@ -258,6 +279,14 @@ def write(best: dict, seeds: list[int], free_seeds: list[int], bus: str | None =
     PARAMS.write_text(text)
     subprocess.run([sys.executable, str(ROOT / "tools" / "gen_ds4_calib.py")], check=True)
     subprocess.run([sys.executable, str(ROOT / "tools" / "gen_calib.py")], check=True)
+
+
+def rank(e: dict) -> tuple:
+    """Step 4's order: DTCs of another fault; missed + wrong alarms + drives without the
+    right DTC; a confirmation with less than DWELL_MARGIN dwells to spare on some faulty
+    drive; an estimate more than 5 % off; the mean detection time."""
+    return (e["false_dtc"], e["missed"] + e["wrong"] + e["wrong_dtc"],
+            min(e["margin"].values()) < DWELL_MARGIN, e["est_err_max"] > 0.05, e["det_mean"])
 
 
 def drive_table(e: dict) -> str:
@@ -308,6 +337,8 @@ def main(argv=None) -> int:
         print(drive_table(e))
         print(f"faulty drives: missed {e['missed']} wrong {e['wrong']} wrong DTC {e['wrong_dtc']} "
               f"(another fault {e['false_dtc']}) det {e['det_mean']:.1f} s")
+        print("longest run of the right single fault / dwell: " + ", ".join(
+            f"{c} {s} {f} {m:.2f}" for (c, s, f), m in sorted(e["margin"].items())))
         return 0
     rows = []
     for sk, Q, tau, q in itertools.product(SKEW_GRID, Q_GRID, TAU_GRID, QUANTILES):
@@ -317,12 +348,12 @@ def main(argv=None) -> int:
               f"missed {e['missed']:2d} wrong {e['wrong']:2d} "
               f"wrong DTC {e['wrong_dtc']:2d} (another fault {e['false_dtc']:2d}) "
               f"det {e['det_mean']:6.1f} s  est err max {100 * e['est_err_max']:.1f} %  "
-              f"max mean|r|/nu {np.max(e['mean_abs_r_free'] / e['nu']):.2f}", flush=True)
+              f"max mean|r|/nu {np.max(e['mean_abs_r_free'] / e['nu']):.2f}  "
+              f"dwell margin {min(e['margin'].values()):.2f}", flush=True)
     rows = [e for e in rows if e["mean_rule"]]
     if not rows:
         raise SystemExit("tune_ds4: no candidate nu exceeds the mean |r| of every fault-free tuning drive")
-    best = min(rows, key=lambda e: (e["false_dtc"], e["missed"] + e["wrong"] + e["wrong_dtc"],
-                                    e["est_err_max"] > 0.05, e["det_mean"]))
+    best = min(rows, key=rank)
     print(f"best: skew_c {1e3 * best['skew_c']:.2f} ms Q {best['Q'][0]:.0e} tau_r {best['tau_r']} "
           f"q {best['q']} nu {best['nu']} J {best['J']} "
           f"max fault-free T {best['Tmax_free']} max fault-free mean |r| {best['mean_abs_r_free']}")
