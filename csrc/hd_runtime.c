@@ -5,6 +5,7 @@
 #include "hd_truck.h"
 #include "hd_math.h"
 #include "hd_cusum_inline.h"
+#include "hd_filter_inline.h"
 #include <string.h>
 
 #define IN_ABS_MAX ((hd_real)1e7) /* no truck signal reaches this in SI units */
@@ -76,51 +77,60 @@ void hd_clear_dtc(hd_state *st)
 /* A one-sample spike (hd_calib.h in_slew): v jumps by more than s from the previous
  * sample, and is not the return, within 2 s, to the last accepted value after a rejected
  * sample. A step is therefore unavailable for one sample and accepted at the next one,
- * which agrees with it; a lone spike is rejected and the sample after it accepted. */
-static bool spike(const hd_state *st, int32_t i, hd_real v, hd_real s)
+ * which agrees with it; a lone spike is rejected and the sample after it accepted.
+ * prev_ok, acc_prev, last_ok: the front end's words of the previous sample. */
+static bool spike(const hd_front *f, int32_t i, hd_real v, hd_real s, uint32_t prev_ok, uint32_t acc_prev,
+                  uint32_t last_ok)
 {
     const uint32_t bit = HD_BIT(i);
     bool is_spike = false;
-    if ((st->front.in_prev_ok & bit) != 0u && hd_fabs(v - st->front.in_prev[i]) > s) {
-        is_spike = (st->front.in_acc_prev & bit) != 0u || (st->front.in_last_ok & bit) == 0u ||
-                   hd_fabs(v - st->front.in_last[i]) > (hd_real)2 * s;
+    if ((prev_ok & bit) != 0u && hd_fabs(v - f->in_prev[i]) > s) {
+        is_spike = (acc_prev & bit) != 0u || (last_ok & bit) == 0u || hd_fabs(v - f->in_last[i]) > (hd_real)2 * s;
     }
     return is_spike;
 }
 
 /* Inputs in index order: availability from the valid bits, finiteness, the physical
- * range and the spike rule of the calibration; the history for the spike rule moves on. */
+ * range and the spike rule of the calibration; the history for the spike rule moves on.
+ * The gear of an available gear input goes to c->gear (else -1). */
 static void load_inputs(hd_state *st, const hd_input *in, hd_ctx *c)
 {
     const hd_calib *cal = st->cal;
+    hd_front *f = &st->front;
     hd_real v[HD_N_INPUTS];
-    int32_t i;
+    const uint32_t prev_ok0 = f->in_prev_ok, acc0 = f->in_acc_prev;
+    uint32_t last_ok = f->in_last_ok; /* bit i changes only after input i's own check */
     uint32_t prev_ok = 0u, acc = 0u;
+    int32_t i, gear = -1;
     hd_input_values(in, v);
-    c->avail = 0u;
     for (i = 0; i < HD_N_INPUTS; i++) {
         const uint32_t bit = HD_BIT(i);
-        bool in_range = (in->valid & bit) != 0u && hd_fabs(v[i]) < IN_ABS_MAX && /* false for NaN, Inf */
-                        v[i] >= cal->in_min[i] && v[i] <= cal->in_max[i];
+        const hd_real x = v[i];
+        bool in_range = (in->valid & bit) != 0u && hd_fabs(x) < IN_ABS_MAX && /* false for NaN, Inf */
+                        x >= cal->in_min[i] && x <= cal->in_max[i];
         bool ok;
         if (i == HD_IN_GEAR) {
-            in_range = in_range && hd_truck_gear(v[i]) >= 0;
+            gear = in_range ? hd_truck_gear(x) : -1;
+            in_range = in_range && gear >= 0;
         }
-        ok = in_range && !(cal->in_slew[i] > (hd_real)0 && spike(st, i, v[i], cal->in_slew[i]));
+        ok = in_range &&
+             !(cal->in_slew[i] > (hd_real)0 && spike(f, i, x, cal->in_slew[i], prev_ok0, acc0, last_ok));
         if (in_range) {
-            st->front.in_prev[i] = v[i];
+            f->in_prev[i] = x;
             prev_ok |= bit;
         }
         if (ok) {
-            st->front.in_last[i] = v[i];
-            st->front.in_last_ok |= bit;
+            f->in_last[i] = x;
+            last_ok |= bit;
             acc |= bit;
         }
-        c->x[i] = ok ? v[i] : (hd_real)0;
-        c->avail |= ok ? bit : 0u;
+        c->x[i] = ok ? x : (hd_real)0;
     }
-    st->front.in_prev_ok = prev_ok;
-    st->front.in_acc_prev = acc;
+    c->avail = acc; /* the accepted inputs */
+    c->gear = (acc & HD_BIT(HD_IN_GEAR)) != 0u ? gear : -1;
+    f->in_prev_ok = prev_ok;
+    f->in_acc_prev = acc;
+    f->in_last_ok = last_ok;
 }
 
 static bool avail(const hd_ctx *c, int32_t i) { return (c->avail & HD_BIT(i)) != 0u; }
@@ -129,9 +139,9 @@ static bool avail(const hd_ctx *c, int32_t i) { return (c->avail & HD_BIT(i)) !=
 static void lag_feed(hd_lag *f, hd_real a, int32_t settle_n, const hd_ctx *c, int32_t i)
 {
     if (avail(c, i)) {
-        hd_lag_update(f, a, c->x[i]);
+        hd_lag_update_i(f, a, c->x[i]);
     } else {
-        hd_lag_gap(f, settle_n);
+        hd_lag_gap_i(f, settle_n);
     }
 }
 
@@ -141,7 +151,7 @@ static void front_end(hd_state *st, hd_ctx *c)
 {
     const hd_calib *cal = st->cal;
     bool engaged;
-    c->gear = avail(c, HD_IN_GEAR) ? hd_truck_gear(c->x[HD_IN_GEAR]) : -1;
+    /* c->gear: load_inputs */
     c->u_gb = hd_truck_u_gb(cal, c->gear);
     /* clutch engaged = pedal >= 0.1 with a gear selected (what the ECU knows, 2.9) */
     engaged = avail(c, HD_IN_CLUTCH_PED) && c->x[HD_IN_CLUTCH_PED] >= cal->ped_engaged && c->gear >= 1;
@@ -247,6 +257,8 @@ static void quadratic_update(hd_size_est *e, hd_size_quad *q, const hd_real *s, 
 static void update_sizes(hd_state *st, const hd_ctx *c, hd_output *out)
 {
     const hd_system *sys = st->sys;
+    const uint32_t valid = out->valid, alarm = out->alarm, named = out->diag | out->dtc;
+    uint32_t size_ok = 0u;
     int32_t k;
     for (k = 0; k < sys->n_sizes; k++) {
         const hd_size_def *d = &sys->sizes[k];
@@ -258,11 +270,11 @@ static void update_sizes(hd_state *st, const hd_ctx *c, hd_output *out)
         if (d->form == HD_SZ_OBSERVER) {
             if (ts->ekf.P > (hd_real)0) { /* the observer has started */
                 out->size[d->fault] = ts->ekf.x;
-                out->size_ok |= fbit;
+                size_ok |= fbit;
             }
             continue;
         }
-        if ((out->valid & HD_BIT(d->test)) != 0u) {
+        if ((valid & HD_BIT(d->test)) != 0u) {
             if (!(ts->cusum.T > (hd_real)0) && (st->dtc & fbit) == 0u) {
                 (void)memset(e, 0, sizeof *e); /* a new CUSUM run starts after this sample */
                 if (d->form == HD_SZ_QUADRATIC) {
@@ -283,15 +295,16 @@ static void update_sizes(hd_state *st, const hd_ctx *c, hd_output *out)
             } else {
                 /* no regressor at this sample: the run goes on without it */
             }
-            if ((out->alarm & HD_BIT(d->test)) != 0u && e->S > (hd_real)0) {
+            if ((alarm & HD_BIT(d->test)) != 0u && e->S > (hd_real)0) {
                 e->alarmed = true;
             }
         }
-        if (e->alarmed && ((out->diag | out->dtc) & fbit) != 0u) { /* the size of a candidate */
+        if (e->alarmed && (named & fbit) != 0u) { /* the size of a candidate */
             out->size[d->fault] = size_of(d->form, e->th);
-            out->size_ok |= fbit;
+            size_ok |= fbit;
         }
     }
+    out->size_ok = size_ok;
 }
 
 /* The tests of st's system on the sample described by c, the isolation and the DTCs. */
@@ -308,19 +321,20 @@ static void run_tests(hd_state *st, const hd_ctx *c, hd_output *out)
     (void)memset(out, 0, sizeof *out);
     for (i = 0; i < sys->n_tests; i++) {
         const hd_test_def *def = &sys->tests[i];
+        const uint32_t flags = def->flags;
         hd_test_state *ts = &st->test[i];
         const bool first = !ts->was_valid;
         bool valid = (def->needs & ~c->avail) == 0u;
         bool moved = false; /* the generator ran on ts */
         hd_real r = (hd_real)0;
-        if ((def->flags & (HD_TF_GEAR | HD_TF_CLUTCH | HD_TF_MIN_GEAR)) != 0u) {
+        if ((flags & (HD_TF_GEAR | HD_TF_CLUTCH | HD_TF_MIN_GEAR)) != 0u) {
             valid = valid && c->gear >= 1;
-        }
-        if ((def->flags & HD_TF_CLUTCH) != 0u) {
-            valid = valid && c->clutch_settled;
-        }
-        if ((def->flags & HD_TF_MIN_GEAR) != 0u) {
-            valid = valid && c->gear >= cal->ds1_t2_min_gear;
+            if ((flags & HD_TF_CLUTCH) != 0u) {
+                valid = valid && c->clutch_settled;
+            }
+            if ((flags & HD_TF_MIN_GEAR) != 0u) {
+                valid = valid && c->gear >= cal->ds1_t2_min_gear;
+            }
         }
         if (w_min[i] > (hd_real)0) {
             /* the regime validity (a departure from 4.6, hd_calib.h): below v_min the
@@ -340,7 +354,7 @@ static void run_tests(hd_state *st, const hd_ctx *c, hd_output *out)
         if (!valid) {
             r = (hd_real)0;
         } else {
-            if (first && (def->flags & HD_TF_DYNAMIC) != 0u) {
+            if (first && (flags & HD_TF_DYNAMIC) != 0u) {
                 hd_cusum_hold(&ts->cusum, cal->holdoff_n); /* 10 s hold-off (4.6.2) */
             }
             hd_cusum_step(&ts->cusum, &cfgs[i], r);
@@ -445,12 +459,12 @@ static void step_all(hd_state *const st[], int32_t n, const hd_input *in, hd_out
     }
 }
 
-/* After a run of step_all(..., false): every state's front end is st[0]'s, as if each
- * had computed its own. */
-static void share_front(hd_state *const st[], int32_t n)
+/* After a run of n_steps > 0 step_all(..., false): every state's front end is st[0]'s,
+ * as if each had computed its own (no step: the states are as they were). */
+static void share_front(hd_state *const st[], int32_t n, int32_t n_steps)
 {
     int32_t i;
-    for (i = 1; i < n; i++) {
+    for (i = 1; n_steps > 0 && i < n; i++) {
         st[i]->front = st[0]->front;
     }
 }
@@ -489,20 +503,29 @@ int32_t hd_run_all(hd_state *const st[], int32_t n_sys, const hd_input *in, hd_o
         for (k = 0; k < n; k++) {
             step_all(st, n_sys, &in[k], out, k, false);
         }
-        share_front(st, n_sys);
+        share_front(st, n_sys, n);
         rc = n;
     }
     return rc;
 }
 
-/* m values of one quantity into m consecutive rows, rows nn elements apart, from
- * element *at on; *at moves on to the next quantity's first row. */
-static void put_reals(hd_real *rows, size_t *at, size_t nn, const hd_real *v, int32_t m)
+/* One system's real rows of column k from row offset *at on (rows nn elements apart):
+ * r, T, Tn, est of its m tests, then size of every fault; *at moves on past them. */
+static void put_reals(hd_real *rows, size_t *at, size_t nn, const hd_output *v, int32_t m)
 {
     int32_t j;
+    const size_t mm = (size_t)m * nn; /* from one quantity's row of a test to the next's */
     size_t o = *at;
     for (j = 0; j < m; j++) {
-        rows[o] = v[j];
+        rows[o] = v->r[j];
+        rows[o + mm] = v->T[j];
+        rows[o + 2u * mm] = v->Tn[j];
+        rows[o + 3u * mm] = v->est[j];
+        o += nn;
+    }
+    o += 3u * mm;
+    for (j = 0; j < HD_N_FAULTS; j++) {
+        rows[o] = v->size[j];
         o += nn;
     }
     *at = o;
@@ -533,12 +556,7 @@ int32_t hd_run_all_columns(hd_state *const st[], int32_t n_sys, const hd_input *
             step_all(st, n_sys, &in[k], op, 0, false);
             for (i = 0; i < n_sys; i++) {
                 const hd_output *v = &o[i];
-                const int32_t m = st[i]->sys->n_tests;
-                put_reals(reals, &pr, nn, v->r, m);
-                put_reals(reals, &pr, nn, v->T, m);
-                put_reals(reals, &pr, nn, v->Tn, m);
-                put_reals(reals, &pr, nn, v->est, m);
-                put_reals(reals, &pr, nn, v->size, HD_N_FAULTS);
+                put_reals(reals, &pr, nn, v, st[i]->sys->n_tests);
                 put_word(words, &pw, nn, v->valid);
                 put_word(words, &pw, nn, v->alarm);
                 put_word(words, &pw, nn, v->diag);
@@ -547,7 +565,7 @@ int32_t hd_run_all_columns(hd_state *const st[], int32_t n_sys, const hd_input *
                 put_word(words, &pw, nn, v->size_ok);
             }
         }
-        share_front(st, n_sys);
+        share_front(st, n_sys, n);
         rc = n;
     }
     return rc;
