@@ -1,6 +1,9 @@
 /* Compares the float and the double build's verdicts of test_precision:
- * valid bits equal; |r_f - r_d| <= 1e-3 nu + 1e-3 |r_d|; |Tn_f - Tn_d| <= 1e-3 (1 + Tn_d);
- * alarm, diag and dtc equal except where Tn_d is within 1e-2 of the threshold. */
+ * valid bits equal; |r_f - r_d| <= 1e-3 nu + 1e-3 |r_d| or <= 1e-6 (DS4's residual is
+ * 100 x the change of a float estimate of up to 0.5, whose rounding moves r by a few 1e-7:
+ * at nu 6.4e-5 % that is 2e-3 nu; every DS1-DS3 residual's nu is >= 1e-2);
+ * |Tn_f - Tn_d| <= 1e-3 (1 + Tn_d); alarm, diag and dtc equal except where Tn_d is within
+ * 1e-2 of the threshold. */
 #include <stdio.h>
 #include <string.h>
 #include <math.h>
@@ -35,7 +38,7 @@ int main(int argc, char **argv)
             et = fabs(t1 - t2) / (1.0 + t2);
             worst_r = er > worst_r ? er : worst_r;
             worst_tn = et > worst_tn ? et : worst_tn;
-            if (er > 1e-3 || et > 1e-3) {
+            if ((er > 1e-3 && fabs(r1 - r2) > 1e-6) || et > 1e-3) {
                 if (bad++ < 10) {
                     fprintf(stderr, "sys %d k %d test %d: r %.9g vs %.9g, Tn %.9g vs %.9g\n", s1, k1, i1, r1, r2, t1, t2);
                 }
