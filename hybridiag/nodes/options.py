@@ -88,18 +88,17 @@ def add_timing_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def warn_timing(systems, mode: str | None, out=None) -> bool:
-    """One line on stderr for each system declared ``synchronous = true`` (ds4: its
-    observers model the sender timing of this plant's bus as noise, docs/ch6.md) that is
-    about to run on frames with real bus timing."""
+    """One line on stderr for each system declared ``synchronous = true`` (validated on
+    synchronous samples only, not through a bus with real timing; no shipped system is)
+    that is about to run on frames with real bus timing."""
     from ..systems import spec
 
     if mode != "real":
         return False
     bad = [s for s in systems if spec(s).synchronous]
     for s in bad:
-        print(f"hybridiag: warning: {s} on --bus-timing real: its observers take this plant's "
-              f"sender timing as noise (skew_c/skew_s, docs/ch6.md); other senders may need a "
-              f"retune", file=out or sys.stderr)
+        print(f"hybridiag: warning: {s} is not validated with --bus-timing real (it is declared "
+              f"synchronous = true); use --bus-timing burst", file=out or sys.stderr)
     return bool(bad)
 
 
