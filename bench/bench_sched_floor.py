@@ -34,15 +34,21 @@ PERIOD_S = 0.0125
 STALL_MS = 1.0  # a wake-up this late is a stall of the machine (the floor's p99.9 is ~0.1 ms)
 
 
-def build(out_dir: str) -> str:
-    """Compile sched_floor.c into out_dir; the binary's path."""
+def build_tool(source: Path, out_dir: str) -> str:
+    """Compile one of bench/'s C tools (sched_floor.c, hil_probe.c) into out_dir; the
+    binary's path."""
     cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
     if not cc:
-        raise SystemExit("bench_sched_floor: no C compiler (cc/gcc) on PATH")
-    exe = os.path.join(out_dir, "sched_floor")
-    subprocess.run([cc, "-O2", "-std=gnu11", "-Wall", "-Wextra", "-Werror", str(SOURCE), "-o", exe],
+        raise SystemExit(f"{source.stem}: no C compiler (cc/gcc) on PATH")
+    exe = os.path.join(out_dir, source.stem)
+    subprocess.run([cc, "-O2", "-std=gnu11", "-Wall", "-Wextra", "-Werror", str(source), "-o", exe],
                    check=True)
     return exe
+
+
+def build(out_dir: str) -> str:
+    """Compile sched_floor.c into out_dir; the binary's path."""
+    return build_tool(SOURCE, out_dir)
 
 
 def read_steal() -> dict[str, int]:

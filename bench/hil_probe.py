@@ -50,13 +50,9 @@ CAUSES = ("steal", "machine", "run delay", "node")
 
 
 def build(out_dir: str) -> str:
-    cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
-    if not cc:
-        raise SystemExit("hil_probe: no C compiler (cc/gcc) on PATH")
-    exe = os.path.join(out_dir, "hil_probe")
-    subprocess.run([cc, "-O2", "-std=gnu11", "-Wall", "-Wextra", "-Werror", str(SOURCE), "-o", exe],
-                   check=True)
-    return exe
+    from bench_sched_floor import build_tool  # bench/ is on the path of whoever imports this
+
+    return build_tool(SOURCE, out_dir)
 
 
 @dataclass

@@ -41,6 +41,12 @@ def python_can_frames(path) -> np.ndarray:
     return rows_to_frames([message_row(m) for m in can.LogReader(str(path))])
 
 
+def assert_same_frames(ours: np.ndarray, ref: np.ndarray) -> None:
+    assert ours.size == ref.size
+    for name in FRAME_DTYPE.names:
+        assert np.array_equal(ours[name], ref[name]), name
+
+
 @pytest.mark.parametrize("fmt", FORMATS)
 def test_reader_matches_python_can_bit_for_bit(tmp_path, fmt):
     frames = synthetic(special=fmt != "trc")  # python-can's TRC writer has no remote/error
@@ -50,8 +56,7 @@ def test_reader_matches_python_can_bit_for_bit(tmp_path, fmt):
     ours = read_all(path, report)
     ref = python_can_frames(path)
     assert ours.size == frames.size
-    for name in FRAME_DTYPE.names:
-        assert np.array_equal(ours[name], ref[name]), name
+    assert_same_frames(ours, ref)
     assert report.n_skipped == 0 and report.error is None
 
 
@@ -151,8 +156,7 @@ def test_trc_lines_off_the_fast_path_match_python_can(tmp_path):
     ours = read_all(path, report)
     ref = python_can_frames(path)
     assert ours.size == ref.size == 301
-    for name in FRAME_DTYPE.names:
-        assert np.array_equal(ours[name], ref[name]), name
+    assert_same_frames(ours, ref)
     assert ours["flags"][-1] == FLAG_REMOTE and report.skipped == {"unreadable lines": 1}
 
 
@@ -353,7 +357,4 @@ def test_trc_data_lines_in_every_spacing_match_python_can(tmp_path):
     path.write_text("\n".join(head + out) + "\n")
     report = ReadReport(str(path))
     ours = read_all(path, report)
-    ref = python_can_frames(path)
-    assert ours.size == ref.size
-    for name in FRAME_DTYPE.names:
-        assert np.array_equal(ours[name], ref[name]), name
+    assert_same_frames(ours, python_can_frames(path))
