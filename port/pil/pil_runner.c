@@ -239,34 +239,21 @@ static unsigned long all_mismatch;
 static hd_state ch4_state[N_CH4];
 static hd_state *ch4_ptr[N_CH4];
 
-__attribute__((noinline)) static void measured_all(const hd_input *in, hd_output *out)
+/* One hd_step_all over `n` states, its time and stack booked in `b`. */
+__attribute__((noinline)) static void measured_many(hd_state *const *states, int32_t n, budget *b,
+                                                    const hd_input *in, hd_output *out)
 {
     uint32_t t0, t1, stack = 0u;
 #if PIL_ON_TARGET
     PAINT_BELOW_SP(lo, hi);
 #endif
     t0 = pil_clock_now();
-    (void)hd_step_all(all_ptr, N_SYS, in, out);
+    (void)hd_step_all(states, n, in, out);
     t1 = pil_clock_now();
 #if PIL_ON_TARGET
     stack = stack_used(lo, hi);
 #endif
-    account(&b_all, pil_clock_ticks(t0, t1), stack);
-}
-
-__attribute__((noinline)) static void measured_ch4(const hd_input *in, hd_output *out)
-{
-    uint32_t t0, t1, stack = 0u;
-#if PIL_ON_TARGET
-    PAINT_BELOW_SP(lo, hi);
-#endif
-    t0 = pil_clock_now();
-    (void)hd_step_all(ch4_ptr, N_CH4, in, out);
-    t1 = pil_clock_now();
-#if PIL_ON_TARGET
-    stack = stack_used(lo, hi);
-#endif
-    account(&b_ch4, pil_clock_ticks(t0, t1), stack);
+    account(b, pil_clock_ticks(t0, t1), stack);
 }
 
 /* Step every system on one input; write their outputs. */
@@ -278,8 +265,8 @@ static void step_all(const hd_input *in)
         (void)measured_step(&sys_state[s], in, &out[s], &b_step[s]);
         put_output(&out[s]);
     }
-    measured_all(in, together);
-    measured_ch4(in, ch4);
+    measured_many(all_ptr, N_SYS, &b_all, in, together);
+    measured_many(ch4_ptr, N_CH4, &b_ch4, in, ch4);
     for (s = 0; s < N_SYS; s++) {
         if (memcmp(&out[s], &together[s], sizeof out[s]) != 0 ||
             (s < N_CH4 && memcmp(&out[s], &ch4[s], sizeof out[s]) != 0)) {
